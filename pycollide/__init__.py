@@ -1,0 +1,37 @@
+"""pycollide: a deterministic 2-D disc collision simulator.
+
+    >>> import pycollide as pc
+    >>> scene = pc.Scene(positions=[[0.0, 0.0], [0.9, 0.0]], velocities=[[0, 0], [0, 0]],
+    ...                  masses=[1, 1], radii=[0.5, 0.5], dt=1e-3, steps=10,
+    ...                  contact=pc.Contact(1e3))
+    >>> pc.find_pairs(scene.positions, scene.radii).tolist()
+    [[0, 1]]
+
+The heavy parts (the compiled kernels) are imported on first use, so that
+``import pycollide`` and the command line start quickly.
+"""
+from ._version import __version__
+from .scene import INTEGRATORS, Box, Contact, Scene, SceneError, Walls
+from .scenefile import load_scene, write_scene
+
+__all__ = [
+    "__version__", "INTEGRATORS", "Box", "Contact", "Scene", "SceneError", "Walls",
+    "load_scene", "write_scene", "Simulation", "find_pairs", "build_info",
+]
+
+_LAZY = {
+    "Simulation": ("simulation", "Simulation"),
+    "find_pairs": ("neighbors", "find_pairs"),
+    "build_info": ("simulation", "build_info"),
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        mod, attr = _LAZY[name]
+        value = getattr(importlib.import_module(f".{mod}", __name__), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'pycollide' has no attribute {name!r}")

@@ -1,0 +1,239 @@
+"""Scene data model (SPEC section 1 and 2).
+
+A :class:`Scene` is everything a run needs: the particles and the forces the
+scene names.  Anything the scene does not name is ``None`` and none of its code
+runs.  The text format (``pycollide 1``) is read by :func:`load_scene` and
+written by :func:`write_scene` (``pycollide.scenefile``).
+
+Units are whatever the user chose, consistently (SI in the examples).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple, Optional
+
+import numpy as np
+
+INTEGRATORS = ("explicit-euler", "symplectic-euler", "velocity-verlet", "implicit-euler")
+DEFAULT_INTEGRATOR = "symplectic-euler"
+
+
+class SceneError(ValueError):
+    """A scene that cannot be simulated.
+
+    ``str(err)`` is one line: ``"PATH:LINE: what was expected"`` when the
+    problem comes from a file, or just the message for a scene built in Python.
+    """
+
+    def __init__(self, message: str, path: Optional[str] = None, line: Optional[int] = None):
+        self.message = message
+        self.path = path
+        self.line = line
+        where = ""
+        if path is not None:
+            where = f"{path}:{line}: " if line is not None else f"{path}: "
+        super().__init__(where + message)
+
+
+class Contact(NamedTuple):
+    """Particle-particle penalty contact: stiffness K > 0, normal damping C >= 0, thickness H >= 0."""
+
+    stiffness: float
+    damping: float = 0.0
+    thickness: float = 0.0
+
+
+class Walls(NamedTuple):
+    """Closed box of penalty walls.  A bound may be -inf/+inf: that side has no wall."""
+
+    xmin: float
+    ymin: float
+    xmax: float
+    ymax: float
+    stiffness: float
+
+
+class Box(NamedTuple):
+    """Periodic box [xmin, xmax) x [ymin, ymax)."""
+
+    xmin: float
+    ymin: float
+    xmax: float
+    ymax: float
+
+    @property
+    def lengths(self) -> tuple[float, float]:
+        return (self.xmax - self.xmin, self.ymax - self.ymin)
+
+
+def _as_array(name: str, value, shape_tail: tuple, dtype) -> np.ndarray:
+    arr = np.ascontiguousarray(np.asarray(value, dtype=dtype))
+    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
+        want = "(N, " + ", ".join(map(str, shape_tail)) + ")" if shape_tail else "(N,)"
+        raise SceneError(f"{name} must have shape {want}, got {arr.shape}")
+    return arr
+
+
+@dataclass
+class Scene:
+    """A simulation scene.
+
+    Arrays (N = number of particles):
+      positions  float64 (N, 2)   disc centres
+      velocities float64 (N, 2)
+      masses     float64 (N,)     > 0
+      radii      float64 (N,)     > 0
+      fixed      bool    (N,)     immovable obstacles (never integrated, feel no force)
+
+    Example:
+        >>> import pycollide as pc
+        >>> s = pc.Scene(positions=[[0, 0], [3, 0]], velocities=[[1, 0], [-1, 0]],
+        ...              masses=[1, 1], radii=[0.5, 0.5], dt=1e-3, steps=10,
+        ...              contact=pc.Contact(1e4))
+        >>> s.n
+        2
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    masses: np.ndarray
+    radii: np.ndarray
+    dt: float
+    steps: int
+    fixed: Optional[np.ndarray] = None
+    integrator: str = DEFAULT_INTEGRATOR
+    gravity: Optional[tuple[float, float]] = None
+    contact: Optional[Contact] = None
+    walls: Optional[Walls] = None
+    periodic: Optional[Box] = None
+    source: Optional[str] = field(default=None, compare=False)
+
+    def __post_init__(self):
+        self.positions = _as_array("positions", self.positions, (2,), np.float64)
+        n = self.positions.shape[0]
+        self.velocities = _as_array("velocities", self.velocities, (2,), np.float64)
+        self.masses = _as_array("masses", self.masses, (), np.float64)
+        self.radii = _as_array("radii", self.radii, (), np.float64)
+        if self.fixed is None:
+            self.fixed = np.zeros(n, dtype=bool)
+        self.fixed = _as_array("fixed", self.fixed, (), bool)
+        for name in ("velocities", "masses", "radii", "fixed"):
+            if getattr(self, name).shape[0] != n:
+                raise SceneError(f"{name} has {getattr(self, name).shape[0]} rows, positions has {n}")
+        if self.contact is not None and not isinstance(self.contact, Contact):
+            self.contact = Contact(*self.contact)
+        if self.walls is not None and not isinstance(self.walls, Walls):
+            self.walls = Walls(*self.walls)
+        if self.periodic is not None and not isinstance(self.periodic, Box):
+            self.periodic = Box(*self.periodic)
+        if self.gravity is not None:
+            self.gravity = (float(self.gravity[0]), float(self.gravity[1]))
+        self.dt = float(self.dt)
+        if isinstance(self.steps, float) and not self.steps.is_integer():
+            raise SceneError(f"steps must be an integer, got {self.steps}")
+        self.steps = int(self.steps)
+        validate(self)
+
+    @property
+    def n(self) -> int:
+        """Number of particles."""
+        return int(self.positions.shape[0])
+
+    @property
+    def max_reach(self) -> float:
+        """Largest contact reach 2*r_max + H (0 for an empty scene)."""
+        if self.n == 0:
+            return 0.0
+        h = self.contact.thickness if self.contact is not None else 0.0
+        return 2.0 * float(self.radii.max()) + h
+
+    def replace(self, **changes) -> "Scene":
+        """A copy with some fields changed (validated again)."""
+        kw = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        kw.update(changes)
+        return Scene(**kw)
+
+
+def validate(scene: Scene, where=None) -> None:
+    """Check a scene against SPEC section 1; raise :class:`SceneError`.
+
+    ``where(topic, index=None)`` maps a failing item to ``(path, line)`` so the
+    file reader can point at the offending line; topics are ``"dt"``,
+    ``"steps"``, ``"integrator"``, ``"gravity"``, ``"contact"``, ``"walls"``,
+    ``"periodic"`` and ``"particle"`` (with the particle index).
+    """
+
+    def fail(msg, topic, index=None):
+        path, line = where(topic, index) if where is not None else (None, None)
+        raise SceneError(msg, path, line)
+
+    if not np.isfinite(scene.dt) or scene.dt <= 0:
+        fail(f"dt must be finite and > 0, got {scene.dt!r}", "dt")
+    if scene.steps < 0:
+        fail(f"steps must be >= 0, got {scene.steps}", "steps")
+    if scene.integrator not in INTEGRATORS:
+        fail(f"unknown integrator {scene.integrator!r}; expected one of {', '.join(INTEGRATORS)}",
+             "integrator")
+    if scene.gravity is not None and not all(np.isfinite(scene.gravity)):
+        fail(f"gravity must be finite, got {scene.gravity}", "gravity")
+    if scene.contact is not None:
+        k, c, h = scene.contact
+        if not (np.isfinite(k) and k > 0):
+            fail(f"contact stiffness K must be finite and > 0, got {k!r}", "contact")
+        if not (np.isfinite(c) and c >= 0):
+            fail(f"contact damping C must be finite and >= 0, got {c!r}", "contact")
+        if not (np.isfinite(h) and h >= 0):
+            fail(f"contact thickness H must be finite and >= 0, got {h!r}", "contact")
+    if scene.walls is not None and scene.periodic is not None:
+        fail("'walls' and 'periodic' exclude each other", "periodic")
+    if scene.walls is not None:
+        w = scene.walls
+        if any(np.isnan(v) for v in w) or w.xmin == np.inf or w.ymin == np.inf \
+                or w.xmax == -np.inf or w.ymax == -np.inf:
+            fail(f"walls bounds must be numbers (-inf/inf allowed for an open side), got {tuple(w[:4])}",
+                 "walls")
+        if not (w.xmin < w.xmax and w.ymin < w.ymax):
+            fail(f"walls box must have XMIN < XMAX and YMIN < YMAX, got {tuple(w[:4])}", "walls")
+        if not (np.isfinite(w.stiffness) and w.stiffness > 0):
+            fail(f"wall stiffness K must be finite and > 0, got {w.stiffness!r}", "walls")
+    if scene.periodic is not None:
+        b = scene.periodic
+        if not all(np.isfinite(b)):
+            fail(f"periodic box bounds must be finite, got {tuple(b)}", "periodic")
+        if not (b.xmin < b.xmax and b.ymin < b.ymax):
+            fail(f"periodic box must have XMIN < XMAX and YMIN < YMAX, got {tuple(b)}", "periodic")
+
+    n = scene.n
+    if n == 0:
+        return
+    for name, arr in (("position", scene.positions), ("velocity", scene.velocities),
+                      ("mass", scene.masses), ("radius", scene.radii)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            i = int(np.flatnonzero(bad.reshape(n, -1).any(axis=1))[0])
+            fail(f"particle {i}: {name} must be finite, got {arr[i].tolist()}", "particle", i)
+    for name, arr in (("mass", scene.masses), ("radius", scene.radii)):
+        bad = arr <= 0
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            fail(f"particle {i}: {name} must be > 0, got {arr[i]!r}", "particle", i)
+    x, y = scene.positions[:, 0], scene.positions[:, 1]
+    if scene.walls is not None:
+        w = scene.walls
+        out = (x < w.xmin) | (x > w.xmax) | (y < w.ymin) | (y > w.ymax)
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            fail(f"particle {i} at {scene.positions[i].tolist()} lies outside the walled box "
+                 f"{tuple(w[:4])}", "particle", i)
+    if scene.periodic is not None:
+        b = scene.periodic
+        out = (x < b.xmin) | (x >= b.xmax) | (y < b.ymin) | (y >= b.ymax)
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            fail(f"particle {i} at {scene.positions[i].tolist()} lies outside the periodic box "
+                 f"[{b.xmin}, {b.xmax}) x [{b.ymin}, {b.ymax})", "particle", i)
+        reach = scene.max_reach
+        lx, ly = b.lengths
+        if min(lx, ly) < 2.0 * reach:
+            fail(f"periodic box {lx:g} x {ly:g} is narrower than twice the largest contact reach "
+                 f"2*r_max + H = {reach:g} (need each side >= {2 * reach:g})", "periodic")

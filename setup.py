@@ -1,0 +1,91 @@
+"""Build the pycollide Cython extensions.
+
+OpenMP is detected at build time by compiling and linking a tiny program with
+``-fopenmp``.  Without OpenMP the extensions still build (``prange`` then runs
+serially) and the build says so; ``pycollide info`` reports which one you got.
+
+Floating-point flags: ``-ffp-contract=off`` stops the compiler from fusing
+multiply-adds, which could otherwise differ between a vectorised loop body and
+its scalar tail -- and the tail moves with the thread split.  No ``-ffast-math``.
+"""
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+MODULES = ["_hash", "_forces", "_integrate", "_implicit", "_buildinfo"]
+
+OPENMP_TEST = r"""
+#include <omp.h>
+#include <stdio.h>
+int main(void) {
+    int n = 0;
+    #pragma omp parallel reduction(+:n)
+    n += 1;
+    printf("%d\n", n);
+    return omp_get_max_threads() > 0 ? 0 : 1;
+}
+"""
+
+
+def _compiler_supports_openmp(compiler) -> bool:
+    if os.environ.get("PYCOLLIDE_DISABLE_OPENMP"):
+        return False
+    tmp = tempfile.mkdtemp()
+    try:
+        src = os.path.join(tmp, "omp_test.c")
+        with open(src, "w") as fh:
+            fh.write(OPENMP_TEST)
+        objs = compiler.compile([src], output_dir=tmp, extra_postargs=["-fopenmp"])
+        exe = os.path.join(tmp, "omp_test")
+        compiler.link_executable(objs, exe, extra_postargs=["-fopenmp"])
+        subprocess.run([exe], check=True, capture_output=True, timeout=30)
+        return True
+    except Exception:  # noqa: BLE001 - any failure means "no usable OpenMP"
+        return False
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+class BuildExt(build_ext):
+    def build_extensions(self):
+        openmp = _compiler_supports_openmp(self.compiler)
+        if openmp:
+            print("pycollide: OpenMP found, building parallel kernels (-fopenmp)")
+        else:
+            print("pycollide: WARNING: OpenMP not available; building SERIAL kernels", file=sys.stderr)
+        for ext in self.extensions:
+            ext.extra_compile_args = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c11"]
+            ext.define_macros = [("PYCOLLIDE_OPENMP", "1" if openmp else "0"),
+                                 ("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")]
+            if openmp:
+                ext.extra_compile_args.append("-fopenmp")
+                ext.extra_link_args = ["-fopenmp"]
+        super().build_extensions()
+
+
+def extensions():
+    from Cython.Build import cythonize
+
+    exts = [
+        Extension(f"pycollide.{name}", [f"pycollide/{name}.pyx"], include_dirs=["pycollide"])
+        for name in MODULES
+    ]
+    return cythonize(
+        exts,
+        language_level=3,
+        compiler_directives={
+            "boundscheck": False,
+            "wraparound": False,
+            "cdivision": True,
+            "initializedcheck": False,
+            "nonecheck": False,
+        },
+    )
+
+
+setup(ext_modules=extensions(), cmdclass={"build_ext": BuildExt})
