@@ -1,0 +1,287 @@
+"""Scene generators (``pycollide generate KIND``).
+
+Each generator returns a validated :class:`~pycollide.scene.Scene`; all
+randomness comes from ``np.random.default_rng(seed)``, so a (kind, parameters,
+seed) triple always gives the same scene, bitwise.  Units: SI (m, s, kg, N/m,
+N s/m) by convention.
+
+* :func:`gas`      -- periodic square box at a given area fraction, Maxwellian velocities.
+* :func:`pile`     -- slightly polydisperse discs dropped into a walled box under gravity.
+* :func:`two_body` -- two discs in a head-on collision (see :func:`pycollide.analytic.two_body`).
+* :func:`rest`     -- one disc oscillating in contact with the floor (see
+  :func:`pycollide.analytic.rest`).
+
+:func:`add_arguments` / :func:`run` are the ``pycollide generate`` command line.
+"""
+from __future__ import annotations
+
+import inspect
+import math
+import os
+import sys
+from typing import Optional
+
+import numpy as np
+
+from . import analytic
+from .scene import INTEGRATORS, Box, Contact, Scene, SceneError, Walls
+from .scenefile import write_scene
+
+__all__ = ["gas", "pile", "two_body", "rest", "KINDS", "add_arguments", "run"]
+
+
+# --------------------------------------------------------------------------- generators
+
+def gas(n: int = 1000, seed: int = 0, area_fraction: float = 0.5, radius: float = 0.5,
+        mass: float = 1.0, stiffness: float = 1e3, damping: float = 0.0, dt: float = 1e-3,
+        steps: int = 1000, integrator: str = "velocity-verlet", overlaps: bool = False) -> Scene:
+    """Monodisperse gas in a periodic square box.
+
+    The box side is L = sqrt(n pi r^2 / area_fraction), box [0, L)^2.  Without
+    ``overlaps`` the discs sit on a randomly occupied, jittered square lattice of
+    ceil(sqrt(n))^2 sites: no two discs touch (centre distance >= 2r, also across
+    the periodic boundary).  That needs a lattice spacing > 2r, i.e.
+    ``area_fraction < n pi / (4 ceil(sqrt(n))^2)`` (at most pi/4 ~ 0.785):
+    ValueError beyond.  With ``overlaps=True`` positions are uniform in the box
+    (overlaps allowed: the benchmark scene).
+
+    Velocities [m/s]: normal, zero total momentum, rescaled so that the mean of
+    v_x^2 and v_y^2 over all discs is exactly 1 (unit variance; kT = mass).
+    Contact: ``contact stiffness damping`` [N/m, N s/m], no thickness.
+    """
+    n = _count(n)
+    if not (0.0 < area_fraction < 1.0):
+        raise ValueError(f"area_fraction must be in (0, 1), got {area_fraction!r}")
+    if not radius > 0:
+        raise ValueError(f"radius must be > 0, got {radius!r}")
+    rng = np.random.default_rng(seed)
+    side = math.sqrt(n * math.pi * radius * radius / area_fraction)
+    if overlaps:
+        pos = rng.uniform(0.0, side, size=(n, 2))
+    else:
+        m = math.ceil(math.sqrt(n))
+        a = side / m
+        # A gap of 1e-9 a keeps rounding in the positions from creating a contact.
+        if a <= 2.0 * radius * (1.0 + 1e-9):
+            fmax = n * math.pi / (4.0 * m * m)
+            raise ValueError(f"area_fraction {area_fraction:g} is too high for {n} discs without "
+                             f"overlaps on a {m}x{m} lattice: it must be below {fmax:.6g} "
+                             "(or pass overlaps=True)")
+        sites = rng.choice(m * m, size=n, replace=False)
+        ij = np.stack([sites % m, sites // m], axis=1).astype(np.float64)
+        half_jitter = 0.5 * (a - 2.0 * radius) * 0.999   # each disc stays in its own cell
+        pos = (ij + 0.5) * a + rng.uniform(-half_jitter, half_jitter, size=(n, 2))
+        pos = np.where(pos >= side, pos - side, pos)     # rounding guard: box is [0, L)
+    vel = rng.normal(size=(n, 2))
+    if n > 1:
+        vel -= vel.mean(axis=0)
+        vel /= math.sqrt(float(np.mean(vel * vel)))
+    else:
+        vel[:] = 0.0
+    return Scene(positions=pos, velocities=vel, masses=np.full(n, float(mass)),
+                 radii=np.full(n, float(radius)), dt=dt, steps=steps, integrator=integrator,
+                 contact=Contact(stiffness, damping), periodic=Box(0.0, 0.0, side, side))
+
+
+def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float = 0.1,
+         mass: float = 1.0, stiffness: float = 1e5, restitution: float = 0.5,
+         damping: Optional[float] = None, wall_stiffness: Optional[float] = None,
+         width: Optional[float] = None, closed_top: bool = False, gravity: float = 9.81,
+         dt: float = 2e-4, steps: int = 20000, integrator: str = "velocity-verlet") -> Scene:
+    """Discs dropped into a walled box, falling under gravity (0, -gravity) onto the floor.
+
+    Radii are uniform in radius * [1 - polydispersity, 1 + polydispersity];
+    masses scale with area (``mass`` is that of a disc of radius ``radius``).
+    The discs start at rest on a jittered square lattice of spacing
+    a = 2.1 r_max, one empty row above the floor, no overlaps with each other or
+    the walls.  The box is [0, width] x [0, inf) (``closed_top``: up to one
+    spacing above the top row); ``width`` defaults to ceil(sqrt(n)) columns.
+
+    Contact damping C defaults to the value giving ``restitution`` for two discs
+    of mass ``mass`` (the walls use the same C, SPEC section 2); the wall
+    stiffness defaults to ``stiffness``.
+    """
+    n = _count(n)
+    if not 0.0 <= polydispersity < 1.0:
+        raise ValueError(f"polydispersity must be in [0, 1), got {polydispersity!r}")
+    rng = np.random.default_rng(seed)
+    radii = radius * (1.0 + polydispersity * rng.uniform(-1.0, 1.0, size=n))
+    masses = mass * (radii / radius) ** 2
+    r_max = radius * (1.0 + polydispersity)
+    a = 2.1 * r_max
+    cols = max(1, math.ceil(math.sqrt(n))) if width is None else int(width // a)
+    if cols < 1:
+        raise ValueError(f"width {width!r} is narrower than one lattice spacing {a:g}")
+    box_w = cols * a if width is None else float(width)
+    rows = max(1, math.ceil(n / cols))
+    k = np.arange(n)
+    # The free space around each disc in its cell is a/2 - r_i >= 0.05 r_max; jitter uses half.
+    jitter = 0.5 * (0.5 * a - radii)
+    x = (k % cols + 0.5) * a + rng.uniform(-1.0, 1.0, size=n) * jitter
+    y = (k // cols + 1.5) * a + rng.uniform(-1.0, 1.0, size=n) * jitter
+    top = (rows + 1.5) * a if closed_top else math.inf
+    if damping is None:
+        damping = analytic.damping_for_restitution(restitution, mass / 2.0, stiffness)
+    walls = Walls(0.0, 0.0, box_w, top, stiffness if wall_stiffness is None else wall_stiffness)
+    return Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)), masses=masses,
+                 radii=radii, dt=dt, steps=steps, integrator=integrator, gravity=(0.0, -gravity),
+                 contact=Contact(stiffness, damping), walls=walls)
+
+
+def two_body(v: float = 1.0, radius: float = 0.5, mass: float = 1.0,
+             stiffness: float = 1e4, damping: float = 0.0, gap: Optional[float] = None,
+             dt: Optional[float] = None, steps: Optional[int] = None,
+             integrator: str = "velocity-verlet", thickness: float = 0.0,
+             mass2: Optional[float] = None, radius2: Optional[float] = None) -> Scene:
+    """Two discs on the x axis moving head-on, each at speed ``v`` [m/s] towards the other.
+
+    Disc 0 starts at x < 0 with velocity (+v, 0), disc 1 at x > 0 with (-v, 0);
+    their surfaces are ``gap`` apart (default ``radius``; plus the contact
+    thickness), so they start apart, touch at t0 = gap / (2 v), stay in contact
+    for :func:`pycollide.analytic.contact_duration` and separate.  ``dt``
+    defaults to 1/100 of the contact duration; ``steps`` to cover 2 t0 + the
+    contact duration, so the run ends with the discs apart again (for any
+    restitution > 0).  ``mass2``/``radius2`` (default: equal) make disc 1
+    different.  No gravity, walls or box.  Damping must be underdamped (z < 1).
+    """
+    if not v > 0:
+        raise ValueError(f"v must be > 0 (approach speed of each disc), got {v!r}")
+    m2 = mass if mass2 is None else mass2
+    r2 = radius if radius2 is None else radius2
+    gap = radius if gap is None else gap
+    if not gap > 0:
+        raise ValueError(f"gap must be > 0 so that the discs start apart, got {gap!r}")
+    m_eff = analytic.effective_mass(mass, m2)
+    duration = analytic.contact_duration(m_eff, stiffness, damping)  # rejects z >= 1
+    if dt is None:
+        dt = duration / 100.0
+    if steps is None:
+        steps = math.ceil((2.0 * gap / (2.0 * v) + duration) / dt)
+    reach = radius + r2 + thickness
+    x0 = -0.5 * (reach + gap)
+    pos = [[x0, 0.0], [x0 + reach + gap, 0.0]]
+    return Scene(positions=pos, velocities=[[v, 0.0], [-v, 0.0]], masses=[mass, m2],
+                 radii=[radius, r2], dt=dt, steps=steps, integrator=integrator,
+                 contact=Contact(stiffness, damping, thickness))
+
+
+def rest(radius: float = 0.5, mass: float = 1.0, wall_stiffness: float = 1e4,
+         gravity: float = 9.81, amplitude: float = 0.5, damping: float = 0.0,
+         dt: Optional[float] = None, steps: Optional[int] = None, periods: float = 10.0,
+         integrator: str = "velocity-verlet") -> Scene:
+    """One disc on the floor of ``walls -inf 0 inf inf K_w`` under gravity (0, -gravity).
+
+    Released at rest from y0 = y_eq + amplitude * m g / K_w, where
+    y_eq = r - m g / K_w is the equilibrium; with |amplitude| < 1 the overlap
+    stays > 0, so the disc oscillates harmonically about y_eq for ever (period
+    2 pi sqrt(m / K_w)).  No ``contact`` statement unless ``damping`` > 0 (the
+    wall damping is the contact C; the contact stiffness is then irrelevant and
+    set to K_w).  ``dt`` defaults to period / 200, ``steps`` to ``periods``
+    periods.
+    """
+    if not abs(amplitude) < 1.0:
+        raise ValueError(f"|amplitude| must be < 1 (fraction of the equilibrium overlap) so the "
+                         f"disc stays on the floor, got {amplitude!r}")
+    depth = mass * gravity / wall_stiffness
+    y_eq = radius - depth
+    period = analytic.rest_period(mass, wall_stiffness)
+    if dt is None:
+        dt = period / 200.0
+    if steps is None:
+        steps = math.ceil(periods * period / dt)
+    contact = Contact(wall_stiffness, damping) if damping > 0 else None
+    return Scene(positions=[[0.0, y_eq + amplitude * depth]], velocities=[[0.0, 0.0]],
+                 masses=[mass], radii=[radius], dt=dt, steps=steps, integrator=integrator,
+                 gravity=(0.0, -gravity), contact=contact,
+                 walls=Walls(-math.inf, 0.0, math.inf, math.inf, wall_stiffness))
+
+
+def _count(n) -> int:
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    return int(n)
+
+
+KINDS = {"gas": gas, "pile": pile, "two-body": two_body, "rest": rest}
+
+
+# --------------------------------------------------------------------------- command line
+
+#: option dest -> (flag, type, help); only options a kind's function accepts apply to it.
+_OPTIONS = {
+    "n": ("--n", int, "number of discs (gas, pile)"),
+    "seed": ("--seed", int, "random seed (gas, pile)"),
+    "area_fraction": ("--area-fraction", float, "disc area / box area (gas)"),
+    "radius": ("--radius", float, "disc radius [m]"),
+    "mass": ("--mass", float, "disc mass [kg]"),
+    "stiffness": ("--stiffness", float, "contact stiffness K [N/m] (gas, pile, two-body)"),
+    "wall_stiffness": ("--wall-stiffness", float, "wall stiffness [N/m] (pile, rest)"),
+    "damping": ("--damping", float, "contact damping C [N s/m]"),
+    "restitution": ("--restitution", float, "restitution setting the damping (pile)"),
+    "v": ("--v", float, "approach speed of each disc [m/s] (two-body)"),
+    "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
+    "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
+                                       "of the equilibrium overlap, |a| < 1 (rest)"),
+    "dt": ("--dt", float, "time step [s]"),
+    "steps": ("--steps", int, "number of steps"),
+}
+
+
+def add_arguments(parser) -> None:
+    """Add ``pycollide generate`` arguments to an argparse (sub)parser."""
+    parser.add_argument("kind", choices=list(KINDS), help="which scene to generate")
+    for dest, (flag, typ, text) in _OPTIONS.items():
+        parser.add_argument(flag, dest=dest, type=typ, default=None, help=text)
+    parser.add_argument("--integrator", choices=INTEGRATORS, default=None,
+                        help="time integrator (default: velocity-verlet)")
+    parser.add_argument("--overlaps", action="store_true", default=None,
+                        help="gas: uniform random positions, overlaps allowed")
+    parser.add_argument("--closed-top", dest="closed_top", action="store_true", default=None,
+                        help="pile: close the box above the discs")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="scene file to write (default: standard output)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace FILE if it exists")
+
+
+def _command(kind: str, kwargs: dict) -> str:
+    """The canonical command line that makes this scene (for the file's comment header)."""
+    parts = ["pycollide", "generate", kind]
+    for dest, value in kwargs.items():
+        flag = _OPTIONS[dest][0] if dest in _OPTIONS else "--" + dest.replace("_", "-")
+        parts.append(flag if value is True else f"{flag} {value}")
+    return " ".join(parts)
+
+
+def run(args) -> int:
+    """Run ``pycollide generate``; returns the exit status (0 ok, 1 output refused or
+    failed, 2 bad parameters).  Messages go to stderr as ``pycollide: error: ...``."""
+    func = KINDS[args.kind]
+    accepted = inspect.signature(func).parameters
+    names = list(_OPTIONS) + ["integrator", "overlaps", "closed_top"]
+    kwargs = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
+    unknown = [k for k in kwargs if k not in accepted]
+    if unknown:
+        flags = ", ".join(_OPTIONS[k][0] if k in _OPTIONS else "--" + k.replace("_", "-")
+                          for k in unknown)
+        return _error(f"{flags} does not apply to '{args.kind}'", 2)
+    try:
+        scene = func(**kwargs)
+    except (ValueError, SceneError) as e:
+        return _error(f"generate {args.kind}: {e}", 2)
+    comment = f"made by: {_command(args.kind, kwargs)}"
+    if args.out is None:
+        write_scene(scene, sys.stdout, comment=comment)
+        return 0
+    if os.path.exists(args.out) and not args.overwrite:
+        return _error(f"{args.out} exists; pass --overwrite to replace it", 1)
+    try:
+        write_scene(scene, args.out, comment=comment)
+    except OSError as e:
+        return _error(f"cannot write {args.out}: {e.strerror or e}", 1)
+    return 0
+
+
+def _error(message: str, code: int) -> int:
+    print(f"pycollide: error: {message}", file=sys.stderr)
+    return code
