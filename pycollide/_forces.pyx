@@ -1,0 +1,197 @@
+# cython: language_level=3
+"""Forces and energies (SPEC section 2), gathered per particle.
+
+Each particle sums the forces on itself, over its neighbour row in ascending j,
+then walls (left, right, bottom, top), then gravity.  Nothing is scattered, so
+there is no race and no floating-point reduction whose order depends on the
+thread count; the price is that every pair is evaluated from both sides.  The
+pair force is antisymmetric bitwise (a - b == -(b - a) in IEEE arithmetic), so
+momentum is exchanged exactly.
+
+Only what the scene names runs: the System flags skip contacts, walls and
+gravity entirely when absent.
+"""
+from cython.parallel cimport prange
+from libc.math cimport sqrt, isfinite
+from libc.stdint cimport int32_t, int64_t
+
+from ._system cimport NList, System, min_image
+
+
+cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
+                                double *nx, double *ny) noexcept nogil:
+    """delta = r_i + r_j + H - d for the pair (i, j), and the unit normal n = (x_i - x_j)/d.
+
+    Returns a value <= 0 when not in contact (then n is not set).  Coincident
+    centres (d == 0) get the normal +-x by index order, antisymmetric like the rest.
+    """
+    cdef double dx = s.x[2 * i] - s.x[2 * j]
+    cdef double dy = s.x[2 * i + 1] - s.x[2 * j + 1]
+    cdef double d2, d, reach
+    if s.periodic:
+        dx = min_image(dx, s.Lx)
+        dy = min_image(dy, s.Ly)
+    d2 = dx * dx + dy * dy
+    reach = s.r[i] + s.r[j] + s.H
+    # cheap reject before the sqrt; the margin keeps the exact test below authoritative
+    if d2 > reach * reach * (1.0 + 1e-14):
+        return -1.0
+    d = sqrt(d2)
+    if not (d < reach):
+        return -1.0
+    if d > 0.0:
+        nx[0] = dx / d
+        ny[0] = dy / d
+    else:
+        nx[0] = 1.0 if i > j else -1.0
+        ny[0] = 0.0
+    return reach - d
+
+
+cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
+                                 double *fx, double *fy) noexcept nogil:
+    cdef int64_t k, j
+    cdef double nx = 0.0, ny = 0.0, delta, fn, vn, ax = 0.0, ay = 0.0
+    for k in range(nl.start[i], nl.start[i + 1]):
+        j = nl.idx[k]
+        delta = pair_overlap(s, i, j, &nx, &ny)
+        if delta > 0.0:
+            fn = s.K * delta
+            if s.C != 0.0:
+                vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
+                fn = fn - s.C * vn
+            ax = ax + fn * nx
+            ay = ay + fn * ny
+    fx[0] = ax
+    fy[0] = ay
+
+
+cdef inline void _wall_force(const System *s, int64_t i, double *fx, double *fy) noexcept nogil:
+    # F = K_w delta n - C (v . n) n for each wall whose plane is nearer than r + H
+    cdef double reach = s.r[i] + s.H, delta, fn
+    cdef double x = s.x[2 * i], y = s.x[2 * i + 1], vx = s.v[2 * i], vy = s.v[2 * i + 1]
+    delta = reach - (x - s.wxmin)
+    if delta > 0.0:
+        fn = s.wK * delta - s.C * vx
+        fx[0] = fx[0] + fn
+    delta = reach - (s.wxmax - x)
+    if delta > 0.0:
+        fn = s.wK * delta + s.C * vx
+        fx[0] = fx[0] - fn
+    delta = reach - (y - s.wymin)
+    if delta > 0.0:
+        fn = s.wK * delta - s.C * vy
+        fy[0] = fy[0] + fn
+    delta = reach - (s.wymax - y)
+    if delta > 0.0:
+        fn = s.wK * delta + s.C * vy
+        fy[0] = fy[0] - fn
+
+
+cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) noexcept nogil:
+    cdef double fx = 0.0, fy = 0.0
+    if s.has_contact:
+        _contact_gather(s, nl, i, &fx, &fy)
+    if s.has_walls:
+        _wall_force(s, i, &fx, &fy)
+    if s.has_gravity:
+        fx = fx + s.m[i] * s.gx
+        fy = fy + s.m[i] * s.gy
+    s.f[2 * i] = fx
+    s.f[2 * i + 1] = fy
+
+
+cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
+    """f[i] for every movable i from the current x, v (neighbour list must be valid)."""
+    cdef int64_t ii
+    for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
+        _particle_force(s, nl, s.movable[ii])
+
+
+cdef inline double _wall_energy(const System *s, int64_t i, double *maxov) noexcept nogil:
+    cdef double reach = s.r[i] + s.H, delta, e = 0.0
+    cdef double x = s.x[2 * i], y = s.x[2 * i + 1]
+    delta = reach - (x - s.wxmin)
+    if delta > 0.0:
+        e = e + 0.5 * s.wK * delta * delta
+        if delta > maxov[0]: maxov[0] = delta
+    delta = reach - (s.wxmax - x)
+    if delta > 0.0:
+        e = e + 0.5 * s.wK * delta * delta
+        if delta > maxov[0]: maxov[0] = delta
+    delta = reach - (y - s.wymin)
+    if delta > 0.0:
+        e = e + 0.5 * s.wK * delta * delta
+        if delta > maxov[0]: maxov[0] = delta
+    delta = reach - (s.wymax - y)
+    if delta > 0.0:
+        e = e + 0.5 * s.wK * delta * delta
+        if delta > maxov[0]: maxov[0] = delta
+    return e
+
+
+cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, double *ekin,
+                                  double *epot, int64_t *ncont, double *maxov) noexcept nogil:
+    cdef int64_t k, j, cnt = 0
+    cdef double nx = 0.0, ny = 0.0, delta, e = 0.0, mo = 0.0
+    cdef double vx = s.v[2 * i], vy = s.v[2 * i + 1]
+    if s.has_contact:
+        for k in range(nl.start[i], nl.start[i + 1]):
+            j = nl.idx[k]
+            delta = pair_overlap(s, i, j, &nx, &ny)
+            if delta > 0.0:
+                # each side carries half of the pair's K delta^2 / 2
+                e = e + 0.25 * s.K * delta * delta
+                if j > i:
+                    cnt += 1
+                if delta > mo:
+                    mo = delta
+    if not s.fixed[i]:
+        if s.has_walls:
+            e = e + _wall_energy(s, i, &mo)
+        if s.has_gravity:
+            e = e - s.m[i] * (s.gx * s.x[2 * i] + s.gy * s.x[2 * i + 1])
+    ekin[i] = 0.5 * s.m[i] * (vx * vx + vy * vy)
+    epot[i] = e
+    ncont[i] = cnt
+    maxov[i] = mo
+
+
+cdef void compute_energy(System *s, NList *nl, double *ekin, double *epot, int64_t *ncont,
+                         double *maxov, int nthreads) noexcept nogil:
+    """Per-particle kinetic and potential energy, contacts (j > i) and deepest overlap.
+
+    The caller sums the per-particle arrays in index order (fixed order)."""
+    cdef int64_t i
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+        _particle_energy(s, nl, i, ekin, epot, ncont, maxov)
+
+
+cdef inline int64_t _contact_row(const System *s, const NList *nl, int64_t i,
+                                 int64_t *pairs) noexcept nogil:
+    # rows are in ascending j, so the pairs come out sorted
+    cdef int64_t k, j, cnt = 0
+    cdef double nx = 0.0, ny = 0.0
+    for k in range(nl.start[i], nl.start[i + 1]):
+        j = nl.idx[k]
+        if j > i and pair_overlap(s, i, j, &nx, &ny) > 0.0:
+            if pairs != NULL:
+                pairs[2 * cnt] = i
+                pairs[2 * cnt + 1] = j
+            cnt += 1
+    return cnt
+
+
+cdef void contact_counts(System *s, NList *nl, int64_t *cnt, int nthreads) noexcept nogil:
+    """cnt[i] = number of j > i in contact with i."""
+    cdef int64_t i
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+        cnt[i] = _contact_row(s, nl, i, NULL)
+
+
+cdef void contact_fill(System *s, NList *nl, const int64_t *start, int64_t *pairs,
+                       int nthreads) noexcept nogil:
+    """Write the contact pairs of row i at pairs[2*start[i]:...] (start = exclusive scan)."""
+    cdef int64_t i
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+        _contact_row(s, nl, i, pairs + 2 * start[i])

@@ -1,0 +1,389 @@
+# cython: language_level=3
+"""The stepping engine: owns the particle buffers, the hash and the neighbour
+list, and advances many steps per call with the GIL released.
+
+Loop order of one step (a = F(x, v) / m, forces from pycollide._forces):
+
+* explicit-euler:   F(x, v);  x' = x + h v;  v' = v + h a
+* symplectic-euler: F(x, v);  v' = v + h a;  x' = x + h v'
+* velocity-verlet:  F(x, v) (reused from the previous step when no force
+  depends on v);  v* = v + h/2 a;  x' = x + h v*;  F(x', v*);  v' = v* + h/2 a
+
+After every drift, positions in a periodic box are wrapped into [min, max).
+Before every force evaluation the neighbour list is checked (max displacement
+> skin/2 -> rebuild from the hash).  Every loop is a prange over particles
+writing only that particle's own entries: the result is bitwise the same for
+any thread count.
+"""
+from cython.parallel cimport prange
+from libc.math cimport isfinite, sqrt
+from libc.stdint cimport int32_t, int64_t
+from libc.string cimport memset
+
+import numpy as np
+
+from ._openmp_helpers cimport omp_get_wtime
+from ._system cimport Hash, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFINITE
+from ._hash cimport (hash_init, hash_free, nlist_init, nlist_free, nlist_build,
+                     nlist_needs_rebuild, hash_snapshot)
+from ._forces cimport compute_forces, compute_energy, contact_counts, contact_fill
+from ._hash import _check, _error_message
+
+cdef enum:
+    EXPLICIT_EULER = 0
+    SYMPLECTIC_EULER = 1
+    VELOCITY_VERLET = 2
+
+INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
+                    "velocity-verlet": VELOCITY_VERLET}
+
+
+cdef enum:
+    BAD_TUNNEL = 1       # moved more than a periodic box length in one step
+    BAD_NONFINITE = 2    # NaN or inf in x or v
+
+
+cdef inline int _finish(System *s, int64_t i) noexcept nogil:
+    """After a drift: flag non-finite state, wrap into the periodic box."""
+    cdef int bad = 0
+    if not (isfinite(s.x[2 * i]) and isfinite(s.x[2 * i + 1])
+            and isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])):
+        return BAD_NONFINITE
+    if s.periodic:
+        bad = _wrap(s, i)
+    return bad
+
+
+cdef inline int _wrap(System *s, int64_t i) noexcept nogil:
+    """Wrap particle i back into the periodic box; BAD_TUNNEL if it moved more than a box length."""
+    cdef double x = s.x[2 * i], y = s.x[2 * i + 1]
+    if x >= s.bxmax:
+        x = x - s.Lx
+    elif x < s.bxmin:
+        x = x + s.Lx
+        if x >= s.bxmax:      # -tiny + L rounded up onto the edge
+            x = s.bxmin
+    if y >= s.bymax:
+        y = y - s.Ly
+    elif y < s.bymin:
+        y = y + s.Ly
+        if y >= s.bymax:
+            y = s.bymin
+    s.x[2 * i] = x
+    s.x[2 * i + 1] = y
+    return BAD_TUNNEL if not (x >= s.bxmin and x < s.bxmax and y >= s.bymin and y < s.bymax) else 0
+
+
+cdef inline int _explicit_euler(System *s, int64_t i, double h) noexcept nogil:
+    cdef double ax = s.f[2 * i] * s.invm[i], ay = s.f[2 * i + 1] * s.invm[i]
+    s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
+    s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
+    s.v[2 * i] = s.v[2 * i] + h * ax
+    s.v[2 * i + 1] = s.v[2 * i + 1] + h * ay
+    return _finish(s, i)
+
+
+cdef inline int _symplectic_euler(System *s, int64_t i, double h) noexcept nogil:
+    s.v[2 * i] = s.v[2 * i] + h * (s.f[2 * i] * s.invm[i])
+    s.v[2 * i + 1] = s.v[2 * i + 1] + h * (s.f[2 * i + 1] * s.invm[i])
+    s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
+    s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
+    return _finish(s, i)
+
+
+cdef inline int _kick_drift(System *s, int64_t i, double half, double h) noexcept nogil:
+    s.v[2 * i] = s.v[2 * i] + half * (s.f[2 * i] * s.invm[i])
+    s.v[2 * i + 1] = s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])
+    s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
+    s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
+    return _finish(s, i)
+
+
+cdef inline void _kick(System *s, int64_t i, double half) noexcept nogil:
+    s.v[2 * i] = s.v[2 * i] + half * (s.f[2 * i] * s.invm[i])
+    s.v[2 * i + 1] = s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])
+
+
+class NonFiniteState(FloatingPointError):
+    """The state went bad during a step.  .steps_done counts the steps applied,
+    the bad one included; the engine state is left as it is for diagnosis."""
+
+    def __init__(self, steps_done, reason):
+        self.steps_done = steps_done
+        self.reason = reason
+        super().__init__(reason)
+
+
+cdef class Engine:
+    """Particle state plus the contact machinery.  Internal; use pycollide.Simulation.
+
+    All arrays are float64 C-contiguous: x, v, f (n, 2); m, r (n,).
+    """
+    cdef System s
+    cdef Hash h
+    cdef NList nl
+    cdef readonly object x, v, f, m, r, fixed_arr
+    cdef object _invm, _movable, _keep
+    cdef object _ekin, _epot, _ncont, _maxov
+    cdef double[:, ::1] _xv, _vv, _fv
+    cdef int forces_fresh
+    cdef int vel_dependent
+    cdef int has_forces
+    cdef int bad
+    cdef readonly int nthreads
+    cdef readonly double skin
+    cdef readonly double t_list, t_force, t_integrate
+    cdef readonly int64_t force_evals
+
+    def __cinit__(self):
+        hash_init(&self.h)
+        self.nl.start = NULL
+        self.nl.idx = NULL
+        self.nl.xref = NULL
+        self.nl.valid = 0
+
+    def __dealloc__(self):
+        hash_free(&self.h)
+        nlist_free(&self.nl)
+
+    def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
+                 periodic=None, gravity=None, int nthreads=1, skin=None):
+        cdef int64_t n = len(positions)
+        self.x = np.array(positions, dtype=np.float64, order="C").reshape(n, 2)
+        self.v = np.array(velocities, dtype=np.float64, order="C").reshape(n, 2)
+        self.m = np.array(masses, dtype=np.float64, order="C").reshape(n)
+        self.r = np.array(radii, dtype=np.float64, order="C").reshape(n)
+        fixed = np.asarray(fixed, dtype=bool).reshape(n)
+        self.fixed_arr = fixed.astype(np.uint8)
+        # fixed particles never move: their velocity is zero whatever the file said
+        self.v[fixed] = 0.0
+        self.f = np.zeros((n, 2), dtype=np.float64)
+        self._invm = np.where(fixed, 0.0, 1.0 / self.m)
+        self._movable = np.flatnonzero(~fixed).astype(np.int32)
+        if len(self._movable) == 0:
+            self._movable = np.zeros(1, dtype=np.int32)   # keep a valid pointer
+        self._ekin = np.zeros(max(n, 1))
+        self._epot = np.zeros(max(n, 1))
+        self._ncont = np.zeros(max(n, 1), dtype=np.int64)
+        self._maxov = np.zeros(max(n, 1))
+        self._xv = self.x if n > 0 else np.zeros((1, 2))
+        self._vv = self.v if n > 0 else np.zeros((1, 2))
+        self._fv = self.f if n > 0 else np.zeros((1, 2))
+        cdef double[::1] mv = self.m if n > 0 else np.ones(1)
+        cdef double[::1] rv = self.r if n > 0 else np.ones(1)
+        cdef double[::1] iv = self._invm if n > 0 else np.ones(1)
+        cdef unsigned char[::1] fv = self.fixed_arr if n > 0 else np.zeros(1, dtype=np.uint8)
+        cdef int32_t[::1] movv = self._movable
+        self._keep = (mv, rv, iv, fv, movv)
+        s = &self.s
+        s.n = n
+        s.x = &self._xv[0, 0]
+        s.v = &self._vv[0, 0]
+        s.f = &self._fv[0, 0]
+        s.m = &mv[0]
+        s.r = &rv[0]
+        s.invm = &iv[0]
+        s.fixed = &fv[0]
+        s.movable = &movv[0]
+        s.nmovable = int(np.count_nonzero(~fixed))
+        s.rmax = float(self.r.max()) if n > 0 else 0.0
+        s.has_contact = contact is not None
+        s.K, s.C, s.H = (float(contact[0]), float(contact[1]), float(contact[2])) if contact else (0.0, 0.0, 0.0)
+        s.has_walls = walls is not None
+        if walls is not None:
+            s.wxmin, s.wymin, s.wxmax, s.wymax, s.wK = (float(w) for w in walls)
+        s.periodic = periodic is not None
+        s.Lx = s.Ly = 0.0
+        if periodic is not None:
+            s.bxmin, s.bymin, s.bxmax, s.bymax = (float(b) for b in periodic)
+            s.Lx = s.bxmax - s.bxmin
+            s.Ly = s.bymax - s.bymin
+        s.has_gravity = gravity is not None
+        s.gx, s.gy = (float(gravity[0]), float(gravity[1])) if gravity is not None else (0.0, 0.0)
+        self.vel_dependent = s.C != 0.0
+        self.has_forces = s.has_contact or s.has_walls or s.has_gravity
+        self.forces_fresh = 0
+        self.nthreads = max(1, nthreads)
+        s.nthreads = self.nthreads
+        if skin is None:
+            skin = 0.3 * (2.0 * s.rmax + s.H)
+        self.skin = float(skin)
+        if not (self.skin >= 0.0):
+            raise ValueError(f"skin must be >= 0, got {skin}")
+        if s.periodic and s.has_contact:
+            # the neighbour cutoff must stay below half the box for a unique image
+            self.skin = min(self.skin, max(0.0, 0.5 * min(s.Lx, s.Ly) - (2.0 * s.rmax + s.H)))
+        if nlist_init(&self.nl, n) != PYC_OK:
+            raise MemoryError("neighbour list")
+        self.nl.skin = self.skin
+
+    property threads:
+        def __get__(self):
+            return self.nthreads
+
+        def __set__(self, int value):
+            self.nthreads = max(1, value)
+            self.s.nthreads = self.nthreads
+
+    property builds:
+        """How many times the neighbour list was rebuilt from the hash."""
+        def __get__(self):
+            return self.nl.builds
+
+    def invalidate(self):
+        """Call after changing x or v from Python: forces and the neighbour list are stale."""
+        self.nl.valid = 0
+        self.forces_fresh = 0
+
+    def set_skin(self, double skin):
+        self.skin = skin
+        self.nl.skin = skin
+        self.nl.valid = 0
+
+    cdef int _ensure_list(self) noexcept nogil:
+        cdef double t0
+        if not self.s.has_contact:
+            return PYC_OK
+        t0 = omp_get_wtime()
+        cdef int err = PYC_OK
+        if nlist_needs_rebuild(&self.nl, &self.s, self.nthreads):
+            err = nlist_build(&self.nl, &self.h, &self.s, self.nthreads)
+        self.t_list += omp_get_wtime() - t0
+        return err
+
+    cdef int _forces(self) noexcept nogil:
+        cdef double t0
+        cdef int err
+        if not self.has_forces:
+            return PYC_OK
+        err = self._ensure_list()
+        if err != PYC_OK:
+            return err
+        t0 = omp_get_wtime()
+        compute_forces(&self.s, &self.nl, self.nthreads)
+        self.t_force += omp_get_wtime() - t0
+        self.force_evals += 1
+        return PYC_OK
+
+    cdef int _run(self, int64_t nsteps, double h, int integrator, int64_t *done) noexcept nogil:
+        cdef int64_t it, ii, nm = self.s.nmovable
+        cdef int err = PYC_OK, bad
+        cdef double half = 0.5 * h, t0
+        cdef System *s = &self.s
+        cdef int nt = self.nthreads
+        for it in range(nsteps):
+            bad = 0
+            if not self.forces_fresh:
+                err = self._forces()
+                if err != PYC_OK:
+                    return err
+            t0 = omp_get_wtime()
+            if integrator == EXPLICIT_EULER:
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                    bad |= _explicit_euler(s, s.movable[ii], h)
+                self.forces_fresh = 0
+            elif integrator == SYMPLECTIC_EULER:
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                    bad |= _symplectic_euler(s, s.movable[ii], h)
+                self.forces_fresh = 0
+            else:
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                    bad |= _kick_drift(s, s.movable[ii], half, h)
+                self.t_integrate += omp_get_wtime() - t0
+                if bad:
+                    self.bad = bad
+                    return PYC_TUNNEL
+                err = self._forces()
+                if err != PYC_OK:
+                    return err
+                t0 = omp_get_wtime()
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                    _kick(s, s.movable[ii], half)
+                # F(x', v*) equals F(x', v') unless a force depends on velocity
+                self.forces_fresh = not self.vel_dependent
+            self.t_integrate += omp_get_wtime() - t0
+            if bad:
+                self.bad = bad
+                return PYC_TUNNEL
+            done[0] += 1
+        return PYC_OK
+
+    def step(self, int64_t nsteps, double dt, str integrator):
+        """Advance nsteps of size dt (GIL released).  Returns the steps done."""
+        cdef int code = INTEGRATOR_CODES[integrator]
+        cdef int err
+        cdef int64_t done = 0
+        if self.s.n == 0 or nsteps <= 0:
+            return nsteps if nsteps > 0 else 0
+        self.bad = 0
+        with nogil:
+            err = self._run(nsteps, dt, code, &done)
+        if err == PYC_TUNNEL:
+            # the failing step was applied; report it as done so the caller's
+            # step counter names the step that went bad
+            done += 1
+            if self.bad & BAD_NONFINITE:
+                raise NonFiniteState(done, "non-finite position or velocity")
+            raise NonFiniteState(done, "a particle moved more than a periodic box length in one "
+                                       "step: the time step is far too large")
+        if err == PYC_NONFINITE:
+            raise NonFiniteState(done, "non-finite position")
+        _check(err)
+        return done
+
+    def energy(self):
+        """(kinetic, potential, contacts, max_overlap) of the current state, summed in index order."""
+        cdef int64_t n = self.s.n, i, nc = 0
+        cdef double ek = 0.0, ep = 0.0, mo = 0.0
+        cdef double[::1] a = self._ekin, b = self._epot, d = self._maxov
+        cdef int64_t[::1] c = self._ncont
+        cdef int err
+        if n == 0:
+            return 0.0, 0.0, 0, 0.0
+        with nogil:
+            err = self._ensure_list()
+            if err == PYC_OK:
+                compute_energy(&self.s, &self.nl, &a[0], &b[0], &c[0], &d[0], self.nthreads)
+                for i in range(n):
+                    ek += a[i]
+                    ep += b[i]
+                    nc += c[i]
+                    if d[i] > mo:
+                        mo = d[i]
+        _check(err)
+        return ek, ep, int(nc), mo
+
+    def contact_pairs(self):
+        """int64 (P, 2): pairs i < j in contact now, rows sorted lexicographically."""
+        cdef int64_t n = self.s.n, i
+        cdef int err
+        if n == 0 or not self.s.has_contact:
+            return np.zeros((0, 2), dtype=np.int64)
+        with nogil:
+            err = self._ensure_list()
+        _check(err)
+        counts = np.zeros(n + 1, dtype=np.int64)
+        cdef int64_t[::1] cv = counts
+        with nogil:
+            contact_counts(&self.s, &self.nl, &cv[1], self.nthreads)
+            for i in range(n):
+                cv[i + 1] += cv[i]
+        out = np.empty((cv[n] + 1, 2), dtype=np.int64)
+        cdef int64_t[:, ::1] o = out
+        with nogil:
+            contact_fill(&self.s, &self.nl, &cv[0], &o[0, 0], self.nthreads)
+        return out[:cv[n]]
+
+    def cells(self):
+        """The hash behind the current neighbour list (see pycollide.frames.CellInfo)."""
+        cdef int err
+        if not self.s.has_contact or self.s.n == 0:
+            return None
+        with nogil:
+            err = self._ensure_list()
+        _check(err)
+        return hash_snapshot(&self.h)
+
+    def timers(self):
+        return {"list": self.t_list, "force": self.t_force, "integrate": self.t_integrate,
+                "builds": self.nl.builds, "force_evals": self.force_evals}

@@ -1,0 +1,283 @@
+"""The ``pycollide`` command line (SPEC section 3).
+
+Exit codes: 0 success; 1 ``check`` found the scene unsafe / a run went
+unstable; 2 bad input (scene file, arguments, output paths) -- nothing was
+written; 130 interrupted (Ctrl-C); 143 terminated (SIGTERM).  A run that stops
+early keeps every frame it completed.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+from typing import Optional
+
+EXIT_OK, EXIT_UNSAFE, EXIT_USAGE, EXIT_INT, EXIT_TERM = 0, 1, 2, 130, 143
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit 2, nothing written."""
+
+
+class Terminated(BaseException):
+    """Raised by the SIGTERM handler so that writers close cleanly."""
+
+
+def _err(msg: str) -> None:
+    print(f"pycollide: error: {msg}", file=sys.stderr)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v > 0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def _version_line() -> str:
+    from .simulation import build_info
+
+    info = build_info()
+    omp = "OpenMP on" if info["openmp"] else "OpenMP OFF (serial build)"
+    return f"pycollide {info['version']} ({omp}, {info['threads']} threads, {info['cores']} cores)"
+
+
+class _VersionAction(argparse.Action):
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, help="show version, OpenMP and threads")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(_version_line())
+        parser.exit()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .scene import INTEGRATORS
+
+    p = argparse.ArgumentParser(prog="pycollide", description="Deterministic 2-D disc collisions.")
+    p.add_argument("--version", action=_VersionAction)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    s = sub.add_parser("simulate", help="run a scene, write a trajectory and/or a recording")
+    s.add_argument("scene", help="scene file (pycollide 1 format)")
+    s.add_argument("--rrd", metavar="OUT.rrd", help="rerun recording to write")
+    s.add_argument("--connect", nargs="?", const="rerun+http://127.0.0.1:9876/proxy", metavar="URL",
+                   help="stream live to a running rerun viewer (default %(const)s)")
+    s.add_argument("--out", metavar="TRAJ.h5", help="H5MD trajectory to write")
+    s.add_argument("--every", type=_positive_int, default=1, metavar="K",
+                   help="write every K-th step (step 0 and the last step are always written)")
+    s.add_argument("--threads", type=_positive_int, metavar="T",
+                   help="OpenMP threads (default: OMP_NUM_THREADS, else all cores)")
+    s.add_argument("--steps", type=_nonneg_int, metavar="N", help="override the scene's steps")
+    s.add_argument("--dt", type=_positive_float, metavar="H", help="override the scene's dt")
+    s.add_argument("--integrator", choices=INTEGRATORS, help="override the scene's integrator")
+    s.add_argument("--overlay", default="", metavar="LIST",
+                   help="recording overlays, comma separated: cells,contacts,velocities")
+    s.add_argument("--overwrite", action="store_true", help="replace existing output files")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--force", action="store_true", help="run even when the stability check fails")
+    s.add_argument("--skin", type=float, default=None, help=argparse.SUPPRESS)
+    s.set_defaults(func=cmd_simulate)
+
+    i = sub.add_parser("info", help="version, OpenMP and thread count")
+    i.set_defaults(func=lambda args: print(_version_line()) or 0)
+
+    from . import generate
+
+    g = sub.add_parser("generate", help="write a scene file (gas, pile, two-body, rest)")
+    generate.add_arguments(g)
+    g.set_defaults(func=generate.run)
+
+    v = sub.add_parser("view", help="open a recording in the rerun viewer")
+    v.add_argument("rrd", help="recording file")
+    v.add_argument("--bind", default="127.0.0.1", help="address the viewer binds (default %(default)s)")
+    v.add_argument("--port", type=int, default=None)
+    v.set_defaults(func=cmd_view)
+
+    for name, help_ in (("check", "stability and extreme-case report (exit 1 when unsafe)"),
+                        ("study", "error against run time (work-precision) report")):
+        try:
+            mod = __import__(f"pycollide.{name}", fromlist=["add_arguments"])
+        except ImportError:
+            continue
+        c = sub.add_parser(name, help=help_)
+        mod.add_arguments(c)
+        c.set_defaults(func=mod.run)
+    return p
+
+
+def _check_output_path(path: str, overwrite: bool, what: str) -> None:
+    """Refuse before the run: an existing file without --overwrite, a path we cannot write."""
+    if os.path.isdir(path):
+        raise CliError(f"{what} {path!r} is a directory")
+    if os.path.exists(path) and not overwrite:
+        raise CliError(f"{what} {path!r} already exists (use --overwrite to replace it)")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise CliError(f"{what} {path!r}: directory {parent!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise CliError(f"{what} {path!r} is not writable")
+
+
+def cmd_simulate(args) -> int:
+    from .scene import SceneError
+    from .scenefile import load_scene
+
+    try:
+        scene = load_scene(args.scene)
+        changes = {}
+        if args.steps is not None:
+            changes["steps"] = args.steps
+        if args.dt is not None:
+            changes["dt"] = args.dt
+        if args.integrator is not None:
+            changes["integrator"] = args.integrator
+        if changes:
+            try:
+                scene = scene.replace(**changes)
+            except SceneError as e:
+                raise CliError(f"command line override: {e.message}") from None
+    except SceneError as e:
+        raise CliError(str(e)) from None
+    if args.out and args.rrd and os.path.abspath(args.out) == os.path.abspath(args.rrd):
+        raise CliError("--out and --rrd name the same file")
+    for path, what in ((args.out, "trajectory"), (args.rrd, "recording")):
+        if path:
+            _check_output_path(path, args.overwrite, what)
+    overlays = frozenset()
+    if args.overlay:
+        from .recording import parse_overlays
+
+        try:
+            overlays = parse_overlays(args.overlay)
+        except ValueError as e:
+            raise CliError(f"--overlay: {e}") from None
+        if not (args.rrd or args.connect):
+            raise CliError("--overlay needs --rrd or --connect")
+
+    guard = None
+    try:
+        from . import check as check_mod
+    except ImportError:
+        check_mod = None
+    if check_mod is not None:
+        report = check_mod.check_scene(scene)
+        if not report.safe:
+            if not args.force:
+                print(report.format(), file=sys.stderr)
+                _err(f"{args.scene}: the scene is unsafe for {scene.integrator} at dt={scene.dt:g} "
+                     "(see above); fix it or pass --force")
+                return EXIT_UNSAFE
+            print(f"pycollide: warning: running an unsafe scene (--force)", file=sys.stderr)
+        guard = check_mod.RunGuard(scene)
+
+    from .simulation import InstabilityError, Simulation
+
+    sim = Simulation(scene, threads=args.threads, skin=args.skin)
+    writers = []
+    status = EXIT_OK
+    old_term = signal.getsignal(signal.SIGTERM)
+
+    def on_term(signum, frame):
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, on_term)
+    bar = None
+    try:
+        if args.out:
+            from .trajectory import TrajectoryWriter
+
+            writers.append(TrajectoryWriter(args.out, scene, overwrite=args.overwrite))
+        if args.rrd or args.connect:
+            from .recording import Recorder
+
+            writers.append(Recorder(scene, path=args.rrd, overlays=overlays, connect=args.connect))
+        progress = None
+        if not args.quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            bar = tqdm(total=scene.steps, unit="step", dynamic_ncols=True, file=sys.stderr,
+                       desc=os.path.basename(args.scene))
+
+            def progress(done, wall):
+                bar.update(done - bar.n)
+
+        need_pairs = "contacts" in overlays
+        need_cells = "cells" in overlays
+        stats = sim.run(scene.steps, every=args.every, writers=writers, pairs=need_pairs,
+                        cells=need_cells, progress=progress,
+                        guard=guard.check_frame if guard is not None else None)
+        if bar is not None:
+            bar.close()
+            bar = None
+        print(stats.summary())
+    except KeyboardInterrupt:
+        status = EXIT_INT
+        _err(f"interrupted at step {sim.timestep}")
+    except Terminated:
+        status = EXIT_TERM
+        _err(f"terminated at step {sim.timestep}")
+    except InstabilityError as e:
+        status = EXIT_UNSAFE
+        _err(f"{args.scene}: {e}; stopped (every completed frame was kept)")
+    finally:
+        if bar is not None:
+            bar.close()
+        for w in writers:
+            try:
+                w.close()
+            except Exception as e:  # noqa: BLE001 - report, keep closing the others
+                _err(f"closing {type(w).__name__}: {e}")
+        signal.signal(signal.SIGTERM, old_term)
+    if status != EXIT_OK:
+        written = [p for p in (args.out, args.rrd) if p]
+        if written:
+            print(f"pycollide: kept the frames completed so far in {', '.join(written)}", file=sys.stderr)
+    return status
+
+
+def cmd_view(args) -> int:
+    from .viewer import view
+
+    return view(args.rrd, bind=args.bind, port=args.port)
+
+
+def main(argv: Optional[list] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CliError as e:
+        _err(str(e))
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return EXIT_INT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,266 @@
+"""The Python stepping loop over the compiled engine."""
+from __future__ import annotations
+
+import time as _time
+from typing import Callable, Iterable, NamedTuple, Optional
+
+import numpy as np
+
+from ._version import __version__
+from .frames import CellInfo, Frame
+from .scene import Scene, SceneError
+from .threads import default_threads, resolve_threads
+
+
+class InstabilityError(FloatingPointError):
+    """The simulation went bad: .step is the step at which it was detected,
+    .particle the first bad particle (-1 when no single particle is to blame)."""
+
+    def __init__(self, step: int, particle: int, reason: str):
+        self.step = step
+        self.particle = particle
+        self.reason = reason
+        who = f", first bad particle {particle}" if particle >= 0 else ""
+        super().__init__(f"unstable at step {step}{who}: {reason}")
+
+
+class Energy(NamedTuple):
+    kinetic: float
+    potential: float
+    total: float
+    contacts: int
+    max_overlap: float
+
+
+def build_info() -> dict:
+    """Version, whether the kernels were compiled with OpenMP, and the default thread count."""
+    from . import _buildinfo
+
+    return {
+        "version": __version__,
+        "openmp": _buildinfo.openmp_enabled(),
+        "threads": default_threads(),
+        "cores": _buildinfo.num_procs(),
+    }
+
+
+class Simulation:
+    """A scene being simulated.
+
+    >>> import pycollide as pc
+    >>> scene = pc.Scene(positions=[[0.0, 0.0], [2.0, 0.0]], velocities=[[1.0, 0], [-1.0, 0]],
+    ...                  masses=[1, 1], radii=[0.5, 0.5], dt=1e-3, steps=2000,
+    ...                  contact=pc.Contact(1e4), integrator="velocity-verlet")
+    >>> sim = pc.Simulation(scene, threads=1)
+    >>> sim.step(2000)
+    >>> bool(sim.velocities[0, 0] < 0)     # they bounced
+    True
+
+    Threads (``threads=``) only change the speed, never the result: every
+    kernel writes per particle and sums in a fixed order.
+    ``skin`` is the Verlet-list buffer (default 0.3 x the largest reach).
+
+    One step, in order (``integrator`` as SPEC section 2; see
+    ``pycollide._integrate`` for the exact formulas):
+
+    1. if the forces are stale: check the neighbour list (rebuild from the
+       spatial hash when a particle moved more than skin/2), gather forces;
+    2. the integrator's kicks and drifts, gathering forces again where the
+       method needs them; positions in a periodic box are wrapped after each
+       drift;
+    3. ``timestep += 1``; ``time = timestep * dt``.
+    """
+
+    def __init__(self, scene: Scene, threads: Optional[int] = None, skin: Optional[float] = None):
+        from . import _integrate
+
+        if not isinstance(scene, Scene):
+            raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
+        if scene.integrator not in _integrate.INTEGRATOR_CODES:
+            raise SceneError(f"integrator {scene.integrator!r} is not available in this build")
+        self.scene = scene
+        self.dt = scene.dt
+        self.integrator = scene.integrator
+        self._engine = _integrate.Engine(
+            scene.positions, scene.velocities, scene.masses, scene.radii, scene.fixed,
+            contact=scene.contact, walls=scene.walls, periodic=scene.periodic,
+            gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin)
+        self.timestep = 0
+
+    # -- state -----------------------------------------------------------
+    @property
+    def n(self) -> int:
+        return self.scene.n
+
+    @property
+    def time(self) -> float:
+        """Simulated time, timestep * dt (seconds)."""
+        return self.timestep * self.dt
+
+    @property
+    def positions(self) -> np.ndarray:
+        """float64 (N, 2), read-only view of the current positions."""
+        v = self._engine.x.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """float64 (N, 2), read-only view of the current velocities."""
+        v = self._engine.v.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def threads(self) -> int:
+        return self._engine.threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        self._engine.threads = resolve_threads(value)
+
+    @property
+    def neighbour_builds(self) -> int:
+        """How many times the neighbour list was rebuilt from the hash so far."""
+        return self._engine.builds
+
+    def timers(self) -> dict:
+        """Seconds spent in the kernels so far: list (hash + list), force, integrate."""
+        return self._engine.timers()
+
+    # -- stepping --------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance n steps (one call into the extension, GIL released)."""
+        n = int(n)
+        if n < 0:
+            raise ValueError("n must be >= 0")
+        from ._integrate import NonFiniteState
+
+        try:
+            done = self._engine.step(n, self.dt, self.integrator)
+        except NonFiniteState as err:
+            self.timestep += err.steps_done
+            raise InstabilityError(self.timestep, self._first_bad_particle(), err.reason) from None
+        self.timestep += done
+
+    def _first_bad_particle(self) -> int:
+        x, v = self._engine.x, self._engine.v
+        bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
+        if self.scene.periodic is not None:
+            b = self.scene.periodic
+            bad |= (x[:, 0] < b.xmin) | (x[:, 0] >= b.xmax) | (x[:, 1] < b.ymin) | (x[:, 1] >= b.ymax)
+        idx = np.flatnonzero(bad)
+        return int(idx[0]) if len(idx) else -1
+
+    # -- observables -----------------------------------------------------
+    def energy(self) -> Energy:
+        """Energies of the current state (SPEC section 2), summed in a fixed order."""
+        ek, ep, nc, mo = self._engine.energy()
+        return Energy(ek, ep, ek + ep, nc, mo)
+
+    def contacts(self) -> np.ndarray:
+        """int64 (P, 2): the pairs i < j in contact now (same as find_pairs on the state)."""
+        return self._engine.contact_pairs()
+
+    def cells(self) -> Optional[CellInfo]:
+        """The spatial hash the kernel uses now: occupied cells and which share a bucket."""
+        snap = self._engine.cells()
+        if snap is None:
+            return None
+        keys = np.stack([snap["cx"], snap["cy"]], axis=1)
+        cells, first = np.unique(keys, axis=0, return_index=True)
+        buckets = snap["bucket"][first]
+        _, binv, bcount = np.unique(buckets, return_inverse=True, return_counts=True)
+        aliased = bcount[binv] > 1
+        return CellInfo(cells=cells, aliased=aliased, buckets=buckets,
+                        origin=tuple(snap["origin"]), size=tuple(snap["size"]))
+
+    def frame(self, pairs: bool = False, cells: bool = False, wall_per_step: float = 0.0) -> Frame:
+        """A snapshot of the current state for the writers (copies)."""
+        e = self.energy()
+        return Frame(step=self.timestep, time=self.time,
+                     positions=self._engine.x.copy(), velocities=self._engine.v.copy(),
+                     kinetic=e.kinetic, potential=e.potential, total=e.total,
+                     contacts=e.contacts, max_overlap=e.max_overlap, wall_per_step=wall_per_step,
+                     pairs=self.contacts() if pairs else None,
+                     cells=self.cells() if cells else None)
+
+    def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
+            cells: bool = False, progress: Optional[Callable[[int, float], None]] = None,
+            guard: Optional[Callable[[Frame], None]] = None) -> "RunStats":
+        """Advance ``steps`` steps, handing a :class:`Frame` to every writer
+        (``writer.log_frame(frame)``) at the start, every ``every`` steps and at
+        the end.  When nothing is written for a while, the steps go to the
+        extension in blocks sized to ~0.1 s so that Ctrl-C stays responsive.
+
+        ``guard(frame)`` may raise to stop the run (the frame is written first).
+        ``progress(steps_done, wall_seconds)`` is called after every block.
+        A run stopped by an exception has written every frame completed so far.
+        """
+        steps = int(steps)
+        every = max(1, int(every))
+        writers = list(writers)
+        start_step = self.timestep
+        end = start_step + steps
+        t_start = _time.perf_counter()
+        e0 = None
+
+        def emit(wall_per_step):
+            frame = self.frame(pairs=pairs, cells=cells, wall_per_step=wall_per_step)
+            for w in writers:
+                w.log_frame(frame)
+            if guard is not None:
+                guard(frame)
+            return frame
+
+        first = emit(0.0)
+        e0 = first.total
+        last_frame = first
+        block = 1
+        per_step = None
+        since_frame_t = _time.perf_counter()
+        since_frame_steps = 0
+        while self.timestep < end:
+            next_out = min(end, (self.timestep // every + 1) * every)
+            k = min(block, next_out - self.timestep)
+            t0 = _time.perf_counter()
+            self.step(k)
+            dt_wall = _time.perf_counter() - t0
+            since_frame_steps += k
+            per_step = dt_wall / k
+            # aim for ~0.1 s per call into the extension
+            block = int(min(max(1, 0.1 / max(per_step, 1e-9)), 1 << 20))
+            if progress is not None:
+                progress(self.timestep - start_step, _time.perf_counter() - t_start)
+            if self.timestep == next_out:
+                now = _time.perf_counter()
+                last_frame = emit((now - since_frame_t) / max(since_frame_steps, 1))
+                since_frame_t = _time.perf_counter()
+                since_frame_steps = 0
+        wall = _time.perf_counter() - t_start
+        return RunStats(steps=self.timestep - start_step, particles=self.n, wall=wall,
+                        e0=e0, e1=last_frame.total)
+
+
+class RunStats(NamedTuple):
+    steps: int
+    particles: int
+    wall: float
+    e0: float
+    e1: float
+
+    @property
+    def particle_steps_per_second(self) -> float:
+        return self.steps * self.particles / self.wall if self.wall > 0 else float("inf")
+
+    @property
+    def energy_drift(self) -> float:
+        """(E_end - E_start) / |E_start| (absolute when E_start is 0)."""
+        if self.e0 == 0:
+            return self.e1 - self.e0
+        return (self.e1 - self.e0) / abs(self.e0)
+
+    def summary(self) -> str:
+        return (f"{self.steps} steps, {self.particles} particles, {self.wall:.3f} s wall, "
+                f"{self.particle_steps_per_second:.3g} particle-steps/s, "
+                f"energy drift {self.energy_drift:+.3e}")

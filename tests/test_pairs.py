@@ -1,0 +1,160 @@
+"""find_pairs (the window into the spatial hash) against the O(N^2) reference."""
+import numpy as np
+import pytest
+
+import pycollide as pc
+from _reference import brute_force_pairs
+
+THREADS = [1, 2, 3]
+
+
+def check(x, r, thickness=0.0, box=None):
+    ref = brute_force_pairs(x, r, thickness, box)
+    for t in THREADS:
+        got = pc.find_pairs(x, r, thickness=thickness, box=box, threads=t)
+        assert got.dtype == np.int64 and got.shape[1] == 2
+        np.testing.assert_array_equal(got, ref)
+    return ref
+
+
+def test_uniform():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0, 40, (4000, 2))
+    ref = check(x, np.full(4000, 0.5))
+    assert len(ref) > 1000
+
+
+def test_uniform_thickness():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-20, 20, (3000, 2))
+    check(x, rng.uniform(0.2, 0.4, 3000), thickness=0.15)
+
+
+def test_clustered():
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(-1e4, 1e4, (20, 2))  # far-apart clusters: empty space costs nothing
+    x = (centres[:, None, :] + rng.normal(scale=3.0, size=(20, 150, 2))).reshape(-1, 2)
+    ref = check(x, np.full(len(x), 0.3))
+    assert len(ref) > 100
+
+
+def test_polydisperse_1_to_20():
+    rng = np.random.default_rng(4)
+    r = np.where(rng.random(3000) < 0.02, 2.0, 0.1)
+    r[0], r[1] = 2.0, 0.1
+    x = rng.uniform(0, 60, (3000, 2))
+    ref = check(x, r)
+    big = r[ref[:, 0]] + r[ref[:, 1]] > 3
+    assert big.any() and (~big).any()
+
+
+def test_thousands_in_one_cell():
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0, 0.5, (2500, 2))
+    ref = check(x, np.full(2500, 0.5))
+    assert len(ref) == 2500 * 2499 // 2
+
+
+def test_coincident_discs():
+    x = np.zeros((300, 2))
+    assert len(check(x, np.full(300, 0.1))) == 300 * 299 // 2
+
+
+def test_offset_1e9():
+    rng = np.random.default_rng(6)
+    x = 1e9 + rng.uniform(0, 30, (2000, 2))
+    ref = check(x, np.full(2000, 0.5))
+    assert len(ref) > 500
+
+
+def test_offset_1e12_no_overflow():
+    rng = np.random.default_rng(7)
+    x = np.concatenate([1e12 + rng.uniform(0, 20, (500, 2)), -1e12 + rng.uniform(0, 20, (500, 2))])
+    check(x, np.full(1000, 0.5))
+
+
+def test_periodic_seam():
+    rng = np.random.default_rng(8)
+    L = 30.0
+    x = rng.uniform(0, L, (1500, 2))
+    # force pairs across both seams and the corner
+    x[:4] = [[0.1, 15], [L - 0.2, 15], [0.05, 0.05], [L - 0.05, L - 0.05]]
+    ref = check(x, np.full(1500, 0.5), box=(0, 0, L, L))
+    assert [0, 1] in ref.tolist() and [2, 3] in ref.tolist()
+
+
+@pytest.mark.parametrize("L", [2.0, 2.5, 3.1, 4.0])
+def test_periodic_few_cells(L):
+    # 1, 2 or 3 cells per side: the 3x3 block wraps onto itself
+    rng = np.random.default_rng(9)
+    x = rng.uniform(0, L, (60, 2))
+    check(x, np.full(60, 0.5), box=(0, 0, L, L))
+
+
+def test_periodic_offset_box():
+    rng = np.random.default_rng(10)
+    box = (-1e6, 5.0, -1e6 + 25, 30.0)
+    x = np.stack([rng.uniform(box[0], box[2], 800), rng.uniform(box[1], box[3], 800)], 1)
+    check(x, np.full(800, 0.5), box=box)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2])
+def test_tiny(n):
+    x = np.array([[0.0, 0.0], [0.5, 0.0]])[:n]
+    ref = check(x, np.full(n, 0.5))
+    assert len(ref) == (1 if n == 2 else 0)
+
+
+def test_exactly_touching_is_not_a_pair():
+    # d == r_i + r_j: delta = 0, no force, not a contact
+    assert pc.find_pairs([[0, 0], [1.0, 0]], [0.5, 0.5]).shape == (0, 2)
+    assert pc.find_pairs([[0, 0], [np.nextafter(1.0, 0), 0]], [0.5, 0.5]).tolist() == [[0, 1]]
+
+
+def test_bad_input():
+    with pytest.raises(ValueError):
+        pc.find_pairs([[0, np.nan]], [1.0])
+    with pytest.raises(ValueError):
+        pc.find_pairs([[0, 0]], [-1.0])
+    with pytest.raises(ValueError):
+        pc.find_pairs([[0, 0], [1, 1]], [1.0])
+    with pytest.raises(ValueError):
+        pc.find_pairs([[0, 0]], [1.0], box=(0, 0, 3, 3))  # box narrower than 2 * reach
+
+
+def test_simulation_contacts_equal_find_pairs():
+    from _reference import mixed_scene
+
+    scene = mixed_scene(1500)
+    sim = pc.Simulation(scene, threads=2)
+    for _ in range(3):
+        sim.step(40)
+        x = sim.positions
+        ref = brute_force_pairs(x, scene.radii, scene.contact.thickness)
+        # pairs of two fixed discs never interact, so the simulator does not report them
+        both_fixed = scene.fixed[ref[:, 0]] & scene.fixed[ref[:, 1]]
+        np.testing.assert_array_equal(sim.contacts(), ref[~both_fixed])
+
+
+def test_cells_overlay_matches_hash():
+    from pycollide import _hash
+
+    rng = np.random.default_rng(11)
+    n = 2000
+    x = rng.uniform(0, 50, (n, 2))
+    scene = pc.Scene(positions=x, velocities=np.zeros((n, 2)), masses=np.ones(n),
+                     radii=np.full(n, 0.5), dt=1e-3, steps=1, contact=pc.Contact(1e3))
+    sim = pc.Simulation(scene, threads=1, skin=0.0)
+    info = sim.cells()
+    snap = _hash.hash_cells(np.ascontiguousarray(x), 1.0, None, 1)
+    cells = np.unique(np.stack([snap["cx"], snap["cy"]], 1), axis=0)
+    np.testing.assert_array_equal(info.cells, cells)
+    assert info.size == snap["size"] and info.origin == snap["origin"]
+    # every particle lies in the cell it was hashed to
+    lo = np.array(info.origin) + np.stack([snap["cx"], snap["cy"]], 1) * np.array(info.size)
+    assert np.all(x >= lo) and np.all(x < lo + np.array(info.size))
+    # aliased cells share a bucket with another cell, and only those
+    b = info.buckets
+    shared = np.array([np.count_nonzero(b == bb) > 1 for bb in b])
+    np.testing.assert_array_equal(info.aliased, shared)
+    assert info.aliased.any()  # with ~n buckets some cells always collide
