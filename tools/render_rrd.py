@@ -12,7 +12,7 @@ the viewer's process group.  Every wait is bounded (``--timeout``).
 
 Needs a Vulkan driver; on a machine without a GPU, Mesa's software one
 (Debian/Ubuntu: ``apt-get install mesa-vulkan-drivers``).  Without a driver it
-exits at once with status 3.  Other failures exit 1 with the viewer's log tail.
+exits at once with status 3 (also when the viewer itself finds no usable adapter).  Other failures exit 1 with the viewer's log tail.
 
 The viewer runs with a private, temporary ``XDG_CONFIG_HOME`` in which
 ``rerun analytics disable`` has been run: no usage analytics are sent and the
@@ -34,6 +34,10 @@ from pathlib import Path
 
 EXIT_FAILED = 1
 EXIT_NO_VULKAN = 3
+
+
+class NoGraphics(RuntimeError):
+    """The viewer found no usable graphics adapter."""
 
 _ICD_DIRS = ("/usr/share/vulkan/icd.d", "/usr/local/share/vulkan/icd.d", "/etc/vulkan/icd.d",
              "/usr/local/nvidia/share/vulkan/icd.d")
@@ -141,8 +145,9 @@ def render(rrd, out, step=None, size=(1024, 768), timeline="step", timeout=60.0,
             last_err = None
             while time.monotonic() < deadline:
                 if proc.poll() is not None:
-                    raise RuntimeError(f"the viewer exited with status {proc.returncode}:\n"
-                                       + _tail(logpath))
+                    tail = _tail(logpath)
+                    kind = NoGraphics if "graphics adapter" in tail.lower() else RuntimeError
+                    raise kind(f"the viewer exited with status {proc.returncode}:\n" + tail)
                 try:
                     if client is None:
                         client = ViewerClient(f"rerun+http://127.0.0.1:{port}/proxy")
@@ -201,6 +206,9 @@ def main(argv=None) -> int:
     try:
         render(args.rrd, args.out, args.step, args.size, args.timeline, args.timeout,
                log=args.log, verbose=args.verbose)
+    except NoGraphics as err:
+        print(f"render_rrd: no usable Vulkan adapter: {err}", file=sys.stderr)
+        return EXIT_NO_VULKAN
     except (RuntimeError, FileNotFoundError, OSError, subprocess.SubprocessError) as err:
         print(f"render_rrd: {err}", file=sys.stderr)
         return EXIT_FAILED
