@@ -216,7 +216,7 @@ def validate(scene: Scene, where=None) -> None:
         bad = arr <= 0
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            fail(f"particle {i}: {name} must be > 0, got {arr[i]!r}", "particle", i)
+            fail(f"particle {i}: {name} must be > 0, got {float(arr[i])!r}", "particle", i)
     x, y = scene.positions[:, 0], scene.positions[:, 1]
     if scene.walls is not None:
         w = scene.walls
