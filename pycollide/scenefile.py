@@ -184,6 +184,11 @@ def _read_header(f: TextIO, hdr: _Header) -> None:
         if other in hdr.lines:
             raise hdr.fail(f"both 'steps' and 'duration' given ('{other}' at line "
                            f"{hdr.lines[other]}); expected exactly one", lineno)
+        other = {"walls": "periodic", "periodic": "walls"}.get(key)
+        if other in hdr.lines:
+            # validate() also refuses this, but cannot say where the other one was
+            raise hdr.fail(f"'walls' and 'periodic' exclude each other ('{other}' at line "
+                           f"{hdr.lines[other]})", lineno)
         _statement(hdr, key, args, lineno)
         if key == "particles":
             return
@@ -275,8 +280,10 @@ def _read_data_slow(hdr: _Header, n: int) -> np.ndarray:
     lines = _DataLines(hdr)
     for lineno, toks in lines:
         if count == n:
-            raise hdr.fail(f"extra line after the {n} data lines declared by 'particles {n}' "
-                           f"at line {pline}", lineno)
+            what = (f"statement {toks[0]!r} after the data ('particles N' must be the last "
+                    "statement)" if toks[0] in _ARITY else "extra data line")
+            raise hdr.fail(f"{what}: 'particles {n}' at line {pline} declares {_lines(n)}, "
+                           "this is one more", lineno)
         if toks[0] in _ARITY:
             raise hdr.fail(f"expected data line {count + 1} of {n} {_DATA_HINT}, got statement "
                            f"{toks[0]!r}: 'particles N' must be the last statement", lineno)
@@ -295,9 +302,13 @@ def _read_data_slow(hdr: _Header, n: int) -> np.ndarray:
                            f"got {toks[6]!r}", lineno)
         count += 1
     if count < n:
-        raise hdr.fail(f"'particles {n}' at line {pline} expects {n} data lines, found {count}",
+        raise hdr.fail(f"'particles {n}' at line {pline} expects {_lines(n)}, found {count}",
                        max(lines.last, 1))
     return data
+
+
+def _lines(n: int) -> str:
+    return f"{n} data line" + ("" if n == 1 else "s")
 
 
 def _particle_line(hdr: _Header, index: int) -> Optional[int]:
