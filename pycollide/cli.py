@@ -207,6 +207,9 @@ def cmd_simulate(args) -> int:
         raise Terminated()
 
     signal.signal(signal.SIGTERM, on_term)
+    # a parent shell may have started us with SIGINT ignored (background job): Ctrl-C must stop
+    # the run cleanly, so take it back
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     bar = None
     try:
         if args.out:
@@ -254,6 +257,7 @@ def cmd_simulate(args) -> int:
             except Exception as e:  # noqa: BLE001 - report, keep closing the others
                 _err(f"closing {type(w).__name__}: {e}")
         signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
     if status != EXIT_OK:
         written = [p for p in (args.out, args.rrd) if p]
         if written:

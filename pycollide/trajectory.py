@@ -12,14 +12,18 @@ Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)
     /observables/{kinetic_energy, potential_energy, total_energy, contacts}/{value, step, time}
     /parameters/pycollide      attributes: dt, integrator, contact, walls, periodic, gravity
 
-The file is opened in HDF5's single-writer/multiple-reader (SWMR) mode and
-flushed after every frame, so a run that stops early -- Ctrl-C, SIGTERM, an
-instability, even a hard kill -- leaves a readable file holding every frame
-completed.
+The file is opened in HDF5's single-writer/multiple-reader (SWMR) mode.
+Frames are written in blocks (at most ~1 s or 8 MiB apart) and the file is
+flushed after each block; ``close()`` -- which the command line runs on
+Ctrl-C, SIGTERM and instabilities -- writes the rest, so a run that stops
+early leaves a readable file holding every frame completed.  A hard kill
+(SIGKILL, power loss) still leaves a readable file, missing at most the last
+second of frames.
 """
 from __future__ import annotations
 
 import os
+import time
 from typing import Optional
 
 import h5py
@@ -50,6 +54,9 @@ class TrajectoryWriter:
         self.path = os.fspath(path)
         self.n = scene.n
         self.frames = 0
+        self._buf = []
+        self._buf_bytes = 0
+        self._last_flush = time.monotonic()
         self._file = h5py.File(self.path, "w" if overwrite else "x", libver="latest")
         try:
             self._create(scene)
@@ -116,29 +123,44 @@ class TrajectoryWriter:
         return g
 
     def log_frame(self, frame: Frame) -> None:
-        k = self.frames
-        step_ds, time_ds = self._pos["step"], self._pos["time"]
-        for grp, data in ((self._pos, frame.positions), (self._vel, frame.velocities)):
+        """Queue one frame; frames go to disk in blocks (<= ~1 s or 8 MiB apart)."""
+        self._buf.append(frame)
+        self._buf_bytes += frame.positions.nbytes + frame.velocities.nbytes
+        now = time.monotonic()
+        if self._buf_bytes >= (8 << 20) or now - self._last_flush >= 1.0 or len(self._buf) >= 4096:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the queued frames and flush the file (readable by SWMR readers)."""
+        if not self._buf:
+            return
+        k, m = self.frames, len(self._buf)
+        frames, self._buf, self._buf_bytes = self._buf, [], 0
+        for grp, attr in ((self._pos, "positions"), (self._vel, "velocities")):
             ds = grp["value"]
-            ds.resize(k + 1, axis=0)
-            ds[k] = data
-        values = {"kinetic_energy": frame.kinetic, "potential_energy": frame.potential,
-                  "total_energy": frame.total, "contacts": frame.contacts}
-        for name, value in values.items():
+            ds.resize(k + m, axis=0)
+            ds[k:k + m] = np.stack([getattr(fr, attr) for fr in frames])
+        for name, attr in (("kinetic_energy", "kinetic"), ("potential_energy", "potential"),
+                           ("total_energy", "total"), ("contacts", "contacts")):
             ds = self._obs[name]["value"]
-            ds.resize(k + 1, axis=0)
-            ds[k] = value
-        step_ds.resize(k + 1, axis=0)
-        step_ds[k] = frame.step
-        time_ds.resize(k + 1, axis=0)
-        time_ds[k] = frame.time
-        self.frames = k + 1
+            ds.resize(k + m, axis=0)
+            ds[k:k + m] = [getattr(fr, attr) for fr in frames]
+        # step and time last: a reader counts frames by the step dataset
+        for name, attr in (("time", "time"), ("step", "step")):
+            ds = self._pos[name]
+            ds.resize(k + m, axis=0)
+            ds[k:k + m] = [getattr(fr, attr) for fr in frames]
+        self.frames = k + m
         self._file.flush()
+        self._last_flush = time.monotonic()
 
     def close(self) -> None:
+        """Write what is queued and close; safe to call twice."""
         if self._file is not None and self._file.id.valid:
-            self._file.flush()
-            self._file.close()
+            try:
+                self.flush()
+            finally:
+                self._file.close()
         self._file = None
 
     def __enter__(self):

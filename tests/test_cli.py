@@ -1,0 +1,147 @@
+"""The command line as a user runs it (SPEC sections 3 and 4)."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+import pycollide as pc
+from pycollide.trajectory import read_trajectory
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run(*args, timeout=120, **kw):
+    return subprocess.run([sys.executable, "-m", "pycollide", *args], capture_output=True,
+                          text=True, timeout=timeout, **kw)
+
+
+@pytest.fixture
+def gas_file(tmp_path):
+    from _reference import gas_scene
+
+    path = tmp_path / "gas.txt"
+    pc.write_scene(gas_scene(300, seed=1, overlaps=False, steps=120), str(path))
+    return str(path)
+
+
+def test_version_and_info():
+    for args in (["--version"], ["info"]):
+        r = run(*args)
+        assert r.returncode == 0
+        assert pc.__version__ in r.stdout and "OpenMP" in r.stdout and "threads" in r.stdout
+
+
+def test_simulate_writes_h5md(gas_file, tmp_path):
+    out = str(tmp_path / "t.h5")
+    r = run("simulate", gas_file, "--out", out, "--every", "25", "--threads", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "120 steps, 300 particles" in r.stdout and "particle-steps/s" in r.stdout
+    assert "energy drift" in r.stdout
+    with h5py.File(out, "r") as f:
+        assert list(f["h5md"].attrs["version"]) == [1, 1]
+        pos = f["particles/all/position"]
+        assert pos["value"].shape == (6, 300, 2) and pos["value"].dtype == np.float64
+        assert list(pos["step"][()]) == [0, 25, 50, 75, 100, 120]
+        np.testing.assert_allclose(pos["time"][()], np.array([0, 25, 50, 75, 100, 120]) * 1e-3)
+        assert f["particles/all/velocity/value"].shape == (6, 300, 2)
+        for name in ("kinetic_energy", "potential_energy", "total_energy", "contacts"):
+            assert f[f"observables/{name}/value"].shape == (6,)
+        assert f["particles/all/box"].attrs["boundary"].tolist() == [b"periodic", b"periodic"]
+    # frame 0 is the initial state; the trajectory equals the Python API's
+    t = read_trajectory(out)
+    scene = pc.load_scene(gas_file)
+    np.testing.assert_array_equal(t["position"][0], scene.positions)
+    sim = pc.Simulation(scene, threads=1)
+    sim.step(120)
+    np.testing.assert_array_equal(t["position"][-1], sim.positions)
+
+
+def test_overrides(gas_file, tmp_path):
+    out = str(tmp_path / "t.h5")
+    r = run("simulate", gas_file, "--out", out, "--steps", "10", "--dt", "5e-4",
+            "--integrator", "symplectic-euler", "--quiet")
+    assert r.returncode == 0, r.stderr
+    t = read_trajectory(out)
+    assert t["step"][-1] == 10 and abs(t["time"][-1] - 5e-3) < 1e-15
+    with h5py.File(out, "r") as f:
+        assert f["parameters/pycollide"].attrs["integrator"] == "symplectic-euler"
+    r = run("simulate", gas_file, "--dt", "-1")
+    assert r.returncode == 2 and "--dt" in r.stderr
+
+
+def test_never_overwrites(gas_file, tmp_path):
+    out = tmp_path / "t.h5"
+    out.write_bytes(b"precious")
+    r = run("simulate", gas_file, "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "--overwrite" in r.stderr
+    assert out.read_bytes() == b"precious"
+    r = run("simulate", gas_file, "--out", str(out), "--quiet", "--overwrite")
+    assert r.returncode == 0
+    assert read_trajectory(str(out))["step"][-1] == 120
+
+
+def test_unwritable_output_reported_before_run(gas_file, tmp_path):
+    r = run("simulate", gas_file, "--out", str(tmp_path / "no" / "such" / "dir" / "t.h5"))
+    assert r.returncode == 2 and "does not exist" in r.stderr
+    if os.geteuid() != 0:  # root can write anywhere
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        r = run("simulate", gas_file, "--out", str(ro / "t.h5"))
+        assert r.returncode == 2 and "not writable" in r.stderr
+    r = run("simulate", gas_file, "--out", str(tmp_path))
+    assert r.returncode == 2 and "directory" in r.stderr
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupt_keeps_completed_frames(tmp_path, sig, code):
+    from _reference import gas_scene
+
+    scene_path = str(tmp_path / "long.txt")
+    pc.write_scene(gas_scene(3000, seed=2, overlaps=False, steps=10_000_000), scene_path)
+    out = str(tmp_path / "t.h5")
+    p = subprocess.Popen([sys.executable, "-m", "pycollide", "simulate", scene_path, "--out", out,
+                          "--every", "20", "--quiet"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 60
+        # wait until the run is under way and has flushed some frames
+        while time.time() < deadline:
+            time.sleep(0.5)
+            if os.path.exists(out):
+                try:
+                    if len(read_trajectory(out)["step"]) >= 3:
+                        break
+                except (OSError, KeyError):
+                    pass
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == code, err
+    t = read_trajectory(out)
+    n = len(t["step"])
+    assert n >= 3
+    np.testing.assert_array_equal(t["step"], np.arange(n) * 20)
+    assert np.isfinite(t["position"]).all()
+    assert "kept the frames" in err
+
+
+def test_generate_then_simulate(tmp_path):
+    scene = str(tmp_path / "two.txt")
+    r = run("generate", "two-body", "--out", scene)
+    assert r.returncode == 0, r.stderr
+    r = run("simulate", scene, "--out", str(tmp_path / "t.h5"), "--quiet")
+    assert r.returncode == 0, r.stderr
+
+
+def test_example_scenes_run(tmp_path):
+    for name in ("gas.txt", "pile.txt"):
+        r = run("simulate", os.path.join(ROOT, "examples", name), "--steps", "50", "--quiet",
+                "--out", str(tmp_path / f"{name}.h5"))
+        assert r.returncode == 0, r.stderr
