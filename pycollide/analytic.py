@@ -170,8 +170,7 @@ def two_body(scene: Optional[Scene] = None, t=0.0, *, positions=None, velocities
     else:
         w1, w2 = m[1] / m.sum(), m[0] / m.sum()
     m_eff = effective_mass(mm[0], mm[1])
-    centre = w2 * x[0] + w1 * x[1]           # centre of mass (the fixed disc if one is)
-    vcentre = w2 * v[0] + w1 * v[1]
+    vcentre = w2 * v[0] + w1 * v[1]          # centre-of-mass velocity (0 with a fixed disc)
     sep = x[1] - x[0]
     s0 = float(np.hypot(*sep))
     if s0 == 0.0:
@@ -184,8 +183,8 @@ def two_body(scene: Optional[Scene] = None, t=0.0, *, positions=None, velocities
         raise ValueError(f"two_body: not head-on (relative velocity has a component {perp:g} "
                          "across the line of centres)")
 
-    s = s0 + u0 * t                           # free flight, valid until contact
-    u = np.full_like(t, u0)
+    s = s0 + u0 * t                           # centre distance, free flight until contact
+    u = np.full_like(t, u0)                   # its rate of change
     if c is not None:
         k, damp, h = (tuple(c) + (0.0, 0.0))[:3]
         reach = float(r.sum()) + h
@@ -215,9 +214,14 @@ def two_body(scene: Optional[Scene] = None, t=0.0, *, positions=None, velocities
             s = np.where(after, reach + ue * (t - te), s)
             u = np.where(after, ue, u)
 
-    xc = centre + vcentre * t[..., None]
-    pos = np.stack([xc - w1 * s[..., None] * e, xc + w2 * s[..., None] * e], axis=-2)
-    vel = np.stack([vcentre - w1 * u[..., None] * e, vcentre + w2 * u[..., None] * e], axis=-2)
+    # Written as the initial state plus changes, so that t = 0 (and free flight before
+    # the contact) reproduce the scene's numbers exactly rather than up to rounding.
+    shift = vcentre * t[..., None]
+    ds = (s - s0)[..., None, None] * e
+    du = (u - u0)[..., None, None] * e
+    w = np.array([-w1, w2])[:, None]
+    pos = x + shift[..., None, :] + w * ds
+    vel = v + w * du
     return pos, vel
 
 

@@ -38,12 +38,14 @@ def gas(n: int = 1000, seed: int = 0, area_fraction: float = 0.5, radius: float 
     """Monodisperse gas in a periodic square box.
 
     The box side is L = sqrt(n pi r^2 / area_fraction), box [0, L)^2.  Without
-    ``overlaps`` the discs sit on a randomly occupied, jittered square lattice of
-    ceil(sqrt(n))^2 sites: no two discs touch (centre distance >= 2r, also across
-    the periodic boundary).  That needs a lattice spacing > 2r, i.e.
-    ``area_fraction < n pi / (4 ceil(sqrt(n))^2)`` (at most pi/4 ~ 0.785):
-    ValueError beyond.  With ``overlaps=True`` positions are uniform in the box
-    (overlaps allowed: the benchmark scene).
+    ``overlaps`` the discs sit on randomly chosen sites of a jittered lattice (the
+    better of square and offset/near-hexagonal for this n) and no two discs touch
+    (centre distance > 2r, also across the periodic boundary).  That needs a
+    lattice spacing > 2r, which caps the area fraction a little below the
+    hexagonal packing pi / (2 sqrt 3) ~ 0.907 (about 0.85 for n ~ 1000; less for
+    small or awkward n): ValueError, naming the limit, beyond.  With
+    ``overlaps=True`` positions are uniform in the box (overlaps allowed: the
+    benchmark scene).
 
     Velocities [m/s]: normal, zero total momentum, rescaled so that the mean of
     v_x^2 and v_y^2 over all discs is exactly 1 (unit variance; kT = mass).
@@ -59,19 +61,21 @@ def gas(n: int = 1000, seed: int = 0, area_fraction: float = 0.5, radius: float 
     if overlaps:
         pos = rng.uniform(0.0, side, size=(n, 2))
     else:
-        m = math.ceil(math.sqrt(n))
-        a = side / m
-        # A gap of 1e-9 a keeps rounding in the positions from creating a contact.
-        if a <= 2.0 * radius * (1.0 + 1e-9):
-            fmax = n * math.pi / (4.0 * m * m)
+        sites, dmin, jitter_kind = _lattice(n, side)
+        # A gap of 1e-9 dmin keeps rounding in the positions from creating a contact.
+        if dmin <= 2.0 * radius * (1.0 + 1e-9):
+            fmax = area_fraction * (dmin / (2.0 * radius)) ** 2
             raise ValueError(f"area_fraction {area_fraction:g} is too high for {n} discs without "
-                             f"overlaps on a {m}x{m} lattice: it must be below {fmax:.6g} "
+                             f"overlaps on a lattice: it must be below {fmax:.6g} "
                              "(or pass overlaps=True)")
-        sites = rng.choice(m * m, size=n, replace=False)
-        ij = np.stack([sites % m, sites // m], axis=1).astype(np.float64)
-        half_jitter = 0.5 * (a - 2.0 * radius) * 0.999   # each disc stays in its own cell
-        pos = (ij + 0.5) * a + rng.uniform(-half_jitter, half_jitter, size=(n, 2))
-        pos = np.where(pos >= side, pos - side, pos)     # rounding guard: box is [0, L)
+        clearance = 0.5 * (dmin - 2.0 * radius) * 0.999
+        # Square lattice: neighbours are axis-aligned, so each coordinate may move by the
+        # whole clearance.  Offset lattice: bound the displacement's length instead.
+        half = clearance if jitter_kind == "square" else clearance / math.sqrt(2.0)
+        chosen = sites[rng.choice(len(sites), size=n, replace=False)]
+        pos = chosen + rng.uniform(-half, half, size=(n, 2))
+        pos = np.where(pos < 0.0, pos + side, pos)
+        pos = np.where(pos >= side, pos - side, pos)     # box is [0, L)
     vel = rng.normal(size=(n, 2))
     if n > 1:
         vel -= vel.mean(axis=0)
@@ -194,6 +198,32 @@ def rest(radius: float = 0.5, mass: float = 1.0, wall_stiffness: float = 1e4,
                  masses=[mass], radii=[radius], dt=dt, steps=steps, integrator=integrator,
                  gravity=(0.0, -gravity), contact=contact,
                  walls=Walls(-math.inf, 0.0, math.inf, math.inf, wall_stiffness))
+
+
+def _lattice(n: int, side: float):
+    """Lattice sites for >= n discs in the periodic box [0, side)^2, spread as far apart as
+    possible: the better of a square m x m lattice and an offset (near-hexagonal) lattice of
+    mx columns and my (even) rows whose odd rows are shifted by half a column.
+
+    Returns (sites float64 (K, 2), smallest site distance across the periodic box, "square"
+    or "offset").
+    """
+    m = math.ceil(math.sqrt(n))
+    best = (side / m, "square", m, m)
+    for my in range(2, 2 * m + 3, 2):
+        mx = math.ceil(n / my)
+        ax, ay = side / mx, side / my
+        # same row, next row (half a column across), same column two rows up
+        d = min(ax, math.hypot(0.5 * ax, ay), 2.0 * ay)
+        if mx >= 2 and d > best[0]:
+            best = (d, "offset", mx, my)
+    dmin, kind, mx, my = best
+    i, j = np.meshgrid(np.arange(mx, dtype=np.float64), np.arange(my, dtype=np.float64))
+    x = (i + 0.5) * (side / mx)
+    if kind == "offset":
+        x = x + (j % 2) * (0.5 * side / mx)
+    y = (j + 0.5) * (side / my)
+    return np.stack([x.ravel(), y.ravel()], axis=1), dmin, kind
 
 
 def _count(n) -> int:
