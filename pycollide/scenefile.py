@@ -44,8 +44,10 @@ that fails (or the row count or the ``fixed`` column is wrong) does a
 per-line Python parser run, to find the offending line -- it also accepts
 valid but unusual input (mixed 6/7-column lines, ``1_000``) and then returns
 the same result.  Measured on the 2-core development container (numpy 2.4,
-Python 3.11), 1,000,000 particles with random float64 values (about 110 MB):
-``load_scene`` 1.6 s, ``write_scene`` 2.5 s.
+Python 3.11), 1,000,000 particles with random float64 values in every column
+(a 114 MB file): ``load_scene`` 1.5 s, ``write_scene`` 4.1 s (2.4 s when mass
+and radius are uniform, as in generated gases); the per-line fallback takes
+about 2.4 s more.
 """
 from __future__ import annotations
 
@@ -169,7 +171,7 @@ def _read_header(f: TextIO, hdr: _Header) -> None:
             hint = ""
             if key.lower() in _ARITY:
                 hint = f" (keywords are lower case: '{key.lower()}')"
-            elif _looks_numeric(key) and "particles" not in hdr.lines:
+            elif _looks_numeric(key):
                 hint = " (data lines must follow 'particles N')"
             raise hdr.fail(f"unknown statement {key!r}{hint}; expected one of "
                            f"{', '.join(_ARITY)}", lineno)
@@ -275,7 +277,8 @@ class _DataLines:
 def _read_data_slow(hdr: _Header, n: int) -> np.ndarray:
     """Per-line parser of the data block: float64 (n, 7), or the exact SceneError."""
     pline = hdr.lines["particles"]
-    data = np.zeros((n, 7))
+    # Grown as lines arrive, so that a wrong huge N costs nothing before it is reported.
+    data = np.zeros((min(n, 4096), 7))
     count = 0
     lines = _DataLines(hdr)
     for lineno, toks in lines:
@@ -290,6 +293,8 @@ def _read_data_slow(hdr: _Header, n: int) -> np.ndarray:
         if len(toks) not in (6, 7):
             raise hdr.fail(f"data line {count + 1} of {n}: expected 6 or 7 columns {_DATA_HINT}, "
                            f"got {len(toks)}", lineno)
+        if count == data.shape[0]:
+            data = np.concatenate([data, np.zeros((min(count, n - count), 7))])
         row = data[count]
         for j, tok in enumerate(toks):
             try:

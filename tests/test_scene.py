@@ -112,6 +112,8 @@ BAD_SCENES = [
     ("data-missing", H + "particles 3\n0 0 0 0 1 0.5\n# c\n2 0 0 0 1 0.5\n", 7,
      ["'particles 3' at line 4", "expects 3 data lines", "found 2"]),
     ("data-missing-all", H + "particles 2\n", 4, ["expects 2", "found 0"]),
+    ("data-missing-huge-n", H + "particles 1000000000000\n0 0 0 0 1 0.5\n", 5,
+     ["expects 1000000000000 data lines", "found 1"]),
     ("data-extra", H + "particles 1\n0 0 0 0 1 0.5\n\n2 0 0 0 1 0.5\n3 0 0 0 1 0.5\n", 7,
      ["extra data line", "'particles 1' at line 4", "declares 1 data line,"]),
     ("data-extra-n0", H + "particles 0\n# c\n0 0 0 0 1 0.5\n", 6, ["extra data line", "'particles 0'", "0 data lines"]),
@@ -464,3 +466,15 @@ def test_large_scene_round_trip(tmp_path):
     path = tmp_path / "big.txt"
     pc.write_scene(s, path)
     assert_same_scene(s, pc.load_scene(path))
+
+
+def test_slow_path_on_many_lines(tmp_path, monkeypatch):
+    # more lines than the slow parser's first block (it grows as lines arrive)
+    rng = np.random.default_rng(3)
+    n = 10_000
+    s = pc.Scene(positions=rng.normal(size=(n, 2)), velocities=rng.normal(size=(n, 2)),
+                 masses=rng.uniform(1, 2, n), radii=rng.uniform(0.1, 1, n), dt=1, steps=1,
+                 fixed=rng.random(n) < 0.5)
+    path = tmp_path / "many.txt"
+    pc.write_scene(s, path)
+    assert_same_scene(s, slow_load(path, monkeypatch))
