@@ -301,7 +301,15 @@ def run(args) -> int:
         return _error(f"generate {args.kind}: {e}", 2)
     comment = f"made by: {_command(args.kind, kwargs)}"
     if args.out is None:
-        write_scene(scene, sys.stdout, comment=comment)
+        try:
+            write_scene(scene, sys.stdout, comment=comment)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            # The reader went away (`| head`): silence the exit-time flush, as Python's
+            # documentation recommends, and report failure quietly.
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return 1
         return 0
     if os.path.exists(args.out) and not args.overwrite:
         return _error(f"{args.out} exists; pass --overwrite to replace it", 1)
