@@ -78,10 +78,11 @@ the simulation's, unchanged.
 
 Cost
 ----
-Frames are buffered and sent with ``send_columns`` every ``flush_every``
-frames (and at least every ``flush_seconds`` while streaming to a viewer, and at
-:meth:`Recorder.close`); the arrays are handed to Rerun as zero-copy Arrow
-arrays.  ``tools/bench_recording.py`` measures it against one ``rr.log`` per
+Frames are buffered and sent with ``send_columns`` in batches of at most 4 MiB
+or 256 frames, at least every 0.5 s (so a live viewer lags by at most that),
+and at :meth:`Recorder.close`; the arrays are handed to Rerun as zero-copy
+Arrow arrays.  (Batches much larger than a few MiB made Rerun's writer
+slower, not faster.)  ``tools/bench_recording.py`` measures it against one ``rr.log`` per
 frame.  A frame costs 12 bytes per moving disc (positions float32, colour
 RGBA8) before the overlays.
 
@@ -279,9 +280,10 @@ class Recorder:
                     Raises :class:`ViewerNotListening` at once if nothing listens there.
     application_id  the Rerun application id
 
-    Keyword-only: ``speed_scale`` (fix ``v_ref``), ``flush_every`` (frames per
-    batch, default 16), ``flush_seconds`` (longest a frame waits while
-    streaming, default 0.5), ``recording_id``, ``mode`` (``"columns"``: batched
+    Keyword-only: ``speed_scale`` (fix ``v_ref``); ``flush_every`` (most frames
+    per batch, 256), ``flush_bytes`` (most buffered bytes, 4 MiB) and
+    ``flush_seconds`` (longest a frame waits, 0.5 s; a live viewer lags by at
+    most that); ``recording_id``; ``mode`` (``"columns"``: batched
     ``send_columns``, the default; ``"log"``: one ``rr.log`` per entity and
     frame, kept for the benchmark).
 
@@ -292,7 +294,7 @@ class Recorder:
 
     def __init__(self, scene, path=None, overlays=frozenset(), connect=None,
                  application_id="pycollide", *, speed_scale: Optional[float] = None,
-                 flush_every: int = 16, flush_seconds: float = 0.5,
+                 flush_every: int = 256, flush_bytes: int = 4 << 20, flush_seconds: float = 0.5,
                  recording_id: Optional[str] = None, mode: str = "columns"):
         import rerun as rr
         import rerun.blueprint as rrb  # noqa: F401  (fail early if missing)
@@ -312,6 +314,8 @@ class Recorder:
         self.scene = scene
         self.mode = mode
         self.flush_every = max(1, int(flush_every))
+        self.flush_bytes = int(flush_bytes)
+        self._buf_bytes = 0
         self.flush_seconds = float(flush_seconds)
         self._fixed = np.asarray(scene.fixed, bool).copy()
         self._moving = ~self._fixed
@@ -504,28 +508,47 @@ class Recorder:
             self._log_now(item)
         else:
             self._buf.append(item)
-            now = time.monotonic()
-            if len(self._buf) >= self.flush_every or (
-                    self.url is not None and now - self._last_flush >= self.flush_seconds):
+            self._buf_bytes += self._nbytes(item)
+            if (len(self._buf) >= self.flush_every or self._buf_bytes >= self.flush_bytes
+                    or time.monotonic() - self._last_flush >= self.flush_seconds):
                 self.flush()
         self.frames_logged += 1
 
+    @staticmethod
+    def _nbytes(item) -> int:
+        n = 0
+        for v in item.values():
+            if isinstance(v, np.ndarray):
+                n += v.nbytes
+            elif isinstance(v, tuple) and v and isinstance(v[0], np.ndarray):
+                n += sum(a.nbytes for a in v)
+        return n
+
     def _colors(self, v: np.ndarray) -> np.ndarray:
-        speed = np.hypot(v[:, 0], v[:, 1])
-        idx = np.minimum(speed * self._lut_scale, 255.0)
-        idx = np.nan_to_num(idx, nan=255.0).astype(np.intp)
-        return self._lut[idx]
+        """Packed RGBA of the speed scale: lut[min(255, floor(sqrt(vx^2 + vy^2) * 255 / v_ref))]."""
+        x, y = v[:, 0], v[:, 1]
+        s = x * x
+        s += y * y
+        np.sqrt(s, out=s)
+        s *= self._lut_scale
+        np.fmin(s, 255.0, out=s)          # NaN -> 255 as well
+        return self._lut.take(s.astype(np.int32))
 
     def _segments(self, pos, pairs) -> np.ndarray:
-        """(P, 2, 2) float32 segment end points for the touching pairs."""
+        """(P, 2, 2) float32 segment end points x_i -> x_i + d_ij for the touching pairs."""
         if pairs is None or len(pairs) == 0:
             return np.zeros((0, 2, 2), np.float32)
-        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
-        a = pos[pairs[:, 0]]
-        d = pos[pairs[:, 1]] - a
+        pairs = np.asarray(pairs).reshape(-1, 2)
+        a = pos.take(pairs[:, 0], axis=0)
+        d = pos.take(pairs[:, 1], axis=0)
+        d -= a
         if self._period is not None:
             d -= self._period * np.rint(d / self._period)
-        return np.stack([a, a + d], axis=1).astype(np.float32)
+        seg = np.empty((len(pairs), 2, 2), np.float32)
+        seg[:, 0] = a
+        d += a
+        seg[:, 1] = d
+        return seg
 
     def _cells(self, info):
         if info is None:
@@ -595,6 +618,7 @@ class Recorder:
         if not self._buf:
             return
         buf, self._buf = self._buf, []
+        self._buf_bytes = 0
         self._last_flush = time.monotonic()
         rr, rec, d = self._rr, self._rec, self._d
         Col = rr.ComponentColumn

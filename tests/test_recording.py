@@ -195,7 +195,8 @@ def test_positions_timelines_scalars(tmp_path, mode):
         np.testing.assert_array_equal(got, f.positions[mov].astype(np.float32))
         assert row["sim_time"] == round(f.time * 1e9)
         # colour = fixed speed scale, never rescaled
-        speed = np.hypot(*f.velocities[mov].T)
+        vx, vy = f.velocities[mov].T
+        speed = np.sqrt(vx * vx + vy * vy)
         idx = np.minimum(speed * (255.0 / rec.v_ref), 255).astype(int)
         np.testing.assert_array_equal(_np(row["Points2D:colors"]), speed_lut()[idx])
     # constants are static, logged once
