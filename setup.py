@@ -17,7 +17,7 @@ import tempfile
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
-MODULES = ["_hash", "_forces", "_integrate", "_buildinfo"]
+MODULES = ["_hash", "_forces", "_implicit", "_integrate", "_buildinfo"]
 
 OPENMP_TEST = r"""
 #include <omp.h>

@@ -16,13 +16,14 @@ from .scenefile import load_scene, write_scene
 
 __all__ = [
     "__version__", "INTEGRATORS", "Box", "Contact", "Scene", "SceneError", "Walls",
-    "load_scene", "write_scene", "Simulation", "find_pairs", "build_info",
+    "load_scene", "write_scene", "Simulation", "find_pairs", "build_info", "InstabilityError",
 ]
 
 _LAZY = {
     "Simulation": ("simulation", "Simulation"),
     "find_pairs": ("neighbors", "find_pairs"),
     "build_info": ("simulation", "build_info"),
+    "InstabilityError": ("simulation", "InstabilityError"),
 }
 
 

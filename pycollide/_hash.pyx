@@ -22,7 +22,7 @@ Design (see README "How contacts are found"):
 from cython.parallel cimport prange
 from libc.math cimport floor, sqrt, isfinite, fabs
 from libc.stdint cimport int32_t, int64_t, uint64_t
-from libc.stdlib cimport malloc, realloc, free, qsort
+from libc.stdlib cimport malloc, calloc, realloc, free, qsort
 from libc.string cimport memcpy
 
 import numpy as np
@@ -323,7 +323,8 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
     nl.valid = 0
     nl.builds = 0
     nl.skin = 0.0
-    nl.start = <int64_t*>malloc((n + 1) * sizeof(int64_t))
+    # zeroed: a list that was never built has empty rows (used when there are no contacts)
+    nl.start = <int64_t*>calloc(n + 1, sizeof(int64_t))
     nl.xref = <double*>malloc((2 * n + 1) * sizeof(double))
     if nl.start == NULL or nl.xref == NULL:
         return PYC_ENOMEM

@@ -8,6 +8,8 @@ Loop order of one step (a = F(x, v) / m, forces from pycollide._forces):
 * symplectic-euler: F(x, v);  v' = v + h a;  x' = x + h v'
 * velocity-verlet:  F(x, v) (reused from the previous step when no force
   depends on v);  v* = v + h/2 a;  x' = x + h v*;  F(x', v*);  v' = v* + h/2 a
+* implicit-euler:   F(x, v), then one linearised backward-Euler step solved by
+  PCG (pycollide._implicit);  v' = v + dv;  x' = x + h v'
 
 After every drift, positions in a periodic box are wrapped into [min, max).
 Before every force evaluation the neighbour list is checked (max displacement
@@ -26,6 +28,7 @@ from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport Hash, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFINITE
 from ._hash cimport (hash_init, hash_free, nlist_init, nlist_free, nlist_build,
                      nlist_needs_rebuild, hash_snapshot)
+from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport compute_forces, compute_energy, contact_counts, contact_fill
 from ._hash import _check, _error_message
 
@@ -33,9 +36,13 @@ cdef enum:
     EXPLICIT_EULER = 0
     SYMPLECTIC_EULER = 1
     VELOCITY_VERLET = 2
+    IMPLICIT_EULER = 3
+
+# below this many particles every kernel runs on one thread
+PARALLEL_MIN = 1000
 
 INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
-                    "velocity-verlet": VELOCITY_VERLET}
+                    "velocity-verlet": VELOCITY_VERLET, "implicit-euler": IMPLICIT_EULER}
 
 
 cdef enum:
@@ -99,6 +106,10 @@ cdef inline int _kick_drift(System *s, int64_t i, double half, double h) noexcep
     return _finish(s, i)
 
 
+cdef inline int _check_only(System *s, int64_t i) noexcept nogil:
+    return _finish(s, i)
+
+
 cdef inline void _kick(System *s, int64_t i, double half) noexcept nogil:
     s.v[2 * i] = s.v[2 * i] + half * (s.f[2 * i] * s.invm[i])
     s.v[2 * i + 1] = s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])
@@ -130,7 +141,12 @@ cdef class Engine:
     cdef int vel_dependent
     cdef int has_forces
     cdef int bad
+    cdef ImplicitWork iw
+    cdef int iw_ready
+    cdef double cg_tol
+    cdef int64_t cg_maxiter
     cdef readonly int nthreads
+    cdef int nt_eff
     cdef readonly double skin
     cdef readonly double t_list, t_force, t_integrate
     cdef readonly int64_t force_evals
@@ -145,6 +161,8 @@ cdef class Engine:
     def __dealloc__(self):
         hash_free(&self.h)
         nlist_free(&self.nl)
+        if self.iw_ready:
+            implicit_free(&self.iw)
 
     def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
                  periodic=None, gravity=None, int nthreads=1, skin=None):
@@ -205,6 +223,7 @@ cdef class Engine:
         self.forces_fresh = 0
         self.nthreads = max(1, nthreads)
         s.nthreads = self.nthreads
+        self._set_nt_eff()
         if skin is None:
             skin = 0.3 * (2.0 * s.rmax + s.H)
         self.skin = float(skin)
@@ -216,6 +235,28 @@ cdef class Engine:
         if nlist_init(&self.nl, n) != PYC_OK:
             raise MemoryError("neighbour list")
         self.nl.skin = self.skin
+        self.cg_tol = 1e-10
+        self.cg_maxiter = 1000
+
+    def _set_nt_eff(self):
+        # Fork/join costs microseconds and oversubscribed cores turn OpenMP
+        # barriers into scheduler waits: small systems run on one thread.
+        # (Results are the same either way.)
+        self.nt_eff = self.nthreads if self.s.n >= PARALLEL_MIN else 1
+
+    def set_cg(self, double tol, int64_t maxiter):
+        """Conjugate-gradient settings of implicit-euler: relative residual, iteration cap."""
+        if not (tol > 0.0) or maxiter < 1:
+            raise ValueError("cg tolerance must be > 0 and the iteration cap >= 1")
+        self.cg_tol = tol
+        self.cg_maxiter = maxiter
+
+    def cg_stats(self):
+        """Iterations of implicit-euler's CG: last step, total, worst, steps that hit the cap."""
+        if not self.iw_ready:
+            return {"last": 0, "total": 0, "max": 0, "unconverged": 0, "residual": 0.0}
+        return {"last": self.iw.last_iters, "total": self.iw.total_iters, "max": self.iw.max_iters,
+                "unconverged": self.iw.unconverged, "residual": self.iw.last_residual}
 
     property threads:
         def __get__(self):
@@ -224,6 +265,7 @@ cdef class Engine:
         def __set__(self, int value):
             self.nthreads = max(1, value)
             self.s.nthreads = self.nthreads
+            self._set_nt_eff()
 
     property builds:
         """How many times the neighbour list was rebuilt from the hash."""
@@ -246,8 +288,8 @@ cdef class Engine:
             return PYC_OK
         t0 = omp_get_wtime()
         cdef int err = PYC_OK
-        if nlist_needs_rebuild(&self.nl, &self.s, self.nthreads):
-            err = nlist_build(&self.nl, &self.h, &self.s, self.nthreads)
+        if nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff):
+            err = nlist_build(&self.nl, &self.h, &self.s, self.nt_eff)
         self.t_list += omp_get_wtime() - t0
         return err
 
@@ -260,7 +302,7 @@ cdef class Engine:
         if err != PYC_OK:
             return err
         t0 = omp_get_wtime()
-        compute_forces(&self.s, &self.nl, self.nthreads)
+        compute_forces(&self.s, &self.nl, self.nt_eff)
         self.t_force += omp_get_wtime() - t0
         self.force_evals += 1
         return PYC_OK
@@ -270,7 +312,7 @@ cdef class Engine:
         cdef int err = PYC_OK, bad
         cdef double half = 0.5 * h, t0
         cdef System *s = &self.s
-        cdef int nt = self.nthreads
+        cdef int nt = self.nt_eff
         for it in range(nsteps):
             bad = 0
             if not self.forces_fresh:
@@ -281,6 +323,15 @@ cdef class Engine:
             if integrator == EXPLICIT_EULER:
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
                     bad |= _explicit_euler(s, s.movable[ii], h)
+                self.forces_fresh = 0
+            elif integrator == IMPLICIT_EULER:
+                self.iw.tol = self.cg_tol
+                self.iw.maxiter = self.cg_maxiter
+                err = implicit_euler_step(s, &self.nl, &self.iw, h, nt)
+                if err != PYC_OK:
+                    return err
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                    bad |= _check_only(s, s.movable[ii])
                 self.forces_fresh = 0
             elif integrator == SYMPLECTIC_EULER:
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
@@ -316,6 +367,11 @@ cdef class Engine:
         if self.s.n == 0 or nsteps <= 0:
             return nsteps if nsteps > 0 else 0
         self.bad = 0
+        if code == IMPLICIT_EULER and not self.iw_ready:
+            if implicit_init(&self.iw, self.s.n) != PYC_OK:
+                implicit_free(&self.iw)
+                raise MemoryError("implicit-euler work buffers")
+            self.iw_ready = 1
         with nogil:
             err = self._run(nsteps, dt, code, &done)
         if err == PYC_TUNNEL:
@@ -343,7 +399,7 @@ cdef class Engine:
         with nogil:
             err = self._ensure_list()
             if err == PYC_OK:
-                compute_energy(&self.s, &self.nl, &a[0], &b[0], &c[0], &d[0], self.nthreads)
+                compute_energy(&self.s, &self.nl, &a[0], &b[0], &c[0], &d[0], self.nt_eff)
                 for i in range(n):
                     ek += a[i]
                     ep += b[i]
@@ -365,13 +421,13 @@ cdef class Engine:
         counts = np.zeros(n + 1, dtype=np.int64)
         cdef int64_t[::1] cv = counts
         with nogil:
-            contact_counts(&self.s, &self.nl, &cv[1], self.nthreads)
+            contact_counts(&self.s, &self.nl, &cv[1], self.nt_eff)
             for i in range(n):
                 cv[i + 1] += cv[i]
         out = np.empty((cv[n] + 1, 2), dtype=np.int64)
         cdef int64_t[:, ::1] o = out
         with nogil:
-            contact_fill(&self.s, &self.nl, &cv[0], &o[0, 0], self.nthreads)
+            contact_fill(&self.s, &self.nl, &cv[0], &o[0, 0], self.nt_eff)
         return out[:cv[n]]
 
     def cells(self):

@@ -59,6 +59,8 @@ class Simulation:
     Threads (``threads=``) only change the speed, never the result: every
     kernel writes per particle and sums in a fixed order.
     ``skin`` is the Verlet-list buffer (default 0.3 x the largest reach).
+    ``cg_tol`` / ``cg_maxiter``: relative residual and iteration cap of the
+    conjugate-gradient solve of ``implicit-euler`` (see :meth:`cg_stats`).
 
     One step, in order (``integrator`` as SPEC section 2; see
     ``pycollide._integrate`` for the exact formulas):
@@ -71,7 +73,8 @@ class Simulation:
     3. ``timestep += 1``; ``time = timestep * dt``.
     """
 
-    def __init__(self, scene: Scene, threads: Optional[int] = None, skin: Optional[float] = None):
+    def __init__(self, scene: Scene, threads: Optional[int] = None, skin: Optional[float] = None,
+                 cg_tol: float = 1e-10, cg_maxiter: int = 1000):
         from . import _integrate
 
         if not isinstance(scene, Scene):
@@ -85,6 +88,7 @@ class Simulation:
             scene.positions, scene.velocities, scene.masses, scene.radii, scene.fixed,
             contact=scene.contact, walls=scene.walls, periodic=scene.periodic,
             gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin)
+        self._engine.set_cg(cg_tol, cg_maxiter)
         self.timestep = 0
 
     # -- state -----------------------------------------------------------
@@ -123,6 +127,10 @@ class Simulation:
     def neighbour_builds(self) -> int:
         """How many times the neighbour list was rebuilt from the hash so far."""
         return self._engine.builds
+
+    def cg_stats(self) -> dict:
+        """implicit-euler's CG iterations: last step, total, max, steps that hit the cap, last residual."""
+        return self._engine.cg_stats()
 
     def timers(self) -> dict:
         """Seconds spent in the kernels so far: list (hash + list), force, integrate."""
