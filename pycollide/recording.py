@@ -373,17 +373,25 @@ class Recorder:
     # ------------------------------------------------------------------ setup
     def blueprint(self):
         """The default blueprint: the 2-D view beside the time-series plots."""
+        import rerun as rr
         import rerun.blueprint as rrb
 
         (x0, y0), (x1, y1) = _scene_extent(self.scene)
         m = 0.03 * max(x1 - x0, y1 - y0, 1e-12)
         # view space is world with y flipped (see the module docstring)
         bounds = rrb.VisualBounds2D(x_range=[x0 - m, x1 + m], y_range=[-(y1 + m), -(y0 - m)])
+        # the whole run on the x axis (the viewer's default is a window around the cursor)
+        inf = rr.TimeRangeBoundary.infinite()
+
+        def series(origin, name):
+            return rrb.TimeSeriesView(origin=origin, name=name, axis_x=rrb.TimeAxis(
+                view_range=rr.TimeRange(start=inf, end=inf)))
+
         plots = [
-            rrb.TimeSeriesView(origin="/plots/energy", name="energy"),
-            rrb.TimeSeriesView(origin="/plots/contacts", name="contacts"),
-            rrb.TimeSeriesView(origin="/plots/max_overlap", name="largest overlap"),
-            rrb.TimeSeriesView(origin="/plots/wall_per_step", name="wall s / step"),
+            series("/plots/energy", "energy"),
+            series("/plots/contacts", "contacts"),
+            series("/plots/max_overlap", "largest overlap"),
+            series("/plots/wall_per_step", "wall s / step"),
             rrb.TextDocumentView(origin="/legend", name="legend"),
         ]
         return rrb.Blueprint(
