@@ -109,6 +109,7 @@ setting (``rerun analytics disable``); the tests and tools switch them off.
 from __future__ import annotations
 
 import atexit
+import collections
 import math
 import socket
 import time
@@ -354,6 +355,7 @@ class Recorder:
         self._aliased_rgba = np.array([_rgba32(CELL_COLOR), _rgba32(ALIASED_CELL_COLOR)], np.uint32)
 
         self._buf: list = []
+        self._pending: collections.deque = collections.deque()
         self._last_flush = time.monotonic()
         self.frames_logged = 0
 
@@ -622,14 +624,32 @@ class Recorder:
                 "plots/contacts", "plots/max_overlap", "plots/wall_per_step")
 
     def flush(self) -> None:
-        """Send the buffered frames now (``send_columns``, one call per entity)."""
-        if not self._buf:
-            return
-        buf, self._buf = self._buf, []
-        self._buf_bytes = 0
-        self._last_flush = time.monotonic()
-        rr, rec, d = self._rr, self._rec, self._d
+        """Send the buffered frames now (``send_columns``, one call per entity).
+
+        Interruption-safe: the batches are built first (an exception there keeps
+        the frames buffered) and queued; a batch leaves the queue only once sent,
+        so an exception between two sends (a signal handler raising) leaves the
+        rest for :meth:`close`.  At worst one batch is sent twice, none is lost.
+        """
+        if self._buf:
+            sends = self._build(self._buf)
+            self._pending.extend(sends)
+            self._buf = []
+            self._buf_bytes = 0
+            self._last_flush = time.monotonic()
+        while self._pending:
+            entity, idx, cols = self._pending[0]
+            self._rec.send_columns(entity, idx, cols)
+            self._pending.popleft()
+
+    def _build(self, buf) -> list:
+        """The (entity, indexes, columns) of one batch of buffered frames."""
+        rr, d = self._rr, self._d
         Col = rr.ComponentColumn
+        sends = []
+
+        def add(entity, idx, cols):
+            sends.append((entity, idx, cols))
 
         def index(items):
             steps = np.array([b["step"] for b in items], np.int64)
@@ -650,29 +670,29 @@ class Recorder:
             off = offsets([len(b["pos"]) for b in buf])
             P = self._vec2(cat("pos", (0, 2)))
             C = self._u32(np.concatenate([b["col"] for b in buf]))
-            rec.send_columns("world/particles", idx, [Col(d["pos"], _Raw(P), offsets=off),
-                                                      Col(d["col"], _Raw(C), offsets=off)])
+            add("world/particles", idx, [Col(d["pos"], _Raw(P), offsets=off),
+                                         Col(d["col"], _Raw(C), offsets=off)])
         if any("fixed" in b for b in buf):
             sub = [b for b in buf if "fixed" in b]
             off = offsets([len(b["fixed"]) for b in sub])
             F = self._vec2(np.concatenate([b["fixed"] for b in sub]))
-            rec.send_columns("world/fixed", index(sub), [Col(d["pos"], _Raw(F), offsets=off)])
+            add("world/fixed", index(sub), [Col(d["pos"], _Raw(F), offsets=off)])
         if "velocities" in self.overlays:
             off = offsets([len(b["vec"]) for b in buf])
             O = self._vec2(cat("pos", (0, 2)))
             V = self._vec2(cat("vec", (0, 2)))
-            rec.send_columns("world/velocities", idx, [Col(d["origins"], _Raw(O), offsets=off),
-                                                       Col(d["vectors"], _Raw(V), offsets=off)])
+            add("world/velocities", idx, [Col(d["origins"], _Raw(O), offsets=off),
+                                          Col(d["vectors"], _Raw(V), offsets=off)])
         if "contacts" in self.overlays:
             off = offsets([len(b["strips"]) for b in buf])
             S = self._strips(np.concatenate([b["strips"] for b in buf]).reshape(-1, 2, 2))
-            rec.send_columns("world/contacts", idx, [Col(d["strips"], _Raw(S), offsets=off)])
+            add("world/contacts", idx, [Col(d["strips"], _Raw(S), offsets=off)])
         if "cells" in self.overlays:
             off = offsets([len(b["cells"][0]) for b in buf])
             Cc = self._vec2(np.concatenate([b["cells"][0] for b in buf]).reshape(-1, 2))
             H = self._vec2(np.concatenate([b["cells"][1] for b in buf]).reshape(-1, 2))
             K = self._u32(np.concatenate([b["cells"][2] for b in buf]))
-            rec.send_columns("world/cells", idx, [
+            add("world/cells", idx, [
                 Col(d["centers"], _Raw(Cc), offsets=off),
                 Col(d["half"], _Raw(H), offsets=off),
                 Col(d["bcol"], _Raw(K), offsets=off)])
@@ -682,10 +702,11 @@ class Recorder:
             if k == 5 and buf[0]["step"] == 0:   # no wall time for frame 0
                 if nframes == 1:
                     continue
-                rec.send_columns(path, index(buf[1:]),
-                                 [Col(d["scalar"], _Raw(self._f64(S[1:, k])), offsets=unit[:-1])])
+                add(path, index(buf[1:]),
+                    [Col(d["scalar"], _Raw(self._f64(S[1:, k])), offsets=unit[:-1])])
                 continue
-            rec.send_columns(path, idx, [Col(d["scalar"], _Raw(self._f64(S[:, k])), offsets=unit)])
+            add(path, idx, [Col(d["scalar"], _Raw(self._f64(S[:, k])), offsets=unit)])
+        return sends
 
     # ---------------------------------------------------------------- closing
     def close(self, timeout: float = 10.0) -> None:

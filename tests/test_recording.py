@@ -300,6 +300,35 @@ def test_interrupted_run_leaves_a_verified_file(tmp_path):
     assert sorted(temporal["/world/particles"]) == logged == list(range(21))
 
 
+def test_interrupt_inside_a_flush_loses_no_frame(tmp_path):
+    """A signal handler that raises between two send_columns calls of one batch."""
+    scene = make_scene(n=50)
+    path = tmp_path / "flush.rrd"
+    rec = Recorder(scene, path, flush_every=10)
+    real = rec._rec.send_columns
+    calls = {"n": 0}
+
+    def flaky(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    rec._rec.send_columns = flaky
+    fl = list(frames(scene, 25))
+    with pytest.raises(KeyboardInterrupt):
+        try:
+            for f in fl:
+                rec.log_frame(f)
+        finally:
+            rec.close()
+    temporal, _ = read_rrd(path)
+    assert rrd_verify(path).returncode == 0
+    logged = [f.step for f in fl[:10]]      # the 10th frame started the flush that was interrupted
+    for ent in ("/world/particles", "/plots/energy/kinetic", "/plots/energy/total", "/plots/contacts"):
+        assert sorted(temporal[ent]) == logged, ent
+
+
 _CHILD = textwrap.dedent("""
     import signal, sys, time
     sys.path[:0] = [{root!r}, {tests!r}]
