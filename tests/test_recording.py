@@ -39,6 +39,8 @@ from pycollide.recording import (  # noqa: E402
 from pycollide.viewer import EXIT_NO_DISPLAY, EXIT_NO_FILE, find_rerun, view  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
+# where the pycollide under test lives (installed or this checkout), for child processes
+PKG_PARENT = str(Path(pc.__file__).resolve().parent.parent)
 RERUN = find_rerun()
 
 
@@ -358,7 +360,7 @@ _CHILD = textwrap.dedent("""
 
 def test_sigterm_with_a_raising_handler_leaves_a_verified_file(tmp_path):
     path = tmp_path / "term.rrd"
-    code = _CHILD.format(root=str(ROOT), tests=str(ROOT / "tests"), path=str(path))
+    code = _CHILD.format(root=PKG_PARENT, tests=str(ROOT / "tests"), path=str(path))
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     try:
         for line in proc.stdout:
@@ -514,7 +516,7 @@ def test_with_the_simulator(tmp_path):
                     reason="pycollide CLI / compiled kernels or examples/gas.txt not available")
 def test_cli_simulate_rrd(tmp_path):
     out = tmp_path / "cli.rrd"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([PKG_PARENT, os.environ.get("PYTHONPATH", "")]))
     res = subprocess.run([sys.executable, "-m", "pycollide", "simulate", str(GAS), "--rrd", str(out),
                           "--steps", "30", "--overlay", "cells,contacts", "--every", "10", "--quiet"],
                          capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
