@@ -1,0 +1,966 @@
+"""``pycollide check``: a stability and extreme-case report to read before a long run.
+
+:func:`check_scene` looks at a scene without running it and returns a
+:class:`CheckReport`: the numbers (``notes``) and the ``problems`` found, each
+with a stable short code and a concrete fix.  :class:`RunGuard` watches a run
+frame by frame and stops it (``InstabilityError``) at the first non-finite
+value or at an energy growth that a stable run of the integrator cannot
+produce.  ``pycollide simulate`` uses both: it refuses an unsafe scene unless
+``--force`` is given, and runs every written frame through the guard.
+
+The bounds, and why, are in ``docs/check.md``.  In short, for a contact of
+stiffness K between discs of masses m_i, m_j the relative motion is a spring
+of frequency omega = sqrt(K / m_eff), m_eff = m_i m_j / (m_i + m_j), damping
+ratio zeta = C / (2 sqrt(K m_eff)); a wall is the same spring with
+m_eff = m_i.  The stiffest spring of a scene is the lightest pair (the two
+lightest movable discs, or the lightest movable disc against a fixed one) and
+the lightest disc against a wall.  The stable time step of each explicit
+integrator is the largest h for which its one-step map of the damped linear
+spring has spectral radius <= 1 (:func:`stable_dt`): 2/omega for
+symplectic-euler and velocity-verlet without damping, a little less with
+damping, and none at all for explicit-euler without damping (C / K in the
+underdamped case with damping).
+
+Problem codes (severity ``error`` makes the scene unsafe, exit 1;
+``warning`` is reported but the scene stays safe, exit 0):
+
+=====================  ========  =============================================
+code                   severity  condition
+=====================  ========  =============================================
+``stiffness``          error     dt >= the stable bound of the integrator
+``steps-per-contact``  warning   contact time / dt < 20 (stable, but coarse)
+``tunnelling``         error     a disc moves more than r_min / 2 in one step,
+                                 or the fastest impact overlaps by more than
+                                 r_min / 2 (contacts too soft for the speed)
+``overlap``            error     an initial overlap deeper than 10 % of the
+                                 smaller radius (pairs and walls)
+``precision``          error     ulp(largest coordinate) / 2 is more than 1e-3
+                                 of the smallest motion per step or overlap
+``crowding``           warning   the fullest hash bucket holds > 64 discs
+``radius-ratio``       warning   r_max / r_min > 10
+=====================  ========  =============================================
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .scene import INTEGRATORS, Scene, SceneError
+
+__all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", "RunGuard",
+           "add_arguments", "run", "CODES"]
+
+CODES = ("stiffness", "steps-per-contact", "tunnelling", "overlap", "precision", "crowding",
+         "radius-ratio")
+
+# thresholds (docs/check.md explains each)
+MIN_STEPS_PER_CONTACT = 20.0
+TUNNEL_FRACTION = 0.5          # of the smallest radius: travel per step, impact overlap
+DEEP_OVERLAP = 0.1             # of the smaller radius of the pair (of the disc, for walls)
+PRECISION_LIMIT = 1e-3         # ulp/2 against the smallest motion per step / overlap scale
+CROWDED_BUCKET = 64            # discs in the fullest hash bucket
+RADIUS_RATIO = 10.0
+DEFAULT_SKIN = 0.3             # the engine's default Verlet skin, x the largest reach
+
+EXPLICIT = ("explicit-euler", "symplectic-euler", "velocity-verlet")
+
+
+# ----------------------------------------------------------------------------- stable steps
+
+def _one_step_matrix(integrator: str, s: float, zeta: float) -> np.ndarray:
+    """The map (x, v) -> (x', v') of one step h = s for x'' = -x - 2 zeta x' (omega = 1),
+    in the engine's order (velocity-verlet re-evaluates the damping force at v*)."""
+    c = 2.0 * zeta
+
+    def acc(x, v):  # rows of the linear map: a = -x - c v
+        return -x - c * v
+
+    # propagate the two basis vectors
+    out = np.empty((2, 2))
+    for k, (x, v) in enumerate(((1.0, 0.0), (0.0, 1.0))):
+        if integrator == "explicit-euler":
+            x1 = x + s * v
+            v1 = v + s * acc(x, v)
+        elif integrator == "symplectic-euler":
+            v1 = v + s * acc(x, v)
+            x1 = x + s * v1
+        elif integrator == "velocity-verlet":
+            vh = v + 0.5 * s * acc(x, v)
+            x1 = x + s * vh
+            v1 = vh + 0.5 * s * acc(x1, vh)
+        else:
+            raise ValueError(f"no one-step map for {integrator!r}")
+        out[:, k] = (x1, v1)
+    return out
+
+
+def _radius(integrator: str, s: float, zeta: float) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(_one_step_matrix(integrator, s, zeta)))))
+
+
+_STEP_CACHE: dict = {}
+
+
+def stable_step(integrator: str, zeta: float = 0.0) -> float:
+    """Largest omega * dt for which ``integrator`` is stable on a linear spring of damping
+    ratio zeta: 0.0 when it is stable at no step, inf when at every step (implicit-euler).
+
+    >>> round(stable_step("velocity-verlet"), 9), round(stable_step("symplectic-euler"), 9)
+    (2.0, 2.0)
+    >>> stable_step("explicit-euler")
+    0.0
+    """
+    if integrator == "implicit-euler":
+        return math.inf
+    zeta = float(zeta)
+    if zeta < 0:
+        raise ValueError(f"zeta must be >= 0, got {zeta}")
+    # Jury conditions on the 2x2 one-step map (docs/check.md)
+    if integrator == "explicit-euler":
+        # det = 1 - 2 zeta s + s^2 < 1  and  4 - 4 zeta s + s^2 > 0
+        if zeta <= 1.0:
+            return 2.0 * zeta
+        return 2.0 / (zeta + math.sqrt(zeta * zeta - 1.0))
+    if integrator == "symplectic-euler":
+        # det = 1 - 2 zeta s, trace = 2 - s^2 - 2 zeta s: s^2 + 4 zeta s - 4 < 0
+        return 2.0 / (math.sqrt(1.0 + zeta * zeta) + zeta)
+    key = (integrator, zeta)
+    if key in _STEP_CACHE:
+        return _STEP_CACHE[key]
+
+    def ok(s):
+        return _radius(integrator, s, zeta) <= 1.0 + 1e-12
+
+    # the first instability going up from s = 0 (with damping the map has stable
+    # islands again at large s, which are of no use: scan, then bisect)
+    lo = 1e-6
+    if not ok(lo):
+        res = 0.0
+    else:
+        hi = math.inf
+        for s in np.arange(0.01, 8.0, 0.01):
+            if not ok(s):
+                hi = s
+                break
+            lo = s
+        if hi == math.inf:
+            _STEP_CACHE[key] = math.inf
+            return math.inf
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if ok(mid):
+                lo = mid
+            else:
+                hi = mid
+        res = float(lo)
+    _STEP_CACHE[key] = res
+    return res
+
+
+def stable_dt(integrator: str, omega: float, zeta: float = 0.0) -> float:
+    """The stable time-step bound stable_step(integrator, zeta) / omega (inf when omega is 0)."""
+    if omega <= 0:
+        return math.inf
+    return stable_step(integrator, zeta) / omega
+
+
+# ----------------------------------------------------------------------------- report types
+
+@dataclass
+class Problem:
+    """One finding: a stable short ``code`` (see :data:`CODES`), what is wrong with the
+    numbers (``message``), a concrete ``fix``, and ``severity`` ``"error"`` (unsafe) or
+    ``"warning"`` (reported, still safe)."""
+
+    code: str
+    message: str
+    fix: str
+    severity: str = "error"
+
+
+@dataclass
+class CheckReport:
+    """What :func:`check_scene` found.  ``notes`` holds the numbers (stable keys, see
+    :meth:`format`), ``problems`` the findings; the scene is ``safe`` when no problem is an
+    error."""
+
+    scene: Optional[str]
+    integrator: str
+    dt: float
+    problems: list = field(default_factory=list)
+    notes: dict = field(default_factory=dict)
+
+    @property
+    def safe(self) -> bool:
+        return not any(p.severity == "error" for p in self.problems)
+
+    @property
+    def codes(self) -> list:
+        """The distinct problem codes, in report order."""
+        seen = []
+        for p in self.problems:
+            if p.code not in seen:
+                seen.append(p.code)
+        return seen
+
+    @property
+    def errors(self) -> list:
+        return [p for p in self.problems if p.severity == "error"]
+
+    @property
+    def warnings(self) -> list:
+        return [p for p in self.problems if p.severity != "error"]
+
+    def to_dict(self) -> dict:
+        return {"scene": self.scene, "integrator": self.integrator, "dt": self.dt,
+                "safe": self.safe, "notes": _jsonable(self.notes),
+                "problems": [vars(p).copy() for p in self.problems]}
+
+    def format(self) -> str:
+        return _format(self)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
+    return obj
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _g(x: float, digits: int = 3) -> str:
+    """A number for a person: 3 significant digits, inf as 'inf'."""
+    if x is None:
+        return "-"
+    x = float(x)
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def _floor_sig(x: float, digits: int = 2) -> float:
+    """x rounded down to ``digits`` significant digits (so a suggested bound stays inside)."""
+    if not (x > 0 and math.isfinite(x)):
+        return x
+    e = math.floor(math.log10(x)) - (digits - 1)
+    q = 10.0 ** e
+    v = math.floor(x / q * (1 + 1e-12)) * q
+    if v > x:  # the 1e-12 nudge must not push it over
+        v -= q
+    return float(f"{v:.{digits}g}")
+
+
+def _implicit_available() -> bool:
+    try:
+        from . import _integrate
+    except ImportError:
+        return False
+    return "implicit-euler" in getattr(_integrate, "INTEGRATOR_CODES", {})
+
+
+def _two(values: np.ndarray, largest: bool):
+    """The two smallest (or largest) values of a 1-D array without a full sort: (a, b),
+    b = nan when there is only one."""
+    if len(values) == 0:
+        return math.nan, math.nan
+    if len(values) == 1:
+        return float(values[0]), math.nan
+    if largest:
+        part = np.partition(values, len(values) - 2)[-2:]
+        return float(part[1]), float(part[0])
+    part = np.partition(values, 1)[:2]
+    return float(part[0]), float(part[1])
+
+
+def _drop_along_gravity(scene: Scene, x: np.ndarray) -> np.ndarray:
+    """Per disc, the largest distance it can fall along g before a wall stops it
+    (inf without walls on that side, in a periodic box, in open space)."""
+    gx, gy = scene.gravity
+    gn = math.hypot(gx, gy)
+    drop = np.zeros(len(x))
+    if scene.walls is None:
+        return np.full(len(x), math.inf)
+    w = scene.walls
+    for comp, lo, hi, col in ((gx / gn, w.xmin, w.xmax, 0), (gy / gn, w.ymin, w.ymax, 1)):
+        if comp == 0.0:
+            continue
+        bound = lo if comp < 0 else hi
+        if not math.isfinite(bound):
+            return np.full(len(x), math.inf)
+        drop = drop + comp * (bound - x[:, col])
+    return np.maximum(drop, 0.0)
+
+
+@dataclass
+class _Spring:
+    """One kind of contact spring at its stiffest: omega, damping ratio, contact time."""
+
+    name: str          # "pair" or "wall"
+    K: float
+    m_eff: float
+    omega: float
+    zeta: float
+    contact_time: float
+
+    @classmethod
+    def make(cls, name, K, m_eff, C):
+        omega = math.sqrt(K / m_eff)
+        zeta = C / (2.0 * math.sqrt(K * m_eff))
+        wd = omega * math.sqrt(1.0 - zeta * zeta) if zeta < 1.0 else omega
+        return cls(name, K, m_eff, omega, zeta, math.pi / wd)
+
+
+def _springs(scene: Scene):
+    """(lightest pair, heaviest pair, lightest wall, heaviest wall); None where absent."""
+    movable = ~scene.fixed
+    m = scene.masses[movable]
+    nm = len(m)
+    has_fixed = bool(scene.fixed.any())
+    C = scene.contact.damping if scene.contact is not None else 0.0
+    pair_light = pair_heavy = wall_light = wall_heavy = None
+    if nm == 0:
+        return None, None, None, None
+    if scene.contact is not None and (nm >= 2 or has_fixed):
+        K = scene.contact.stiffness
+        a, b = _two(m, largest=False)
+        A, B = _two(m, largest=True)
+        light = [a * b / (a + b)] if nm >= 2 else []
+        heavy = [A * B / (A + B)] if nm >= 2 else []
+        if has_fixed:
+            light.append(a)
+            heavy.append(A)
+        pair_light = _Spring.make("pair", K, min(light), C)
+        pair_heavy = _Spring.make("pair", K, max(heavy), C)
+    if scene.walls is not None and any(math.isfinite(b) for b in scene.walls[:4]):
+        Kw = scene.walls.stiffness
+        wall_light = _Spring.make("wall", Kw, float(m.min()), C)
+        wall_heavy = _Spring.make("wall", Kw, float(m.max()), C)
+    return pair_light, pair_heavy, wall_light, wall_heavy
+
+
+# ----------------------------------------------------------------------------- the check
+
+def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
+    """Check ``scene`` for its integrator and dt; see the module docstring for the codes.
+
+    Nothing is simulated: the numbers come from the masses, stiffnesses, radii,
+    speeds and positions, with one vectorised pair search (``find_pairs``) and one
+    hash of the positions (``_hash.hash_cells``).
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
+    from .threads import resolve_threads
+
+    nthreads = resolve_threads(threads)
+    rep = CheckReport(scene=scene.source, integrator=scene.integrator, dt=scene.dt)
+    notes = rep.notes
+    dt, integ = scene.dt, scene.integrator
+    T = scene.steps * dt
+    n = scene.n
+    movable = ~scene.fixed
+    nm = int(movable.sum())
+    notes.update(particles=n, movable=nm, fixed=n - nm, integrator=integ, dt=dt,
+                 steps=scene.steps, duration=T,
+                 implicit_available=_implicit_available())
+    if nm == 0:
+        notes["nothing_moves"] = True
+        return rep
+
+    x = scene.positions
+    v = scene.velocities
+    r = scene.radii
+    m = scene.masses
+    speed = np.hypot(v[:, 0], v[:, 1])
+    speed[~movable] = 0.0          # fixed discs never move, whatever the file says
+    r_min, r_max = float(r.min()), float(r.max())
+    r_min_mov = float(r[movable].min())
+    notes.update(r_min=r_min, r_max=r_max, radius_ratio=r_max / r_min)
+    has_contact = scene.contact is not None
+
+    # ---- stiffness: the stiffest springs and each integrator's bound
+    pair_light, pair_heavy, wall_light, wall_heavy = _springs(scene)
+    springs = [s for s in (pair_light, wall_light) if s is not None]
+    for key, s in (("pair", pair_light), ("pair_heaviest", pair_heavy),
+                   ("wall", wall_light), ("wall_heaviest", wall_heavy)):
+        if s is not None:
+            notes[key] = {"K": s.K, "m_eff": s.m_eff, "omega": s.omega, "zeta": s.zeta,
+                          "contact_time": s.contact_time,
+                          "steps_per_contact": s.contact_time / dt}
+    bounds = {}
+    for name in INTEGRATORS:
+        bounds[name] = min((stable_dt(name, s.omega, s.zeta) for s in springs), default=math.inf)
+    notes["stable_dt"] = bounds
+    implicit_fix = " or implicit-euler" if notes["implicit_available"] else ""
+    stiffness_flagged = False
+    if integ in EXPLICIT:
+        for s in springs:
+            bound = stable_dt(integ, s.omega, s.zeta)
+            if dt < bound:
+                continue
+            stiffness_flagged = True
+            what = ("contact (lightest pair, m_eff = %s)" % _g(s.m_eff) if s.name == "pair"
+                    else "wall (lightest disc, m = %s)" % _g(s.m_eff))
+            kname = "K" if s.name == "pair" else "wall K"
+            spc = s.contact_time / dt
+            sp = stable_dt("symplectic-euler", s.omega, s.zeta)
+            vv = stable_dt("velocity-verlet", s.omega, s.zeta)
+            good = _floor_sig(min(sp, vv, s.contact_time / MIN_STEPS_PER_CONTACT))
+            if bound == 0.0:
+                msg = (f"explicit-euler is unconditionally unstable for an undamped spring: the "
+                       f"{what} (omega = {_g(s.omega)} rad/s) gains energy in every contact, "
+                       f"by a factor 1 + (omega dt)^2 = {_g(1 + (s.omega * dt) ** 2)} per step")
+                fix = (f"use symplectic-euler or velocity-verlet (stable here for dt < "
+                       f"{_g(min(sp, vv))}"
+                       + ("; this dt is inside that" if dt < min(sp, vv) else f", so also dt <= {good}")
+                       + f"){implicit_fix}")
+            else:
+                limit = _floor_sig(bound)
+                msg = (f"{integ} is unstable at dt = {_g(dt)} for the {what}: {kname} = "
+                       f"{_g(s.K)}, omega = sqrt(K/m_eff) = {_g(s.omega)} rad/s, "
+                       f"damping ratio {_g(s.zeta, 2)}, stable only for dt < {_g(bound)} "
+                       f"(omega dt = {_g(s.omega * dt)}; a contact lasts {_g(spc)} steps)")
+                k_ok = _floor_sig((stable_step(integ, s.zeta) / dt) ** 2 * s.m_eff)
+                fix = (f"use dt <= {limit}{implicit_fix} (dt <= "
+                       f"{_floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)} for "
+                       f"{MIN_STEPS_PER_CONTACT:g} steps per contact), or a softer "
+                       f"{kname} <= {_g(k_ok)}")
+            rep.problems.append(Problem("stiffness", msg, fix))
+
+    # ---- steps per contact (stable, but is it resolved?)
+    if not stiffness_flagged:
+        for s in springs:
+            spc = s.contact_time / dt
+            if spc >= MIN_STEPS_PER_CONTACT:
+                continue
+            what = "a pair contact (lightest pair)" if s.name == "pair" else "a wall contact (lightest disc)"
+            extra = ""
+            if integ == "implicit-euler":
+                extra = ("; implicit-euler stays stable but damps such a contact numerically "
+                         "(the bounce loses energy)")
+            elif integ in EXPLICIT:
+                extra = (f"; discs held by several contacts at once (a packed pile) are stable "
+                         f"only for dt < {_g(stable_dt(integ, s.omega * math.sqrt(3), s.zeta))} "
+                         "(sqrt(3) x omega for a hexagonal packing)")
+            rep.problems.append(Problem(
+                "steps-per-contact",
+                f"{what} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} "
+                f"(under {MIN_STEPS_PER_CONTACT:g}){extra}",
+                f"use dt <= {_floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)} for "
+                f"{MIN_STEPS_PER_CONTACT:g} steps per contact",
+                severity="warning"))
+
+    # ---- speeds, gravity, tunnelling
+    v1, v2 = _two(speed[movable], largest=True)
+    v2 = 0.0 if math.isnan(v2) else v2
+    dv_g = 0.0
+    drop = None
+    if scene.gravity is not None:
+        gn = math.hypot(*scene.gravity)
+        if gn > 0:
+            drop = _drop_along_gravity(scene, x)
+            dmax = float(drop[movable].max())
+            dv_g = min(gn * T, math.sqrt(2.0 * gn * dmax)) if math.isfinite(dmax) else gn * T
+    notes.update(max_speed=v1, gravity_speedup=dv_g)
+    tunnel_msgs, tunnel_fixes = [], []
+    lim = TUNNEL_FRACTION * r_min
+    if has_contact or wall_light is not None:
+        v_app = (v1 + v2 + dv_g) if has_contact else (v1 + dv_g)
+        travel = v_app * dt
+        notes.update(approach_speed=v_app, travel_per_step=travel)
+        if travel > lim:
+            tunnel_msgs.append(
+                f"the fastest approach ({_g(v_app)} m/s{', gravity included' if dv_g else ''}) "
+                f"covers {_g(travel)} per step, {_g(travel / r_min)} x the smallest radius "
+                f"{_g(r_min)}: a disc can jump into or past another in one step")
+            tunnel_fixes.append(f"use dt <= {_floor_sig(lim / v_app)}")
+    if has_contact and pair_light is not None:
+        K = scene.contact.stiffness
+        # per disc: approach speed against the fastest other disc, partner the heaviest
+        # movable disc (or a fixed one: infinite mass), undamped overlap v sqrt(m_eff / K)
+        mm = m[movable]
+        sp = speed[movable]
+        other = np.where(sp >= v1, v2, v1)
+        m_big = math.inf if scene.fixed.any() else float(mm.max())
+        m_eff = mm if math.isinf(m_big) else mm * m_big / (mm + m_big)
+        ov = (sp + other + dv_g) * np.sqrt(m_eff / K)
+        k = int(np.argmax(ov))
+        notes["impact_overlap_pair"] = float(ov[k])
+        if ov[k] > lim:
+            need = K * (float(ov[k]) / lim) ** 2
+            tunnel_msgs.append(
+                f"contacts are too soft for the speeds: the fastest impact "
+                f"({_g(float(sp[k] + other[k] + dv_g))} m/s, m_eff = {_g(float(m_eff[k]))}) "
+                f"overlaps by {_g(float(ov[k]))} = {_g(float(ov[k]) / r_min)} x the smallest "
+                f"radius at K = {_g(K)}: a disc can squeeze through others")
+            tunnel_fixes.append(f"raise the contact K to >= {_g(need)} "
+                                f"(impact overlap <= {TUNNEL_FRACTION:g} r_min)")
+    if wall_light is not None:
+        Kw = scene.walls.stiffness
+        ovw = (speed[movable] + dv_g) * np.sqrt(m[movable] / Kw)
+        k = int(np.argmax(ovw))
+        notes["impact_overlap_wall"] = float(ovw[k])
+        if ovw[k] > TUNNEL_FRACTION * r_min_mov:
+            tunnel_msgs.append(
+                f"the walls are too soft for the speeds: the fastest disc hits a wall "
+                f"{_g(float(ovw[k]))} deep = {_g(float(ovw[k]) / r_min_mov)} x the smallest "
+                f"radius at wall K = {_g(Kw)}")
+            tunnel_fixes.append(f"raise the wall K to >= "
+                                f"{_g(Kw * (float(ovw[k]) / (TUNNEL_FRACTION * r_min_mov)) ** 2)}")
+    if tunnel_msgs:
+        rep.problems.append(Problem("tunnelling", "; ".join(tunnel_msgs),
+                                    "; and ".join(tunnel_fixes)))
+
+    # ---- initial overlaps
+    deep_launch = 0.0
+    n_pairs = n_wall = n_deep = 0
+    deepest = None   # (delta, rel, description)
+    if has_contact:
+        from .neighbors import find_pairs
+
+        H = scene.contact.thickness
+        box = tuple(scene.periodic) if scene.periodic is not None else None
+        pairs = find_pairs(x, r, H, box=box, threads=nthreads)
+        if len(pairs):
+            pairs = pairs[~(scene.fixed[pairs[:, 0]] & scene.fixed[pairs[:, 1]])]
+        if len(pairs):
+            i, j = pairs[:, 0], pairs[:, 1]
+            d = x[i] - x[j]
+            if box is not None:
+                L = np.array(scene.periodic.lengths)
+                d = d - L * np.rint(d / L)
+            delta = r[i] + r[j] + H - np.hypot(d[:, 0], d[:, 1])
+            rel = delta / np.minimum(r[i], r[j])
+            n_pairs = len(pairs)
+            n_deep += int(np.count_nonzero(rel > DEEP_OVERLAP))
+            k = int(np.argmax(rel))
+            deepest = (float(delta[k]), float(rel[k]), f"discs {int(i[k])} and {int(j[k])}")
+            if pair_light is not None:
+                deep_launch = float(delta.max()) * pair_light.omega
+    if wall_light is not None:
+        w = scene.walls
+        reach = r + (scene.contact.thickness if has_contact else 0.0)
+        dw = np.stack([reach - (x[:, 0] - w.xmin), reach - (w.xmax - x[:, 0]),
+                       reach - (x[:, 1] - w.ymin), reach - (w.ymax - x[:, 1])], axis=1)
+        dw[~movable] = -1.0           # fixed discs feel no wall
+        dmax_w = dw.max(axis=1)
+        touching = dmax_w > 0
+        n_wall = int(np.count_nonzero(dw > 0))
+        if touching.any():
+            relw = np.where(touching, dmax_w / r, -1.0)
+            n_deep += int(np.count_nonzero(dw / r[:, None] > DEEP_OVERLAP))
+            k = int(np.argmax(relw))
+            if deepest is None or relw[k] > deepest[1]:
+                side = ("left", "right", "bottom", "top")[int(np.argmax(dw[k]))]
+                deepest = (float(dmax_w[k]), float(relw[k]), f"disc {k} and the {side} wall")
+            deep_launch = max(deep_launch, float(dmax_w.max()) * wall_light.omega)
+    notes.update(overlapping_pairs=n_pairs, wall_overlaps=n_wall, deep_overlaps=n_deep)
+    if deepest is not None:
+        notes.update(deepest_overlap=deepest[0], deepest_overlap_relative=deepest[1],
+                     deepest_between=deepest[2])
+    if n_deep:
+        rep.problems.append(Problem(
+            "overlap",
+            f"{n_deep} initial overlap{'s' if n_deep != 1 else ''} deeper than "
+            f"{DEEP_OVERLAP:.0%} of the smaller radius ({n_pairs} pair and {n_wall} wall "
+            f"overlaps in all); the deepest, {deepest[2]}, is {_g(deepest[0])} = "
+            f"{deepest[1]:.0%} of the radius: the stored energy K delta^2/2 is released "
+            "in the first steps",
+            f"separate the discs before the run (move {deepest[2]} apart by {_g(deepest[0])}), "
+            "or start from a packing without overlaps (pycollide generate places discs "
+            "without overlap)"))
+
+    # ---- crowding: the hash the engine will build
+    if has_contact:
+        from . import _hash
+
+        H = scene.contact.thickness
+        reach = 2.0 * r_max + H
+        skin = DEFAULT_SKIN * reach
+        box = tuple(scene.periodic) if scene.periodic is not None else None
+        if box is not None:
+            lx, ly = scene.periodic.lengths
+            skin = min(skin, max(0.0, 0.5 * min(lx, ly) - reach))
+        cell = reach + skin
+        try:
+            snap = _hash.hash_cells(np.ascontiguousarray(x), cell, box, nthreads)
+        except FloatingPointError as e:
+            notes["hash_error"] = str(e)
+            snap = None
+        if snap is not None:
+            cx, cy = snap["cx"], snap["cy"]
+            cx, cy = cx - cx.min(), cy - cy.min()
+            span = int(cy.max()) + 1
+            if int(cx.max()) < (1 << 62) // span:      # one int64 key per cell
+                _, per_cell = np.unique(cx * span + cy, return_counts=True)
+            else:
+                _, per_cell = np.unique(np.stack([cx, cy], axis=1), axis=0, return_counts=True)
+            per_bucket = np.bincount(snap["bucket"], minlength=1)
+            worst = int(per_bucket.max())
+            notes.update(cell_size=cell, occupied_cells=len(per_cell),
+                         mean_per_cell=float(per_cell.mean()), max_per_cell=int(per_cell.max()),
+                         worst_bucket=worst, buckets=int(snap["nbuckets"]))
+            if worst > CROWDED_BUCKET:
+                rep.problems.append(Problem(
+                    "crowding",
+                    f"the spatial hash (cell {_g(cell)}, sized by the largest reach 2 r_max + H "
+                    f"plus skin) puts up to {int(per_cell.max())} discs in one cell and "
+                    f"{worst} in one bucket: every disc there tests ~{9 * worst} candidates "
+                    "per neighbour-list build",
+                    f"narrow the size range (r_max / r_min = {_g(r_max / r_min)}), or spread the "
+                    "crowded discs out; the run is correct but slow",
+                    severity="warning"))
+        if r_max / r_min > RADIUS_RATIO:
+            rep.problems.append(Problem(
+                "radius-ratio",
+                f"radius ratio r_max / r_min = {_g(r_max / r_min)} (over {RADIUS_RATIO:g}): the "
+                f"hash cells are sized by the largest disc ({_g(cell)}), ~{_g((cell / r_min) ** 2)} "
+                "x the area of the smallest, so small discs crowd the cells and are searched "
+                "against many far candidates",
+                f"keep r_max / r_min <= {RADIUS_RATIO:g} (e.g. treat the {_g(r_max)} discs as "
+                "fixed obstacles of a separate run, or model them as walls)",
+                severity="warning"))
+
+    # ---- float64 precision at the largest coordinate
+    lo = x.min(axis=0)
+    hi = x.max(axis=0)
+    if scene.periodic is not None:
+        b = scene.periodic
+        lo, hi = np.array([b.xmin, b.ymin]), np.array([b.xmax, b.ymax])
+    else:
+        reach_run = v1 * T + (0.5 * math.hypot(*scene.gravity) * T * T if scene.gravity else 0.0)
+        lo = lo - reach_run
+        hi = hi + reach_run
+        if scene.walls is not None:
+            w = scene.walls
+            lo = np.maximum(lo, [w.xmin, w.ymin])
+            hi = np.minimum(hi, [w.xmax, w.ymax])
+    max_abs = float(max(np.abs(lo).max(), np.abs(hi).max()))
+    ulp = float(np.spacing(max_abs)) if max_abs > 0 else 5e-324
+    v_typ = float(np.sqrt(np.mean(speed[movable] ** 2)))
+    v_source = "rms speed"
+    if v_typ == 0.0 and dv_g > 0:
+        v_typ = math.sqrt(2.0 * math.hypot(*scene.gravity) * r_min_mov)
+        v_source = "speed after falling one radius"
+    if v_typ == 0.0 and deep_launch > 0:
+        v_typ = deep_launch
+        v_source = "speed released by the deepest overlap"
+    scales = {}
+    if v_typ > 0:
+        scales["motion per step"] = v_typ * dt
+    gn = math.hypot(*scene.gravity) if scene.gravity is not None else 0.0
+    for s in (pair_light, wall_light):
+        if s is None:
+            continue
+        label = "contact" if s.name == "pair" else "wall"
+        if gn > 0:
+            scales[f"resting {label} overlap"] = float(m[movable].min()) * gn / s.K
+        elif v_typ > 0:
+            scales[f"{label} impact overlap"] = v_typ / s.omega
+    notes.update(max_coordinate=max_abs, ulp=ulp, typical_speed=v_typ,
+                 typical_speed_source=v_source, length_scales=scales)
+    if scales:
+        label, smallest = min(scales.items(), key=lambda kv: kv[1])
+        rounding = 0.5 * ulp / smallest
+        notes.update(smallest_scale=smallest, smallest_scale_kind=label, rounding=rounding)
+        if rounding > PRECISION_LIMIT:
+            # how near the origin the scene must sit: spacing(X)/2 <= limit * smallest
+            x_ok = PRECISION_LIMIT * smallest * 2.0 / np.finfo(float).eps
+            rep.problems.append(Problem(
+                "precision",
+                f"float64 at the largest coordinate |x| = {_g(max_abs)} is spaced {_g(ulp)}: "
+                f"rounding changes the smallest {label} ({_g(smallest)}) by up to "
+                f"{_g(rounding * 100)} % every step (limit {PRECISION_LIMIT * 100:g} %)",
+                f"shift the scene so that it lies near the origin (all |x| <= {_g(x_ok, 2)}); "
+                "pycollide works in absolute coordinates",
+            ))
+    return rep
+
+
+# ----------------------------------------------------------------------------- report text
+
+def _format(rep: CheckReport) -> str:
+    n = rep.notes
+    out = []
+    name = rep.scene or "<scene>"
+    out.append(f"pycollide check: {name}")
+    out.append(f"  {n['particles']} discs ({n['fixed']} fixed), {rep.integrator}, dt = {_g(rep.dt)}, "
+               f"{n['steps']} steps ({_g(n['duration'])} s)")
+    if n.get("nothing_moves"):
+        out.append("  every disc is fixed: nothing moves")
+        out.append("result: SAFE")
+        return "\n".join(out)
+
+    out.append("stiffness (omega = sqrt(K / m_eff), contact time pi / omega_damped):")
+    any_spring = False
+    for key, label in (("pair", "lightest pair"), ("pair_heaviest", "heaviest pair"),
+                       ("wall", "wall, lightest disc"), ("wall_heaviest", "wall, heaviest disc")):
+        s = n.get(key)
+        if s is None:
+            continue
+        any_spring = True
+        out.append(f"  {label:<20} K = {_g(s['K']):<8} m_eff = {_g(s['m_eff']):<8} "
+                   f"omega = {_g(s['omega']):<8} zeta = {_g(s['zeta'], 2):<6} "
+                   f"contact {_g(s['contact_time'])} s = {_g(s['steps_per_contact'])} steps")
+    if not any_spring:
+        out.append("  no contact springs (no 'contact', no walls): nothing to be unstable")
+    else:
+        parts = []
+        for name_, b in n["stable_dt"].items():
+            if math.isinf(b):
+                parts.append(f"{name_} any dt")
+            elif b == 0:
+                parts.append(f"{name_} none (unconditionally unstable)")
+            else:
+                parts.append(f"{name_} dt < {_g(b)}")
+        out.append("  stable dt: " + "; ".join(parts))
+        if not n["implicit_available"]:
+            out.append("  (implicit-euler is not in this build)")
+    out.append("speeds:")
+    out.append(f"  largest speed {_g(n['max_speed'])}"
+               + (f", + up to {_g(n['gravity_speedup'])} from gravity over the run"
+                  if n.get("gravity_speedup") else ""))
+    if "travel_per_step" in n:
+        out.append(f"  fastest approach {_g(n['approach_speed'])} -> {_g(n['travel_per_step'])} per "
+                   f"step = {_g(n['travel_per_step'] / n['r_min'])} x r_min "
+                   f"(limit {TUNNEL_FRACTION:g})")
+    for key, label in (("impact_overlap_pair", "pair"), ("impact_overlap_wall", "wall")):
+        if key in n:
+            out.append(f"  fastest {label} impact overlaps {_g(n[key])} = "
+                       f"{_g(n[key] / n['r_min'])} x r_min (limit {TUNNEL_FRACTION:g})")
+    out.append("initial overlaps:")
+    if n.get("overlapping_pairs", 0) or n.get("wall_overlaps", 0):
+        out.append(f"  {n['overlapping_pairs']} pairs, {n['wall_overlaps']} wall contacts; "
+                   f"{n['deep_overlaps']} deeper than {DEEP_OVERLAP:.0%} of the radius; deepest "
+                   f"{_g(n['deepest_overlap'])} ({n['deepest_overlap_relative']:.1%}) between "
+                   f"{n['deepest_between']}")
+    else:
+        out.append("  none")
+    if "cell_size" in n:
+        out.append("spatial hash (as the engine builds it):")
+        out.append(f"  cell {_g(n['cell_size'])}, {n['occupied_cells']} occupied cells, discs per "
+                   f"cell mean {_g(n['mean_per_cell'])} max {n['max_per_cell']}; fullest bucket "
+                   f"{n['worst_bucket']} of {n['buckets']} (limit {CROWDED_BUCKET}); radius ratio "
+                   f"{_g(n['radius_ratio'])} (limit {RADIUS_RATIO:g})")
+    elif "hash_error" in n:
+        out.append(f"spatial hash: {n['hash_error']}")
+    out.append("float64 precision:")
+    if "rounding" in n:
+        out.append(f"  largest coordinate {_g(n['max_coordinate'])}, spacing (ulp) {_g(n['ulp'])}; "
+                   f"smallest scale: {n['smallest_scale_kind']} {_g(n['smallest_scale'])} "
+                   f"({n['typical_speed_source']} {_g(n['typical_speed'])}); rounding "
+                   f"{_g(n['rounding'])} of it per step (limit {PRECISION_LIMIT:g})")
+    else:
+        out.append(f"  largest coordinate {_g(n['max_coordinate'])}; nothing moves at the start")
+    if rep.problems:
+        errs, warns = rep.errors, rep.warnings
+        head = "UNSAFE" if errs else "SAFE"
+        counts = []
+        if errs:
+            counts.append(f"{len(errs)} problem{'s' if len(errs) != 1 else ''}")
+        if warns:
+            counts.append(f"{len(warns)} warning{'s' if len(warns) != 1 else ''}")
+        out.append(f"result: {head} for {rep.integrator} at dt = {_g(rep.dt)} ({', '.join(counts)})")
+        for p in errs + warns:
+            tag = "problem" if p.severity == "error" else "warning"
+            out.append(f"  {tag} [{p.code}]: {p.message}")
+            out.append(f"      fix: {p.fix}")
+    else:
+        out.append(f"result: SAFE for {rep.integrator} at dt = {_g(rep.dt)}")
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- run-time guard
+
+class RunGuard:
+    """Watches a run: ``check_frame(frame)`` for every written frame raises
+    :class:`pycollide.simulation.InstabilityError` (step, particle, reason) when
+
+    * a position, velocity or energy is NaN or infinite (the particle named is the
+      first with a non-finite position or velocity, else the fastest one);
+    * the energy grew by more than a stable run of the integrator can produce (the
+      particle named is the fastest one).
+
+    The energy test.  With C >= 0 the exact dynamics never gain energy: the
+    total (kinetic + contact + wall + gravity potential) is conserved or falls.
+    The first frame seen gives the reference E0, and the scale S of the run is
+    its kinetic + contact + wall energy plus the work gravity can do over the
+    run (each disc's mass x |g| x the drop to the wall below it, or its
+    free-fall distance over the run when no wall stops it).  The quantity
+    tested is the kinetic + gravity part E_kg = E - (contact + wall energy) <= E:
+    a frame can land inside a contact that an under-resolved step entered deeply
+    (implicit-euler at large dt, any method at few steps per contact), which
+    shows as a transient spike of the overlap energy although nothing is
+    unstable; the exact dynamics has E_kg <= E <= E0 at every instant.  The
+    guard stops the run when E_kg - E0 > tol x S, with
+
+    * symplectic-euler, velocity-verlet: the energy of a stable linear spring
+      oscillates up to a factor G = 1/(1 - omega dt/2) (symplectic Euler) or
+      1/(1 - (omega dt)^2/4) (velocity Verlet) above its value at contact
+      start; tol = max(0.25, 2 (G - 1)) with omega dt of the stiffest spring
+      (capped at 1.9); a scene past the stability limit gets tol = 0.25, since
+      its growth is exponential;
+    * implicit-euler: tol = 0.25 (it only dissipates);
+    * explicit-euler: looser, tol = 1.0 (the energy may double the scale): it gains
+      energy in every contact even when it is stable with damping, and under
+      gravity it gains M h |g|^2 t / 2 more, which is added to the bound.
+
+    In a periodic box with gravity the wrapped positions make the gravity
+    potential jump, so the guard tests the kinetic energy against the bound of
+    the exact dynamics on E_m = kinetic + contact + wall energy,
+    sqrt(E_m) <= sqrt(E_m0) + |g| t sqrt(M/2) (dE_m/dt <= |g| sum m|v| <=
+    |g| sqrt(2 M E_m); M is the movable mass), plus the same tolerance.
+    """
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.integrator = scene.integrator
+        self.dt = scene.dt
+        movable = ~scene.fixed
+        self._movable = movable
+        self._mass = scene.masses
+        self.g = np.array(scene.gravity if scene.gravity is not None else (0.0, 0.0))
+        self.gn = float(np.hypot(*self.g))
+        self.mass_total = float(scene.masses[movable].sum())
+        self.periodic_gravity = scene.periodic is not None and self.gn > 0
+        pl, _, wl, _ = _springs(scene)
+        s_max = max((s.omega for s in (pl, wl) if s is not None), default=0.0) * scene.dt
+        self.omega_dt = s_max
+        self.tol = self.tolerance(scene.integrator, s_max)
+        # work gravity can do over the run
+        T = scene.steps * scene.dt
+        self.work_gravity = 0.0
+        if self.gn > 0 and movable.any():
+            x = scene.positions[movable]
+            sp = np.hypot(scene.velocities[movable, 0], scene.velocities[movable, 1])
+            free = sp * T + 0.5 * self.gn * T * T
+            drop = _drop_along_gravity(scene, x) if scene.periodic is None else np.full(len(x), np.inf)
+            self.work_gravity = float(np.sum(scene.masses[movable] * self.gn * np.minimum(drop, free)))
+        self.e0 = None
+        self.em0 = None
+        self.t0 = None
+        self.scale = None
+        self.allowed = None
+
+    @staticmethod
+    def tolerance(integrator: str, omega_dt: float) -> float:
+        """The relative energy growth (of the scale S) a stable run may show."""
+        if integrator == "explicit-euler":
+            return 1.0
+        if integrator == "implicit-euler" or omega_dt >= 2.0:
+            return 0.25
+        s = min(omega_dt, 1.9)
+        G = 1.0 / (1.0 - s / 2.0) if integrator == "symplectic-euler" else 1.0 / (1.0 - s * s / 4.0)
+        return max(0.25, 2.0 * (G - 1.0))
+
+    def _gravity_pe(self, positions: np.ndarray) -> float:
+        if self.gn == 0:
+            return 0.0
+        x = positions[self._movable]
+        return -float(np.dot(self._mass[self._movable], x @ self.g))
+
+    def _fastest(self, velocities: np.ndarray) -> int:
+        sp = np.einsum("ij,ij->i", velocities, velocities)
+        sp = np.where(np.isnan(sp), np.inf, sp)
+        return int(np.argmax(sp)) if len(sp) else -1
+
+    def check_frame(self, frame) -> None:
+        from .simulation import InstabilityError
+
+        x, v = frame.positions, frame.velocities
+        bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            what = "position" if not np.isfinite(x[i]).all() else "velocity"
+            raise InstabilityError(frame.step, i, f"non-finite {what} {x[i].tolist() if what == 'position' else v[i].tolist()}")
+        if not (math.isfinite(frame.kinetic) and math.isfinite(frame.potential)
+                and math.isfinite(frame.total)):
+            raise InstabilityError(frame.step, self._fastest(v),
+                                   f"non-finite energy (kinetic {frame.kinetic}, potential "
+                                   f"{frame.potential})")
+        pe_g = self._gravity_pe(x)
+        em = frame.total - pe_g                       # kinetic + contact + wall
+        if self.e0 is None:
+            self.e0, self.em0, self.t0 = frame.total, em, frame.time
+            self.scale = max(em, 0.0) + self.work_gravity
+            if self.periodic_gravity:
+                T = self.scene.steps * self.dt
+                self.scale = max(self.scale, (math.sqrt(max(em, 0.0))
+                                              + self.gn * T * math.sqrt(self.mass_total / 2)) ** 2)
+            # rounding of the summed energies (the gravity term can be large)
+            self.floor = 1e-9 * (self.scale + abs(frame.total) + abs(pe_g)) + 1e-300
+            return
+        t = frame.time - self.t0
+        allowed = self.tol * self.scale + self.floor
+        if self.integrator == "explicit-euler" and self.gn > 0:
+            allowed += 0.5 * self.mass_total * self.dt * self.gn ** 2 * t
+        if self.periodic_gravity:
+            ref = (math.sqrt(max(self.em0, 0.0)) + self.gn * t * math.sqrt(self.mass_total / 2)) ** 2
+            measured = frame.kinetic
+            label = "kinetic energy"
+            against = "the bound (sqrt(E0) + |g| t sqrt(M/2))^2"
+        else:
+            ref = self.e0
+            measured = frame.kinetic + pe_g
+            label = "kinetic + gravity energy"
+            against = "the initial total energy"
+        grown = measured - ref
+        if grown > allowed:
+            raise InstabilityError(
+                frame.step, self._fastest(v),
+                f"{label} {_g(measured, 6)} exceeds {against} {_g(ref, 6)} by {_g(grown)}, more "
+                f"than {_g(allowed)} = {self.tol:g} x the run's energy scale {_g(self.scale)}: a "
+                f"stable {self.integrator} run cannot gain that much (omega dt = "
+                f"{_g(self.omega_dt)})")
+
+
+# ----------------------------------------------------------------------------- command line
+
+def add_arguments(parser) -> None:
+    from .cli import _nonneg_int, _positive_float
+
+    parser.description = ("Stability and extreme-case report for a scene: stiffness and stable dt "
+                          "per integrator, steps per contact, tunnelling, initial overlaps, hash "
+                          "crowding, float64 precision.  Exit 0 when safe, 1 when unsafe, 2 on a "
+                          "bad scene.")
+    parser.add_argument("scene", help="scene file (pycollide 1 format)")
+    parser.add_argument("--integrator", choices=INTEGRATORS, help="override the scene's integrator")
+    parser.add_argument("--dt", type=_positive_float, metavar="H", help="override the scene's dt")
+    parser.add_argument("--steps", type=_nonneg_int, metavar="N", help="override the scene's steps")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def run(args) -> int:
+    from .scenefile import load_scene
+
+    try:
+        scene = load_scene(args.scene)
+        changes = {k: getattr(args, k) for k in ("integrator", "dt", "steps")
+                   if getattr(args, k, None) is not None}
+        if changes:
+            try:
+                scene = scene.replace(**changes)
+            except SceneError as e:
+                raise SceneError(f"command line override: {e.message}") from None
+    except SceneError as e:
+        print(f"pycollide: error: {e}", file=sys.stderr)
+        return 2
+    rep = check_scene(scene)
+    if getattr(args, "json", False):
+        print(json.dumps(rep.to_dict(), indent=1))
+    else:
+        print(rep.format())
+    return 0 if rep.safe else 1
