@@ -79,8 +79,9 @@ the simulation's, unchanged.
 Cost
 ----
 Frames are buffered and sent with ``send_columns`` in batches of at most 4 MiB
-or 256 frames, at least every 0.5 s (so a live viewer lags by at most that),
-and at :meth:`Recorder.close`; the arrays are handed to Rerun as zero-copy
+or 256 frames, at least every 0.5 s, at once when frames come more than
+0.125 s apart (so a live viewer lags by at most about 0.5 s), and at
+:meth:`Recorder.close`; the arrays are handed to Rerun as zero-copy
 Arrow arrays.  (Batches much larger than a few MiB made Rerun's writer
 slower, not faster.)  ``tools/bench_recording.py`` measures it against one ``rr.log`` per
 frame.  A frame costs 12 bytes per moving disc (positions float32, colour
@@ -283,8 +284,8 @@ class Recorder:
 
     Keyword-only: ``speed_scale`` (fix ``v_ref``); ``flush_every`` (most frames
     per batch, 256), ``flush_bytes`` (most buffered bytes, 4 MiB) and
-    ``flush_seconds`` (longest a frame waits, 0.5 s; a live viewer lags by at
-    most that); ``recording_id``; ``mode`` (``"columns"``: batched
+    ``flush_seconds`` (longest a batch is held, 0.5 s; frames arriving more
+    than a quarter of it apart are sent at once); ``recording_id``; ``mode`` (``"columns"``: batched
     ``send_columns``, the default; ``"log"``: one ``rr.log`` per entity and
     frame, kept for the benchmark).
 
@@ -356,7 +357,7 @@ class Recorder:
 
         self._buf: list = []
         self._pending: collections.deque = collections.deque()
-        self._last_flush = time.monotonic()
+        self._last_flush = self._last_frame = time.monotonic()
         self.frames_logged = 0
 
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4().hex)
@@ -519,8 +520,13 @@ class Recorder:
         else:
             self._buf.append(item)
             self._buf_bytes += self._nbytes(item)
-            if (len(self._buf) >= self.flush_every or self._buf_bytes >= self.flush_bytes
-                    or time.monotonic() - self._last_flush >= self.flush_seconds):
+            now = time.monotonic()
+            # frames slower than flush_seconds/4 apart gain nothing from batching: send each at
+            # once, so that a slow run's frames never sit in the buffer until the next one
+            slow = now - self._last_frame >= 0.25 * self.flush_seconds
+            self._last_frame = now
+            if (slow or len(self._buf) >= self.flush_every or self._buf_bytes >= self.flush_bytes
+                    or now - self._last_flush >= self.flush_seconds):
                 self.flush()
         self.frames_logged += 1
 

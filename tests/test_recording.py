@@ -478,8 +478,11 @@ def test_render_png(tmp_path):
 
 
 def _simulation_available():
+    """The compiled kernels load (a checkout that was not built in place has none)."""
     try:
-        from pycollide.simulation import Simulation  # noqa: F401
+        two = pc.Scene(positions=[[0.0, 0.0], [3.0, 0.0]], velocities=[[0, 0], [0, 0]],
+                       masses=[1, 1], radii=[0.5, 0.5], dt=1e-3, steps=1)
+        pc.Simulation(two, threads=1).step(1)
         return True
     except Exception:
         return False
@@ -526,3 +529,33 @@ def test_cli_simulate_rrd(tmp_path):
     assert sorted(temporal["/world/particles"]) == [0, 10, 20, 30]
     assert "/world/cells" in temporal and "/world/contacts" in temporal
     assert "/world/velocities" not in temporal
+
+
+PILE = ROOT / "examples" / "pile.txt"
+
+
+@pytest.mark.skipif(not _simulation_available() or not PILE.exists(),
+                    reason="pycollide CLI / compiled kernels or examples/pile.txt not available")
+def test_cli_sigterm_keeps_a_verified_recording(tmp_path):
+    out = tmp_path / "term.rrd"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([PKG_PARENT, os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-m", "pycollide", "simulate", str(PILE), "--rrd", str(out),
+                             "--every", "100", "--quiet", "--threads", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            env=env)
+    try:
+        deadline = time.monotonic() + 30
+        while not (out.exists() and out.stat().st_size > 20000):   # some frames are on disk
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "no frames written within 30 s"
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0 and "terminated" in err, err
+    assert rrd_verify(out).returncode == 0
+    temporal, _ = read_rrd(out)
+    steps = sorted(temporal["/world/particles"])
+    assert len(steps) >= 2 and steps == list(range(0, 100 * len(steps), 100))
