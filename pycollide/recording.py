@@ -27,7 +27,8 @@ Entities (all in world units; the 2-D view shows ``+y`` up, see below):
                       data (they never move; should a frame show one moved, its
                       positions are logged from then on as well).
 ``world/cells``       overlay ``cells``: every occupied spatial-hash cell as an
-                      outline box (lower-left corner ``origin + cell * size``);
+                      outline box (lower-left corner ``CellInfo.corners()``, i.e.
+                      ``origin + cell * size`` of the cell's radius class);
                       slate (#5a6e8c) for a cell alone in its hash bucket,
                       red (#ff2828) for an *aliased* cell, one sharing its
                       bucket with another occupied cell (the hash collisions the
@@ -567,17 +568,22 @@ class Recorder:
         return seg
 
     def _cells(self, info):
+        """(centers, half sizes, colours) of the occupied cells, float32/uint32."""
         if info is None:
             z = np.zeros((0, 2), np.float32)
             return z, z, np.zeros(0, np.uint32)
-        size = np.asarray(info.size, float)
-        origin = np.asarray(info.origin, float)
         cells = np.asarray(info.cells, np.int64).reshape(-1, 2)
-        centers = (origin + (cells + 0.5) * size).astype(np.float32)
+        if hasattr(info, "sizes"):        # per-cell sides (cells of several radius classes)
+            sizes = np.asarray(info.sizes(), np.float64).reshape(-1, 2)
+            corners = np.asarray(info.corners(), np.float64).reshape(-1, 2)
+        else:
+            sizes = np.broadcast_to(np.asarray(info.size, np.float64), cells.shape)
+            corners = np.asarray(info.origin, np.float64) + cells * sizes
+        half = 0.5 * sizes
+        centers = (corners + half).astype(np.float32)
         colors = self._aliased_rgba[np.asarray(info.aliased, bool).astype(np.intp)]
         # Boxes2D draws as many boxes as it has half sizes: one per cell, not one splatted
-        half = np.broadcast_to((0.5 * size).astype(np.float32), centers.shape)
-        return centers, half, colors
+        return centers, np.ascontiguousarray(half, np.float32), colors
 
     # ----------------------------------------------------------- arrow helpers
     def _vec2(self, a: np.ndarray):

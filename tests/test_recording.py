@@ -14,6 +14,7 @@ and is skipped, saying so, without one.
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import os
 import re
@@ -239,9 +240,9 @@ def test_overlays_equal_logged_data(tmp_path):
         centers = _np(row["Boxes2D:centers"])
         half = _np(row["Boxes2D:half_sizes"])
         size = np.asarray(f.cells.size)
+        np.testing.assert_allclose(half * 2, np.broadcast_to(size, half.shape), rtol=1e-6)
         cells = np.rint((centers - half - np.asarray(f.cells.origin)) / size).astype(np.int64)
         np.testing.assert_array_equal(cells, f.cells.cells)
-        np.testing.assert_allclose(half * 2, np.broadcast_to(size, half.shape), rtol=1e-6)
         colors = _np(row["Boxes2D:colors"])
         assert len(set(colors[f.cells.aliased])) == 1 and len(set(colors[~f.cells.aliased])) == 1
         assert f.cells.aliased.any() and (~f.cells.aliased).any()
@@ -259,6 +260,25 @@ def test_overlays_equal_logged_data(tmp_path):
         np.testing.assert_array_equal(_np(row["Arrows2D:origins"]), f.positions[mov].astype(np.float32))
         np.testing.assert_array_equal(_np(row["Arrows2D:vectors"]),
                                       (f.velocities[mov] * rec.arrow_tau).astype(np.float32))
+
+
+@pytest.mark.skipif("level_sizes" not in {f.name for f in dataclasses.fields(CellInfo)},
+                    reason="CellInfo has no radius classes (level / level_sizes)")
+def test_cells_of_several_radius_classes(tmp_path):
+    """Cells of each radius class are drawn with their own side, from CellInfo.corners()."""
+    scene = make_scene(n=60)
+    f = next(frames(scene, 1))
+    cells = np.array([[0, 0], [3, 1], [1, 1], [-2, 5]], np.int64)
+    info = CellInfo(cells=cells, aliased=np.array([False, True, False, False]),
+                    buckets=np.arange(4), origin=(-1.0, 2.0), size=(1.0, 1.0),
+                    level=np.array([0, 0, 1, 1]), level_sizes=np.array([[1.0, 1.0], [2.5, 2.5]]))
+    f.cells = info
+    path = tmp_path / "levels.rrd"
+    record(path, scene, [f], overlays={"cells"})
+    row = read_rrd(path)[0]["/world/cells"][0]
+    centers, half = _np(row["Boxes2D:centers"]), _np(row["Boxes2D:half_sizes"])
+    np.testing.assert_allclose(half * 2, info.sizes(), rtol=1e-6)
+    np.testing.assert_allclose(centers - half, info.corners(), rtol=1e-6)
 
 
 def test_only_the_overlays_asked_for(tmp_path):
