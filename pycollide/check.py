@@ -352,6 +352,52 @@ def _springs(scene: Scene):
     return pair_light, pair_heavy, wall_light, wall_heavy
 
 
+def _hash_levels(scene: Scene, nthreads: int, notes: dict) -> list:
+    """Occupancy of the spatial hash the kernels build for these positions: one dict per
+    radius class (cell, occupied_cells, mean/max_per_cell, worst_bucket, buckets).
+
+    Works with both hash layouts: one hash whose cell is the largest reach plus the
+    engine's default skin (``hash_cells(x, cell, box, threads)``), or one hash per radius
+    class (``hash_cells(x, radii, thickness, box, threads)`` -> list)."""
+    from . import _hash
+
+    x = np.ascontiguousarray(scene.positions)
+    H = scene.contact.thickness
+    box = tuple(scene.periodic) if scene.periodic is not None else None
+    reach = 2.0 * float(scene.radii.max()) + H
+    skin = DEFAULT_SKIN * reach
+    if box is not None:
+        lx, ly = scene.periodic.lengths
+        skin = min(skin, max(0.0, 0.5 * min(lx, ly) - reach))
+    try:
+        try:
+            snaps = _hash.hash_cells(x, np.ascontiguousarray(scene.radii), H, box, nthreads)
+        except TypeError:
+            snaps = _hash.hash_cells(x, reach + skin, box, nthreads)
+    except (FloatingPointError, MemoryError) as e:
+        notes["hash_error"] = str(e)
+        return []
+    if isinstance(snaps, dict):
+        snaps = [snaps]
+    out = []
+    for snap in snaps:
+        cx, cy = np.asarray(snap["cx"]), np.asarray(snap["cy"])
+        if len(cx) == 0:
+            continue
+        cx, cy = cx - cx.min(), cy - cy.min()
+        span = int(cy.max()) + 1
+        if int(cx.max()) < (1 << 62) // span:      # one int64 key per cell
+            _, per_cell = np.unique(cx * span + cy, return_counts=True)
+        else:
+            _, per_cell = np.unique(np.stack([cx, cy], axis=1), axis=0, return_counts=True)
+        per_bucket = np.bincount(np.asarray(snap["bucket"]))
+        out.append({"cell": float(snap["size"][0]), "discs": int(len(cx)),
+                    "occupied_cells": int(len(per_cell)),
+                    "mean_per_cell": float(per_cell.mean()), "max_per_cell": int(per_cell.max()),
+                    "worst_bucket": int(per_bucket.max()), "buckets": int(snap["nbuckets"])})
+    return out
+
+
 # ----------------------------------------------------------------------------- the check
 
 def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
@@ -474,16 +520,18 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
             drop = _drop_along_gravity(scene, x)
             dmax = float(drop[movable].max())
             dv_g = min(gn * T, math.sqrt(2.0 * gn * dmax)) if math.isfinite(dmax) else gn * T
+    # gravity changes relative speeds only where something holds discs back
+    dv_rel = dv_g if (scene.walls is not None or scene.fixed.any()) else 0.0
     notes.update(max_speed=v1, gravity_speedup=dv_g)
     tunnel_msgs, tunnel_fixes = [], []
     lim = TUNNEL_FRACTION * r_min
     if has_contact or wall_light is not None:
-        v_app = (v1 + v2 + dv_g) if has_contact else (v1 + dv_g)
+        v_app = (v1 + v2 + dv_rel) if has_contact else (v1 + dv_g)
         travel = v_app * dt
         notes.update(approach_speed=v_app, travel_per_step=travel)
         if travel > lim:
             tunnel_msgs.append(
-                f"the fastest approach ({_g(v_app)} m/s{', gravity included' if dv_g else ''}) "
+                f"the fastest approach ({_g(v_app)} m/s{', gravity included' if dv_rel else ''}) "
                 f"covers {_g(travel)} per step, {_g(travel / r_min)} x the smallest radius "
                 f"{_g(r_min)}: a disc can jump into or past another in one step")
             tunnel_fixes.append(f"use dt <= {_floor_sig(lim / v_app)}")
@@ -496,14 +544,14 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
         other = np.where(sp >= v1, v2, v1)
         m_big = math.inf if scene.fixed.any() else float(mm.max())
         m_eff = mm if math.isinf(m_big) else mm * m_big / (mm + m_big)
-        ov = (sp + other + dv_g) * np.sqrt(m_eff / K)
+        ov = (sp + other + dv_rel) * np.sqrt(m_eff / K)
         k = int(np.argmax(ov))
         notes["impact_overlap_pair"] = float(ov[k])
         if ov[k] > lim:
             need = K * (float(ov[k]) / lim) ** 2
             tunnel_msgs.append(
                 f"contacts are too soft for the speeds: the fastest impact "
-                f"({_g(float(sp[k] + other[k] + dv_g))} m/s, m_eff = {_g(float(m_eff[k]))}) "
+                f"({_g(float(sp[k] + other[k] + dv_rel))} m/s, m_eff = {_g(float(m_eff[k]))}) "
                 f"overlaps by {_g(float(ov[k]))} = {_g(float(ov[k]) / r_min)} x the smallest "
                 f"radius at K = {_g(K)}: a disc can squeeze through others")
             tunnel_fixes.append(f"raise the contact K to >= {_g(need)} "
@@ -583,55 +631,47 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
             "or start from a packing without overlaps (pycollide generate places discs "
             "without overlap)"))
 
-    # ---- crowding: the hash the engine will build
+    # ---- crowding: the hash as the kernels build it
     if has_contact:
-        from . import _hash
-
-        H = scene.contact.thickness
-        reach = 2.0 * r_max + H
-        skin = DEFAULT_SKIN * reach
-        box = tuple(scene.periodic) if scene.periodic is not None else None
-        if box is not None:
-            lx, ly = scene.periodic.lengths
-            skin = min(skin, max(0.0, 0.5 * min(lx, ly) - reach))
-        cell = reach + skin
-        try:
-            snap = _hash.hash_cells(np.ascontiguousarray(x), cell, box, nthreads)
-        except FloatingPointError as e:
-            notes["hash_error"] = str(e)
-            snap = None
-        if snap is not None:
-            cx, cy = snap["cx"], snap["cy"]
-            cx, cy = cx - cx.min(), cy - cy.min()
-            span = int(cy.max()) + 1
-            if int(cx.max()) < (1 << 62) // span:      # one int64 key per cell
-                _, per_cell = np.unique(cx * span + cy, return_counts=True)
-            else:
-                _, per_cell = np.unique(np.stack([cx, cy], axis=1), axis=0, return_counts=True)
-            per_bucket = np.bincount(snap["bucket"], minlength=1)
-            worst = int(per_bucket.max())
-            notes.update(cell_size=cell, occupied_cells=len(per_cell),
-                         mean_per_cell=float(per_cell.mean()), max_per_cell=int(per_cell.max()),
-                         worst_bucket=worst, buckets=int(snap["nbuckets"]))
-            if worst > CROWDED_BUCKET:
+        levels = _hash_levels(scene, nthreads, notes)
+        if levels:
+            worst_level = max(levels, key=lambda lv: lv["worst_bucket"])
+            notes.update(hash_levels=len(levels), cell_size=worst_level["cell"],
+                         occupied_cells=sum(lv["occupied_cells"] for lv in levels),
+                         mean_per_cell=float(sum(lv["mean_per_cell"] * lv["occupied_cells"]
+                                                 for lv in levels)
+                                             / max(1, sum(lv["occupied_cells"] for lv in levels))),
+                         max_per_cell=max(lv["max_per_cell"] for lv in levels),
+                         worst_bucket=worst_level["worst_bucket"],
+                         buckets=worst_level["buckets"], levels=levels)
+            if worst_level["worst_bucket"] > CROWDED_BUCKET:
+                how = ("sized by the largest reach 2 r_max + H plus skin" if len(levels) == 1
+                       else f"radius class {levels.index(worst_level)} of {len(levels)}")
                 rep.problems.append(Problem(
                     "crowding",
-                    f"the spatial hash (cell {_g(cell)}, sized by the largest reach 2 r_max + H "
-                    f"plus skin) puts up to {int(per_cell.max())} discs in one cell and "
-                    f"{worst} in one bucket: every disc there tests ~{9 * worst} candidates "
-                    "per neighbour-list build",
-                    f"narrow the size range (r_max / r_min = {_g(r_max / r_min)}), or spread the "
-                    "crowded discs out; the run is correct but slow",
+                    f"the spatial hash (cell {_g(worst_level['cell'])}, {how}) puts up to "
+                    f"{worst_level['max_per_cell']} discs in one cell and "
+                    f"{worst_level['worst_bucket']} in one bucket: every disc there tests "
+                    f"~{9 * worst_level['worst_bucket']} candidates per neighbour-list build",
+                    f"spread the crowded discs out or narrow the size range "
+                    f"(r_max / r_min = {_g(r_max / r_min)}); the run is correct but slow",
                     severity="warning"))
         if r_max / r_min > RADIUS_RATIO:
+            touching = math.pi * (r_max / r_min + 1.0)
+            if notes.get("hash_levels", 1) == 1:
+                why = (f"the hash cells are sized by the largest disc ({_g(notes.get('cell_size'))}), "
+                       f"~{_g((notes.get('cell_size', 2 * r_max) / r_min) ** 2)} x the area of the "
+                       "smallest, so small discs crowd the cells; ")
+            else:
+                why = f"(the hash splits the discs into {notes['hash_levels']} radius classes) "
             rep.problems.append(Problem(
                 "radius-ratio",
-                f"radius ratio r_max / r_min = {_g(r_max / r_min)} (over {RADIUS_RATIO:g}): the "
-                f"hash cells are sized by the largest disc ({_g(cell)}), ~{_g((cell / r_min) ** 2)} "
-                "x the area of the smallest, so small discs crowd the cells and are searched "
-                "against many far candidates",
-                f"keep r_max / r_min <= {RADIUS_RATIO:g} (e.g. treat the {_g(r_max)} discs as "
-                "fixed obstacles of a separate run, or model them as walls)",
+                f"radius ratio r_max / r_min = {_g(r_max / r_min)} (over {RADIUS_RATIO:g}): {why}"
+                f"a largest disc touches up to ~{touching:.0f} of the smallest at once (long "
+                "neighbour rows), and the smallest set the time step, tunnelling and "
+                "precision limits above",
+                f"keep r_max / r_min <= {RADIUS_RATIO:g} where the physics allows (e.g. model "
+                f"the {_g(r_max)} discs as fixed obstacles or walls); the run is correct",
                 severity="warning"))
 
     # ---- float64 precision at the largest coordinate
@@ -708,9 +748,12 @@ def _format(rep: CheckReport) -> str:
     any_spring = False
     for key, label in (("pair", "lightest pair"), ("pair_heaviest", "heaviest pair"),
                        ("wall", "wall, lightest disc"), ("wall_heaviest", "wall, heaviest disc")):
+        # (a pair with a fixed disc has m_eff = the movable mass)
         s = n.get(key)
         if s is None:
             continue
+        if key.endswith("_heaviest") and s["m_eff"] == n[key[:-len("_heaviest")]]["m_eff"]:
+            continue          # one mass: the same line again
         any_spring = True
         out.append(f"  {label:<20} K = {_g(s['K']):<8} m_eff = {_g(s['m_eff']):<8} "
                    f"omega = {_g(s['omega']):<8} zeta = {_g(s['zeta'], 2):<6} "
@@ -750,11 +793,14 @@ def _format(rep: CheckReport) -> str:
     else:
         out.append("  none")
     if "cell_size" in n:
-        out.append("spatial hash (as the engine builds it):")
-        out.append(f"  cell {_g(n['cell_size'])}, {n['occupied_cells']} occupied cells, discs per "
-                   f"cell mean {_g(n['mean_per_cell'])} max {n['max_per_cell']}; fullest bucket "
-                   f"{n['worst_bucket']} of {n['buckets']} (limit {CROWDED_BUCKET}); radius ratio "
-                   f"{_g(n['radius_ratio'])} (limit {RADIUS_RATIO:g})")
+        out.append("spatial hash (as the kernels build it):")
+        for k, lv in enumerate(n["levels"]):
+            label = f"  class {k}: " if len(n["levels"]) > 1 else "  "
+            out.append(f"{label}cell {_g(lv['cell'])}, {lv['discs']} discs in {lv['occupied_cells']} "
+                       f"cells, per cell mean {_g(lv['mean_per_cell'])} max {lv['max_per_cell']}; "
+                       f"fullest bucket {lv['worst_bucket']} of {lv['buckets']} "
+                       f"(limit {CROWDED_BUCKET})")
+        out.append(f"  radius ratio {_g(n['radius_ratio'])} (limit {RADIUS_RATIO:g})")
     elif "hash_error" in n:
         out.append(f"spatial hash: {n['hash_error']}")
     out.append("float64 precision:")
