@@ -4,12 +4,12 @@ A :class:`Recorder` turns the :class:`~pycollide.frames.Frame` objects the
 stepping loop writes into a Rerun recording: an ``.rrd`` file, a live stream to
 a running viewer (``connect``), or both.
 
-    >>> rec = Recorder(scene, "out.rrd", overlays=parse_overlays("cells,contacts"))
-    >>> try:
-    ...     for frame in frames:
-    ...         rec.log_frame(frame)
-    ... finally:
-    ...     rec.close()          # always: this writes the file's footer
+    rec = Recorder(scene, "out.rrd", overlays=parse_overlays("cells,contacts"))
+    try:
+        for frame in frames:
+            rec.log_frame(frame)
+    finally:
+        rec.close()          # always: this writes the file's footer
 
 What the recording holds
 ------------------------
@@ -84,8 +84,8 @@ or 256 frames, at least every 0.5 s, at once when frames come more than
 0.125 s apart (so a live viewer lags by at most about 0.5 s), and at
 :meth:`Recorder.close`; the arrays are handed to Rerun as zero-copy
 Arrow arrays.  (Batches much larger than a few MiB made Rerun's writer
-slower, not faster.)  ``tools/bench_recording.py`` measures it against one ``rr.log`` per
-frame.  A frame costs 12 bytes per moving disc (positions float32, colour
+slower, not faster.)  ``tools/bench_recording.py`` measures it against one
+``rr.log`` per frame.  A frame costs 12 bytes per moving disc (positions float32, colour
 RGBA8) before the overlays.
 
 Stopping early
@@ -286,9 +286,9 @@ class Recorder:
     Keyword-only: ``speed_scale`` (fix ``v_ref``); ``flush_every`` (most frames
     per batch, 256), ``flush_bytes`` (most buffered bytes, 4 MiB) and
     ``flush_seconds`` (longest a batch is held, 0.5 s; frames arriving more
-    than a quarter of it apart are sent at once); ``recording_id``; ``mode`` (``"columns"``: batched
-    ``send_columns``, the default; ``"log"``: one ``rr.log`` per entity and
-    frame, kept for the benchmark).
+    than a quarter of it apart are sent at once); ``recording_id``; ``mode``
+    (``"columns"``: batched ``send_columns``, the default; ``"log"``: one
+    ``rr.log`` per entity and frame, kept for the benchmark).
 
     At least one of ``path`` and ``connect`` is required.  Always :meth:`close`
     it (a ``finally``, or ``with Recorder(...) as rec:``): a default SIGTERM
