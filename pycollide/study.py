@@ -971,6 +971,10 @@ def _report(res: StudyResult, det_notes, threshold, n_workers, per_run, png_note
                          "scales like dt^p and is meaningless")
             lines.append(f"  horizon limited from {m['horizon_requested']:.4g} s to T = {T:.4g} s "
                          "(the last sample time before the separation)")
+            if d["culprit"] in res.fits:
+                lines.append(f"  the first to separate is {d['culprit']} at the coarsest dt: "
+                             "without it (--integrators) or with smaller dts the horizon can "
+                             "be longer")
             pair = m["pair"]
             pc, pt = np.array(pair["change"]), np.array(pair["t"])
             over = np.flatnonzero(pc > threshold)
@@ -1145,9 +1149,13 @@ def _plot(res: StudyResult, path: str) -> None:
                 a.axhline(change, color="grey", ls=":", lw=1)
             a2.text(res.plan.dts[-1], change, " reference change", color="grey", va="bottom",
                     fontsize=8)
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     for a in (a1, a2):
+        lo, hi = a.get_xlim()
+        if hi / lo < 30:           # less than ~1.5 decades: label 1, 2, 5 x 10^k
+            a.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+            a.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.0e}"))
         a.xaxis.set_minor_formatter(NullFormatter())
         a.grid(True, which="major", alpha=0.3)
         a.legend(fontsize=8)
