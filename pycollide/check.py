@@ -28,7 +28,9 @@ Problem codes (severity ``error`` makes the scene unsafe, exit 1;
 code                   severity  condition
 =====================  ========  =============================================
 ``stiffness``          error     dt >= the stable bound of the integrator
-``steps-per-contact``  warning   contact time / dt < 20 (stable, but coarse)
+``steps-per-contact``  warning   contact time / dt < 20 (stable, but coarse);
+                       error     < 5 for the explicit integrators (collisions
+                                 no longer keep their energy, measured)
 ``tunnelling``         error     a disc moves more than r_min / 2 in one step,
                                  or the fastest impact overlaps by more than
                                  r_min / 2 (contacts too soft for the speed)
@@ -59,7 +61,8 @@ CODES = ("stiffness", "steps-per-contact", "tunnelling", "overlap", "precision",
          "radius-ratio")
 
 # thresholds (docs/check.md explains each)
-MIN_STEPS_PER_CONTACT = 20.0
+MIN_STEPS_PER_CONTACT = 20.0     # below: a warning (coarse)
+MIN_STEPS_HARD = 5.0             # below, for the explicit integrators: an error
 TUNNEL_FRACTION = 0.5          # of the smallest radius: travel per step, impact overlap
 DEEP_OVERLAP = 0.1             # of the smaller radius of the pair (of the disc, for walls)
 PRECISION_LIMIT = 1e-3         # ulp/2 against the smallest motion per step / overlap scale
@@ -451,63 +454,74 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
         bounds[name] = min((stable_dt(name, s.omega, s.zeta) for s in springs), default=math.inf)
     notes["stable_dt"] = bounds
     implicit_fix = " or implicit-euler" if notes["implicit_available"] else ""
-    stiffness_flagged = False
-    if integ in EXPLICIT:
-        for s in springs:
-            bound = stable_dt(integ, s.omega, s.zeta)
-            if dt < bound:
-                continue
-            stiffness_flagged = True
-            what = ("contact (lightest pair, m_eff = %s)" % _g(s.m_eff) if s.name == "pair"
-                    else "wall (lightest disc, m = %s)" % _g(s.m_eff))
-            kname = "K" if s.name == "pair" else "wall K"
-            spc = s.contact_time / dt
+    for s in springs:
+        what = ("contact (lightest pair, m_eff = %s)" % _g(s.m_eff) if s.name == "pair"
+                else "wall (lightest disc, m = %s)" % _g(s.m_eff))
+        kname = "K" if s.name == "pair" else "wall K"
+        spc = s.contact_time / dt
+        floor_dt = s.contact_time / MIN_STEPS_HARD      # explicit methods need this many
+        fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
+        bound = stable_dt(integ, s.omega, s.zeta)
+        if integ in EXPLICIT and dt >= bound:
             sp = stable_dt("symplectic-euler", s.omega, s.zeta)
             vv = stable_dt("velocity-verlet", s.omega, s.zeta)
-            good = _floor_sig(min(sp, vv, s.contact_time / MIN_STEPS_PER_CONTACT))
             if bound == 0.0:
                 msg = (f"explicit-euler is unconditionally unstable for an undamped spring: the "
                        f"{what} (omega = {_g(s.omega)} rad/s) gains energy in every contact, "
                        f"by a factor 1 + (omega dt)^2 = {_g(1 + (s.omega * dt) ** 2)} per step")
+                ok_here = dt < min(sp, vv) and dt <= floor_dt
                 fix = (f"use symplectic-euler or velocity-verlet (stable here for dt < "
-                       f"{_g(min(sp, vv))}"
-                       + ("; this dt is inside that" if dt < min(sp, vv) else f", so also dt <= {good}")
+                       f"{_g(min(sp, vv))}; "
+                       + ("this dt is fine for them" if ok_here else
+                          f"with dt <= {_floor_sig(min(min(sp, vv) * (1 - 1e-9), floor_dt))}")
                        + f"){implicit_fix}")
             else:
-                limit = _floor_sig(bound)
+                good = _floor_sig(min(bound * (1 - 1e-9), floor_dt))
                 msg = (f"{integ} is unstable at dt = {_g(dt)} for the {what}: {kname} = "
                        f"{_g(s.K)}, omega = sqrt(K/m_eff) = {_g(s.omega)} rad/s, "
                        f"damping ratio {_g(s.zeta, 2)}, stable only for dt < {_g(bound)} "
                        f"(omega dt = {_g(s.omega * dt)}; a contact lasts {_g(spc)} steps)")
-                k_ok = _floor_sig((stable_step(integ, s.zeta) / dt) ** 2 * s.m_eff)
-                fix = (f"use dt <= {limit}{implicit_fix} (dt <= "
-                       f"{_floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)} for "
-                       f"{MIN_STEPS_PER_CONTACT:g} steps per contact), or a softer "
-                       f"{kname} <= {_g(k_ok)}")
+                # the stiffness that gives MIN_STEPS_HARD steps per contact at this dt
+                w_ok = min(math.pi / (MIN_STEPS_HARD * dt), stable_step(integ, s.zeta) / dt)
+                k_ok = _floor_sig(w_ok ** 2 * s.m_eff)
+                fix = (f"use dt <= {good}{implicit_fix} (the stability limit is dt < "
+                       f"{_floor_sig(bound * (1 - 1e-9))}, and a collision needs >= "
+                       f"{MIN_STEPS_HARD:g} steps to keep its energy; {MIN_STEPS_PER_CONTACT:g} "
+                       f"steps per contact: dt <= {fine_dt}), or a softer {kname} <= {_g(k_ok)}")
             rep.problems.append(Problem("stiffness", msg, fix))
-
-    # ---- steps per contact (stable, but is it resolved?)
-    if not stiffness_flagged:
-        for s in springs:
-            spc = s.contact_time / dt
-            if spc >= MIN_STEPS_PER_CONTACT:
-                continue
-            what = "a pair contact (lightest pair)" if s.name == "pair" else "a wall contact (lightest disc)"
-            extra = ""
-            if integ == "implicit-euler":
-                extra = ("; implicit-euler stays stable but damps such a contact numerically "
-                         "(the bounce loses energy)")
-            elif integ in EXPLICIT:
-                extra = (f"; discs held by several contacts at once (a packed pile) are stable "
-                         f"only for dt < {_g(stable_dt(integ, s.omega * math.sqrt(3), s.zeta))} "
-                         "(sqrt(3) x omega for a hexagonal packing)")
+            continue
+        if spc >= MIN_STEPS_PER_CONTACT:
+            continue
+        who = "a pair contact (lightest pair)" if s.name == "pair" else "a wall contact (lightest disc)"
+        if integ == "implicit-euler":
             rep.problems.append(Problem(
                 "steps-per-contact",
-                f"{what} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} "
-                f"(under {MIN_STEPS_PER_CONTACT:g}){extra}",
-                f"use dt <= {_floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)} for "
-                f"{MIN_STEPS_PER_CONTACT:g} steps per contact",
+                f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} (under "
+                f"{MIN_STEPS_PER_CONTACT:g}): implicit-euler stays stable but damps such a contact "
+                "numerically (the bounce loses energy)",
+                f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
                 severity="warning"))
+            continue
+        packed = stable_dt(integ, s.omega * math.sqrt(3), s.zeta)
+        if spc < MIN_STEPS_HARD:
+            rep.problems.append(Problem(
+                "steps-per-contact",
+                f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)}: stable "
+                f"for an isolated spring (dt < {_g(bound)}), but with fewer than "
+                f"{MIN_STEPS_HARD:g} steps per contact every collision changes the energy by a "
+                f"large random amount (measured: it wanders by 2x within 200 collisions from "
+                f"omega dt ~ 0.7, here {_g(s.omega * dt)}), and packed discs are stable only for "
+                f"dt < {_g(packed)}",
+                f"use dt <= {_floor_sig(floor_dt)}{implicit_fix} (dt <= {fine_dt} for "
+                f"{MIN_STEPS_PER_CONTACT:g} steps per contact)"))
+            continue
+        rep.problems.append(Problem(
+            "steps-per-contact",
+            f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} (under "
+            f"{MIN_STEPS_PER_CONTACT:g}): stable, but each collision's energy error grows like "
+            f"(omega dt)^2 (here omega dt = {_g(s.omega * dt)})",
+            f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
+            severity="warning"))
 
     # ---- speeds, gravity, tunnelling
     v1, v2 = _two(speed[movable], largest=True)

@@ -139,7 +139,8 @@ def test_numbers_in_the_stiff_stack_report():
     assert n["stable_dt"]["explicit-euler"] == 0.0
     assert math.isinf(n["stable_dt"]["implicit-euler"])
     stiff = [p for p in rep.problems if p.code == "stiffness"]
-    assert "dt <= 4.4e-05" in stiff[0].fix          # 2 / omega = 4.47e-5, rounded down
+    # 2 / omega = 4.47e-5 is the linear limit; 5 steps per contact (pi / omega / 5) is advised
+    assert "use dt <= 1.4e-05 or implicit-euler" in stiff[0].fix and "4.4e-05" in stiff[0].fix
     text = rep.format()
     for piece in ("4.47e+04", "4.47e-05", "0.0702 steps", "unconditionally unstable"):
         assert piece in text
@@ -153,6 +154,17 @@ def test_implicit_euler_is_safe_wrt_stiffness_but_still_told_about_resolution():
     # ...and is not excused from tunnelling
     rep = check_scene(bullet().replace(integrator="implicit-euler"))
     assert "tunnelling" in rep.codes and not rep.safe
+
+
+def test_steps_per_contact_tiers():
+    """Under 20 steps per contact a warning; under 5 an error for the explicit methods."""
+    tc = math.pi / math.sqrt(1e3 / 0.5)
+    for steps, integ, codes, safe in ((30, "velocity-verlet", [], True),
+                                      (10, "velocity-verlet", ["steps-per-contact"], True),
+                                      (3, "symplectic-euler", ["steps-per-contact"], False),
+                                      (3, "implicit-euler", ["steps-per-contact"], True)):
+        rep = check_scene(gas(dt=tc / steps, integrator=integ, steps=10))
+        assert rep.codes == codes and rep.safe == safe, (steps, integ, rep.format())
 
 
 def test_explicit_euler():
@@ -245,7 +257,7 @@ def test_cli_check_exit_codes(stack_file, tmp_path):
     assert "SAFE" in r.stdout and "UNSAFE" not in r.stdout
     r = cli("check", stack_file)
     assert r.returncode == 1
-    assert "[stiffness]" in r.stdout and "use dt <= 4.4e-05" in r.stdout
+    assert "[stiffness]" in r.stdout and "use dt <= 1.4e-05" in r.stdout
     # overrides: a small enough dt, or implicit-euler, make it safe; a large dt breaks a safe scene
     assert cli("check", stack_file, "--dt", "1e-5").returncode == 0
     assert cli("check", stack_file, "--integrator", "implicit-euler").returncode == 0
