@@ -177,6 +177,7 @@ def test_cli_csv_png_and_resume(tmp_path):
            "--dt-range", str(REST_T / 400), str(REST_T / 100), "4", "--repeat", "2",
            "--min-time", "0", "--quiet"]
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    version = study.code_version()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert "fitted order" in r.stdout and "velocity-verlet" in r.stdout
@@ -199,6 +200,8 @@ def test_cli_csv_png_and_resume(tmp_path):
     # the same study again: nothing is run
     r2 = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
     assert r2.returncode == 0, r2.stderr
+    if study.code_version() != version:
+        pytest.skip("the kernels were rebuilt during the test: the cache is rightly invalid")
     assert "(8 reused from the cache)" in r2.stdout
     with open(os.path.join(out, "study.csv")) as f:
         rows2 = list(csv.DictReader(f))
