@@ -509,9 +509,9 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
                 f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)}: stable "
                 f"for an isolated spring (dt < {_g(bound)}), but with fewer than "
                 f"{MIN_STEPS_HARD:g} steps per contact every collision changes the energy by a "
-                f"large random amount (measured: it wanders by 2x within 200 collisions from "
-                f"omega dt ~ 0.7, here {_g(s.omega * dt)}), and packed discs are stable only for "
-                f"dt < {_g(packed)}",
+                f"large, random amount (measured, docs/check.md: over 200 collisions up to 1.5x "
+                f"at 5 steps per contact, 2x below about 4), and packed discs are stable only "
+                f"for dt < {_g(packed)}",
                 f"use dt <= {_floor_sig(floor_dt)}{implicit_fix} (dt <= {fine_dt} for "
                 f"{MIN_STEPS_PER_CONTACT:g} steps per contact)"))
             continue

@@ -15,7 +15,14 @@ Unit masses, radius 0.5, no damping, one thread.  Two scenes:
   (walls of the same K), every contact compressed by 0.01, random
   velocities of 0.1 x 0.01 x omega so that the contacts never open: a
   persistent linear chain whose fastest mode is omega_max = sqrt(K/m (2 + sqrt 2))
-  = 1.31 omega; predicted bound 2 / omega_max.
+  = 1.31 omega; predicted bound 2 / omega_max;
+* ``hex``: 16 discs in a periodic hexagonal packing, every contact compressed
+  by 0.01, the same kind of velocities: each disc held by six contacts, the
+  fastest mode ~ sqrt(3) omega.
+
+For the persistent scenes omega_max is computed from the stiffness matrix of
+the initial contact network (with the geometric term of the compressed
+springs), and the predicted bound is 2 / omega_max.
 
 "Stable" at a dt means the energy stays bounded:
 
@@ -24,7 +31,7 @@ Unit masses, radius 0.5, no damping, one thread.  Two scenes:
   that depends on where in a step the contact begins; at a few steps per
   contact these changes are large and random, so the energy wanders (up and
   down) long before the linear limit 2 / omega;
-* stack: over 50 periods 2 pi / omega the oscillation energy (total minus the
+* stack, hex: over 50 periods 2 pi / omega the oscillation energy (total minus the
   static compression) stays below 100 x its start, and its maximum over the
   last fifth of the run is below 1.5 x that over the first fifth (no
   sustained growth: this is what catches explicit Euler's slow gain).
@@ -76,22 +83,64 @@ def stack_scene(K: float, dt: float, integrator: str, periods: int = 50) -> pc.S
                     contact=pc.Contact(K), walls=pc.Walls(-1.0, 0.0, 1.0, top, K))
 
 
-SCENES = {"pair": pair_scene, "stack": stack_scene}
+def hex_scene(K: float, dt: float, integrator: str, periods: int = 50) -> pc.Scene:
+    d0 = 0.01
+    omega = math.sqrt(K / 0.5)
+    a = 1.0 - d0                                  # neighbours overlap by d0
+    nx, ny = 4, 4
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+    x = np.stack([(i + 0.5 * (j % 2)) * a, j * a * math.sqrt(3) / 2], -1).reshape(-1, 2) + 0.25
+    n = len(x)
+    v = np.random.default_rng(0).uniform(-1, 1, (n, 2)) * 0.1 * d0 * omega
+    v -= v.mean(0)
+    steps = int(math.ceil(periods * 2 * math.pi / omega / dt))
+    return pc.Scene(positions=x, velocities=v, masses=np.ones(n), radii=np.full(n, 0.5), dt=dt,
+                    steps=steps, integrator=integrator, contact=pc.Contact(K),
+                    periodic=pc.Box(0.0, 0.0, nx * a, ny * a * math.sqrt(3) / 2))
+
+
+SCENES = {"pair": pair_scene, "stack": stack_scene, "hex": hex_scene}
+PERSISTENT = ("stack", "hex")       # contacts that never open
+
+
+def static_energy(scene: pc.Scene) -> float:
+    """Contact + wall energy of the initial positions (the compression, at rest)."""
+    return pc.Simulation(scene.replace(velocities=np.zeros_like(scene.velocities)),
+                         threads=1).energy().potential
 
 
 def predicted_omega(kind: str, K: float) -> float:
+    """The pair: sqrt(K / m_eff).  Persistent contacts: the largest eigenfrequency of the
+    stiffness matrix of the initial contact network (with the geometric term of the
+    compressed springs), sqrt(lambda_max / m) for unit masses."""
     if kind == "pair":
         return math.sqrt(K / 0.5)
-    # chain floor-m-m-m-ceiling, all springs K: K/m * tridiag(-1, 2, -1)
-    A = 2 * np.eye(3) - np.eye(3, k=1) - np.eye(3, k=-1)
-    return math.sqrt(K * float(np.linalg.eigvalsh(A).max()))
+    scene = SCENES[kind](K, 1.0, "velocity-verlet")
+    x, r, n = scene.positions, scene.radii, scene.n
+    Hm = np.zeros((2 * n, 2 * n))
+    box = tuple(scene.periodic) if scene.periodic is not None else None
+    for i, j in pc.find_pairs(x, r, box=box):
+        d = x[i] - x[j]
+        if box is not None:
+            L = np.array(scene.periodic.lengths)
+            d = d - L * np.rint(d / L)
+        dist = float(np.hypot(*d))
+        nn = np.outer(d, d) / dist ** 2
+        blk = K * nn - K * (r[i] + r[j] - dist) / dist * (np.eye(2) - nn)
+        for p, q, sgn in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+            Hm[2 * p:2 * p + 2, 2 * q:2 * q + 2] += sgn * blk
+    if scene.walls is not None:           # floor and ceiling only (the stack)
+        Kw = scene.walls.stiffness
+        for i in range(n):
+            for plane, side in ((scene.walls.ymin, 1), (scene.walls.ymax, -1)):
+                if r[i] - side * (x[i, 1] - plane) > 0:
+                    Hm[2 * i + 1, 2 * i + 1] += Kw
+    return math.sqrt(float(np.linalg.eigvalsh(Hm).max()))
 
 
 def is_stable(kind: str, K: float, dt: float, integrator: str) -> bool:
     scene = SCENES[kind](K, dt, integrator)
-    e_eq = 0.0
-    if kind == "stack":
-        e_eq = 4 * 0.5 * K * 0.01 ** 2        # the compression alone, at rest
+    e_eq = static_energy(scene) if kind in PERSISTENT else 0.0
     try:
         sim = pc.Simulation(scene, threads=1)
         chunks = 200
@@ -104,7 +153,7 @@ def is_stable(kind: str, K: float, dt: float, integrator: str) -> bool:
                 return False
     except (InstabilityError, FloatingPointError):
         return False
-    if kind == "pair":
+    if kind not in PERSISTENT:
         return True
     e = np.array(e)
     k = max(1, len(e) // 5)
@@ -112,7 +161,7 @@ def is_stable(kind: str, K: float, dt: float, integrator: str) -> bool:
 
 
 # the energy may not exceed GROWTH x its start (for the stack: the oscillation energy)
-GROWTH = {"pair": 2.0, "stack": 100.0}
+GROWTH = {"pair": 2.0, "stack": 100.0, "hex": 100.0}
 
 
 def limit(kind: str, K: float, integrator: str, start=0.1, factor=1.1, top=4.0, rel=1e-3):
@@ -158,7 +207,7 @@ def energy_range(kind: str, K: float, dt: float, integrator: str):
 def implicit_trials(kind: str, K: float):
     """omega*dt values tried and whether each was stable."""
     omega = math.sqrt(K / 0.5)
-    tries = [0.01, 0.1, 1.0, 4.0] if kind == "pair" else [0.01, 0.1, 1.0, 10.0, 100.0, 1000.0]
+    tries = [0.01, 0.1, 1.0, 4.0] if kind not in PERSISTENT else [0.01, 0.1, 1.0, 10.0, 100.0, 1000.0]
     return [(s, is_stable(kind, K, s / omega, "implicit-euler")) for s in tries]
 
 
