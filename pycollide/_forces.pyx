@@ -43,7 +43,7 @@ cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
         nx[0] = dx / d
         ny[0] = dy / d
     else:
-        nx[0] = 1.0 if i > j else -1.0
+        nx[0] = 1.0 if s.ids[i] > s.ids[j] else -1.0
         ny[0] = 0.0
     return reach - d
 
@@ -142,7 +142,7 @@ cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, d
             if delta > 0.0:
                 # each side carries half of the pair's K delta^2 / 2
                 e = e + 0.25 * s.K * delta * delta
-                if j > i:
+                if s.ids[j] > s.ids[i]:
                     cnt += 1
                 if delta > mo:
                     mo = delta
@@ -169,15 +169,15 @@ cdef void compute_energy(System *s, NList *nl, double *ekin, double *epot, int64
 
 cdef inline int64_t _contact_row(const System *s, const NList *nl, int64_t i,
                                  int64_t *pairs) noexcept nogil:
-    # rows are in ascending j, so the pairs come out sorted
+    # each pair once, from the side with the smaller user id; written as user ids
     cdef int64_t k, j, cnt = 0
     cdef double nx = 0.0, ny = 0.0
     for k in range(nl.start[i], nl.start[i + 1]):
         j = nl.idx[k]
-        if j > i and pair_overlap(s, i, j, &nx, &ny) > 0.0:
+        if s.ids[j] > s.ids[i] and pair_overlap(s, i, j, &nx, &ny) > 0.0:
             if pairs != NULL:
-                pairs[2 * cnt] = i
-                pairs[2 * cnt + 1] = j
+                pairs[2 * cnt] = s.ids[i]
+                pairs[2 * cnt + 1] = s.ids[j]
             cnt += 1
     return cnt
 

@@ -1,13 +1,19 @@
 from libc.stdint cimport int32_t, int64_t
-from ._system cimport Hash, NList, System
+from ._system cimport Grid, Hash, NList, System
 
 cdef int hash_init(Hash *h) noexcept nogil
 cdef void hash_free(Hash *h) noexcept nogil
-cdef int hash_build(Hash *h, const double *x, int64_t n, double cell,
+cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members, int64_t n, double cell,
+                    int dense, double ox, double oy, double ext,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
                     int nthreads) noexcept nogil
+cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double *ext,
+                      int nthreads) noexcept nogil
+cdef int grid_init(Grid *g) noexcept nogil
+cdef void grid_free(Grid *g) noexcept nogil
 cdef int nlist_init(NList *nl, int64_t n) noexcept nogil
 cdef void nlist_free(NList *nl) noexcept nogil
-cdef int nlist_build(NList *nl, Hash *h, System *s, int nthreads) noexcept nogil
+cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
 cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil
 cdef object hash_snapshot(Hash *h)
+cdef object grid_snapshot(Grid *g)

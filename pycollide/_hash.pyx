@@ -15,20 +15,24 @@ Design (see README "How contacts are found"):
   around i's cell; entries whose cell differs from the searched cell are hash
   aliases and are skipped, which also removes duplicates when two searched
   cells share a bucket;
+* discs are split into radius classes (factor 4 apart), one hash each, with
+  cells sized for that class: a disc searches the 3x3 block of its own class
+  and of larger ones, and a block as wide as its reach in smaller ones -- so a
+  1:100 radius ratio does not put everyone into one huge cell;
 * every neighbour row is sorted by j, which is the fixed order in which forces
   are later summed: results never depend on the hash layout, the cell size,
   the skin or when the list was rebuilt.
 """
 from cython.parallel cimport prange
-from libc.math cimport floor, sqrt, isfinite, fabs
-from libc.stdint cimport int32_t, int64_t, uint64_t
+from libc.math cimport floor, ceil, sqrt, isfinite, fabs
+from libc.stdint cimport int32_t, int64_t, uint64_t, INT64_MAX
 from libc.stdlib cimport malloc, calloc, realloc, free, qsort
 from libc.string cimport memcpy
 
 import numpy as np
 
 from ._openmp_helpers cimport pyc_atomic_fetch_add
-from ._system cimport (Hash, NList, System, cell_hash, min_image,
+from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, min_image,
                        PYC_OK, PYC_ENOMEM, PYC_EXTENT, PYC_NONFINITE)
 
 # Cells are (1 + CELL_MARGIN) larger than the reach, plus a term that grows with
@@ -47,14 +51,17 @@ cdef int hash_init(Hash *h) noexcept nogil:
     h.nbuckets = 0
     h.capacity = 0
     h.bcapacity = 0
+    h.members = NULL
+    h.dense = 0
+    h.rmax = 0.0
     h.cx = NULL; h.cy = NULL; h.pb = NULL; h.order = NULL
-    h.scx = NULL; h.scy = NULL; h.start = NULL; h.cursor = NULL
+    h.ent = NULL; h.start = NULL; h.cursor = NULL
     return PYC_OK
 
 
 cdef void hash_free(Hash *h) noexcept nogil:
     free(h.cx); free(h.cy); free(h.pb); free(h.order)
-    free(h.scx); free(h.scy); free(h.start); free(h.cursor)
+    free(h.ent); free(h.start); free(h.cursor)
     hash_init(h)
 
 
@@ -73,12 +80,9 @@ cdef int _hash_reserve(Hash *h, int64_t n, int64_t nb) noexcept nogil:
         p = realloc(h.order, n * sizeof(int32_t))
         if p == NULL: return PYC_ENOMEM
         h.order = <int32_t*>p
-        p = realloc(h.scx, n * sizeof(int64_t))
+        p = realloc(h.ent, n * sizeof(Entry))
         if p == NULL: return PYC_ENOMEM
-        h.scx = <int64_t*>p
-        p = realloc(h.scy, n * sizeof(int64_t))
-        if p == NULL: return PYC_ENOMEM
-        h.scy = <int64_t*>p
+        h.ent = <Entry*>p
         h.capacity = n
     if nb > h.bcapacity:
         p = realloc(h.start, (nb + 1) * sizeof(int64_t))
@@ -92,9 +96,8 @@ cdef int _hash_reserve(Hash *h, int64_t n, int64_t nb) noexcept nogil:
 
 
 cdef inline void _sort_i32(int32_t *a, int64_t n) noexcept nogil:
-    # Rows are short (a handful of neighbours): insertion sort; long rows
-    # (thousands of coincident discs) go to qsort.  Keys are unique, so the
-    # result is the same whatever the algorithm.
+    # Buckets are short: insertion sort; long ones (thousands of coincident
+    # discs) go to qsort.  Keys are unique, so any algorithm gives one answer.
     cdef int64_t i, j
     cdef int32_t key
     if n > 48:
@@ -115,40 +118,68 @@ cdef int _cmp_i32(const void *a, const void *b) noexcept nogil:
     return (x > y) - (x < y)
 
 
+cdef int _cmp_i64(const void *a, const void *b) noexcept nogil:
+    cdef int64_t x = (<const int64_t*>a)[0]
+    cdef int64_t y = (<const int64_t*>b)[0]
+    return (x > y) - (x < y)
+
+
+cdef inline void sort_row_by_ids(int32_t *a, int64_t n, const int32_t *ids) noexcept nogil:
+    """Sort neighbour indices a[0:n] by their user id ids[a[k]] (ids NULL: by value).
+
+    The fixed order of a row -- the order forces are summed in -- must not
+    depend on where the particles sit in memory, so rows are keyed on the
+    user's particle numbering."""
+    cdef int64_t i, j
+    cdef int32_t key
+    cdef int32_t kid
+    cdef int64_t *scratch
+    cdef int64_t low = 4294967295   # 0xffffffff
+    if ids == NULL:
+        _sort_i32(a, n)
+        return
+    scratch = <int64_t*>malloc(n * sizeof(int64_t)) if n > 48 else NULL
+    if scratch != NULL:
+        # pack (id << 32 | index) and sort the 64-bit keys
+        for i in range(n):
+            scratch[i] = ((<int64_t>ids[a[i]]) << 32) | ((<int64_t>a[i]) & low)
+        qsort(scratch, n, sizeof(int64_t), _cmp_i64)
+        for i in range(n):
+            a[i] = <int32_t>(scratch[i] & low)
+        free(scratch)
+        return
+    for i in range(1, n):
+        key = a[i]
+        kid = ids[key]
+        j = i - 1
+        while j >= 0 and ids[a[j]] > kid:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = key
+
+
 cdef inline void _bucket_sort(Hash *h, int64_t b) noexcept nogil:
     _sort_i32(h.order + h.start[b], h.start[b + 1] - h.start[b])
 
 
-cdef int hash_build(Hash *h, const double *x, int64_t n, double cell,
+cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members, int64_t n, double cell,
+                    int dense, double ox, double oy, double ext,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
                     int nthreads) noexcept nogil:
-    """Hash the n points x (n, 2) into cells of side >= cell.
+    """Hash the n points x[members[k]] (k < n; members NULL: x[k]) into cells of side >= cell.
 
-    Open space: the origin is the lower-left corner of the points' bounding box,
-    so cell coordinates stay small even for points far from (0, 0).  Periodic
-    box: the box is split into ncx x ncy equal cells, each side >= cell.
+    Open space: (ox, oy) is the lower-left corner of the bounding box of all
+    points and ext its larger side (see bounding_box), so cell coordinates stay
+    small even far from (0, 0).  Periodic box: the box is split into
+    ncx x ncy equal cells, each side >= cell.  dense: buckets are the row-major
+    cell index (a counting sort of the points by cell, for memory order).
     """
-    cdef int64_t nb = 1, i, b, k
-    cdef double xmin, xmax, ymin, ymax, ext, side, t
-    cdef double cmin[4 * NCHUNK]
-    cdef int64_t c, lo, hi, chunk
+    cdef int64_t nb = 16, i, b, k
+    cdef double side
     cdef int err
-    cdef int bad = 0
-    while nb < n:
-        nb *= 2
-    err = _hash_reserve(h, n, nb)
-    if err != PYC_OK:
-        return err
-    h.n = n
-    h.nbuckets = nb
-    h.mask = <uint64_t>(nb - 1)
+    h.members = members
+    h.dense = dense
     h.periodic = periodic
-    if n == 0:
-        h.start[0] = 0
-        h.ncx = h.ncy = 0
-        h.ox = h.oy = 0.0
-        h.sx = h.sy = cell
-        return PYC_OK
     if periodic:
         h.ox = bxmin
         h.oy = bymin
@@ -159,34 +190,33 @@ cdef int hash_build(Hash *h, const double *x, int64_t n, double cell,
         h.sx = Lx / h.ncx
         h.sy = Ly / h.ncy
     else:
-        # Bounding box by fixed chunks (min/max are exact, so any split gives
-        # the same answer); also catches NaN/inf before they become cells.
-        chunk = (n + NCHUNK - 1) // NCHUNK
-        for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
-            _chunk_bounds(x, c * chunk, min((c + 1) * chunk, n), &cmin[4 * c])
-        xmin = cmin[0]; xmax = cmin[1]; ymin = cmin[2]; ymax = cmin[3]
-        for c in range(1, NCHUNK):
-            if c * chunk >= n:
-                break
-            if cmin[4 * c] < xmin: xmin = cmin[4 * c]
-            if cmin[4 * c + 1] > xmax: xmax = cmin[4 * c + 1]
-            if cmin[4 * c + 2] < ymin: ymin = cmin[4 * c + 2]
-            if cmin[4 * c + 3] > ymax: ymax = cmin[4 * c + 3]
-        if not (isfinite(xmin) and isfinite(xmax) and isfinite(ymin) and isfinite(ymax)):
-            return PYC_NONFINITE
-        ext = max(xmax - xmin, ymax - ymin)
-        if not isfinite(ext):
-            return PYC_EXTENT
         side = cell * (1.0 + CELL_MARGIN) + EXTENT_MARGIN * ext
         if ext / side > MAX_CELL_COORD:
             return PYC_EXTENT
-        h.ox = xmin
-        h.oy = ymin
+        h.ox = ox
+        h.oy = oy
         h.sx = side
         h.sy = side
         h.ncx = h.ncy = 0
+        if dense:
+            h.ncx = h.ncy = <int64_t>floor(ext / side) + 1
     h.isx = 1.0 / h.sx
     h.isy = 1.0 / h.sy
+    if dense:
+        nb = h.ncx * h.ncy
+    else:
+        while nb < n:
+            nb *= 2
+    err = _hash_reserve(h, n, nb)
+    if err != PYC_OK:
+        return err
+    h.n = n
+    h.nbuckets = nb
+    h.mask = <uint64_t>(nb - 1)
+    if n == 0:
+        for b in range(nb + 1):
+            h.start[b] = 0
+        return PYC_OK
 
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
         h.cursor[b] = 0
@@ -200,13 +230,57 @@ cdef int hash_build(Hash *h, const double *x, int64_t n, double cell,
         h.cursor[b] = h.start[b]
     for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
         k = pyc_atomic_fetch_add(&h.cursor[h.pb[i]], 1)
-        h.order[k] = <int32_t>i
+        h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
     # the scatter's order inside a bucket depends on the threads: make it canonical
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
         _bucket_sort(h, b)
-    for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
-        h.scx[k] = h.cx[h.order[k]]
-        h.scy[k] = h.cy[h.order[k]]
+    if not dense:
+        for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
+            _fill_entry(h, x, r, k)
+    return PYC_OK
+
+
+cdef inline void _fill_entry(Hash *h, const double *x, const double *r, int64_t k) noexcept nogil:
+    cdef int32_t g = h.order[k]
+    cdef Entry *e = &h.ent[k]
+    e.x = x[2 * g]
+    e.y = x[2 * g + 1]
+    e.r = r[g]
+    e.j = g
+    e.pad = 0
+    _cell_of(h, x, g, &e.cx, &e.cy)
+
+
+cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double *ext,
+                      int nthreads) noexcept nogil:
+    """Lower-left corner and larger side of the points' bounding box.
+
+    By fixed chunks (min/max are exact, so any split gives the same answer);
+    also catches NaN/inf before they become cells."""
+    cdef double cmin[4 * NCHUNK]
+    cdef double xmin, xmax, ymin, ymax
+    cdef int64_t c, chunk
+    if n == 0:
+        ox[0] = oy[0] = ext[0] = 0.0
+        return PYC_OK
+    chunk = (n + NCHUNK - 1) // NCHUNK
+    for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
+        _chunk_bounds(x, c * chunk, min((c + 1) * chunk, n), &cmin[4 * c])
+    xmin = cmin[0]; xmax = cmin[1]; ymin = cmin[2]; ymax = cmin[3]
+    for c in range(1, NCHUNK):
+        if c * chunk >= n:
+            break
+        if not (cmin[4 * c] >= xmin): xmin = cmin[4 * c]
+        if not (cmin[4 * c + 1] <= xmax): xmax = cmin[4 * c + 1]
+        if not (cmin[4 * c + 2] >= ymin): ymin = cmin[4 * c + 2]
+        if not (cmin[4 * c + 3] <= ymax): ymax = cmin[4 * c + 3]
+    if not (isfinite(xmin) and isfinite(xmax) and isfinite(ymin) and isfinite(ymax)):
+        return PYC_NONFINITE
+    ox[0] = xmin
+    oy[0] = ymin
+    ext[0] = max(xmax - xmin, ymax - ymin)
+    if not isfinite(ext[0]):
+        return PYC_EXTENT
     return PYC_OK
 
 
@@ -227,44 +301,32 @@ cdef inline void _chunk_bounds(const double *x, int64_t lo, int64_t hi, double *
     out[0] = xmin; out[1] = xmax; out[2] = ymin; out[3] = ymax
 
 
-cdef inline void _hash_point(Hash *h, const double *x, int64_t i) noexcept nogil:
-    cdef int64_t cx = <int64_t>floor((x[2 * i] - h.ox) * h.isx)
-    cdef int64_t cy = <int64_t>floor((x[2 * i + 1] - h.oy) * h.isy)
-    if h.periodic:
+cdef inline void _cell_of(const Hash *h, const double *x, int64_t g,
+                         int64_t *cx, int64_t *cy) noexcept nogil:
+    """Cell of point x[g] in this hash (the same formula for hashing and querying)."""
+    cdef int64_t a = <int64_t>floor((x[2 * g] - h.ox) * h.isx)
+    cdef int64_t b = <int64_t>floor((x[2 * g + 1] - h.oy) * h.isy)
+    if h.periodic or h.dense:
         # a point a rounding error below the upper edge belongs to the last cell
-        if cx >= h.ncx: cx = h.ncx - 1
-        if cx < 0: cx = 0
-        if cy >= h.ncy: cy = h.ncy - 1
-        if cy < 0: cy = 0
-    h.cx[i] = cx
-    h.cy[i] = cy
-    h.pb[i] = <int64_t>cell_hash(cx, cy, h.mask)
+        if a >= h.ncx: a = h.ncx - 1
+        if a < 0: a = 0
+        if b >= h.ncy: b = h.ncy - 1
+        if b < 0: b = 0
+    cx[0] = a
+    cy[0] = b
 
 
-cdef inline int _neighbour_cells(const Hash *h, int64_t cx, int64_t cy,
-                                 int64_t *ncx, int64_t *ncy) noexcept nogil:
-    """The 3x3 block around (cx, cy); in a periodic box with fewer than three
-    cells per side the block wraps onto itself, so duplicates are dropped."""
-    cdef int k = 0, q, dup
-    cdef int64_t dx, dy, ax, ay
-    for dy in range(-1, 2):
-        for dx in range(-1, 2):
-            ax = cx + dx
-            ay = cy + dy
-            if h.periodic:
-                ax = (ax % h.ncx + h.ncx) % h.ncx
-                ay = (ay % h.ncy + h.ncy) % h.ncy
-                dup = 0
-                for q in range(k):
-                    if ncx[q] == ax and ncy[q] == ay:
-                        dup = 1
-                if dup:
-                    continue
-            ncx[k] = ax
-            ncy[k] = ay
-            k += 1
-    return k
+cdef inline void _hash_point(Hash *h, const double *x, int64_t k) noexcept nogil:
+    cdef int64_t g = h.members[k] if h.members != NULL else k
+    _cell_of(h, x, g, &h.cx[k], &h.cy[k])
+    if h.dense:
+        h.pb[k] = h.cy[k] * h.ncx + h.cx[k]
+    else:
+        h.pb[k] = <int64_t>cell_hash(h.cx[k], h.cy[k], h.mask)
 
+
+cdef enum:
+    NLCHUNKS = 64       # row chunks of the list build (dynamic schedule balances them)
 
 # mode of _search_row
 cdef enum:
@@ -272,48 +334,176 @@ cdef enum:
     MODE_EXACT = 1      # d < r_i + r_j + H exactly as the force kernel decides contact
 
 
-cdef inline int64_t _search_row(const Hash *h, const double *x, const double *r, int64_t i,
+cdef inline int64_t _search_level(const Hash *h, const double *x, const double *r, int64_t i,
+                                  double H, double extra, int mode, int half,
+                                  int periodic, double Lx, double Ly,
+                                  const unsigned char *fixed, int32_t *out,
+                                  int64_t room) noexcept nogil:
+    """Candidates of particle i among the points of one level (see _search_row)."""
+    cdef int64_t qx, qy, kx, ky, ax, ay, bx, by, xlo, xhi, ylo, yhi, k, kend, cnt = 0, j, b
+    cdef int64_t half_w = 1
+    cdef const Entry *e
+    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i], dx, dy, d2, reach, cut, span
+    if h.n == 0:
+        return 0
+    if ri > h.rmax:
+        # a disc larger than this class: search as far as its reach
+        span = (ri + h.rmax + H + extra) * (1.0 + 1e-12)
+        half_w = <int64_t>ceil(span * (h.isx if h.isx < h.isy else h.isy))
+        if half_w < 1:
+            half_w = 1
+    _cell_of(h, x, i, &qx, &qy)
+    xlo = qx - half_w; xhi = qx + half_w
+    ylo = qy - half_w; yhi = qy + half_w
+    if periodic:
+        # a block as wide as the box visits every column once
+        if 2 * half_w + 1 >= h.ncx:
+            xlo = 0; xhi = h.ncx - 1
+        if 2 * half_w + 1 >= h.ncy:
+            ylo = 0; yhi = h.ncy - 1
+    for by in range(ylo, yhi + 1):
+        ay = by
+        if periodic:
+            if ay < 0: ay = ay + h.ncy
+            elif ay >= h.ncy: ay = ay - h.ncy
+        for bx in range(xlo, xhi + 1):
+            ax = bx
+            if periodic:
+                if ax < 0: ax = ax + h.ncx
+                elif ax >= h.ncx: ax = ax - h.ncx
+            b = <int64_t>cell_hash(ax, ay, h.mask)
+            kend = h.start[b + 1]
+            for k in range(h.start[b], kend):
+                e = &h.ent[k]
+                if e.cx != ax or e.cy != ay:
+                    continue            # hash alias: another cell in the same bucket
+                j = e.j
+                if j == i or (half and j < i):
+                    continue
+                if fixed != NULL and fixed[i] and fixed[j]:
+                    continue
+                dx = xi - e.x
+                dy = yi - e.y
+                if periodic:
+                    dx = min_image(dx, Lx)
+                    dy = min_image(dy, Ly)
+                d2 = dx * dx + dy * dy
+                reach = ri + e.r + H
+                if mode == MODE_EXACT:
+                    if not (sqrt(d2) < reach):
+                        continue
+                else:
+                    cut = (reach + extra) * (1.0 + 1e-12)
+                    if not (d2 <= cut * cut):
+                        continue
+                if out != NULL and cnt < room:
+                    out[cnt] = <int32_t>j
+                cnt += 1
+    return cnt
+
+
+cdef inline int64_t _search_row(const Grid *g, const double *x, const double *r, int64_t i,
                                 double H, double extra, int mode, int half,
                                 int periodic, double Lx, double Ly,
-                                const unsigned char *fixed, int32_t *out) noexcept nogil:
-    """Candidates j of particle i from the 3x3 block; writes them to out (if not
-    NULL) in search order and returns how many.  half: only j > i.  fixed (may
-    be NULL): skip pairs of two fixed particles (they never interact)."""
-    cdef int64_t ncx[9]
-    cdef int64_t ncy[9]
-    cdef int nc = _neighbour_cells(h, h.cx[i], h.cy[i], ncx, ncy)
-    cdef int q
-    cdef int64_t k, kend, cnt = 0, j, b
-    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i], dx, dy, d2, reach, cut
-    for q in range(nc):
-        b = <int64_t>cell_hash(ncx[q], ncy[q], h.mask)
-        kend = h.start[b + 1]
-        for k in range(h.start[b], kend):
-            if h.scx[k] != ncx[q] or h.scy[k] != ncy[q]:
-                continue            # hash alias: another cell in the same bucket
-            j = h.order[k]
-            if j == i or (half and j < i):
-                continue
-            if fixed != NULL and fixed[i] and fixed[j]:
-                continue
-            dx = xi - x[2 * j]
-            dy = yi - x[2 * j + 1]
-            if periodic:
-                dx = min_image(dx, Lx)
-                dy = min_image(dy, Ly)
-            d2 = dx * dx + dy * dy
-            reach = ri + r[j] + H
-            if mode == MODE_EXACT:
-                if not (sqrt(d2) < reach):
-                    continue
-            else:
-                cut = (reach + extra) * (1.0 + 1e-12)
-                if not (d2 <= cut * cut):
-                    continue
-            if out != NULL:
-                out[cnt] = <int32_t>j
-            cnt += 1
+                                const unsigned char *fixed, int32_t *out,
+                                int64_t room=INT64_MAX) noexcept nogil:
+    """Candidates j of particle i over every level; writes them to out (if not
+    NULL) in search order and returns how many.  MODE_CUTOFF: d <= reach + extra
+    (a superset of the contacts, for the Verlet list); MODE_EXACT: d < reach, the
+    force kernel's contact test.  half: only j > i.  fixed (may be NULL): skip
+    pairs of two fixed particles (they never interact).  At most room entries
+    are written; the count returned is the full one (so the caller can grow).
+
+    Which j are returned depends only on the distances, never on the cells, so
+    the rows are the same for any cell size, skin or level split."""
+    cdef int l
+    cdef int64_t cnt = 0
+    for l in range(g.nlev):
+        cnt += _search_level(&g.lev[l], x, r, i, H, extra, mode, half, periodic, Lx, Ly, fixed,
+                             out + cnt if (out != NULL and cnt < room) else NULL,
+                             room - cnt if room > cnt else 0)
     return cnt
+
+
+cdef int grid_init(Grid *g) noexcept nogil:
+    cdef int l
+    g.nlev = 0
+    g.mem = NULL
+    g.capacity = 0
+    for l in range(MAXLEV):
+        hash_init(&g.lev[l])
+    return PYC_OK
+
+
+cdef void grid_free(Grid *g) noexcept nogil:
+    cdef int l
+    for l in range(MAXLEV):
+        hash_free(&g.lev[l])
+    free(g.mem)
+    g.mem = NULL
+    g.capacity = 0
+    g.nlev = 0
+
+
+cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned char *lvl,
+                    int nlev, int64_t n, double H, double extra,
+                    int periodic, double bxmin, double bymin, double Lx, double Ly,
+                    int nthreads) noexcept nogil:
+    """Hash every level: level l holds the particles with lvl[i] == l, in cells
+    of side 2 * rmax_l + H + extra.  lvl NULL: one level."""
+    cdef int64_t i, k
+    cdef int64_t cnt[MAXLEV]
+    cdef int64_t off[MAXLEV]
+    cdef int l, err
+    cdef double ox = 0.0, oy = 0.0, ext = 0.0
+    cdef double rmax[MAXLEV]
+    cdef void *p
+    if nlev < 1: nlev = 1
+    if nlev > MAXLEV: nlev = MAXLEV
+    g.nlev = nlev
+    if not periodic:
+        err = bounding_box(x, n, &ox, &oy, &ext, nthreads)
+        if err != PYC_OK:
+            return err
+    else:
+        # NaN/inf check in a periodic box (the bounding box does it in open space)
+        err = bounding_box(x, n, &ox, &oy, &ext, nthreads)
+        if err == PYC_NONFINITE:
+            return err
+    if nlev == 1:
+        rmax[0] = 0.0
+        for i in range(n):
+            if r[i] > rmax[0]: rmax[0] = r[i]
+        g.lev[0].rmax = rmax[0]
+        return hash_build(&g.lev[0], x, r, NULL, n, 2.0 * rmax[0] + H + extra, 0, ox, oy, ext,
+                          periodic, bxmin, bymin, Lx, Ly, nthreads)
+    if n > g.capacity:
+        p = realloc(g.mem, n * sizeof(int32_t))
+        if p == NULL:
+            return PYC_ENOMEM
+        g.mem = <int32_t*>p
+        g.capacity = n
+    for l in range(nlev):
+        cnt[l] = 0
+        rmax[l] = 0.0
+    for i in range(n):
+        cnt[lvl[i]] += 1
+        if r[i] > rmax[lvl[i]]: rmax[lvl[i]] = r[i]
+    off[0] = 0
+    for l in range(1, nlev):
+        off[l] = off[l - 1] + cnt[l - 1]
+    for i in range(n):
+        g.mem[off[lvl[i]]] = <int32_t>i
+        off[lvl[i]] += 1
+    k = 0
+    for l in range(nlev):
+        g.lev[l].rmax = rmax[l]
+        err = hash_build(&g.lev[l], x, r, g.mem + k, cnt[l], 2.0 * rmax[l] + H + extra, 0,
+                         ox, oy, ext, periodic, bxmin, bymin, Lx, Ly, nthreads)
+        if err != PYC_OK:
+            return err
+        k += cnt[l]
+    return PYC_OK
 
 
 cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
@@ -326,31 +516,84 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
     # zeroed: a list that was never built has empty rows (used when there are no contacts)
     nl.start = <int64_t*>calloc(n + 1, sizeof(int64_t))
     nl.xref = <double*>malloc((2 * n + 1) * sizeof(double))
-    if nl.start == NULL or nl.xref == NULL:
+    nl.nchunks = NLCHUNKS
+    nl.cbuf = <int32_t**>calloc(NLCHUNKS, sizeof(int32_t*))
+    nl.ccap = <int64_t*>calloc(NLCHUNKS, sizeof(int64_t))
+    if nl.start == NULL or nl.xref == NULL or nl.cbuf == NULL or nl.ccap == NULL:
         return PYC_ENOMEM
     nl.start[0] = 0
     return PYC_OK
 
 
 cdef void nlist_free(NList *nl) noexcept nogil:
+    cdef int c
+    if nl.cbuf != NULL:
+        for c in range(nl.nchunks):
+            free(nl.cbuf[c])
+    free(nl.cbuf); free(nl.ccap)
+    nl.cbuf = NULL; nl.ccap = NULL
     free(nl.start); free(nl.idx); free(nl.xref)
     nl.start = NULL; nl.idx = NULL; nl.xref = NULL
     nl.capacity = 0
     nl.valid = 0
 
 
-cdef int nlist_build(NList *nl, Hash *h, System *s, int nthreads) noexcept nogil:
-    """Rebuild the full neighbour list of s from its positions (hash first)."""
-    cdef int64_t n = s.n, i, total
+cdef int _grow(NList *nl, int c, int64_t need) noexcept nogil:
+    cdef void *p
+    if need <= nl.ccap[c]:
+        return PYC_OK
+    need = need + need // 2 + 1024
+    p = realloc(nl.cbuf[c], need * sizeof(int32_t))
+    if p == NULL:
+        return PYC_ENOMEM
+    nl.cbuf[c] = <int32_t*>p
+    nl.ccap[c] = need
+    return PYC_OK
+
+
+cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t hi) noexcept nogil:
+    """Rows lo..hi-1 into chunk c's buffer with one search per row; a row that
+    does not fit grows the buffer and is searched again.  Row lengths go to
+    nl.start[i + 1]."""
+    cdef int64_t i, used = 0, cnt, room
+    for i in range(lo, hi):
+        if _grow(nl, c, used + 64) != PYC_OK:
+            return PYC_ENOMEM
+        room = nl.ccap[c] - used
+        cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
+                          s.fixed, nl.cbuf[c] + used, room)
+        if cnt > room:
+            if _grow(nl, c, used + cnt) != PYC_OK:
+                return PYC_ENOMEM
+            _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
+                        s.fixed, nl.cbuf[c] + used, cnt)
+        sort_row_by_ids(nl.cbuf[c] + used, cnt, s.ids)
+        nl.start[i + 1] = cnt
+        used += cnt
+    return PYC_OK
+
+
+cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil:
+    """Rebuild the full neighbour list of s from its positions (hash first).
+
+    One search per candidate: consecutive rows are written into per-chunk
+    buffers (which grow, never truncate); a scan of the row lengths gives the
+    CSR offsets and each chunk is copied into place with one memcpy."""
+    cdef int64_t n = s.n, i, total, lo, hi, per
     cdef int64_t newcap
     cdef void *p
-    cdef int err = hash_build(h, s.x, n, 2.0 * s.rmax + s.H + nl.skin, s.periodic,
-                              s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
+    cdef int c, err, bad = 0
+    cdef int nch = nl.nchunks
+    err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
+                     s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
     if err != PYC_OK:
         return err
-    for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
-        nl.start[i + 1] = _search_row(h, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0,
-                                      s.periodic, s.Lx, s.Ly, s.fixed, NULL)
+    per = (n + nch - 1) // nch
+    for c in prange(nch, nogil=True, num_threads=nthreads, schedule='dynamic'):
+        if _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n)) != PYC_OK:
+            bad = bad + 1
+    if bad:
+        return PYC_ENOMEM
     nl.start[0] = 0
     for i in range(n):
         nl.start[i + 1] += nl.start[i]
@@ -362,15 +605,18 @@ cdef int nlist_build(NList *nl, Hash *h, System *s, int nthreads) noexcept nogil
             return PYC_ENOMEM
         nl.idx = <int32_t*>p
         nl.capacity = newcap
-    for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
-        _search_row(h, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0,
-                    s.periodic, s.Lx, s.Ly, s.fixed, nl.idx + nl.start[i])
-        _sort_i32(nl.idx + nl.start[i], nl.start[i + 1] - nl.start[i])
+    for c in prange(nch, nogil=True, num_threads=nthreads, schedule='static'):
+        _copy_chunk(nl, min(c * per, n), min((c + 1) * per, n), c)
     if n > 0:
         memcpy(nl.xref, s.x, 2 * n * sizeof(double))
     nl.valid = 1
     nl.builds += 1
     return PYC_OK
+
+
+cdef inline void _copy_chunk(NList *nl, int64_t lo, int64_t hi, int c) noexcept nogil:
+    if hi > lo:
+        memcpy(nl.idx + nl.start[lo], nl.cbuf[c], (nl.start[hi] - nl.start[lo]) * sizeof(int32_t))
 
 
 cdef inline int _moved_too_far(const double *x, const double *xref, int64_t i, double lim2,
@@ -417,36 +663,51 @@ def _check(int code):
         raise FloatingPointError(_error_message(code))
 
 
+def radius_levels(radii, double factor=4.0):
+    """Split discs into radius classes a factor apart (at most MAXLEV).
+
+    Returns (lvl uint8 (n,), nlev).  One class when r_max <= factor * r_min."""
+    r = np.asarray(radii, dtype=np.float64)
+    if len(r) == 0:
+        return np.zeros(0, dtype=np.uint8), 1
+    raw = np.floor(np.log(r / r.min()) / np.log(factor)).astype(np.int64)
+    raw = np.clip(raw, 0, MAXLEV - 1)
+    used, lvl = np.unique(raw, return_inverse=True)
+    return lvl.astype(np.uint8).reshape(-1), int(len(used))
+
+
 def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, double thickness,
                       box, int nthreads):
     """All pairs i < j with d < r_i + r_j + thickness, rows sorted (int64 (P, 2)).
 
     box: None (open space) or (xmin, ymin, xmax, ymax) periodic, positions inside.
     """
-    cdef Hash h
+    cdef Grid g
     cdef int64_t n = positions.shape[0], i, total
     cdef int periodic = box is not None
-    cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0, rmax = 0, cell
-    cdef int err
+    cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
+    cdef int err, nlev
     cdef int64_t[::1] start
     cdef int32_t[::1] idx
+    cdef unsigned char[::1] lv
     if n == 0:
         return np.zeros((0, 2), dtype=np.int64)
     if periodic:
         bxmin, bymin = float(box[0]), float(box[1])
         Lx, Ly = float(box[2]) - bxmin, float(box[3]) - bymin
-    rmax = float(np.max(radii))
-    cell = 2.0 * rmax + thickness
+    lvl_arr, nlev = radius_levels(radii)
+    lv = lvl_arr
     start_arr = np.zeros(n + 1, dtype=np.int64)
     start = start_arr
-    hash_init(&h)
+    grid_init(&g)
     try:
         with nogil:
-            err = hash_build(&h, &positions[0, 0], n, cell, periodic, bxmin, bymin, Lx, Ly, nthreads)
+            err = grid_build(&g, &positions[0, 0], &radii[0], &lv[0], nlev, n, thickness, 0.0,
+                             periodic, bxmin, bymin, Lx, Ly, nthreads)
         _check(err)
         with nogil:
             for i in prange(n, num_threads=nthreads, schedule='static'):
-                start[i + 1] = _search_row(&h, &positions[0, 0], &radii[0], i, thickness, 0.0,
+                start[i + 1] = _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0,
                                            MODE_EXACT, 1, periodic, Lx, Ly, NULL, NULL)
             for i in range(n):
                 start[i + 1] += start[i]
@@ -455,51 +716,61 @@ def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, d
         idx = idx_arr
         with nogil:
             for i in prange(n, num_threads=nthreads, schedule='static'):
-                _search_row(&h, &positions[0, 0], &radii[0], i, thickness, 0.0,
+                _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0,
                             MODE_EXACT, 1, periodic, Lx, Ly, NULL, &idx[start[i]])
                 _sort_i32(&idx[start[i]], start[i + 1] - start[i])
     finally:
-        hash_free(&h)
+        grid_free(&g)
     out = np.empty((total, 2), dtype=np.int64)
     out[:, 0] = np.repeat(np.arange(n, dtype=np.int64), np.diff(start_arr))
     out[:, 1] = idx_arr[:total]
     return out
 
 
-def hash_cells(const double[:, ::1] positions, double cell, box, int nthreads):
-    """The hash of positions as find_pairs builds it (for tests and overlays).
+def hash_cells(const double[:, ::1] positions, radii, double thickness, box, int nthreads):
+    """The hash of positions as find_pairs builds it (for tests, overlays, checks).
 
-    Returns dict: cx, cy (int64 (n,)), bucket (int64 (n,)), origin, size, nbuckets.
-    """
-    cdef Hash h
+    Returns a list with one dict per radius class (see hash_snapshot)."""
+    cdef Grid g
     cdef int64_t n = positions.shape[0]
     cdef int periodic = box is not None
     cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
-    cdef int err
+    cdef int err, nlev
+    r_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,)))
+    cdef const double[::1] r = r_arr if n > 0 else np.ones(1)
+    lvl_arr, nlev = radius_levels(r_arr)
+    cdef unsigned char[::1] lv = lvl_arr if n > 0 else np.zeros(1, dtype=np.uint8)
     if periodic:
         bxmin, bymin = float(box[0]), float(box[1])
         Lx, Ly = float(box[2]) - bxmin, float(box[3]) - bymin
-    hash_init(&h)
+    grid_init(&g)
     try:
         with nogil:
-            err = hash_build(&h, &positions[0, 0] if n > 0 else NULL, n, cell, periodic,
-                             bxmin, bymin, Lx, Ly, nthreads)
+            err = grid_build(&g, &positions[0, 0] if n > 0 else NULL, &r[0], &lv[0], nlev, n,
+                             thickness, 0.0, periodic, bxmin, bymin, Lx, Ly, nthreads)
         _check(err)
-        return hash_snapshot(&h)
+        return grid_snapshot(&g)
     finally:
-        hash_free(&h)
+        grid_free(&g)
 
 
 cdef object hash_snapshot(Hash *h):
-    cdef int64_t n = h.n
+    """One level as numpy: the cell and bucket of each hashed particle (by global index)."""
+    cdef int64_t n = h.n, k
     cx = np.empty(n, dtype=np.int64)
     cy = np.empty(n, dtype=np.int64)
     pb = np.empty(n, dtype=np.int64)
-    cdef int64_t[::1] a = cx, b = cy, c = pb
-    cdef int64_t i
-    for i in range(n):
-        a[i] = h.cx[i]
-        b[i] = h.cy[i]
-        c[i] = h.pb[i]
-    return {"cx": cx, "cy": cy, "bucket": pb, "origin": (h.ox, h.oy), "size": (h.sx, h.sy),
-            "nbuckets": h.nbuckets}
+    members = np.empty(n, dtype=np.int64)
+    cdef int64_t[::1] a = cx, b = cy, c = pb, m = members
+    for k in range(n):
+        a[k] = h.cx[k]
+        b[k] = h.cy[k]
+        c[k] = h.pb[k]
+        m[k] = h.members[k] if h.members != NULL else k
+    # cx/cy/pb are per hashed point k; members[k] is its global index
+    return {"members": members, "cx": cx, "cy": cy, "bucket": pb, "origin": (h.ox, h.oy),
+            "size": (h.sx, h.sy), "nbuckets": h.nbuckets, "rmax": h.rmax}
+
+
+cdef object grid_snapshot(Grid *g):
+    return [hash_snapshot(&g.lev[l]) for l in range(g.nlev)]

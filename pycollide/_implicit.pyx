@@ -104,7 +104,7 @@ cdef inline void _normals(System *s, NList *nl, ImplicitWork *w, int64_t i) noex
             w.nrm[2 * k] = dx / d
             w.nrm[2 * k + 1] = dy / d
         else:
-            w.nrm[2 * k] = 1.0 if i > j else -1.0
+            w.nrm[2 * k] = 1.0 if s.ids[i] > s.ids[j] else -1.0
     if s.has_walls:
         reach = s.r[i] + s.H
         if reach - (s.x[2 * i] - s.wxmin) > 0.0:

@@ -25,12 +25,14 @@ from libc.string cimport memset
 import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
-from ._system cimport Hash, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFINITE
-from ._hash cimport (hash_init, hash_free, nlist_init, nlist_free, nlist_build,
-                     nlist_needs_rebuild, hash_snapshot)
+from ._system cimport Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE
+from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free,
+                     nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, grid_snapshot)
+from libc.math cimport sqrt as csqrt
+from libc.string cimport memcpy
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport compute_forces, compute_energy, contact_counts, contact_fill
-from ._hash import _check, _error_message
+from ._hash import _check, _error_message, radius_levels
 
 cdef enum:
     EXPLICIT_EULER = 0
@@ -125,14 +127,37 @@ class NonFiniteState(FloatingPointError):
         super().__init__(reason)
 
 
+cdef void _permute2(double *a, const int32_t *p, double *tmp, int64_t n, int nt) noexcept nogil:
+    cdef int64_t k
+    for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+        tmp[2 * k] = a[2 * p[k]]
+        tmp[2 * k + 1] = a[2 * p[k] + 1]
+    memcpy(a, tmp, 2 * n * sizeof(double))
+
+
+cdef void _permute1(double *a, const int32_t *p, double *tmp, int64_t n, int nt) noexcept nogil:
+    cdef int64_t k
+    for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+        tmp[k] = a[p[k]]
+    memcpy(a, tmp, n * sizeof(double))
+
+
 cdef class Engine:
     """Particle state plus the contact machinery.  Internal; use pycollide.Simulation.
 
     All arrays are float64 C-contiguous: x, v, f (n, 2); m, r (n,).
     """
     cdef System s
-    cdef Hash h
+    cdef Grid g
+    cdef Hash hsort
     cdef NList nl
+    cdef readonly object ids_arr, inv_arr
+    cdef object _lvl, _scratch_d, _scratch_i
+    cdef int32_t *inv
+    cdef double *scratch_d
+    cdef int32_t *scratch_i
+    cdef readonly int reorder_every
+    cdef readonly int64_t reorders
     cdef readonly object x, v, f, m, r, fixed_arr
     cdef object _invm, _movable, _keep
     cdef object _ekin, _epot, _ncont, _maxov
@@ -152,20 +177,22 @@ cdef class Engine:
     cdef readonly int64_t force_evals
 
     def __cinit__(self):
-        hash_init(&self.h)
+        grid_init(&self.g)
+        hash_init(&self.hsort)
         self.nl.start = NULL
         self.nl.idx = NULL
         self.nl.xref = NULL
         self.nl.valid = 0
 
     def __dealloc__(self):
-        hash_free(&self.h)
+        grid_free(&self.g)
+        hash_free(&self.hsort)
         nlist_free(&self.nl)
         if self.iw_ready:
             implicit_free(&self.iw)
 
     def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
-                 periodic=None, gravity=None, int nthreads=1, skin=None):
+                 periodic=None, gravity=None, int nthreads=1, skin=None, int reorder_every=8):
         cdef int64_t n = len(positions)
         self.x = np.array(positions, dtype=np.float64, order="C").reshape(n, 2)
         self.v = np.array(velocities, dtype=np.float64, order="C").reshape(n, 2)
@@ -192,7 +219,21 @@ cdef class Engine:
         cdef double[::1] iv = self._invm if n > 0 else np.ones(1)
         cdef unsigned char[::1] fv = self.fixed_arr if n > 0 else np.zeros(1, dtype=np.uint8)
         cdef int32_t[::1] movv = self._movable
-        self._keep = (mv, rv, iv, fv, movv)
+        self.ids_arr = np.arange(max(n, 1), dtype=np.int32)
+        self.inv_arr = np.arange(max(n, 1), dtype=np.int32)
+        cdef int32_t[::1] idv = self.ids_arr, invv = self.inv_arr
+        lvl, nlev = radius_levels(self.r)
+        self._lvl = lvl if n > 0 else np.zeros(1, dtype=np.uint8)
+        cdef unsigned char[::1] lvv = self._lvl
+        self._scratch_d = np.zeros(2 * max(n, 1))
+        self._scratch_i = np.zeros(max(n, 1), dtype=np.int32)
+        cdef double[::1] sdv = self._scratch_d
+        cdef int32_t[::1] siv = self._scratch_i
+        self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, sdv, siv)
+        self.inv = &invv[0]
+        self.scratch_d = &sdv[0]
+        self.scratch_i = &siv[0]
+        self.reorder_every = max(0, reorder_every)
         s = &self.s
         s.n = n
         s.x = &self._xv[0, 0]
@@ -204,6 +245,9 @@ cdef class Engine:
         s.fixed = &fv[0]
         s.movable = &movv[0]
         s.nmovable = int(np.count_nonzero(~fixed))
+        s.ids = &idv[0]
+        s.lvl = &lvv[0]
+        s.nlev = nlev
         s.rmax = float(self.r.max()) if n > 0 else 0.0
         s.has_contact = contact is not None
         s.K, s.C, s.H = (float(contact[0]), float(contact[1]), float(contact[2])) if contact else (0.0, 0.0, 0.0)
@@ -225,7 +269,10 @@ cdef class Engine:
         s.nthreads = self.nthreads
         self._set_nt_eff()
         if skin is None:
-            skin = 0.3 * (2.0 * s.rmax + s.H)
+            # a buffer for the motion of the smallest class; large discs keep
+            # their own cells, so their size does not inflate everyone's list
+            rsmall = float(self.r[lvl == 0].max()) if n > 0 else 0.0
+            skin = 0.3 * (2.0 * rsmall + s.H)
         self.skin = float(skin)
         if not (self.skin >= 0.0):
             raise ValueError(f"skin must be >= 0, got {skin}")
@@ -289,9 +336,66 @@ cdef class Engine:
         t0 = omp_get_wtime()
         cdef int err = PYC_OK
         if nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff):
-            err = nlist_build(&self.nl, &self.h, &self.s, self.nt_eff)
+            if self.reorder_every > 0 and self.nl.builds % self.reorder_every == 0:
+                err = self._reorder()
+                if err != PYC_OK:
+                    self.t_list += omp_get_wtime() - t0
+                    return err
+            err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff)
         self.t_list += omp_get_wtime() - t0
         return err
+
+    cdef int _reorder(self) noexcept nogil:
+        """Sort the particles in memory by coarse cell (row-major), so that
+        neighbours are near in memory: one counting sort by cell, then every
+        per-particle array is permuted.  Invisible from outside: ids / inv map
+        between memory order and the user's numbering, and every
+        order-sensitive choice (row order, tie-breaks, sums) uses the user's."""
+        cdef System *s = &self.s
+        cdef int64_t n = s.n, k, q, nm
+        cdef int err
+        cdef int nt = self.nt_eff
+        cdef double ox = 0.0, oy = 0.0, ext = 0.0, side
+        cdef int32_t *p
+        if n < 2:
+            return PYC_OK
+        err = bounding_box(s.x, n, &ox, &oy, &ext, nt)
+        if err != PYC_OK:
+            return err
+        if s.periodic:
+            ext = s.Lx if s.Lx > s.Ly else s.Ly
+        # about two particles per coarse cell
+        side = ext * csqrt(2.0 / n)
+        if not (side > 0.0):
+            return PYC_OK           # all particles at one point: nothing to sort
+        err = hash_build(&self.hsort, s.x, s.r, NULL, n, side, 1, ox, oy, ext, s.periodic,
+                         s.bxmin, s.bymin, s.Lx, s.Ly, nt)
+        if err != PYC_OK:
+            return err
+        p = self.hsort.order
+        _permute2(s.x, p, self.scratch_d, n, nt)
+        _permute2(s.v, p, self.scratch_d, n, nt)
+        _permute2(s.f, p, self.scratch_d, n, nt)
+        _permute1(s.m, p, self.scratch_d, n, nt)
+        _permute1(s.invm, p, self.scratch_d, n, nt)
+        _permute1(s.r, p, self.scratch_d, n, nt)
+        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+            self.scratch_i[k] = s.ids[p[k]]
+        memcpy(s.ids, self.scratch_i, n * sizeof(int32_t))
+        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+            self.scratch_i[k] = s.fixed[p[k]] | (s.lvl[p[k]] << 1)
+        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+            s.fixed[k] = <unsigned char>(self.scratch_i[k] & 1)
+            s.lvl[k] = <unsigned char>(self.scratch_i[k] >> 1)
+            self.inv[s.ids[k]] = <int32_t>k
+        nm = 0
+        for k in range(n):
+            if not s.fixed[k]:
+                s.movable[nm] = <int32_t>k
+                nm += 1
+        self.nl.valid = 0
+        self.reorders += 1
+        return PYC_OK
 
     cdef int _forces(self) noexcept nogil:
         cdef double t0
@@ -389,7 +493,7 @@ cdef class Engine:
 
     def energy(self):
         """(kinetic, potential, contacts, max_overlap) of the current state, summed in index order."""
-        cdef int64_t n = self.s.n, i, nc = 0
+        cdef int64_t n = self.s.n, i, u, nc = 0
         cdef double ek = 0.0, ep = 0.0, mo = 0.0
         cdef double[::1] a = self._ekin, b = self._epot, d = self._maxov
         cdef int64_t[::1] c = self._ncont
@@ -400,7 +504,9 @@ cdef class Engine:
             err = self._ensure_list()
             if err == PYC_OK:
                 compute_energy(&self.s, &self.nl, &a[0], &b[0], &c[0], &d[0], self.nt_eff)
-                for i in range(n):
+                # summed in the user's particle order: independent of the memory order
+                for u in range(n):
+                    i = self.inv[u]
                     ek += a[i]
                     ep += b[i]
                     nc += c[i]
@@ -428,7 +534,9 @@ cdef class Engine:
         cdef int64_t[:, ::1] o = out
         with nogil:
             contact_fill(&self.s, &self.nl, &cv[0], &o[0, 0], self.nt_eff)
-        return out[:cv[n]]
+        out = out[:cv[n]]
+        # rows hold user ids (first < second); sort them lexicographically
+        return out[np.lexsort((out[:, 1], out[:, 0]))]
 
     def cells(self):
         """The hash behind the current neighbour list (see pycollide.frames.CellInfo)."""
@@ -438,8 +546,26 @@ cdef class Engine:
         with nogil:
             err = self._ensure_list()
         _check(err)
-        return hash_snapshot(&self.h)
+        levels = grid_snapshot(&self.g)
+        for lev in levels:
+            lev["members"] = self.ids_arr[lev["members"]].astype(np.int64)
+        return levels
+
+    def positions(self):
+        """float64 (n, 2) copy of the positions in the user's particle order."""
+        return self.x[self.inv_arr[:self.s.n]]
+
+    def velocities(self):
+        """float64 (n, 2) copy of the velocities in the user's particle order."""
+        return self.v[self.inv_arr[:self.s.n]]
+
+    def internal_index(self, user_index):
+        return int(self.inv_arr[user_index])
+
+    def user_index(self, internal_index):
+        return int(self.ids_arr[internal_index])
 
     def timers(self):
         return {"list": self.t_list, "force": self.t_force, "integrate": self.t_integrate,
-                "builds": self.nl.builds, "force_evals": self.force_evals}
+                "builds": self.nl.builds, "force_evals": self.force_evals,
+                "reorders": self.reorders}

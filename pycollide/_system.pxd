@@ -27,6 +27,10 @@ ctypedef struct System:
     unsigned char *fixed
     int32_t *movable        # indices of the non-fixed particles, ascending
     int64_t nmovable
+    int32_t *ids            # user index of each internal particle (particles are reordered
+                            # in memory by cell; every order-sensitive choice uses ids)
+    unsigned char *lvl      # hash level of each particle (radius class)
+    int nlev                # number of levels (1: one hash for everyone)
     int nthreads
     # contact (particle-particle)
     int has_contact
@@ -43,26 +47,52 @@ ctypedef struct System:
     double rmax
 
 
+ctypedef struct Entry:
+    # one hashed disc, packed so that a candidate costs one cache line, not five
+    double x, y, r
+    int32_t j               # global (memory) index of the disc
+    int32_t pad
+    int64_t cx, cy          # its cell: entries of another cell in the bucket are aliases
+
+
 ctypedef struct Hash:
-    # Teschner-style spatial hash: cell (cx, cy) -> bucket (cx*p1 ^ cy*p2) & mask.
-    int64_t n               # particles hashed
-    int64_t nbuckets        # power of two >= n
+    # Teschner-style spatial hash of one radius class: cell (cx, cy) -> bucket
+    # (cx*p1 ^ cy*p2) & mask.  In "dense" mode (used to sort particles in memory)
+    # the bucket is the row-major cell index instead.
+    int64_t n               # points hashed
+    int32_t *members        # global index of each hashed point (NULL: points are 0..n-1)
+    double rmax             # largest radius among them
+    int dense
+    int64_t nbuckets        # power of two >= max(n, 16) (dense: ncx * ncy)
     uint64_t mask
     double ox, oy           # world position of the corner of cell (0, 0)
     double sx, sy           # cell sides
     double isx, isy         # 1/sx, 1/sy
     int periodic
-    int64_t ncx, ncy        # cells per side of a periodic box (0 in open space)
-    int64_t capacity        # allocated particle slots
+    int64_t ncx, ncy        # cells per side (periodic box, or dense mode); 0 otherwise
+    int64_t capacity        # allocated point slots
     int64_t bcapacity       # allocated buckets
-    int64_t *cx             # (n) cell of each particle
+    int64_t *cx             # (n) cell of each hashed point
     int64_t *cy
-    int64_t *pb             # (n) bucket of each particle
-    int64_t *start          # (nbuckets + 1) bucket i holds order[start[i]:start[i+1]]
+    int64_t *pb             # (n) bucket of each hashed point
+    int64_t *start          # (nbuckets + 1) bucket b holds order[start[b]:start[b+1]]
     int64_t *cursor         # (nbuckets) scatter cursors
-    int32_t *order          # (n) particles sorted by bucket, ascending index within a bucket
-    int64_t *scx            # (n) cell of order[k]: contiguous for the search loops
-    int64_t *scy
+    int32_t *order          # (n) global indices sorted by bucket, ascending within a bucket
+    Entry *ent              # (n) the discs order[k], packed (not filled in dense mode)
+
+
+cdef enum:
+    MAXLEV = 6
+
+
+ctypedef struct Grid:
+    # One hash per radius class ("level"): a large disc cannot force small ones
+    # into huge cells.  A disc searches the 3x3 block of its own and of every
+    # larger class, and a wider block (as wide as its reach) of smaller ones.
+    int nlev
+    Hash lev[MAXLEV]
+    int32_t *mem            # (n) members of all levels, level by level
+    int64_t capacity
 
 
 ctypedef struct NList:
@@ -76,12 +106,21 @@ ctypedef struct NList:
     double *xref            # (n, 2) positions at the last build
     int valid
     int64_t builds
+    # per-chunk row buffers of the single-pass build (chunks of consecutive rows)
+    int nchunks
+    int32_t **cbuf
+    int64_t *ccap
 
 
 cdef inline uint64_t cell_hash(int64_t cx, int64_t cy, uint64_t mask) noexcept nogil:
-    # Teschner et al. 2003, with the large primes of the paper; unsigned
-    # arithmetic so that negative cells and wrap-around are well defined.
-    return ((<uint64_t>cx) * <uint64_t>73856093ULL ^ (<uint64_t>cy) * <uint64_t>19349663ULL) & mask
+    # Teschner et al. 2003 (large primes, xor), applied to blocks of 4x4 cells:
+    # the block's 16 cells get 16 consecutive buckets.  The 3x3 search around a
+    # cell then reads one or two blocks -- a few cache lines -- instead of nine
+    # scattered buckets, while empty space still costs nothing.  Unsigned
+    # arithmetic makes negative cells well defined; >> on int64 floors (gcc).
+    cdef uint64_t slot = ((<uint64_t>(cx >> 2)) * <uint64_t>73856093ULL
+                          ^ (<uint64_t>(cy >> 2)) * <uint64_t>19349663ULL) & (mask >> 4)
+    return (slot << 4) | <uint64_t>((cx & 3) | ((cy & 3) << 2))
 
 
 cdef inline double min_image(double d, double L) noexcept nogil:

@@ -15,8 +15,12 @@ class CellInfo:
     aliased   bool  (C,)     True where the cell shares its hash bucket with another occupied cell
     buckets   int64 (C,)     the bucket index of each cell
     origin    (ox, oy)       world position of the corner of cell (0, 0)
-    size      (sx, sy)       cell side lengths (world units); a cell's lower-left corner is
-                             origin + cells * size
+    size      (sx, sy)       cell side lengths of radius class 0 (world units)
+    level     int64 (C,)     radius class of each cell (discs are hashed per class, cells
+                             sized for the class); None means all cells are class 0
+    level_sizes float64 (L, 2)  cell sides of each class
+    A cell's lower-left corner is origin + cells * level_sizes[level] (all classes share
+    the origin); see :meth:`corners`.
     """
 
     cells: np.ndarray
@@ -24,6 +28,18 @@ class CellInfo:
     buckets: np.ndarray
     origin: tuple[float, float]
     size: tuple[float, float]
+    level: Optional[np.ndarray] = None
+    level_sizes: Optional[np.ndarray] = None
+
+    def sizes(self) -> np.ndarray:
+        """float64 (C, 2): the side lengths of every cell."""
+        if self.level is None or self.level_sizes is None:
+            return np.broadcast_to(np.asarray(self.size, dtype=np.float64), (len(self.cells), 2))
+        return self.level_sizes[self.level]
+
+    def corners(self) -> np.ndarray:
+        """float64 (C, 2): lower-left corner of every cell."""
+        return np.asarray(self.origin) + self.cells * self.sizes()
 
 
 @dataclass

@@ -58,7 +58,9 @@ class Simulation:
 
     Threads (``threads=``) only change the speed, never the result: every
     kernel writes per particle and sums in a fixed order.
-    ``skin`` is the Verlet-list buffer (default 0.3 x the largest reach).
+    ``skin`` is the Verlet-list buffer (default 0.3 x the reach of the smallest
+    radius class).  ``reorder_every``: sort particles in memory by cell every
+    that many list rebuilds (0: never); invisible in every output.
     ``cg_tol`` / ``cg_maxiter``: relative residual and iteration cap of the
     conjugate-gradient solve of ``implicit-euler`` (see :meth:`cg_stats`).
 
@@ -74,7 +76,7 @@ class Simulation:
     """
 
     def __init__(self, scene: Scene, threads: Optional[int] = None, skin: Optional[float] = None,
-                 cg_tol: float = 1e-10, cg_maxiter: int = 1000):
+                 cg_tol: float = 1e-10, cg_maxiter: int = 1000, reorder_every: int = 8):
         from . import _integrate
 
         if not isinstance(scene, Scene):
@@ -87,7 +89,8 @@ class Simulation:
         self._engine = _integrate.Engine(
             scene.positions, scene.velocities, scene.masses, scene.radii, scene.fixed,
             contact=scene.contact, walls=scene.walls, periodic=scene.periodic,
-            gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin)
+            gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin,
+            reorder_every=reorder_every)
         self._engine.set_cg(cg_tol, cg_maxiter)
         self.timestep = 0
 
@@ -103,15 +106,18 @@ class Simulation:
 
     @property
     def positions(self) -> np.ndarray:
-        """float64 (N, 2), read-only view of the current positions."""
-        v = self._engine.x.view()
+        """float64 (N, 2), read-only, in the scene's particle order.
+
+        The engine keeps particles sorted by cell in memory, so this is a
+        fresh array in the user's order, not a view of the engine's buffer."""
+        v = self._engine.positions()
         v.flags.writeable = False
         return v
 
     @property
     def velocities(self) -> np.ndarray:
-        """float64 (N, 2), read-only view of the current velocities."""
-        v = self._engine.v.view()
+        """float64 (N, 2), read-only, in the scene's particle order."""
+        v = self._engine.velocities()
         v.flags.writeable = False
         return v
 
@@ -152,7 +158,7 @@ class Simulation:
         self.timestep += done
 
     def _first_bad_particle(self) -> int:
-        x, v = self._engine.x, self._engine.v
+        x, v = self._engine.positions(), self._engine.velocities()
         bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
         if self.scene.periodic is not None:
             b = self.scene.periodic
@@ -171,23 +177,34 @@ class Simulation:
         return self._engine.contact_pairs()
 
     def cells(self) -> Optional[CellInfo]:
-        """The spatial hash the kernel uses now: occupied cells and which share a bucket."""
-        snap = self._engine.cells()
-        if snap is None:
+        """The spatial hash the kernel uses now: occupied cells of every radius
+        class and which share a hash bucket with another cell of their class."""
+        levels = self._engine.cells()
+        if levels is None:
             return None
-        keys = np.stack([snap["cx"], snap["cy"]], axis=1)
-        cells, first = np.unique(keys, axis=0, return_index=True)
-        buckets = snap["bucket"][first]
-        _, binv, bcount = np.unique(buckets, return_inverse=True, return_counts=True)
-        aliased = bcount[binv] > 1
-        return CellInfo(cells=cells, aliased=aliased, buckets=buckets,
-                        origin=tuple(snap["origin"]), size=tuple(snap["size"]))
+        cells, aliased, buckets, level = [], [], [], []
+        for l, snap in enumerate(levels):
+            if len(snap["cx"]) == 0:
+                continue
+            keys = np.stack([snap["cx"], snap["cy"]], axis=1)
+            c, first = np.unique(keys, axis=0, return_index=True)
+            b = snap["bucket"][first]
+            _, binv, bcount = np.unique(b, return_inverse=True, return_counts=True)
+            cells.append(c)
+            aliased.append(bcount[binv.reshape(-1)] > 1)
+            buckets.append(b)
+            level.append(np.full(len(c), l, dtype=np.int64))
+        sizes = np.array([snap["size"] for snap in levels], dtype=np.float64).reshape(-1, 2)
+        return CellInfo(cells=np.concatenate(cells), aliased=np.concatenate(aliased),
+                        buckets=np.concatenate(buckets), origin=tuple(levels[0]["origin"]),
+                        size=tuple(levels[0]["size"]), level=np.concatenate(level),
+                        level_sizes=sizes)
 
     def frame(self, pairs: bool = False, cells: bool = False, wall_per_step: float = 0.0) -> Frame:
         """A snapshot of the current state for the writers (copies)."""
         e = self.energy()
         return Frame(step=self.timestep, time=self.time,
-                     positions=self._engine.x.copy(), velocities=self._engine.v.copy(),
+                     positions=self._engine.positions(), velocities=self._engine.velocities(),
                      kinetic=e.kinetic, potential=e.potential, total=e.total,
                      contacts=e.contacts, max_overlap=e.max_overlap, wall_per_step=wall_per_step,
                      pairs=self.contacts() if pairs else None,

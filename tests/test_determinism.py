@@ -10,8 +10,8 @@ from _reference import gas_scene, mixed_scene
 THREADS = [1, 2, 3, 4, 8]
 
 
-def trajectory_digest(scene, threads, skin=None, blocks=4, per_block=50):
-    sim = pc.Simulation(scene, threads=threads, skin=skin)
+def trajectory_digest(scene, threads, skin=None, blocks=4, per_block=50, **kw):
+    sim = pc.Simulation(scene, threads=threads, skin=skin, **kw)
     h = hashlib.sha256()
     for _ in range(blocks):
         sim.step(per_block)
@@ -61,3 +61,39 @@ def test_find_pairs_threads():
     ref = pc.find_pairs(x, r, threads=1)
     for t in THREADS[1:]:
         np.testing.assert_array_equal(pc.find_pairs(x, r, threads=t), ref)
+
+
+def test_reordering_is_invisible():
+    """Particles are sorted by cell in memory; every output stays in the user's order."""
+    scene = mixed_scene(2500)
+    digests = {every: trajectory_digest(scene, 2, reorder_every=every)[0] for every in (0, 1, 3, 8)}
+    assert len(set(digests.values())) == 1
+    base = pc.Simulation(scene, threads=2, reorder_every=0)
+    moved = pc.Simulation(scene, threads=3, reorder_every=1)
+    for _ in range(4):
+        base.step(50)
+        moved.step(50)
+        np.testing.assert_array_equal(base.positions, moved.positions)
+        np.testing.assert_array_equal(base.velocities, moved.velocities)
+        np.testing.assert_array_equal(base.contacts(), moved.contacts())
+        assert base.energy() == moved.energy()
+    assert moved.timers()["reorders"] > 10 and base.timers()["reorders"] == 0
+    # the memory order really changed
+    assert not np.array_equal(moved._engine.ids_arr[:scene.n], np.arange(scene.n))
+    # and contacts agree with find_pairs on the user-order positions
+    np.testing.assert_array_equal(
+        moved.contacts(),
+        pc.find_pairs(moved.positions, scene.radii, scene.contact.thickness)[
+            ~(scene.fixed[pc.find_pairs(moved.positions, scene.radii, scene.contact.thickness)].all(axis=1))])
+
+
+def test_polydisperse_1_to_100_bitwise_across_threads():
+    rng = np.random.default_rng(3)
+    n = 3000
+    r = np.where(rng.random(n) < 0.01, 3.0, 0.03)
+    W = 40.0
+    scene = pc.Scene(positions=rng.uniform(3, W - 3, (n, 2)), velocities=rng.normal(size=(n, 2)),
+                     masses=np.pi * r ** 2, radii=r, dt=1e-4, steps=100, integrator="velocity-verlet",
+                     contact=pc.Contact(1e3, 0.1), walls=pc.Walls(0, 0, W, W, 1e3), gravity=(0, -1))
+    digests = {t: trajectory_digest(scene, t, per_block=25)[0] for t in (1, 2, 4)}
+    assert len(set(digests.values())) == 1

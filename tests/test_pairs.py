@@ -146,15 +146,41 @@ def test_cells_overlay_matches_hash():
                      radii=np.full(n, 0.5), dt=1e-3, steps=1, contact=pc.Contact(1e3))
     sim = pc.Simulation(scene, threads=1, skin=0.0)
     info = sim.cells()
-    snap = _hash.hash_cells(np.ascontiguousarray(x), 1.0, None, 1)
+    (snap,) = _hash.hash_cells(np.ascontiguousarray(x), 0.5, 0.0, None, 1)
     cells = np.unique(np.stack([snap["cx"], snap["cy"]], 1), axis=0)
     np.testing.assert_array_equal(info.cells, cells)
     assert info.size == snap["size"] and info.origin == snap["origin"]
     # every particle lies in the cell it was hashed to
     lo = np.array(info.origin) + np.stack([snap["cx"], snap["cy"]], 1) * np.array(info.size)
-    assert np.all(x >= lo) and np.all(x < lo + np.array(info.size))
+    xm = x[snap["members"]]
+    assert np.all(xm >= lo) and np.all(xm < lo + np.array(info.size))
     # aliased cells share a bucket with another cell, and only those
     b = info.buckets
     shared = np.array([np.count_nonzero(b == bb) > 1 for bb in b])
     np.testing.assert_array_equal(info.aliased, shared)
     assert info.aliased.any()  # with ~n buckets some cells always collide
+
+
+def test_radius_classes_hash_separately():
+    """1:100 radii: the big discs get their own cells; small ones keep small cells."""
+    from pycollide import _hash
+
+    rng = np.random.default_rng(12)
+    n = 3000
+    r = np.full(n, 0.05)
+    r[:5] = 5.0
+    x = rng.uniform(0, 60, (n, 2))
+    levels = _hash.hash_cells(np.ascontiguousarray(x), r, 0.0, None, 1)
+    assert len(levels) == 2
+    small, big = levels
+    assert len(small["members"]) == n - 5 and sorted(big["members"]) == [0, 1, 2, 3, 4]
+    assert small["size"][0] < 0.11 and big["size"][0] >= 10.0
+    check(x, r)
+    # the cells overlay shows both classes with their own sizes
+    scene = pc.Scene(positions=x, velocities=np.zeros((n, 2)), masses=np.ones(n), radii=r,
+                     dt=1e-3, steps=1, contact=pc.Contact(1e3))
+    info = pc.Simulation(scene, threads=1, skin=0.0).cells()
+    assert set(info.level.tolist()) == {0, 1}
+    np.testing.assert_allclose(info.level_sizes[:, 0], [small["size"][0], big["size"][0]])
+    corners = info.corners()
+    assert corners.shape == (len(info.cells), 2)
