@@ -124,5 +124,13 @@ cdef inline uint64_t cell_hash(int64_t cx, int64_t cy, uint64_t mask) noexcept n
 
 
 cdef inline double min_image(double d, double L) noexcept nogil:
-    # Antisymmetric (rint is), so F_ij = -F_ji holds bitwise across the seam.
-    return d - L * rint(d / L)
+    # Minimum image of a separation |d| < 1.5 L (positions are wrapped into the
+    # box, so every difference is < L).  Comparisons, not d - L*rint(d/L): no
+    # division in the innermost loops.  Antisymmetric bitwise (-(d - L) ==
+    # -d + L), so F_ij = -F_ji holds across the seam; at |d| == L/2 exactly the
+    # separation is kept, as rint's round-half-even would.
+    if d > 0.5 * L:
+        return d - L
+    if d < -0.5 * L:
+        return d + L
+    return d
