@@ -79,6 +79,9 @@ REF_FACTOR = 8            # dt_ref = finest dt / REF_FACTOR (then halved for the
 MAX_SAMPLES = 512         # sample times per run with an analytic reference
 MAX_GRID = 256            # common sample times with a numerical reference
 GRID_TOLERANCE = 0.05     # largest relative change of a requested dt to fit the common grid
+SATURATION = 0.3          # error / range of motion beyond which a run is not fitted
+NOMINAL_ORDER = {"explicit-euler": 1, "symplectic-euler": 1, "velocity-verlet": 2,
+                 "implicit-euler": 1}
 DEFAULT_DTS = 10          # dts in the default range scene.dt / 10 .. scene.dt
 EPS = np.finfo(np.float64).eps
 
@@ -584,13 +587,12 @@ def fit_order(dts, errs, scale: Optional[float] = None) -> Optional[dict]:
         q = np.polyfit(x, y, 2)
         quad = float(np.sqrt(np.mean((y - np.polyval(q, x)) ** 2)) / math.log(10))
     out["residual_quadratic"] = quad
-    if len(pts) >= 6:
-        half = len(pts) // 2
-        out["order_fine"] = float(np.polyfit(x[:half + 1], y[:half + 1], 1)[0])
-        out["order_coarse"] = float(np.polyfit(x[half - 1 + len(pts) % 2:],
-                                               y[half - 1 + len(pts) % 2:], 1)[0])
+    if len(pts) >= 4:           # overlapping halves, >= 3 points each
+        h = len(pts) // 2
+        out["order_fine"] = float(np.polyfit(x[:h + 1], y[:h + 1], 1)[0])
+        out["order_coarse"] = float(np.polyfit(x[len(pts) - h - 1:], y[len(pts) - h - 1:], 1)[0])
     largest = max(p[1] for p in pts)
-    if scale is not None and scale > 0 and largest > 0.3 * scale:
+    if scale is not None and scale > 0 and largest > SATURATION * scale:
         out["regime"] = "saturated"
         out["saturation"] = largest / scale
     elif quad > 0.03:
@@ -811,16 +813,19 @@ def study(scene_path: str, integrators: Optional[Sequence[str]] = None,
         if r["status"] == "ok":
             floor = 8 * EPS * r.get("length_scale", 1.0) * r["steps"]
             r["rounding"] = r["pos_max"] <= floor
+            # an error beyond 30 % of how far the reference moves is no perturbation any more
+            r["saturated"] = bool(r.get("motion")) and r["pos_max"] > SATURATION * r["motion"]
     fits = {}
     for name in integrators:
         mine = [r for r in runs if r["integrator"] == name and r["status"] == "ok"]
         fits[name] = {}
-        use = [r for r in mine if not r.get("rounding")]
+        use = [r for r in mine if not r.get("rounding") and not r.get("saturated")]
         for m, _ in MEASURES:
             scale = min((r.get("motion") or 0.0 for r in use), default=0.0) \
                 if m in ("pos_max", "pos_rms_T", "pos_max_T") else None
             f = fit_order([r["dt"] for r in use], [r.get(m) for r in use], scale)
             if f is not None:
+                f["saturated_left_out"] = sum(1 for r in mine if r.get("saturated"))
                 fits[name][m] = f
 
     csv_path = os.path.join(out, "study.csv")
@@ -886,7 +891,7 @@ def _fmt(v, width=9):
 
 def _winners(res: StudyResult):
     """Cheapest measured run (min wall time) reaching each decade of pos_max error."""
-    ok = [r for r in res.runs if r["status"] == "ok" and r.get("wall")]
+    ok = [r for r in res.runs if r["status"] == "ok" and r.get("wall") and not r.get("saturated")]
     if not ok:
         return []
     errs = [max(r["pos_max"], 1e-300) for r in ok]
@@ -1021,6 +1026,8 @@ def _report(res: StudyResult, det_notes, threshold, n_workers, per_run, png_note
             row += " ".join(_fmt(r.get(c[0])) for c in cols)
             row += f" {r['wall']:9.3e} {r['steps_per_s']:9.3e}"
             note = "ok" + (" (exact to rounding)" if r.get("rounding") else "")
+            if r.get("saturated"):
+                note += f" (saturated: error > {100 * SATURATION:.0f} % of the motion)"
             if not r.get("same_as_timed", True):
                 note += " (timed run differs from error pass!)"
             if r.get("message"):
@@ -1042,25 +1049,35 @@ def _report(res: StudyResult, det_notes, threshold, n_workers, per_run, png_note
         row = f"{name:<17} " + " ".join(
             f"{fm[c[0]]['order']:9.2f}" if c[0] in fm else f"{'-':>9}" for c in cols)
         f = fm.get("pos_max")
+        runs = [r for r in res.runs if r["integrator"] == name and r["status"] == "ok"]
+        n_sat = sum(1 for r in runs if r.get("saturated"))
         if f:
             row += f"  {f['points']:3d}  {_regime_text(f)}"
+            nominal = NOMINAL_ORDER.get(name)
+            if nominal is not None and abs(f["order"] - nominal) > 0.3:
+                row += f"; differs from the method's nominal order {nominal}"
+            if n_sat:
+                row += (f"; {n_sat} saturated run(s) (error > {100 * SATURATION:.0f} % of the "
+                        "motion, outside the asymptotic regime) left out of the fit")
+        elif runs and all(r.get("rounding") for r in runs):
+            row += "    -  exact to rounding at every dt"
+        elif n_sat:
+            row += (f"    -  no fit: {n_sat} of {len(runs)} runs saturated (error > "
+                    f"{100 * SATURATION:.0f} % of the motion): outside the asymptotic regime")
         else:
-            runs = [r for r in res.runs if r["integrator"] == name and r["status"] == "ok"]
-            row += "    -  " + ("exact to rounding at every dt" if runs and all(
-                r.get("rounding") for r in runs) else "no fit (too few ok runs)")
+            row += "    -  no fit (too few ok runs)"
         lines.append(row)
     regimes = {f.get("pos_max", {}).get("regime") for f in res.fits.values()}
-    if regimes & {"drifting", "saturated"}:
+    if regimes & {"drifting", "saturated"} or any(r.get("saturated") for r in res.runs):
         lines.append("  outside the asymptotic regime, the error is not one power of dt over this "
                      "range: a long horizon mixes in the O(dt^2) phase error of the Euler "
                      "methods, and coarse dts damp or pump the motion until the error is as "
                      "large as the motion; use smaller dts or a shorter horizon")
-    if contact:
-        same = _se_vv_same(res)
-        if same is not None:
-            lines.append(f"  symplectic-euler and velocity-verlet positions agree to {same:.2g} "
-                         "(relative, max|dx|): with no force at t = 0 the two methods produce the "
-                         "same positions")
+    same = _se_vv_same(res)
+    if same is not None and _zero_initial_force(sc):
+        lines.append(f"  symplectic-euler and velocity-verlet positions agree to {same:.2g} "
+                     "(relative, max|dx|): with no force at t = 0 the two methods produce the "
+                     "same positions (their velocities differ while forces act)")
 
     # conclusions
     rows = _winners(res)
@@ -1095,6 +1112,15 @@ def _report(res: StudyResult, det_notes, threshold, n_workers, per_run, png_note
     for w in warn:
         lines.append("WARNING: " + w)
     return "\n".join(lines) + "\n"
+
+
+def _zero_initial_force(scene: Scene) -> bool:
+    """No gravity and no overlap with a disc or a wall at t = 0: every force vanishes."""
+    from .simulation import Simulation
+
+    if scene.gravity is not None and any(scene.gravity):
+        return False
+    return Simulation(scene, threads=1).energy().potential == 0.0
 
 
 def _se_vv_same(res: StudyResult):

@@ -100,8 +100,12 @@ def test_rest_long_horizon_is_flagged(tmp_path):
     res = study.study(path, dts=dts, horizon=20 * REST_T, out=str(tmp_path / "out"),
                       integrators=["explicit-euler", "symplectic-euler"], **FAST)
     for name in ("explicit-euler", "symplectic-euler"):
-        assert res.fits[name]["pos_max"]["regime"] != "asymptotic"
-    assert "outside the asymptotic regime" in res.report
+        f = res.fits[name].get("pos_max")
+        assert f is None or f["regime"] != "asymptotic" or f["saturated_left_out"] > 0, f
+    # explicit Euler pumps the oscillation up to many times its amplitude: saturated, not fitted
+    assert all(r["saturated"] for r in res.runs if r["integrator"] == "explicit-euler")
+    assert "pos_max" not in res.fits["explicit-euler"]
+    assert "outside the asymptotic regime" in res.report and "saturated" in res.report
 
 
 def test_velocity_verlet_exact_on_ballistic_flight(tmp_path):
