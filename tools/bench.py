@@ -1,0 +1,569 @@
+#!/usr/bin/env python3
+"""Benchmark: pycollide against a numpy + scipy cKDTree reference and peer codes.
+
+    python tools/bench.py [--n 1e4,1e5,1e6] [--threads 1,2] [--steps S]
+                          [--peers all|none|lammps,numba,taichi,warp,jax-md]
+                          [--profile] [--check-n N] [--check-steps 100] [--repeat R]
+                          [--json OUT.json]
+
+The scene (the same for everybody): ``pycollide.generate.gas(N, seed=--seed,
+overlaps=True)``, i.e. N discs of radius 0.5 and mass 1 placed uniformly at
+random in a periodic square box at area fraction 0.5 (deep overlaps), unit
+normal velocities; penalty contact K = 1e3 (C = H = 0); velocity Verlet,
+dt = 1e-3; no output.  The initial state is generated ONCE per N and the same
+arrays go to every implementation (through an .npz file).
+
+Implementations: ``pycollide`` (``Simulation(scene, threads=T, skin=0.3)``,
+one ``step(S)`` call), ``cKDTree`` (``tools/peers/ckdtree.py``: plain numpy +
+scipy, single-threaded, run once per N) and, with ``--peers``, every peer of
+``tools/peers/`` that is installed (``pip install .[peers]``; a missing one is
+listed as such and skipped).  Each peer module says what its timed part holds;
+in short: S steps from the initial state including the first neighbour build
+and force evaluation; imports, allocation, copying in/out and JIT compilation
+(warm-up on a throw-away copy) are outside it.
+
+Every measurement runs in a fresh subprocess (``--worker``) with
+OMP_NUM_THREADS = NUMBA_NUM_THREADS = T in its environment besides the peer's
+own thread knob.  Memory: ``ru_maxrss`` of that subprocess (getrusage
+RUSAGE_SELF), reported twice: ``peak`` (the whole process) and ``+run``
+(peak minus the high-water mark read after the interpreter, numpy, pycollide,
+the peer's library and its runtime start-up were loaded and the initial state
+was read, i.e. what the simulation itself needed, JIT compilation included).
+
+Steps: ``--steps`` or, by default, per N enough for about ``--target`` seconds
+(3) of pycollide at the largest thread count (from a short in-process
+calibration run), at least 10; every implementation runs the same S.
+
+Agreement check (skip with ``--check-n 0``): at N = ``--check-n`` (default:
+the smallest N) every implementation and thread count runs ``--check-steps``
+(100) steps from the same state; its own total energy must agree with
+pycollide's to ``--tol`` (1e-6) relative; the energy recomputed from its final
+state by one common function (``peers.energy``) is printed as well.  The scene
+is chaotic: positions drift apart over longer runs, the energy stays put.
+
+``--profile`` prints pycollide's ``Simulation.timers()`` for each run: every
+key it returns (seconds, with their share of the wall time, and counters),
+plus "other" = wall - the sum of the seconds (Python overhead and whatever the
+engine does outside its timers).
+
+Exit status: 0; 1 when an agreement check failed or a run failed.  Ratios are
+an implementation's particle-steps per second divided by pycollide's at the
+same N and thread count (< 1: slower than pycollide).  Run it on a quiet
+machine: the 1-minute load average at the start of each run is recorded.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+TOOLS = ROOT / "tools"
+for _p in (str(TOOLS), str(ROOT)):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+import peers  # noqa: E402  (tools/peers: the scene constants and the common energy)
+
+# name -> (module in tools/peers, None for pycollide itself)
+IMPLS = {
+    "pycollide": None,
+    "cKDTree": "ckdtree",
+    "lammps": "lammps_gas",
+    "numba": "numba_cells",
+    "taichi": "taichi_cells",
+    "warp": "warp_cells",
+    "jax-md": "jaxmd_gas",
+}
+PEERS = ["lammps", "numba", "taichi", "warp", "jax-md"]
+ALIASES = {"warp-lang": "warp", "jaxmd": "jax-md", "jax_md": "jax-md", "ckdtree": "cKDTree",
+           "scipy": "cKDTree"}
+INSTALL = {"lammps": "lammps[mpi]", "numba": "numba", "taichi": "taichi", "warp": "warp-lang",
+           "jax-md": "jax-md", "cKDTree": "scipy"}
+
+
+# --------------------------------------------------------------------------- worker side
+
+def _maxrss_kib() -> int:
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)   # KiB on Linux
+
+
+def run_pycollide(x0, v0, L, steps, threads, profile=None):
+    """pycollide on the benchmark scene: (final_x, final_v, total_energy, seconds).
+    Timed: the one ``sim.step(steps)`` call (the first call builds the hash and
+    the list and gathers the forces); building the Simulation is outside, and so
+    is a warm-up (2 steps of the first 4096 discs, in the same box, with the same
+    threads: starts the OpenMP thread pool)."""
+    import pycollide as pc
+
+    def scene_of(x, v):
+        m = len(x)
+        return pc.Scene(positions=x, velocities=v, masses=np.full(m, peers.MASS),
+                        radii=np.full(m, peers.RADIUS), dt=peers.DT, steps=int(steps),
+                        integrator="velocity-verlet", contact=pc.Contact(peers.K),
+                        periodic=pc.Box(0.0, 0.0, float(L), float(L)))
+
+    warm = pc.Simulation(scene_of(x0[:4096], v0[:4096]), threads=int(threads), skin=peers.SKIN)
+    warm.step(2)
+    del warm
+    sim = pc.Simulation(scene_of(x0, v0), threads=int(threads), skin=peers.SKIN)
+    t0 = time.perf_counter()
+    sim.step(int(steps))
+    seconds = time.perf_counter() - t0
+    if profile is not None:
+        profile.update({k: (float(v) if isinstance(v, float) else v)
+                        for k, v in sim.timers().items()})
+        profile["neighbour_builds"] = sim.neighbour_builds
+    return sim.positions.copy(), sim.velocities.copy(), sim.energy().total, seconds
+
+
+def _load_impl(name):
+    """(run function, module or None).  ImportError when not installed."""
+    mod_name = IMPLS[name]
+    if mod_name is None:
+        import pycollide  # noqa: F401
+        from pycollide import _integrate  # noqa: F401  (the built kernels)
+
+        return run_pycollide, None
+    mod = importlib.import_module(f"peers.{mod_name}")
+    return mod.run, mod
+
+
+def _impl_version(name, mod) -> str:
+    if mod is None:
+        import pycollide as pc
+
+        info = pc.build_info()
+        return f"pycollide {info['version']} (OpenMP {'on' if info['openmp'] else 'off'})"
+    return mod.version() if hasattr(mod, "version") else ""
+
+
+def worker(args) -> int:
+    out = {"impl": args.worker, "threads": args.threads, "steps": args.steps,
+           "load_avg": os.getloadavg()[0]}
+    try:
+        run, mod = _load_impl(args.worker)
+        if mod is not None and hasattr(mod, "init"):
+            mod.init(args.threads)
+        out["version"] = _impl_version(args.worker, mod)
+        out["threads_knob"] = bool(getattr(mod, "THREADS_KNOB", True))
+    except Exception as e:  # noqa: BLE001  (ImportError, OSError of a missing .so, ...)
+        out.update(status="missing", error=f"{type(e).__name__}: {e}")
+        Path(args.result).write_text(json.dumps(out))
+        return 0
+    if args.probe:
+        out["status"] = "ok"
+        Path(args.result).write_text(json.dumps(out))
+        return 0
+    st = np.load(args.state)
+    x0, v0, L = st["x0"], st["v0"], float(st["L"])
+    out["n"] = len(x0)
+    base = _maxrss_kib()
+    try:
+        if mod is None:
+            prof = {} if args.profile else None
+            x, v, e, seconds = run_pycollide(x0, v0, L, args.steps, args.threads, prof)
+            if prof is not None:
+                out["timers"] = prof
+        else:
+            x, v, e, seconds = run(x0, v0, L, args.steps, args.threads)
+    except Exception as e:  # noqa: BLE001
+        import traceback
+
+        out.update(status="error", error=f"{type(e).__name__}: {e}",
+                   traceback=traceback.format_exc())
+        Path(args.result).write_text(json.dumps(out))
+        return 0
+    peak = _maxrss_kib()
+    out.update(status="ok", seconds=seconds, energy=float(e), rss_base_kib=base,
+               rss_peak_kib=peak, rate=len(x0) * args.steps / seconds if seconds > 0 else math.inf)
+    if args.check:
+        x = np.asarray(x, dtype=np.float64)
+        out["energy_from_state"] = peers.energy(x, v, L)
+        out["in_box"] = bool(np.all((x >= 0.0) & (x < L)))
+    Path(args.result).write_text(json.dumps(out))
+    return 0
+
+
+# --------------------------------------------------------------------------- driver side
+
+def _env(threads: int) -> dict:
+    env = dict(os.environ)
+    t = str(int(threads))
+    env.update(OMP_NUM_THREADS=t, NUMBA_NUM_THREADS=t, OPENBLAS_NUM_THREADS=t, MKL_NUM_THREADS=t,
+               PYTHONDONTWRITEBYTECODE="1")
+    env.setdefault("NUMBA_CACHE_DIR", str(Path.home() / ".cache" / "pycollide-bench" / "numba"))
+    if int(threads) == 1:
+        flags = env.get("XLA_FLAGS", "")
+        env["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false "
+                            "intra_op_parallelism_threads=1").strip()
+    lib = os.path.join(sys.prefix, "lib")      # the mpich wheel's libmpi.so.12 (lammps[mpi])
+    env["LD_LIBRARY_PATH"] = lib + (":" + env["LD_LIBRARY_PATH"] if env.get("LD_LIBRARY_PATH") else "")
+    return env
+
+
+def call_worker(impl, threads, tmp, state=None, steps=0, probe=False, check=False, profile=False,
+                timeout=1800.0) -> dict:
+    result = Path(tempfile.mkstemp(prefix="result-", suffix=".json", dir=tmp)[1])
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", impl,
+           "--threads", str(threads), "--steps", str(steps), "--result", str(result)]
+    if state is not None:
+        cmd += ["--state", str(state)]
+    if probe:
+        cmd.append("--probe")
+    if check:
+        cmd.append("--check")
+    if profile:
+        cmd.append("--profile")
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, env=_env(threads), stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, timeout=timeout, text=True)
+    except subprocess.TimeoutExpired:
+        return {"impl": impl, "threads": threads, "status": "error",
+                "error": f"timed out after {timeout:g} s"}
+    out = {}
+    if result.stat().st_size:
+        out = json.loads(result.read_text())
+    result.unlink()
+    if not out:
+        tail = "\n".join(proc.stdout.strip().splitlines()[-15:])
+        out = {"impl": impl, "threads": threads, "status": "error",
+               "error": f"worker exited {proc.returncode} without a result:\n{tail}"}
+    elif out.get("status") == "error":
+        out["output"] = proc.stdout[-4000:]
+    out["wall_total"] = time.perf_counter() - t0
+    return out
+
+
+def make_state(n: int, seed: int, tmp: Path) -> tuple[Path, float]:
+    from pycollide import generate
+
+    scene = generate.gas(n, seed=seed, overlaps=True)
+    # the peers hard-code the scene: make sure the generator still makes that scene
+    assert scene.periodic is not None and scene.contact is not None
+    assert np.all(scene.masses == peers.MASS) and np.all(scene.radii == peers.RADIUS)
+    assert scene.contact.stiffness == peers.K and scene.contact.damping == 0.0
+    assert scene.contact.thickness == 0.0 and scene.dt == peers.DT
+    assert scene.integrator == "velocity-verlet" and scene.gravity is None
+    b = scene.periodic
+    assert b.xmin == 0.0 and b.ymin == 0.0 and b.xmax == b.ymax
+    path = tmp / f"gas-{n}.npz"
+    np.savez(path, x0=scene.positions, v0=scene.velocities, L=b.xmax)
+    return path, b.xmax
+
+
+def calibrate_steps(state: Path, threads: int, target: float) -> int:
+    """Steps for ~target seconds of pycollide at this N (a short run in this process)."""
+    st = np.load(state)
+    n = len(st["x0"])
+    k = max(3, int(math.ceil(1e6 / n)))
+    _, _, _, sec = run_pycollide(st["x0"], st["v0"], float(st["L"]), k, threads)
+    rate = n * k / max(sec, 1e-9)
+    return max(10, int(round(target * rate / n)))
+
+
+def parse_ns(text: str) -> list[int]:
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if part:
+            v = float(part)
+            if v < 1 or v != int(v):
+                raise argparse.ArgumentTypeError(f"bad N {part!r}")
+            out.append(int(v))
+    if not out:
+        raise argparse.ArgumentTypeError("no N given")
+    return out
+
+
+def parse_threads(text: str) -> list[int]:
+    out = [int(t) for t in text.split(",") if t.strip()]
+    if not out or min(out) < 1:
+        raise argparse.ArgumentTypeError(f"bad thread list {text!r}")
+    return out
+
+
+def parse_peers(text: str) -> list[str]:
+    text = text.strip()
+    if text in ("all", ""):
+        return list(PEERS)
+    if text == "none":
+        return []
+    out = []
+    for p in text.split(","):
+        p = ALIASES.get(p.strip(), p.strip())
+        if p not in PEERS:
+            raise argparse.ArgumentTypeError(f"unknown peer {p!r} (known: {', '.join(PEERS)})")
+        out.append(p)
+    return out
+
+
+def _mib(kib) -> str:
+    return f"{kib / 1024:.0f}"
+
+
+def _fmt_table(header, rows) -> str:
+    cols = list(zip(*([header] + rows))) if rows else [[h] for h in header]
+    w = [max(len(str(c)) for c in col) for col in cols]
+    line = lambda r: "  ".join(str(c).rjust(wi) if i else str(c).ljust(wi)  # noqa: E731
+                               for i, (c, wi) in enumerate(zip(r, w)))
+    return "\n".join([line(header), line(["-" * x for x in w])] + [line(r) for r in rows])
+
+
+def machine_line() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for ln in f:
+                if ln.startswith("model name"):
+                    cpu = ln.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        ncpu = len(os.sched_getaffinity(0))
+    except AttributeError:
+        ncpu = os.cpu_count()
+    wait = os.environ.get("OMP_WAIT_POLICY", "unset")
+    return (f"{cpu}, {ncpu} cores usable, Python {platform.python_version()}, "
+            f"numpy {np.__version__}, OMP_WAIT_POLICY {wait}, "
+            f"load average {os.getloadavg()[0]:.2f} at start")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=parse_ns, default=parse_ns("1e4,1e5,1e6"),
+                    help="particle counts, comma-separated (default 1e4,1e5,1e6)")
+    ap.add_argument("--threads", type=parse_threads, default=[1, 2],
+                    help="thread counts, comma-separated (default 1,2)")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="steps per run (default: ~--target s of pycollide per N, >= 10)")
+    ap.add_argument("--target", type=float, default=3.0,
+                    help="seconds per run when --steps is not given (default 3)")
+    ap.add_argument("--peers", type=parse_peers, default=list(PEERS),
+                    help="all (default: every installed peer), none, or a list: " + ",".join(PEERS))
+    ap.add_argument("--no-ckdtree", action="store_true", help="skip the cKDTree reference")
+    ap.add_argument("--profile", action="store_true", help="print pycollide's timers()")
+    ap.add_argument("--check-n", type=float, default=None,
+                    help="N of the agreement check (default: the smallest --n; 0: no check)")
+    ap.add_argument("--check-steps", type=int, default=100)
+    ap.add_argument("--tol", type=float, default=1e-6, help="relative energy tolerance (1e-6)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per measurement, best kept (1)")
+    ap.add_argument("--seed", type=int, default=2024, help="seed of the initial state (2024)")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per run (1800)")
+    ap.add_argument("--json", default=None, metavar="FILE", help="also write every result here")
+    # internal: one measurement in this (fresh) process
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--state", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--result", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--check", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker is not None:
+        args.threads = args.threads[0]
+        args.steps = int(args.steps or 0)
+        return worker(args)
+
+    def say(*a):
+        print(*a, file=sys.stderr, flush=True)
+
+    sys.stdout.reconfigure(line_buffering=True)
+    print(f"machine: {machine_line()}")
+    impls = ["pycollide"] + ([] if args.no_ckdtree else ["cKDTree"]) + args.peers
+    failed = False
+    with tempfile.TemporaryDirectory(prefix="pycollide-bench-") as tmpdir:
+        tmp = Path(tmpdir)
+        # ---- which implementations are there
+        available, knob, versions = [], {}, {}
+        for name in impls:
+            r = call_worker(name, 1, tmp, probe=True, timeout=args.timeout)
+            if r.get("status") == "ok":
+                available.append(name)
+                knob[name] = r.get("threads_knob", True)
+                versions[name] = r.get("version", "")
+                print(f"  {name:10s} {versions[name]}"
+                      + ("" if knob[name] else "  [one thread only]"))
+            else:
+                err = r.get("error", "?").strip().splitlines()
+                print(f"  {name:10s} not available (pip install {INSTALL.get(name, name)}): "
+                      f"{err[-1] if err else '?'}")
+                if name == "pycollide":
+                    print("pycollide itself cannot run: build it first "
+                          "(pip install -e . or python setup.py build_ext --inplace)")
+                    return 1
+        states = {}
+        results, checks = [], []
+
+        def state_for(n):
+            if n not in states:
+                states[n] = make_state(n, args.seed, tmp)
+            return states[n][0]
+
+        def measure(name, n, threads, steps, check=False):
+            best = None
+            for _ in range(max(1, args.repeat)):
+                r = call_worker(name, threads, tmp, state=state_for(n), steps=steps, check=check,
+                                profile=args.profile and name == "pycollide",
+                                timeout=args.timeout)
+                r.update(n=n, threads=threads, steps=steps)
+                if r.get("status") != "ok":
+                    return r
+                if best is None or r["seconds"] < best["seconds"]:
+                    if best is not None:
+                        r["rss_peak_kib"] = max(r["rss_peak_kib"], best["rss_peak_kib"])
+                    best = r
+            return best
+
+        def runs_of(name):
+            return args.threads if knob[name] else [1]
+
+        # ---- agreement check
+        check_n = min(args.n) if args.check_n is None else int(args.check_n)
+        if check_n > 0:
+            say(f"agreement check: N = {check_n}, {args.check_steps} steps ...")
+            for name in available:
+                for t in runs_of(name):
+                    r = measure(name, check_n, t, args.check_steps, check=True)
+                    checks.append(r)
+                    say(f"  {name} T={t}: {r.get('status')}")
+            ref = next((c for c in checks if c["impl"] == "pycollide" and c.get("status") == "ok"),
+                       None)
+            rows = []
+            for c in checks:
+                if c.get("status") != "ok" or ref is None:
+                    rows.append([c["impl"], c["threads"], "-", "-", "-", "FAILED: "
+                                 + c.get("error", "?").strip().splitlines()[-1]])
+                    failed = True
+                    continue
+                rel = abs(c["energy"] - ref["energy"]) / abs(ref["energy"])
+                rel_s = abs(c["energy_from_state"] - ref["energy"]) / abs(ref["energy"])
+                ok = rel <= args.tol and rel_s <= args.tol and c.get("in_box", True)
+                failed |= not ok
+                c["rel_energy"], c["rel_energy_from_state"], c["check_ok"] = rel, rel_s, ok
+                rows.append([c["impl"], c["threads"], f"{c['energy']:.12e}", f"{rel:.1e}",
+                             f"{rel_s:.1e}", "ok" if ok else f"FAILED (tol {args.tol:g})"])
+            print()
+            print(f"Agreement after {args.check_steps} steps, N = {check_n} (seed {args.seed}); "
+                  f"reference: pycollide's energy {ref['energy'] if ref else float('nan'):.12e}")
+            print(_fmt_table(["impl", "T", "E total (own)", "rel diff", "rel diff (E of state)",
+                              "check"], rows))
+
+        # ---- timings
+        for n in args.n:
+            if args.steps is not None:
+                steps = int(args.steps)
+            else:
+                say(f"N = {n}: calibrating steps ...")
+                steps = calibrate_steps(state_for(n), max(args.threads), args.target)
+            for name in available:
+                for t in runs_of(name):
+                    say(f"N = {n}, {steps} steps: {name} T={t} ...")
+                    r = measure(name, n, t, steps)
+                    results.append(r)
+                    if r.get("status") == "ok":
+                        say(f"    {r['rate'] / 1e6:.3f} M particle-steps/s, {r['seconds']:.2f} s")
+                    else:
+                        failed = True
+                        say(f"    FAILED: {r.get('error')}")
+            states.pop(n, None)
+
+    # ---- tables
+    by = {(r["impl"], r["n"], r["threads"]): r for r in results if r.get("status") == "ok"}
+
+    def ref_rate(n, t):
+        p = by.get(("pycollide", n, t))
+        return p["rate"] if p else None
+
+    rows = []
+    for r in results:
+        if r.get("status") != "ok":
+            rows.append([r["impl"], r["n"], r["threads"], r["steps"], "-", "-", "-", "-", "-",
+                         "FAILED: " + r.get("error", "?").strip().splitlines()[-1][:60]])
+            continue
+        p = ref_rate(r["n"], r["threads"])
+        rows.append([r["impl"], r["n"], r["threads"], r["steps"], f"{r['seconds']:.2f}",
+                     f"{r['rate'] / 1e6:.3f}", _mib(r["rss_peak_kib"]),
+                     _mib(r["rss_peak_kib"] - r["rss_base_kib"]),
+                     f"{r['rate'] / p:.2f}" if p else "-", f"{r['load_avg']:.1f}"])
+    print()
+    print("Timings (Mps/s = million particle-steps per second; ratio = rate / pycollide's "
+          "at the same N and T; peak / +run MiB: ru_maxrss of the run's process, and its "
+          "rise during the run)")
+    print(_fmt_table(["impl", "N", "T", "steps", "s", "Mps/s", "peak MiB", "+run MiB",
+                      "ratio", "load"], rows))
+
+    # wide summary: one row per (N, T)
+    names = [nm for nm in ["pycollide", "cKDTree"] + PEERS if any(k[0] == nm for k in by)]
+    if names:
+        wide, starred = [], False
+        for n in args.n:
+            for t in args.threads:
+                p = ref_rate(n, t)
+                row = [n, t]
+                for nm in names:
+                    r = by.get((nm, n, t))
+                    star = ""
+                    if r is None and t != 1 and not knob.get(nm, True):
+                        r, star, starred = by.get((nm, n, 1)), "*", True
+                    if r is None:
+                        row.append("-")
+                    elif nm == "pycollide":
+                        row.append(f"{r['rate'] / 1e6:.3f}")
+                    else:
+                        row.append(f"{r['rate'] / 1e6:.3f}{star} ({r['rate'] / p:.2f}x)" if p
+                                   else f"{r['rate'] / 1e6:.3f}{star}")
+                wide.append(row)
+        print()
+        print("Summary: M particle-steps/s (ratio to pycollide)")
+        print(_fmt_table(["N", "T"] + names, wide))
+        if starred:
+            print("* one thread (no thread knob on the CPU); ratio against pycollide at this T")
+
+    if args.profile:
+        prof_rows, keys = [], []
+        for r in results:
+            if r["impl"] == "pycollide" and r.get("status") == "ok" and "timers" in r:
+                for k in r["timers"]:
+                    if k not in keys:
+                        keys.append(k)
+        for r in results:
+            if r["impl"] != "pycollide" or r.get("status") != "ok" or "timers" not in r:
+                continue
+            tm, wall = r["timers"], r["seconds"]
+            secs = sum(v for v in tm.values() if isinstance(v, float))
+            row = [r["n"], r["threads"], r["steps"], f"{wall:.3f}"]
+            for k in keys:
+                v = tm.get(k)
+                if isinstance(v, float):
+                    row.append(f"{v:.3f} ({100 * v / wall:.0f}%)")
+                else:
+                    row.append("-" if v is None else str(v))
+            row.append(f"{wall - secs:.3f} ({100 * (wall - secs) / wall:.0f}%)")
+            prof_rows.append(row)
+        print()
+        print("pycollide profile: Simulation.timers() after the timed run (seconds: share of "
+              "wall); other = wall - sum of the seconds")
+        print(_fmt_table(["N", "T", "steps", "wall s"] + keys + ["other"], prof_rows))
+
+    if args.json:
+        Path(args.json).write_text(json.dumps({"machine": machine_line(), "versions": versions,
+                                               "checks": checks, "results": results}, indent=1))
+    print(f"\nload average at the end: {os.getloadavg()[0]:.2f}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
