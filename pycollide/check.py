@@ -492,7 +492,8 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
             continue
         if spc >= MIN_STEPS_PER_CONTACT:
             continue
-        who = "a pair contact (lightest pair)" if s.name == "pair" else "a wall contact (lightest disc)"
+        who = ("a pair contact (lightest pair)" if s.name == "pair"
+               else "a wall contact (lightest disc)")
         if integ == "implicit-euler":
             rep.problems.append(Problem(
                 "steps-per-contact",
@@ -673,7 +674,8 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
         if r_max / r_min > RADIUS_RATIO:
             touching = math.pi * (r_max / r_min + 1.0)
             if notes.get("hash_levels", 1) == 1:
-                why = (f"the hash cells are sized by the largest disc ({_g(notes.get('cell_size'))}), "
+                why = (f"the hash cells are sized by the largest disc "
+                       f"({_g(notes.get('cell_size'))}), "
                        f"~{_g((notes.get('cell_size', 2 * r_max) / r_min) ** 2)} x the area of the "
                        "smallest, so small discs crowd the cells; ")
             else:
@@ -751,7 +753,8 @@ def _format(rep: CheckReport) -> str:
     out = []
     name = rep.scene or "<scene>"
     out.append(f"pycollide check: {name}")
-    out.append(f"  {n['particles']} discs ({n['fixed']} fixed), {rep.integrator}, dt = {_g(rep.dt)}, "
+    out.append(f"  {n['particles']} discs ({n['fixed']} fixed), {rep.integrator}, "
+               f"dt = {_g(rep.dt)}, "
                f"{n['steps']} steps ({_g(n['duration'])} s)")
     if n.get("nothing_moves"):
         out.append("  every disc is fixed: nothing moves")
@@ -791,7 +794,8 @@ def _format(rep: CheckReport) -> str:
                + (f", + up to {_g(n['gravity_speedup'])} from gravity over the run"
                   if n.get("gravity_speedup") else ""))
     if "travel_per_step" in n:
-        out.append(f"  fastest approach {_g(n['approach_speed'])} -> {_g(n['travel_per_step'])} per "
+        out.append(f"  fastest approach {_g(n['approach_speed'])} -> "
+                   f"{_g(n['travel_per_step'])} per "
                    f"step = {_g(n['travel_per_step'] / n['r_min'])} x r_min "
                    f"(limit {TUNNEL_FRACTION:g})")
     for key, label in (("impact_overlap_pair", "pair"), ("impact_overlap_wall", "wall")):
@@ -810,7 +814,8 @@ def _format(rep: CheckReport) -> str:
         out.append("spatial hash (as the kernels build it):")
         for k, lv in enumerate(n["levels"]):
             label = f"  class {k}: " if len(n["levels"]) > 1 else "  "
-            out.append(f"{label}cell {_g(lv['cell'])}, {lv['discs']} discs in {lv['occupied_cells']} "
+            out.append(f"{label}cell {_g(lv['cell'])}, {lv['discs']} discs in "
+                       f"{lv['occupied_cells']} "
                        f"cells, per cell mean {_g(lv['mean_per_cell'])} max {lv['max_per_cell']}; "
                        f"fullest bucket {lv['worst_bucket']} of {lv['buckets']} "
                        f"(limit {CROWDED_BUCKET})")
@@ -833,7 +838,8 @@ def _format(rep: CheckReport) -> str:
             counts.append(f"{len(errs)} problem{'s' if len(errs) != 1 else ''}")
         if warns:
             counts.append(f"{len(warns)} warning{'s' if len(warns) != 1 else ''}")
-        out.append(f"result: {head} for {rep.integrator} at dt = {_g(rep.dt)} ({', '.join(counts)})")
+        out.append(f"result: {head} for {rep.integrator} at dt = {_g(rep.dt)} "
+                   f"({', '.join(counts)})")
         for p in errs + warns:
             tag = "problem" if p.severity == "error" else "warning"
             out.append(f"  {tag} [{p.code}]: {p.message}")
@@ -907,8 +913,10 @@ class RunGuard:
             x = scene.positions[movable]
             sp = np.hypot(scene.velocities[movable, 0], scene.velocities[movable, 1])
             free = sp * T + 0.5 * self.gn * T * T
-            drop = _drop_along_gravity(scene, x) if scene.periodic is None else np.full(len(x), np.inf)
-            self.work_gravity = float(np.sum(scene.masses[movable] * self.gn * np.minimum(drop, free)))
+            drop = (_drop_along_gravity(scene, x) if scene.periodic is None
+                    else np.full(len(x), np.inf))
+            self.work_gravity = float(np.sum(scene.masses[movable] * self.gn
+                                             * np.minimum(drop, free)))
         self.e0 = None
         self.em0 = None
         self.t0 = None
@@ -945,7 +953,8 @@ class RunGuard:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             what = "position" if not np.isfinite(x[i]).all() else "velocity"
-            raise InstabilityError(frame.step, i, f"non-finite {what} {x[i].tolist() if what == 'position' else v[i].tolist()}")
+            value = x[i] if what == "position" else v[i]
+            raise InstabilityError(frame.step, i, f"non-finite {what} {value.tolist()}")
         if not (math.isfinite(frame.kinetic) and math.isfinite(frame.potential)
                 and math.isfinite(frame.total)):
             raise InstabilityError(frame.step, self._fastest(v),
@@ -968,7 +977,8 @@ class RunGuard:
         if self.integrator == "explicit-euler" and self.gn > 0:
             allowed += 0.5 * self.mass_total * self.dt * self.gn ** 2 * t
         if self.periodic_gravity:
-            ref = (math.sqrt(max(self.em0, 0.0)) + self.gn * t * math.sqrt(self.mass_total / 2)) ** 2
+            ref = (math.sqrt(max(self.em0, 0.0))
+                   + self.gn * t * math.sqrt(self.mass_total / 2)) ** 2
             measured = frame.kinetic
             label = "kinetic energy"
             against = "the bound (sqrt(E0) + |g| t sqrt(M/2))^2"

@@ -122,7 +122,8 @@ def test_each_scene_reports_exactly_its_problems(name):
     assert sorted(rep.codes) == sorted(codes), rep.format()
     # crowding and radius ratio slow a run down but do not make it unsafe
     assert rep.safe == all(c in ("crowding", "radius-ratio") for c in codes)
-    assert {p.severity for p in rep.problems if p.code in ("crowding", "radius-ratio")} <= {"warning"}
+    slow = {p.severity for p in rep.problems if p.code in ("crowding", "radius-ratio")}
+    assert slow <= {"warning"}
     text = rep.format()
     for p in rep.problems:
         assert p.fix and f"[{p.code}]" in text and p.fix in text
@@ -176,7 +177,8 @@ def test_explicit_euler():
     # with damping it is stable below dt = 2 zeta / omega = C / K
     K, C = 1e3, 2.0
     assert check_scene(gas(integrator="explicit-euler", damping=C, dt=0.9 * C / K)).codes == []
-    assert check_scene(gas(integrator="explicit-euler", damping=C, dt=1.1 * C / K)).codes == ["stiffness"]
+    rep = check_scene(gas(integrator="explicit-euler", damping=C, dt=1.1 * C / K))
+    assert rep.codes == ["stiffness"]
 
 
 def test_stable_steps_match_the_one_step_maps():
@@ -265,7 +267,8 @@ def test_cli_check_exit_codes(stack_file, tmp_path):
     r = cli("check", stack_file, "--json")
     assert r.returncode == 1
     data = json.loads(r.stdout)
-    assert data["safe"] is False and [p["code"] for p in data["problems"]] == ["stiffness", "stiffness"]
+    assert data["safe"] is False
+    assert [p["code"] for p in data["problems"]] == ["stiffness", "stiffness"]
     # a bad scene: exit 2, one error line naming the file and line
     bad = tmp_path / "bad.txt"
     bad.write_text("pycollide 1\ndt -1\nsteps 3\nparticles 0\n")
@@ -296,7 +299,8 @@ def test_simulate_refuses_then_guard_stops_the_forced_run(stack_file, tmp_path):
     traj = read_trajectory(out)
     assert traj["step"].tolist() == list(range(step + 1))    # every frame up to the bad one
     assert np.isfinite(traj["position"][:-1]).all()
-    assert traj["total_energy"][0] == pytest.approx(9.81 * sum(0.5 + k * (1 - 1e-9) for k in range(5)))
+    e0 = 9.81 * sum(0.5 + k * (1 - 1e-9) for k in range(5))     # m g y, nothing moves yet
+    assert traj["total_energy"][0] == pytest.approx(e0)
 
 
 # ----------------------------------------------------------------------------- guard

@@ -207,7 +207,8 @@ def energy_range(kind: str, K: float, dt: float, integrator: str):
 def implicit_trials(kind: str, K: float):
     """omega*dt values tried and whether each was stable."""
     omega = math.sqrt(K / 0.5)
-    tries = [0.01, 0.1, 1.0, 4.0] if kind not in PERSISTENT else [0.01, 0.1, 1.0, 10.0, 100.0, 1000.0]
+    tries = ([0.01, 0.1, 1.0, 10.0, 100.0, 1000.0] if kind in PERSISTENT
+             else [0.01, 0.1, 1.0, 4.0])
     return [(s, is_stable(kind, K, s / omega, "implicit-euler")) for s in tries]
 
 
