@@ -1,0 +1,70 @@
+"""tools/bench.py smoke test (a tool, not a timed test: no speed is asserted)."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pycollide as pc
+from pycollide import generate
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+pytest.importorskip("scipy")
+
+
+def test_bench_runs_and_prints_its_table():
+    cmd = [sys.executable, str(ROOT / "tools" / "bench.py"), "--n", "2000", "--steps", "5",
+           "--threads", "1", "--peers", "none"]
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = proc.stdout
+    assert "Agreement after 100 steps, N = 2000" in out
+    assert "Timings" in out and "Summary" in out
+    rows = [ln.split() for ln in out.splitlines()]
+    timing = [r for r in rows if len(r) >= 10 and r[1] == "2000" and r[3] == "5"]
+    assert {r[0] for r in timing} == {"pycollide", "cKDTree"}, out
+    checks = [r for r in rows if r and r[0] in ("pycollide", "cKDTree") and r[-1] == "ok"]
+    assert len(checks) == 2, out
+
+
+def test_ckdtree_reference_agrees_with_pycollide():
+    from peers import ckdtree
+
+    scene = generate.gas(2000, seed=2024, overlaps=True)
+    L = scene.periodic.xmax
+    sim = pc.Simulation(scene, threads=1, skin=0.3)
+    sim.step(100)
+    e_pc = sim.energy().total
+    x, v, e, seconds = ckdtree.run(scene.positions, scene.velocities, L, 100, 1)
+    assert seconds > 0
+    assert abs(e - e_pc) <= 1e-9 * abs(e_pc)
+    assert np.all((x >= 0) & (x < L))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("peer", ["lammps_gas", "numba_cells", "taichi_cells", "warp_cells",
+                                  "jaxmd_gas"])
+def test_installed_peer_agrees(peer):
+    """Each peer that is installed (pip install .[peers]) agrees with pycollide after 100 steps."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(f"peers.{peer}")
+    except ImportError as e:
+        pytest.skip(str(e))
+    scene = generate.gas(2000, seed=2024, overlaps=True)
+    L = scene.periodic.xmax
+    sim = pc.Simulation(scene, threads=1, skin=0.3)
+    sim.step(100)
+    e_pc = sim.energy().total
+    if hasattr(mod, "init"):
+        mod.init(1)
+    x, v, e, _ = mod.run(scene.positions, scene.velocities, L, 100, 1)
+    assert abs(e - e_pc) <= 1e-6 * abs(e_pc)
