@@ -193,12 +193,18 @@ def cmd_simulate(args) -> int:
                 _err(f"{args.scene}: the scene is unsafe for {scene.integrator} at dt={scene.dt:g} "
                      "(see above); fix it or pass --force")
                 return EXIT_UNSAFE
-            print(f"pycollide: warning: running an unsafe scene (--force)", file=sys.stderr)
+            print("pycollide: warning: running an unsafe scene (--force)", file=sys.stderr)
+        elif report.warnings and not args.quiet:
+            for p in report.warnings:
+                print(f"pycollide: warning: {p.message}; {p.fix}", file=sys.stderr)
         guard = check_mod.RunGuard(scene)
 
     from .simulation import InstabilityError, Simulation
 
-    sim = Simulation(scene, threads=args.threads, skin=args.skin)
+    try:
+        sim = Simulation(scene, threads=args.threads, skin=args.skin)
+    except SceneError as e:
+        raise CliError(f"{args.scene}: {e.message}") from None
     writers = []
     status = EXIT_OK
     old_term = signal.getsignal(signal.SIGTERM)
