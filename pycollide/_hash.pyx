@@ -338,8 +338,9 @@ cdef inline int64_t _search_level(const Hash *h, const double *x, const double *
                                   double H, double extra, int mode, int half,
                                   int periodic, double Lx, double Ly,
                                   const unsigned char *fixed, int32_t *out,
-                                  int64_t room) noexcept nogil:
-    """Candidates of particle i among the points of one level (see _search_row)."""
+                                  int64_t room, int64_t *visits) noexcept nogil:
+    """Candidates of particle i among the points of one level (see _search_row).
+    visits (may be NULL): add the bucket entries examined -- the search's work."""
     cdef int64_t qx, qy, kx, ky, ax, ay, bx, by, xlo, xhi, ylo, yhi, k, kend, cnt = 0, j, b
     cdef int64_t half_w = 1
     cdef const Entry *e
@@ -373,6 +374,8 @@ cdef inline int64_t _search_level(const Hash *h, const double *x, const double *
                 elif ax >= h.ncx: ax = ax - h.ncx
             b = <int64_t>cell_hash(ax, ay, h.mask)
             kend = h.start[b + 1]
+            if visits != NULL:
+                visits[0] += kend - h.start[b] + 1
             for k in range(h.start[b], kend):
                 e = &h.ent[k]
                 if e.cx != ax or e.cy != ay:
@@ -406,7 +409,7 @@ cdef inline int64_t _search_row(const Grid *g, const double *x, const double *r,
                                 double H, double extra, int mode, int half,
                                 int periodic, double Lx, double Ly,
                                 const unsigned char *fixed, int32_t *out,
-                                int64_t room=INT64_MAX) noexcept nogil:
+                                int64_t room=INT64_MAX, int64_t *visits=NULL) noexcept nogil:
     """Candidates j of particle i over every level; writes them to out (if not
     NULL) in search order and returns how many.  MODE_CUTOFF: d <= reach + extra
     (a superset of the contacts, for the Verlet list); MODE_EXACT: d < reach, the
@@ -421,7 +424,7 @@ cdef inline int64_t _search_row(const Grid *g, const double *x, const double *r,
     for l in range(g.nlev):
         cnt += _search_level(&g.lev[l], x, r, i, H, extra, mode, half, periodic, Lx, Ly, fixed,
                              out + cnt if (out != NULL and cnt < room) else NULL,
-                             room - cnt if room > cnt else 0)
+                             room - cnt if room > cnt else 0, visits)
     return cnt
 
 
@@ -774,3 +777,40 @@ cdef object hash_snapshot(Hash *h):
 
 cdef object grid_snapshot(Grid *g):
     return [hash_snapshot(&g.lev[l]) for l in range(g.nlev)]
+
+
+def search_work(const double[:, ::1] positions, const double[::1] radii, double thickness,
+                box, int nthreads, bint classes=True):
+    """The work of the contact search, not its time: int64 (n,) bucket entries
+    (plus one per cell looked up) that find_pairs examines for each disc.
+
+    A deterministic cost measure for tests (e.g. polydisperse vs monodisperse).
+    classes=False hashes everybody in one class (what a single-level hash costs)."""
+    cdef Grid g
+    cdef int64_t n = positions.shape[0], i
+    cdef int periodic = box is not None
+    cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
+    cdef int err, nlev
+    cdef unsigned char[::1] lv
+    work_arr = np.zeros(max(n, 1), dtype=np.int64)
+    cdef int64_t[::1] work = work_arr
+    if n == 0:
+        return work_arr[:0]
+    if periodic:
+        bxmin, bymin = float(box[0]), float(box[1])
+        Lx, Ly = float(box[2]) - bxmin, float(box[3]) - bymin
+    lvl_arr, nlev = radius_levels(radii) if classes else (np.zeros(n, dtype=np.uint8), 1)
+    lv = lvl_arr
+    grid_init(&g)
+    try:
+        with nogil:
+            err = grid_build(&g, &positions[0, 0], &radii[0], &lv[0], nlev, n, thickness, 0.0,
+                             periodic, bxmin, bymin, Lx, Ly, nthreads)
+        _check(err)
+        with nogil:
+            for i in prange(n, num_threads=nthreads, schedule='static'):
+                _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0, MODE_EXACT, 1,
+                            periodic, Lx, Ly, NULL, NULL, INT64_MAX, &work[i])
+    finally:
+        grid_free(&g)
+    return work_arr
