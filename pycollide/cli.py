@@ -101,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--overwrite", action="store_true", help="replace existing output files")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--force", action="store_true", help="run even when the stability check fails")
+    s.add_argument("--cg-tol", type=_positive_float, default=1e-10, metavar="TOL",
+                   help="implicit-euler: relative residual of the CG solve (default %(default)g)")
+    s.add_argument("--cg-maxiter", type=_positive_int, default=1000, metavar="N",
+                   help="implicit-euler: CG iteration cap per step (default %(default)d)")
     s.add_argument("--skin", type=float, default=None, help=argparse.SUPPRESS)
     s.set_defaults(func=cmd_simulate)
 
@@ -202,7 +206,8 @@ def cmd_simulate(args) -> int:
     from .simulation import InstabilityError, Simulation
 
     try:
-        sim = Simulation(scene, threads=args.threads, skin=args.skin)
+        sim = Simulation(scene, threads=args.threads, skin=args.skin, cg_tol=args.cg_tol,
+                         cg_maxiter=args.cg_maxiter)
     except SceneError as e:
         raise CliError(f"{args.scene}: {e.message}") from None
     writers = []
@@ -245,6 +250,11 @@ def cmd_simulate(args) -> int:
             bar.close()
             bar = None
         print(stats.summary())
+        if scene.integrator == "implicit-euler" and stats.steps:
+            cg = sim.cg_stats()
+            capped = f", {cg['unconverged']} steps hit the cap" if cg["unconverged"] else ""
+            print(f"implicit-euler: CG iterations per step mean {cg['total'] / stats.steps:.1f}, "
+                  f"max {cg['max']}{capped} (tolerance {args.cg_tol:g})")
     except KeyboardInterrupt:
         status = EXIT_INT
         _err(f"interrupted at step {sim.timestep}")

@@ -145,3 +145,10 @@ def test_example_scenes_run(tmp_path):
         r = run("simulate", os.path.join(ROOT, "examples", name), "--steps", "50", "--quiet",
                 "--out", str(tmp_path / f"{name}.h5"))
         assert r.returncode == 0, r.stderr
+
+
+def test_implicit_reports_cg_iterations(gas_file, tmp_path):
+    r = run("simulate", gas_file, "--integrator", "implicit-euler", "--steps", "20", "--quiet",
+            "--cg-tol", "1e-8", "--cg-maxiter", "50")
+    assert r.returncode == 0, r.stderr
+    assert "CG iterations per step" in r.stdout and "tolerance 1e-08" in r.stdout
