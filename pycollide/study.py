@@ -838,7 +838,7 @@ def study(scene_path: str, integrators: Optional[Sequence[str]] = None,
             import matplotlib  # noqa: F401
         except ImportError:
             png_note = ("plot skipped: matplotlib is not installed "
-                        "(pip install 'pycollide[plot]')")
+                        "(install matplotlib, a dependency of pycollide)")
         else:
             res.png_path = os.path.join(out, "study.png")
             _plot(res, res.png_path)
