@@ -31,8 +31,9 @@ the peer's library and its runtime start-up were loaded and the initial state
 was read, i.e. what the simulation itself needed, JIT compilation included).
 
 Steps: ``--steps`` or, by default, per N enough for about ``--target`` seconds
-(3) of pycollide at the largest thread count (from a short in-process
-calibration run), at least 10; every implementation runs the same S.
+(4) of pycollide at the smallest thread count (from a short in-process
+calibration run, ~1e6 particle-steps), at least 10; every implementation runs
+the same S at a given N.
 
 Agreement check (skip with ``--check-n 0``): at N = ``--check-n`` (default:
 the smallest N) every implementation and thread count runs ``--check-steps``
@@ -96,7 +97,23 @@ INSTALL = {"lammps": "lammps[mpi]", "numba": "numba", "taichi": "taichi", "warp"
 # --------------------------------------------------------------------------- worker side
 
 def _maxrss_kib() -> int:
-    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)   # KiB on Linux
+    """ru_maxrss of this process in KiB (Linux).  Note: across fork + exec Linux
+    carries the parent's RSS at the fork into the child's ru_maxrss, so the
+    driver keeps itself small (no pycollide, no state arrays: those are made
+    in workers) and every worker also records VmHWM (the high-water RSS of its
+    own address space, /proc/self/status) to show that the two agree."""
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+
+
+def _vmhwm_kib() -> int:
+    try:
+        with open("/proc/self/status") as f:
+            for ln in f:
+                if ln.startswith("VmHWM:"):
+                    return int(ln.split()[1])
+    except OSError:
+        pass
+    return -1
 
 
 def run_pycollide(x0, v0, L, steps, threads, profile=None):
@@ -150,6 +167,9 @@ def _impl_version(name, mod) -> str:
 
 
 def worker(args) -> int:
+    if args.worker == "make-state":
+        make_state(args.n[0], args.seed, Path(args.state))
+        return 0
     out = {"impl": args.worker, "threads": args.threads, "steps": args.steps,
            "load_avg": os.getloadavg()[0]}
     try:
@@ -169,7 +189,7 @@ def worker(args) -> int:
     st = np.load(args.state)
     x0, v0, L = st["x0"], st["v0"], float(st["L"])
     out["n"] = len(x0)
-    base = _maxrss_kib()
+    base, base_hwm = _maxrss_kib(), _vmhwm_kib()
     try:
         if mod is None:
             prof = {} if args.profile else None
@@ -185,9 +205,9 @@ def worker(args) -> int:
                    traceback=traceback.format_exc())
         Path(args.result).write_text(json.dumps(out))
         return 0
-    peak = _maxrss_kib()
+    peak, peak_hwm = _maxrss_kib(), _vmhwm_kib()
     out.update(status="ok", seconds=seconds, energy=float(e), rss_base_kib=base,
-               rss_peak_kib=peak, rate=len(x0) * args.steps / seconds if seconds > 0 else math.inf)
+               rss_peak_kib=peak, hwm_base_kib=base_hwm, hwm_peak_kib=peak_hwm, rate=len(x0) * args.steps / seconds if seconds > 0 else math.inf)
     if args.check:
         x = np.asarray(x, dtype=np.float64)
         out["energy_from_state"] = peers.energy(x, v, L)
@@ -247,7 +267,9 @@ def call_worker(impl, threads, tmp, state=None, steps=0, probe=False, check=Fals
     return out
 
 
-def make_state(n: int, seed: int, tmp: Path) -> tuple[Path, float]:
+def make_state(n: int, seed: int, path: Path) -> None:
+    """The benchmark's initial state for N, written to ``path`` (x0, v0, L).
+    Runs in a worker process, so that the driver stays small (see _maxrss_kib)."""
     from pycollide import generate
 
     scene = generate.gas(n, seed=seed, overlaps=True)
@@ -259,19 +281,27 @@ def make_state(n: int, seed: int, tmp: Path) -> tuple[Path, float]:
     assert scene.integrator == "velocity-verlet" and scene.gravity is None
     b = scene.periodic
     assert b.xmin == 0.0 and b.ymin == 0.0 and b.xmax == b.ymax
-    path = tmp / f"gas-{n}.npz"
     np.savez(path, x0=scene.positions, v0=scene.velocities, L=b.xmax)
-    return path, b.xmax
 
 
-def calibrate_steps(state: Path, threads: int, target: float) -> int:
-    """Steps for ~target seconds of pycollide at this N (a short run in this process)."""
-    st = np.load(state)
-    n = len(st["x0"])
+def new_state(n: int, seed: int, tmp: Path, timeout: float) -> Path:
+    path = tmp / f"gas-{n}.npz"
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "make-state", "--n", str(n),
+           "--seed", str(seed), "--state", str(path)]
+    proc = subprocess.run(cmd, env=_env(1), capture_output=True, text=True, timeout=timeout)
+    if proc.returncode != 0 or not path.exists():
+        raise RuntimeError(f"could not make the N = {n} state:\n{proc.stdout}{proc.stderr}")
+    return path
+
+
+def calibrate_steps(n: int, state: Path, threads: int, target: float, tmp: Path,
+                    timeout: float) -> int:
+    """Steps for ~target seconds of pycollide at this N (a short run in a worker)."""
     k = max(3, int(math.ceil(1e6 / n)))
-    _, _, _, sec = run_pycollide(st["x0"], st["v0"], float(st["L"]), k, threads)
-    rate = n * k / max(sec, 1e-9)
-    return max(10, int(round(target * rate / n)))
+    r = call_worker("pycollide", threads, tmp, state=state, steps=k, timeout=timeout)
+    if r.get("status") != "ok":
+        raise RuntimeError(f"calibration run failed: {r.get('error')}")
+    return max(10, int(round(target * r["rate"] / n)))
 
 
 def parse_ns(text: str) -> list[int]:
@@ -351,8 +381,8 @@ def main(argv=None) -> int:
                     help="thread counts, comma-separated (default 1,2)")
     ap.add_argument("--steps", type=int, default=None,
                     help="steps per run (default: ~--target s of pycollide per N, >= 10)")
-    ap.add_argument("--target", type=float, default=3.0,
-                    help="seconds per run when --steps is not given (default 3)")
+    ap.add_argument("--target", type=float, default=4.0,
+                    help="seconds of pycollide per run when --steps is not given (default 4)")
     ap.add_argument("--peers", type=parse_peers, default=list(PEERS),
                     help="all (default: every installed peer), none, or a list: " + ",".join(PEERS))
     ap.add_argument("--no-ckdtree", action="store_true", help="skip the cKDTree reference")
@@ -409,8 +439,8 @@ def main(argv=None) -> int:
 
         def state_for(n):
             if n not in states:
-                states[n] = make_state(n, args.seed, tmp)
-            return states[n][0]
+                states[n] = new_state(n, args.seed, tmp, args.timeout)
+            return states[n]
 
         def measure(name, n, threads, steps, check=False):
             best = None
@@ -467,7 +497,8 @@ def main(argv=None) -> int:
                 steps = int(args.steps)
             else:
                 say(f"N = {n}: calibrating steps ...")
-                steps = calibrate_steps(state_for(n), max(args.threads), args.target)
+                steps = calibrate_steps(n, state_for(n), min(args.threads), args.target, tmp,
+                                        args.timeout)
             for name in available:
                 for t in runs_of(name):
                     say(f"N = {n}, {steps} steps: {name} T={t} ...")
@@ -504,6 +535,11 @@ def main(argv=None) -> int:
           "rise during the run)")
     print(_fmt_table(["impl", "N", "T", "steps", "s", "Mps/s", "peak MiB", "+run MiB",
                       "ratio", "load"], rows))
+    off = [r for r in results if r.get("status") == "ok" and r.get("hwm_peak_kib", -1) > 0
+           and abs(r["rss_peak_kib"] - r["hwm_peak_kib"]) > max(10240, 0.05 * r["hwm_peak_kib"])]
+    for r in off:
+        print(f"note: {r['impl']} N={r['n']} T={r['threads']}: ru_maxrss {_mib(r['rss_peak_kib'])}"
+              f" MiB but VmHWM {_mib(r['hwm_peak_kib'])} MiB")
 
     # wide summary: one row per (N, T)
     names = [nm for nm in ["pycollide", "cKDTree"] + PEERS if any(k[0] == nm for k in by)]
