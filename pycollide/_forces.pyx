@@ -150,7 +150,12 @@ cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, d
         if s.has_walls:
             e = e + _wall_energy(s, i, &mo)
         if s.has_gravity:
-            e = e - s.m[i] * (s.gx * s.x[2 * i] + s.gy * s.x[2 * i + 1])
+            # unwrapped height in a periodic box: the potential does not jump at a wrap
+            if s.periodic:
+                e = e - s.m[i] * (s.gx * (s.x[2 * i] + s.img[2 * i] * s.Lx)
+                                  + s.gy * (s.x[2 * i + 1] + s.img[2 * i + 1] * s.Ly))
+            else:
+                e = e - s.m[i] * (s.gx * s.x[2 * i] + s.gy * s.x[2 * i + 1])
     ekin[i] = 0.5 * s.m[i] * (vx * vx + vy * vy)
     epot[i] = e
     ncont[i] = cnt

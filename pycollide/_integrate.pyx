@@ -66,16 +66,22 @@ cdef inline int _finish(System *s, int64_t i) noexcept nogil:
 cdef inline int _wrap(System *s, int64_t i) noexcept nogil:
     """Wrap particle i back into the periodic box; BAD_TUNNEL if it moved more than a box length."""
     cdef double x = s.x[2 * i], y = s.x[2 * i + 1]
+    # img counts the box lengths a particle has crossed (the unwrapped position
+    # is x + img * L: the gravity potential uses it, so it does not jump)
     if x >= s.bxmax:
         x = x - s.Lx
+        s.img[2 * i] += 1
     elif x < s.bxmin:
         x = x + s.Lx
+        s.img[2 * i] -= 1
         if x >= s.bxmax:      # -tiny + L rounded up onto the edge
             x = s.bxmin
     if y >= s.bymax:
         y = y - s.Ly
+        s.img[2 * i + 1] += 1
     elif y < s.bymin:
         y = y + s.Ly
+        s.img[2 * i + 1] -= 1
         if y >= s.bymax:
             y = s.bymin
     s.x[2 * i] = x
@@ -135,6 +141,14 @@ cdef void _permute2(double *a, const int32_t *p, double *tmp, int64_t n, int nt)
     memcpy(a, tmp, 2 * n * sizeof(double))
 
 
+cdef void _permute_i64x2(int64_t *a, const int32_t *p, int64_t *tmp, int64_t n, int nt) noexcept nogil:
+    cdef int64_t k
+    for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+        tmp[2 * k] = a[2 * p[k]]
+        tmp[2 * k + 1] = a[2 * p[k] + 1]
+    memcpy(a, tmp, 2 * n * sizeof(int64_t))
+
+
 cdef void _permute1(double *a, const int32_t *p, double *tmp, int64_t n, int nt) noexcept nogil:
     cdef int64_t k
     for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
@@ -151,7 +165,7 @@ cdef class Engine:
     cdef Grid g
     cdef Hash hsort
     cdef NList nl
-    cdef readonly object ids_arr, inv_arr
+    cdef readonly object ids_arr, inv_arr, img_arr
     cdef object _lvl, _scratch_d, _scratch_i
     cdef int32_t *inv
     cdef double *scratch_d
@@ -219,6 +233,8 @@ cdef class Engine:
         cdef double[::1] iv = self._invm if n > 0 else np.ones(1)
         cdef unsigned char[::1] fv = self.fixed_arr if n > 0 else np.zeros(1, dtype=np.uint8)
         cdef int32_t[::1] movv = self._movable
+        self.img_arr = np.zeros((max(n, 1), 2), dtype=np.int64)
+        cdef int64_t[:, ::1] imgv = self.img_arr
         self.ids_arr = np.arange(max(n, 1), dtype=np.int32)
         self.inv_arr = np.arange(max(n, 1), dtype=np.int32)
         cdef int32_t[::1] idv = self.ids_arr, invv = self.inv_arr
@@ -229,7 +245,8 @@ cdef class Engine:
         self._scratch_i = np.zeros(max(n, 1), dtype=np.int32)
         cdef double[::1] sdv = self._scratch_d
         cdef int32_t[::1] siv = self._scratch_i
-        self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, sdv, siv)
+        self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, sdv, siv, imgv)
+        self.s.img = &imgv[0, 0]
         self.inv = &invv[0]
         self.scratch_d = &sdv[0]
         self.scratch_i = &siv[0]
@@ -379,6 +396,7 @@ cdef class Engine:
         _permute1(s.m, p, self.scratch_d, n, nt)
         _permute1(s.invm, p, self.scratch_d, n, nt)
         _permute1(s.r, p, self.scratch_d, n, nt)
+        _permute_i64x2(s.img, p, <int64_t*>self.scratch_d, n, nt)
         for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
             self.scratch_i[k] = s.ids[p[k]]
         memcpy(s.ids, self.scratch_i, n * sizeof(int32_t))
@@ -554,6 +572,10 @@ cdef class Engine:
     def positions(self):
         """float64 (n, 2) copy of the positions in the user's particle order."""
         return self.x[self.inv_arr[:self.s.n]]
+
+    def images(self):
+        """int64 (n, 2): periodic box lengths crossed, in the user's particle order."""
+        return self.img_arr[self.inv_arr[:self.s.n]]
 
     def velocities(self):
         """float64 (n, 2) copy of the velocities in the user's particle order."""

@@ -30,6 +30,7 @@ ctypedef struct System:
     int32_t *ids            # user index of each internal particle (particles are reordered
                             # in memory by cell; every order-sensitive choice uses ids)
     unsigned char *lvl      # hash level of each particle (radius class)
+    int64_t *img            # (n, 2) periodic images crossed (unwrapped x = x + img * L)
     int nlev                # number of levels (1: one hash for everyone)
     int nthreads
     # contact (particle-particle)

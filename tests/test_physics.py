@@ -213,3 +213,17 @@ def test_nothing_named_nothing_runs():
     np.testing.assert_allclose(sim.positions, [[1.0, 0.0], [0.1, 0.0]])
     assert sim.neighbour_builds == 0
     assert sim.cells() is None and sim.contacts().shape == (0, 2)
+
+
+def test_periodic_gravity_energy_continuous_across_wraps():
+    """Regression: the gravity potential used the wrapped height and jumped by
+    m g L at every wrap; it now uses the unwrapped height (images counted)."""
+    scene = pc.Scene(positions=[[5.0, 5.0], [2.0, 1.0]], velocities=[[0.3, 0.0], [0.0, 4.0]],
+                     masses=[1.0, 2.0], radii=[0.5, 0.5], dt=1e-3, steps=3000,
+                     integrator="velocity-verlet", periodic=pc.Box(0, 0, 10, 10), gravity=(0, -9.81))
+    sim = pc.Simulation(scene, threads=1)
+    e0 = sim.energy().total
+    for _ in range(6):
+        sim.step(500)
+        assert abs(sim.energy().total - e0) < 1e-9 * abs(e0)
+    assert (sim._engine.images()[:, 1] < 0).all()  # both fell through the floor several times
