@@ -443,18 +443,20 @@ def main(argv=None) -> int:
             return states[n]
 
         def measure(name, n, threads, steps, check=False):
-            best = None
-            for _ in range(max(1, args.repeat)):
+            """The fastest of --repeat runs (memory: the largest peak of them)."""
+            best, peak = None, 0
+            for i in range(max(1, args.repeat)):
                 r = call_worker(name, threads, tmp, state=state_for(n), steps=steps, check=check,
                                 profile=args.profile and name == "pycollide",
                                 timeout=args.timeout)
-                r.update(n=n, threads=threads, steps=steps)
+                r.update(n=n, threads=threads, steps=steps, repeats=i + 1)
                 if r.get("status") != "ok":
                     return r
+                peak = max(peak, r["rss_peak_kib"])
                 if best is None or r["seconds"] < best["seconds"]:
-                    if best is not None:
-                        r["rss_peak_kib"] = max(r["rss_peak_kib"], best["rss_peak_kib"])
                     best = r
+            best["rss_peak_kib"] = peak
+            best["repeats"] = max(1, args.repeat)
             return best
 
         def runs_of(name):
