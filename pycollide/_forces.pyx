@@ -39,9 +39,11 @@ cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
     d = sqrt(d2)
     if not (d < reach):
         return -1.0
+    cdef double inv
     if d > 0.0:
-        nx[0] = dx / d
-        ny[0] = dy / d
+        inv = 1.0 / d
+        nx[0] = dx * inv
+        ny[0] = dy * inv
     else:
         nx[0] = 1.0 if s.ids[i] > s.ids[j] else -1.0
         ny[0] = 0.0
@@ -50,18 +52,44 @@ cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
 
 cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
                                  double *fx, double *fy) noexcept nogil:
-    cdef int64_t k, j
-    cdef double nx = 0.0, ny = 0.0, delta, fn, vn, ax = 0.0, ay = 0.0
-    for k in range(nl.start[i], nl.start[i + 1]):
-        j = nl.idx[k]
-        delta = pair_overlap(s, i, j, &nx, &ny)
-        if delta > 0.0:
-            fn = s.K * delta
-            if s.C != 0.0:
-                vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
-                fn = fn - s.C * vn
-            ax = ax + fn * nx
-            ay = ay + fn * ny
+    # pair_overlap's arithmetic, written out with i's data held in locals (the
+    # compiler cannot prove that the force writes do not alias the positions)
+    cdef int64_t k, j, kend = nl.start[i + 1]
+    cdef const int32_t *idx = nl.idx
+    cdef const double *x = s.x
+    cdef const double *r = s.r
+    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = s.r[i], H = s.H
+    cdef double vxi = s.v[2 * i], vyi = s.v[2 * i + 1]
+    cdef double K = s.K, C = s.C, Lx = s.Lx, Ly = s.Ly
+    cdef int periodic = s.periodic
+    cdef double dx, dy, d2, d, reach, inv, nx, ny, fn, vn, ax = 0.0, ay = 0.0
+    for k in range(nl.start[i], kend):
+        j = idx[k]
+        dx = xi - x[2 * j]
+        dy = yi - x[2 * j + 1]
+        if periodic:
+            dx = min_image(dx, Lx)
+            dy = min_image(dy, Ly)
+        d2 = dx * dx + dy * dy
+        reach = ri + r[j] + H          # (r_i + r_j) + H, as everywhere
+        if d2 > reach * reach * (1.0 + 1e-14):
+            continue
+        d = sqrt(d2)
+        if not (d < reach):
+            continue
+        if d > 0.0:
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+        else:
+            nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
+            ny = 0.0
+        fn = K * (reach - d)
+        if C != 0.0:
+            vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
+            fn = fn - C * vn
+        ax = ax + fn * nx
+        ay = ay + fn * ny
     fx[0] = ax
     fy[0] = ay
 

@@ -101,8 +101,9 @@ cdef inline void _normals(System *s, NList *nl, ImplicitWork *w, int64_t i) noex
         if not (d < reach):
             continue
         if d > 0.0:
-            w.nrm[2 * k] = dx / d
-            w.nrm[2 * k + 1] = dy / d
+            # the force kernel's normal, bit for bit
+            w.nrm[2 * k] = dx * (1.0 / d)
+            w.nrm[2 * k + 1] = dy * (1.0 / d)
         else:
             w.nrm[2 * k] = 1.0 if s.ids[i] > s.ids[j] else -1.0
     if s.has_walls:
