@@ -257,7 +257,7 @@ cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double
 
     By fixed chunks (min/max are exact, so any split gives the same answer);
     also catches NaN/inf before they become cells."""
-    cdef double cmin[4 * NCHUNK]
+    cdef double cmin[5 * NCHUNK]
     cdef double xmin, xmax, ymin, ymax
     cdef int64_t c, chunk
     if n == 0:
@@ -265,17 +265,17 @@ cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double
         return PYC_OK
     chunk = (n + NCHUNK - 1) // NCHUNK
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
-        _chunk_bounds(x, c * chunk, min((c + 1) * chunk, n), &cmin[4 * c])
+        _chunk_bounds(x, c * chunk, min((c + 1) * chunk, n), &cmin[5 * c])
     xmin = cmin[0]; xmax = cmin[1]; ymin = cmin[2]; ymax = cmin[3]
-    for c in range(1, NCHUNK):
+    for c in range(NCHUNK):
         if c * chunk >= n:
             break
-        if not (cmin[4 * c] >= xmin): xmin = cmin[4 * c]
-        if not (cmin[4 * c + 1] <= xmax): xmax = cmin[4 * c + 1]
-        if not (cmin[4 * c + 2] >= ymin): ymin = cmin[4 * c + 2]
-        if not (cmin[4 * c + 3] <= ymax): ymax = cmin[4 * c + 3]
-    if not (isfinite(xmin) and isfinite(xmax) and isfinite(ymin) and isfinite(ymax)):
-        return PYC_NONFINITE
+        if cmin[5 * c + 4] != 0.0:
+            return PYC_NONFINITE
+        if cmin[5 * c] < xmin: xmin = cmin[5 * c]
+        if cmin[5 * c + 1] > xmax: xmax = cmin[5 * c + 1]
+        if cmin[5 * c + 2] < ymin: ymin = cmin[5 * c + 2]
+        if cmin[5 * c + 3] > ymax: ymax = cmin[5 * c + 3]
     ox[0] = xmin
     oy[0] = ymin
     ext[0] = max(xmax - xmin, ymax - ymin)
@@ -285,20 +285,24 @@ cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double
 
 
 cdef inline void _chunk_bounds(const double *x, int64_t lo, int64_t hi, double *out) noexcept nogil:
+    """out[0:4] = xmin, xmax, ymin, ymax of points lo..hi-1; out[4] = 1 if any is NaN/inf."""
     cdef int64_t i
     cdef double xmin = 0.0, xmax = 0.0, ymin = 0.0, ymax = 0.0, a, b
+    cdef int bad = 0
     if lo < hi:
         xmin = xmax = x[2 * lo]
         ymin = ymax = x[2 * lo + 1]
     for i in range(lo, hi):
         a = x[2 * i]
         b = x[2 * i + 1]
-        # written so that a NaN makes the bound NaN (comparisons with NaN are false)
-        if not (a >= xmin): xmin = a
-        if not (a <= xmax): xmax = a
-        if not (b >= ymin): ymin = b
-        if not (b <= ymax): ymax = b
+        if not (isfinite(a) and isfinite(b)):
+            bad = 1
+        if a < xmin: xmin = a
+        if a > xmax: xmax = a
+        if b < ymin: ymin = b
+        if b > ymax: ymax = b
     out[0] = xmin; out[1] = xmax; out[2] = ymin; out[3] = ymax
+    out[4] = 1.0 if bad else 0.0
 
 
 cdef inline void _cell_of(const Hash *h, const double *x, int64_t g,
@@ -342,25 +346,27 @@ cdef inline int64_t _search_level(const Hash *h, const double *x, const double *
     """Candidates of particle i among the points of one level (see _search_row).
     visits (may be NULL): add the bucket entries examined -- the search's work."""
     cdef int64_t qx, qy, kx, ky, ax, ay, bx, by, xlo, xhi, ylo, yhi, k, kend, cnt = 0, j, b
-    cdef int64_t half_w = 1
+    cdef int64_t hwx = 1, hwy = 1
     cdef const Entry *e
     cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i], dx, dy, d2, reach, cut, span
     if h.n == 0:
         return 0
     if ri > h.rmax:
-        # a disc larger than this class: search as far as its reach
+        # a disc larger than this class: search as far as its reach, per axis
+        # (the cells of a periodic box need not be square)
         span = (ri + h.rmax + H + extra) * (1.0 + 1e-12)
-        half_w = <int64_t>ceil(span * (h.isx if h.isx < h.isy else h.isy))
-        if half_w < 1:
-            half_w = 1
+        hwx = <int64_t>ceil(span * h.isx)
+        hwy = <int64_t>ceil(span * h.isy)
+        if hwx < 1: hwx = 1
+        if hwy < 1: hwy = 1
     _cell_of(h, x, i, &qx, &qy)
-    xlo = qx - half_w; xhi = qx + half_w
-    ylo = qy - half_w; yhi = qy + half_w
+    xlo = qx - hwx; xhi = qx + hwx
+    ylo = qy - hwy; yhi = qy + hwy
     if periodic:
         # a block as wide as the box visits every column once
-        if 2 * half_w + 1 >= h.ncx:
+        if 2 * hwx + 1 >= h.ncx:
             xlo = 0; xhi = h.ncx - 1
-        if 2 * half_w + 1 >= h.ncy:
+        if 2 * hwy + 1 >= h.ncy:
             ylo = 0; yhi = h.ncy - 1
     for by in range(ylo, yhi + 1):
         ay = by
@@ -585,7 +591,8 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     cdef int64_t n = s.n, i, total, lo, hi, per
     cdef int64_t newcap
     cdef void *p
-    cdef int c, err, bad = 0
+    cdef int c, err
+    cdef int bad = 0
     cdef int nch = nl.nchunks
     err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
                      s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
@@ -593,8 +600,8 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
         return err
     per = (n + nch - 1) // nch
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='dynamic'):
-        if _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n)) != PYC_OK:
-            bad = bad + 1
+        # an OR-reduction: a failure in any chunk, on any thread, is seen
+        bad |= _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n)) != PYC_OK
     if bad:
         return PYC_ENOMEM
     nl.start[0] = 0

@@ -15,12 +15,13 @@ side: their dv stays exactly 0.
 
 Determinism: the matrix-vector product is a per-particle gather in neighbour
 order; dot products are summed in fixed blocks of BLOCK entries (in parallel)
-and then the block sums in order -- the same result for every thread count.
+and then the block sums in order, over the user's particle numbering -- the
+same result for every thread count and every memory order.
 The preconditioner is the inverse of each particle's 2x2 diagonal block.
 """
 from cython.parallel cimport prange
 from libc.math cimport sqrt
-from libc.stdint cimport int64_t
+from libc.stdint cimport int32_t, int64_t
 from libc.stdlib cimport malloc, realloc, free
 from libc.string cimport memset
 
@@ -42,7 +43,7 @@ cdef int implicit_init(ImplicitWork *w, int64_t n) noexcept nogil:
     w.dv = <double*>malloc(m * sizeof(double))
     w.wdiag = <double*>malloc(m * sizeof(double))
     w.pre = <double*>malloc((3 * n + 3) * sizeof(double))
-    w.nblocks = (2 * n + BLOCK - 1) // BLOCK + 1
+    w.nblocks = (n + BLOCK - 1) // BLOCK + 1
     w.partial = <double*>malloc(w.nblocks * sizeof(double))
     w.nrm = NULL
     w.ncap = 0
@@ -61,19 +62,25 @@ cdef void implicit_free(ImplicitWork *w) noexcept nogil:
     w.ncap = 0
 
 
-cdef inline double _block_dot(const double *a, const double *b, int64_t lo, int64_t hi) noexcept nogil:
+cdef inline double _block_dot(const double *a, const double *b, const int32_t *inv,
+                              int64_t lo, int64_t hi) noexcept nogil:
+    # particles lo..hi-1 in the USER's numbering: the sum does not depend on
+    # where the particles sit in memory (they are reordered by cell)
     cdef double acc = 0.0
-    cdef int64_t k
-    for k in range(lo, hi):
-        acc = acc + a[k] * b[k]
+    cdef int64_t u, i
+    for u in range(lo, hi):
+        i = inv[u]
+        acc = acc + a[2 * i] * b[2 * i]
+        acc = acc + a[2 * i + 1] * b[2 * i + 1]
     return acc
 
 
-cdef double _dot(ImplicitWork *w, const double *a, const double *b, int nthreads) noexcept nogil:
-    cdef int64_t m = 2 * w.n, nb = (m + BLOCK - 1) // BLOCK, blk
+cdef double _dot(ImplicitWork *w, const double *a, const double *b, const int32_t *inv,
+                 int nthreads) noexcept nogil:
+    cdef int64_t n = w.n, nb = (n + BLOCK - 1) // BLOCK, blk
     cdef double acc = 0.0
     for blk in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
-        w.partial[blk] = _block_dot(a, b, blk * BLOCK, min((blk + 1) * BLOCK, m))
+        w.partial[blk] = _block_dot(a, b, inv, blk * BLOCK, min((blk + 1) * BLOCK, n))
     for blk in range(nb):
         acc = acc + w.partial[blk]
     return acc
@@ -243,27 +250,27 @@ cdef int implicit_euler_step(System *s, NList *nl, ImplicitWork *w, double h,
         _precond(w, i)
     for k in prange(m, nogil=True, num_threads=nt, schedule='static'):
         w.p[k] = w.z[k]
-    bnorm2 = _dot(w, w.b, w.b, nt)
-    rz = _dot(w, w.r, w.z, nt)
+    bnorm2 = _dot(w, w.b, w.b, s.inv, nt)
+    rz = _dot(w, w.r, w.z, s.inv, nt)
     tol2 = w.tol * w.tol * bnorm2
     rnorm2 = bnorm2
     it = 0
     while rnorm2 > tol2 and it < w.maxiter:
         for i in prange(n, nogil=True, num_threads=nt, schedule='static'):
             _apply(s, nl, w, i, w.p, w.ap, ck, cw, 1.0)
-        pap = _dot(w, w.p, w.ap, nt)
+        pap = _dot(w, w.p, w.ap, s.inv, nt)
         if not (pap > 0.0):
             break
         alpha = rz / pap
         for k in prange(m, nogil=True, num_threads=nt, schedule='static'):
             _update_x_r(w, k, alpha)
-        rnorm2 = _dot(w, w.r, w.r, nt)
+        rnorm2 = _dot(w, w.r, w.r, s.inv, nt)
         it = it + 1
         if rnorm2 <= tol2:
             break
         for i in prange(n, nogil=True, num_threads=nt, schedule='static'):
             _precond(w, i)
-        rz_new = _dot(w, w.r, w.z, nt)
+        rz_new = _dot(w, w.r, w.z, s.inv, nt)
         beta = rz_new / rz
         rz = rz_new
         for k in prange(m, nogil=True, num_threads=nt, schedule='static'):

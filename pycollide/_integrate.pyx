@@ -118,9 +118,10 @@ cdef inline int _check_only(System *s, int64_t i) noexcept nogil:
     return _finish(s, i)
 
 
-cdef inline void _kick(System *s, int64_t i, double half) noexcept nogil:
+cdef inline int _kick(System *s, int64_t i, double half) noexcept nogil:
     s.v[2 * i] = s.v[2 * i] + half * (s.f[2 * i] * s.invm[i])
     s.v[2 * i + 1] = s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])
+    return 0 if (isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])) else BAD_NONFINITE
 
 
 class NonFiniteState(FloatingPointError):
@@ -248,6 +249,7 @@ cdef class Engine:
         self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, sdv, siv, imgv)
         self.s.img = &imgv[0, 0]
         self.inv = &invv[0]
+        self.s.inv = &invv[0]
         self.scratch_d = &sdv[0]
         self.scratch_i = &siv[0]
         self.reorder_every = max(0, reorder_every)
@@ -471,7 +473,7 @@ cdef class Engine:
                     return err
                 t0 = omp_get_wtime()
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
-                    _kick(s, s.movable[ii], half)
+                    bad |= _kick(s, s.movable[ii], half)
                 # F(x', v*) equals F(x', v') unless a force depends on velocity
                 self.forces_fresh = not self.vel_dependent
             self.t_integrate += omp_get_wtime() - t0

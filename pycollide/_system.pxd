@@ -27,6 +27,7 @@ ctypedef struct System:
     unsigned char *fixed
     int32_t *movable        # indices of the non-fixed particles, ascending
     int64_t nmovable
+    int32_t *inv            # internal index of each user particle (the inverse of ids)
     int32_t *ids            # user index of each internal particle (particles are reordered
                             # in memory by cell; every order-sensitive choice uses ids)
     unsigned char *lvl      # hash level of each particle (radius class)

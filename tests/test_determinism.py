@@ -63,11 +63,20 @@ def test_find_pairs_threads():
         np.testing.assert_array_equal(pc.find_pairs(x, r, threads=t), ref)
 
 
+@pytest.mark.parametrize("integrator", ["velocity-verlet", "implicit-euler"])
+def test_reordering_and_rebuild_schedule_are_invisible_bitwise(integrator):
+    """Regression (implicit-euler): CG dot products were summed in memory order,
+    so reordering changed the trajectory; they now run over the user's numbering."""
+    scene = mixed_scene(2500, integrator=integrator, dt=2e-4)
+    digests = {every: trajectory_digest(scene, 2, reorder_every=every, blocks=3, per_block=20)[0]
+               for every in (0, 1, 3, 8)}
+    digests["skin0"] = trajectory_digest(scene, 3, skin=0.0, blocks=3, per_block=20)[0]
+    assert len(set(digests.values())) == 1, digests
+
+
 def test_reordering_is_invisible():
     """Particles are sorted by cell in memory; every output stays in the user's order."""
     scene = mixed_scene(2500)
-    digests = {every: trajectory_digest(scene, 2, reorder_every=every)[0] for every in (0, 1, 3, 8)}
-    assert len(set(digests.values())) == 1
     base = pc.Simulation(scene, threads=2, reorder_every=0)
     moved = pc.Simulation(scene, threads=3, reorder_every=1)
     for _ in range(4):

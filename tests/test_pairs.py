@@ -184,3 +184,31 @@ def test_radius_classes_hash_separately():
     np.testing.assert_allclose(info.level_sizes[:, 0], [small["size"][0], big["size"][0]])
     corners = info.corners()
     assert corners.shape == (len(info.cells), 2)
+
+
+def test_rectangular_periodic_box_with_radius_classes():
+    """Regression: a large disc's search half-width was computed from the
+    larger cell side only, missing contacts along the shorter axis of a
+    non-square periodic box (pairs lost, F_i != -F_j)."""
+    rng = np.random.default_rng(13)
+    n = 2000
+    box = (0.0, 0.0, 100.0, 2.2)
+    x = np.stack([rng.uniform(0, 100, n), rng.uniform(0, 2.2, n)], 1)
+    r = np.where(rng.random(n) < 0.5, 0.1, 0.55)
+    check(x, r, box=box)
+    scene = pc.Scene(positions=x, velocities=np.zeros((n, 2)), masses=np.ones(n), radii=r,
+                     dt=1e-4, steps=1, integrator="symplectic-euler", contact=pc.Contact(1e3),
+                     periodic=pc.Box(*box))
+    sim = pc.Simulation(scene, threads=2)
+    np.testing.assert_array_equal(sim.contacts(), brute_force_pairs(x, r, box=box))
+    sim.step(1)
+    p = sim.velocities.sum(axis=0)  # unit masses: total momentum stays 0
+    assert np.abs(p).max() < 1e-9
+
+
+def test_nan_positions_are_reported_by_the_hash():
+    """Regression: the bounding box let a finite value overwrite a NaN bound."""
+    from pycollide import _hash
+
+    with pytest.raises(FloatingPointError, match="NaN"):
+        _hash.hash_cells(np.array([[0.0, 0.0], [np.nan, 0.0], [1.0, 1.0]]), 0.5, 0.0, None, 1)
