@@ -32,7 +32,19 @@ def __getattr__(name):
         import importlib
 
         mod, attr = _LAZY[name]
-        value = getattr(importlib.import_module(f".{mod}", __name__), attr)
+        try:
+            module = importlib.import_module(f".{mod}", __name__)
+        except ImportError as err:
+            import os
+
+            if not any(f.startswith("_integrate.") for f in os.listdir(os.path.dirname(__file__))):
+                raise ImportError(
+                    f"pycollide's compiled kernels are missing in {os.path.dirname(__file__)}: "
+                    "this looks like the source tree, not an installed pycollide. Install it "
+                    "(pip install .) and run from another directory, or build in place "
+                    "(python setup.py build_ext --inplace).") from err
+            raise
+        value = getattr(module, attr)
         globals()[name] = value
         return value
     raise AttributeError(f"module 'pycollide' has no attribute {name!r}")

@@ -223,14 +223,12 @@ def cmd_simulate(args) -> int:
     old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     bar = None
     try:
-        if args.out:
-            from .trajectory import TrajectoryWriter
-
-            writers.append(TrajectoryWriter(args.out, scene, overwrite=args.overwrite))
-        if args.rrd or args.connect:
-            from .recording import Recorder
-
-            writers.append(Recorder(scene, path=args.rrd, overlays=overlays, connect=args.connect))
+        writers = _open_writers(args, scene, overlays)
+    except BaseException:
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
+        raise
+    try:
         progress = None
         if not args.quiet and sys.stderr.isatty():
             from tqdm import tqdm
@@ -243,9 +241,12 @@ def cmd_simulate(args) -> int:
 
         need_pairs = "contacts" in overlays
         need_cells = "cells" in overlays
+        # with nothing written, the guard looks every 100 steps (NaN/inf is
+        # caught by the kernels at the step it appears, whatever the cadence)
         stats = sim.run(scene.steps, every=args.every, writers=writers, pairs=need_pairs,
                         cells=need_cells, progress=progress,
-                        guard=guard.check_frame if guard is not None else None)
+                        guard=guard.check_frame if guard is not None else None,
+                        guard_every=max(args.every, 100))
         if bar is not None:
             bar.close()
             bar = None
@@ -279,6 +280,42 @@ def cmd_simulate(args) -> int:
         if written:
             print(f"pycollide: kept the frames completed so far in {', '.join(written)}", file=sys.stderr)
     return status
+
+
+def _open_writers(args, scene, overlays) -> list:
+    """The recording first (a --connect to nowhere fails fast, before any file
+    exists), then the trajectory.  On any failure, whatever was opened is
+    closed and the files this call created are removed: nothing half-written."""
+    from .recording import Recorder, ViewerNotListening
+    from .trajectory import TrajectoryWriter
+
+    writers, created = [], []
+    try:
+        if args.rrd or args.connect:
+            existed = bool(args.rrd) and os.path.exists(args.rrd)
+            writers.append(Recorder(scene, path=args.rrd, overlays=overlays, connect=args.connect))
+            if args.rrd and not existed:
+                created.append(args.rrd)
+        if args.out:
+            writers.append(TrajectoryWriter(args.out, scene, overwrite=args.overwrite))
+            created.append(args.out)
+        return writers
+    except BaseException as err:
+        for w in writers:
+            try:
+                w.close()
+            except Exception:  # noqa: BLE001 - already failing
+                pass
+        for path in created:
+            try:
+                os.remove(path)
+            except OSError:
+                pass
+        if isinstance(err, ViewerNotListening):
+            raise CliError(f"--connect: {err}") from None
+        if isinstance(err, OSError):
+            raise CliError(f"cannot create output: {err}") from None
+        raise
 
 
 def cmd_view(args) -> int:

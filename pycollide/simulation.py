@@ -212,10 +212,12 @@ class Simulation:
 
     def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
             cells: bool = False, progress: Optional[Callable[[int, float], None]] = None,
-            guard: Optional[Callable[[Frame], None]] = None) -> "RunStats":
+            guard: Optional[Callable[[Frame], None]] = None,
+            guard_every: Optional[int] = None) -> "RunStats":
         """Advance ``steps`` steps, handing a :class:`Frame` to every writer
         (``writer.log_frame(frame)``) at the start, every ``every`` steps and at
-        the end.  When nothing is written for a while, the steps go to the
+        the end.  With no writers, frames are built only for ``guard``, every
+        ``guard_every`` steps (default: ``every``) and at the end.  When nothing is written for a while, the steps go to the
         extension in blocks sized to ~0.1 s so that Ctrl-C stays responsive.
 
         ``guard(frame)`` may raise to stop the run (the frame is written first).
@@ -241,12 +243,16 @@ class Simulation:
         first = emit(0.0)
         e0 = first.total
         last_frame = first
+        writing = bool(writers)
+        cadence = every if writing else max(1, int(guard_every or every))
+        if not writing and guard is None:
+            cadence = max(1, steps)  # nothing looks at the frames: straight to the end
         block = 1
         per_step = None
         since_frame_t = _time.perf_counter()
         since_frame_steps = 0
         while self.timestep < end:
-            next_out = min(end, (self.timestep // every + 1) * every)
+            next_out = min(end, (self.timestep // cadence + 1) * cadence)
             k = min(block, next_out - self.timestep)
             t0 = _time.perf_counter()
             self.step(k)
@@ -257,11 +263,16 @@ class Simulation:
             block = int(min(max(1, 0.1 / max(per_step, 1e-9)), 1 << 20))
             if progress is not None:
                 progress(self.timestep - start_step, _time.perf_counter() - t_start)
-            if self.timestep == next_out:
+            if writing and self.timestep == next_out:
                 now = _time.perf_counter()
                 last_frame = emit((now - since_frame_t) / max(since_frame_steps, 1))
                 since_frame_t = _time.perf_counter()
                 since_frame_steps = 0
+            elif not writing and self.timestep == next_out:
+                # no writers: a frame for the guard (and the summary) only
+                last_frame = self.frame(wall_per_step=per_step)
+                if guard is not None:
+                    guard(last_frame)
         wall = _time.perf_counter() - t_start
         return RunStats(steps=self.timestep - start_step, particles=self.n, wall=wall,
                         e0=e0, e1=last_frame.total)

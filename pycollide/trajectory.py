@@ -62,7 +62,13 @@ class TrajectoryWriter:
             self._create(scene)
             self._file.swmr_mode = True
         except BaseException:
+            # nothing half-written: a file we could not set up is removed
             self._file.close()
+            self._file = None
+            try:
+                os.remove(self.path)
+            except OSError:
+                pass
             raise
 
     def _create(self, scene: Scene) -> None:
@@ -111,8 +117,11 @@ class TrajectoryWriter:
     @staticmethod
     def _time_series(parent, name, shape, dtype, frames_per_chunk, share=None):
         g = parent.create_group(name)
-        g.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
-                         chunks=(frames_per_chunk,) + shape)
+        # HDF5 chunks must have every side >= 1 (a scene may have 0 particles)
+        chunks = (frames_per_chunk,) + tuple(max(1, d) for d in shape)
+        maxshape = (None,) + tuple(d if d > 0 else None for d in shape)
+        g.create_dataset("value", shape=(0,) + shape, maxshape=maxshape, dtype=dtype,
+                         chunks=chunks)
         if share is None:
             g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
             g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
@@ -135,7 +144,10 @@ class TrajectoryWriter:
         if not self._buf:
             return
         k, m = self.frames, len(self._buf)
-        frames, self._buf, self._buf_bytes = self._buf, [], 0
+        # the queue is emptied only once the frames are on disk: a signal in the
+        # middle of the writes leaves them queued, and close() writes them again
+        # into the same slots
+        frames = self._buf
         for grp, attr in ((self._pos, "positions"), (self._vel, "velocities")):
             ds = grp["value"]
             ds.resize(k + m, axis=0)
@@ -151,6 +163,7 @@ class TrajectoryWriter:
             ds.resize(k + m, axis=0)
             ds[k:k + m] = [getattr(fr, attr) for fr in frames]
         self.frames = k + m
+        self._buf, self._buf_bytes = [], 0
         self._file.flush()
         self._last_flush = time.monotonic()
 

@@ -152,3 +152,57 @@ def test_implicit_reports_cg_iterations(gas_file, tmp_path):
             "--cg-tol", "1e-8", "--cg-maxiter", "50")
     assert r.returncode == 0, r.stderr
     assert "CG iterations per step" in r.stdout and "tolerance 1e-08" in r.stdout
+
+
+def test_empty_scene_writes_a_trajectory(tmp_path):
+    """Regression: 0 particles made h5py refuse the chunk shape (traceback, file left behind)."""
+    scene = tmp_path / "empty.txt"
+    scene.write_text("pycollide 1\ndt 1e-3\nsteps 10\nparticles 0\n")
+    out = tmp_path / "t.h5"
+    r = run("simulate", str(scene), "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    t = read_trajectory(str(out))
+    assert t["position"].shape == (11, 0, 2)
+
+
+def test_connect_to_nowhere_fails_before_writing(gas_file, tmp_path):
+    """Regression: --connect with no viewer gave a traceback and left an empty .h5."""
+    out = tmp_path / "t.h5"
+    r = run("simulate", gas_file, "--out", str(out), "--connect", "rerun+http://127.0.0.1:9/proxy",
+            "--quiet")
+    assert r.returncode == 2
+    assert "no Rerun viewer is listening" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_trajectory_flush_interrupted_keeps_frames(tmp_path, monkeypatch):
+    """Regression: flush() emptied its queue before writing, so a signal during the
+    writes lost the queued frames; now close() writes them again."""
+    from _reference import gas_scene
+    from pycollide.trajectory import TrajectoryWriter
+
+    scene = gas_scene(50, overlaps=False)
+    sim = pc.Simulation(scene, threads=1)
+    w = TrajectoryWriter(str(tmp_path / "t.h5"), scene)
+    frames = []
+    for _ in range(3):
+        sim.step(1)
+        frames.append(sim.frame())
+        w._buf.append(frames[-1])
+    real_stack = np.stack
+    calls = {"n": 0}
+
+    def interrupted_stack(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real_stack(*a, **k)
+
+    monkeypatch.setattr(np, "stack", interrupted_stack)
+    with pytest.raises(KeyboardInterrupt):
+        w.flush()
+    monkeypatch.setattr(np, "stack", real_stack)
+    w.close()
+    t = read_trajectory(str(tmp_path / "t.h5"))
+    assert list(t["step"]) == [1, 2, 3]
+    np.testing.assert_array_equal(t["velocity"][2], frames[2].velocities)
