@@ -757,7 +757,8 @@ def _format(rep: CheckReport) -> str:
                f"dt = {_g(rep.dt)}, "
                f"{n['steps']} steps ({_g(n['duration'])} s)")
     if n.get("nothing_moves"):
-        out.append("  every disc is fixed: nothing moves")
+        out.append("  no discs: nothing to run" if n["particles"] == 0
+                   else "  every disc is fixed: nothing moves")
         out.append("result: SAFE")
         return "\n".join(out)
 
@@ -811,7 +812,7 @@ def _format(rep: CheckReport) -> str:
     else:
         out.append("  none")
     if "cell_size" in n:
-        out.append("spatial hash (as the kernels build it):")
+        out.append("spatial hash (as find_pairs builds it; the simulator adds its skin to the cells):")
         for k, lv in enumerate(n["levels"]):
             label = f"  class {k}: " if len(n["levels"]) > 1 else "  "
             out.append(f"{label}cell {_g(lv['cell'])}, {lv['discs']} discs in "

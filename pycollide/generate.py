@@ -67,7 +67,7 @@ def gas(n: int = 1000, seed: int = 0, area_fraction: float = 0.5, radius: float 
             fmax = area_fraction * (dmin / (2.0 * radius)) ** 2
             raise ValueError(f"area_fraction {area_fraction:g} is too high for {n} discs without "
                              f"overlaps on a lattice: it must be below {fmax:.6g} "
-                             "(or pass overlaps=True)")
+                             "(or allow overlaps: overlaps=True, --overlaps on the command line)")
         clearance = 0.5 * (dmin - 2.0 * radius) * 0.999
         # Square lattice: neighbours are axis-aligned, so each coordinate may move by the
         # whole clearance.  Offset lattice: bound the displacement's length instead.

@@ -173,7 +173,8 @@ class Simulation:
         return Energy(ek, ep, ek + ep, nc, mo)
 
     def contacts(self) -> np.ndarray:
-        """int64 (P, 2): the pairs i < j in contact now (same as find_pairs on the state)."""
+        """int64 (P, 2): the pairs i < j in contact now: find_pairs on the current
+        positions, less pairs of two fixed discs (they never interact)."""
         return self._engine.contact_pairs()
 
     def cells(self) -> Optional[CellInfo]:

@@ -67,7 +67,8 @@ def no_display_message(path) -> str:
     return (f"pycollide view: cannot open a viewer window: no display "
             f"(neither DISPLAY nor WAYLAND_DISPLAY is set). Copy {path} to a machine with a "
             f"display and run `rerun {path}` there, or render a picture here: "
-            f"python tools/render_rrd.py {path} --step N --out pic.png")
+            f"python tools/render_rrd.py {path} --step N --out pic.png "
+            "(tools/ is in the source repository)")
 
 
 def view(path, bind: str = "127.0.0.1", port: Optional[int] = None) -> int:

@@ -107,10 +107,9 @@ def test_lammps_reference():
     """2000 overlapping discs, 200 velocity-verlet steps, against LAMMPS (shared/reference)."""
     import os
 
-    path = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "reference",
-                        "lammps_gas_2000x200.npz")
-    if not os.path.exists(path):
-        pytest.skip(f"reference file not found at {path}")
+    # a copy of ../shared/reference/lammps_gas_2000x200.npz (see data/lammps_reference_README.md),
+    # kept in the repo so that no clone skips this test
+    path = os.path.join(os.path.dirname(__file__), "data", "lammps_gas_2000x200.npz")
     ref = np.load(path)
     L = float(ref["L"])
     n = len(ref["x0"])
