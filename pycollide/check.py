@@ -1015,18 +1015,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from .scenefile import load_scene
+    from .cli import CliError, scene_from_args
 
     try:
-        scene = load_scene(args.scene)
-        changes = {k: getattr(args, k) for k in ("integrator", "dt", "steps")
-                   if getattr(args, k, None) is not None}
-        if changes:
-            try:
-                scene = scene.replace(**changes)
-            except SceneError as e:
-                raise SceneError(f"command line override: {e.message}") from None
-    except SceneError as e:
+        scene = scene_from_args(args)
+    except CliError as e:
         print(f"pycollide: error: {e}", file=sys.stderr)
         return 2
     rep = check_scene(scene)

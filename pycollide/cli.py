@@ -148,26 +148,30 @@ def _check_output_path(path: str, overwrite: bool, what: str) -> None:
         raise CliError(f"{what} {path!r} is not writable")
 
 
-def cmd_simulate(args) -> int:
+def scene_from_args(args):
+    """Load args.scene and apply the command line's --steps/--dt/--integrator
+    (those present on args).  Any problem is a CliError with one line."""
     from .scene import SceneError
     from .scenefile import load_scene
 
     try:
         scene = load_scene(args.scene)
-        changes = {}
-        if args.steps is not None:
-            changes["steps"] = args.steps
-        if args.dt is not None:
-            changes["dt"] = args.dt
-        if args.integrator is not None:
-            changes["integrator"] = args.integrator
-        if changes:
-            try:
-                scene = scene.replace(**changes)
-            except SceneError as e:
-                raise CliError(f"command line override: {e.message}") from None
     except SceneError as e:
         raise CliError(str(e)) from None
+    changes = {k: getattr(args, k) for k in ("steps", "dt", "integrator")
+               if getattr(args, k, None) is not None}
+    if changes:
+        try:
+            scene = scene.replace(**changes)
+        except SceneError as e:
+            raise CliError(f"command line override: {e.message}") from None
+    return scene
+
+
+def cmd_simulate(args) -> int:
+    from .scene import SceneError
+
+    scene = scene_from_args(args)
     if args.out and args.rrd and os.path.abspath(args.out) == os.path.abspath(args.rrd):
         raise CliError("--out and --rrd name the same file")
     for path, what in ((args.out, "trajectory"), (args.rrd, "recording")):
