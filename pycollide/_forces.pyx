@@ -15,39 +15,7 @@ from cython.parallel cimport prange
 from libc.math cimport sqrt, isfinite
 from libc.stdint cimport int32_t, int64_t
 
-from ._system cimport NList, System, min_image
-
-
-cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
-                                double *nx, double *ny) noexcept nogil:
-    """delta = r_i + r_j + H - d for the pair (i, j), and the unit normal n = (x_i - x_j)/d.
-
-    Returns a value <= 0 when not in contact (then n is not set).  Coincident
-    centres (d == 0) get the normal +-x by index order, antisymmetric like the rest.
-    """
-    cdef double dx = s.x[2 * i] - s.x[2 * j]
-    cdef double dy = s.x[2 * i + 1] - s.x[2 * j + 1]
-    cdef double d2, d, reach
-    if s.periodic:
-        dx = min_image(dx, s.Lx)
-        dy = min_image(dy, s.Ly)
-    d2 = dx * dx + dy * dy
-    reach = s.r[i] + s.r[j] + s.H
-    # cheap reject before the sqrt; the margin keeps the exact test below authoritative
-    if d2 > reach * reach * (1.0 + 1e-14):
-        return -1.0
-    d = sqrt(d2)
-    if not (d < reach):
-        return -1.0
-    cdef double inv
-    if d > 0.0:
-        inv = 1.0 / d
-        nx[0] = dx * inv
-        ny[0] = dy * inv
-    else:
-        nx[0] = 1.0 if s.ids[i] > s.ids[j] else -1.0
-        ny[0] = 0.0
-    return reach - d
+from ._system cimport NList, System, min_image, pair_overlap
 
 
 cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,

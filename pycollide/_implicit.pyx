@@ -25,7 +25,7 @@ from libc.stdint cimport int32_t, int64_t
 from libc.stdlib cimport malloc, realloc, free
 from libc.string cimport memset
 
-from ._system cimport NList, System, min_image, PYC_OK, PYC_ENOMEM
+from ._system cimport NList, System, min_image, pair_overlap, PYC_OK, PYC_ENOMEM
 from ._forces cimport compute_forces
 
 cdef enum:
@@ -90,29 +90,15 @@ cdef inline void _normals(System *s, NList *nl, ImplicitWork *w, int64_t i) noex
     """Contact normal of each neighbour entry of i (0, 0 when not touching) and
     i's wall terms; the same test as the force kernel."""
     cdef int64_t k, j
-    cdef double dx, dy, d2, d, reach, wxx = 0.0, wyy = 0.0
+    cdef double nx, ny, reach, wxx = 0.0, wyy = 0.0
     for k in range(nl.start[i], nl.start[i + 1]):
         j = nl.idx[k]
-        w.nrm[2 * k] = 0.0
-        w.nrm[2 * k + 1] = 0.0
-        dx = s.x[2 * i] - s.x[2 * j]
-        dy = s.x[2 * i + 1] - s.x[2 * j + 1]
-        if s.periodic:
-            dx = min_image(dx, s.Lx)
-            dy = min_image(dy, s.Ly)
-        d2 = dx * dx + dy * dy
-        reach = s.r[i] + s.r[j] + s.H
-        if d2 > reach * reach * (1.0 + 1e-14):
-            continue
-        d = sqrt(d2)
-        if not (d < reach):
-            continue
-        if d > 0.0:
-            # the force kernel's normal, bit for bit
-            w.nrm[2 * k] = dx * (1.0 / d)
-            w.nrm[2 * k + 1] = dy * (1.0 / d)
-        else:
-            w.nrm[2 * k] = 1.0 if s.ids[i] > s.ids[j] else -1.0
+        nx = ny = 0.0
+        # the force kernel's contact test and normal (pycollide._system.pair_overlap)
+        if not (pair_overlap(s, i, j, &nx, &ny) > 0.0):
+            nx = ny = 0.0
+        w.nrm[2 * k] = nx
+        w.nrm[2 * k + 1] = ny
     if s.has_walls:
         reach = s.r[i] + s.H
         if reach - (s.x[2 * i] - s.wxmin) > 0.0:
