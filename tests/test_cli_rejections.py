@@ -12,13 +12,11 @@ import pytest
 
 from test_scene import BAD_SCENES
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def simulate(tmp_path, scene_path):
     out = tmp_path / "out.h5"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = REPO + os.pathsep + env.get("PYTHONPATH", "")
+    env = dict(os.environ)  # conftest points PYTHONPATH at the pycollide under test
     proc = subprocess.run(
         [sys.executable, "-m", "pycollide", "simulate", str(scene_path), "--out", str(out),
          "--quiet"],

@@ -180,7 +180,7 @@ def test_cli_csv_png_and_resume(tmp_path):
            "--threads", "2", "--integrators", "explicit-euler,velocity-verlet",
            "--dt-range", str(REST_T / 400), str(REST_T / 100), "4", "--repeat", "2",
            "--min-time", "0", "--quiet"]
-    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ)  # conftest points PYTHONPATH at the pycollide under test
     version = study.code_version()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
     assert r.returncode == 0, r.stderr

@@ -71,9 +71,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOLS = ROOT / "tools"
-for _p in (str(TOOLS), str(ROOT)):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
+if str(TOOLS) not in sys.path:
+    sys.path.insert(0, str(TOOLS))
+# the checkout comes last: an installed pycollide wins over an unbuilt source tree
+if str(ROOT) not in sys.path:
+    sys.path.append(str(ROOT))
 
 import peers  # noqa: E402  (tools/peers: the scene constants and the common energy)
 

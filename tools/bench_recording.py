@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT))  # last: an installed pycollide wins over an unbuilt source tree
 
 import pycollide as pc  # noqa: E402
 from pycollide.frames import CellInfo, Frame  # noqa: E402

@@ -52,7 +52,8 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# last: an installed pycollide wins over an unbuilt source tree
+sys.path.append(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import pycollide as pc  # noqa: E402
 from pycollide.simulation import InstabilityError  # noqa: E402
 
