@@ -65,32 +65,28 @@ cdef void hash_free(Hash *h) noexcept nogil:
     hash_init(h)
 
 
+cdef inline int _grow_buffer(void **buf, size_t nbytes) noexcept nogil:
+    """realloc *buf to nbytes; on failure *buf is left as it was (still owned)."""
+    cdef void *p = realloc(buf[0], nbytes)
+    if p == NULL:
+        return PYC_ENOMEM
+    buf[0] = p
+    return PYC_OK
+
+
 cdef int _hash_reserve(Hash *h, int64_t n, int64_t nb) noexcept nogil:
-    cdef void *p
     if n > h.capacity:
-        p = realloc(h.cx, n * sizeof(int64_t))
-        if p == NULL: return PYC_ENOMEM
-        h.cx = <int64_t*>p
-        p = realloc(h.cy, n * sizeof(int64_t))
-        if p == NULL: return PYC_ENOMEM
-        h.cy = <int64_t*>p
-        p = realloc(h.pb, n * sizeof(int64_t))
-        if p == NULL: return PYC_ENOMEM
-        h.pb = <int64_t*>p
-        p = realloc(h.order, n * sizeof(int32_t))
-        if p == NULL: return PYC_ENOMEM
-        h.order = <int32_t*>p
-        p = realloc(h.ent, n * sizeof(Entry))
-        if p == NULL: return PYC_ENOMEM
-        h.ent = <Entry*>p
+        if (_grow_buffer(<void**>&h.cx, n * sizeof(int64_t))
+                or _grow_buffer(<void**>&h.cy, n * sizeof(int64_t))
+                or _grow_buffer(<void**>&h.pb, n * sizeof(int64_t))
+                or _grow_buffer(<void**>&h.order, n * sizeof(int32_t))
+                or _grow_buffer(<void**>&h.ent, n * sizeof(Entry))):
+            return PYC_ENOMEM
         h.capacity = n
     if nb > h.bcapacity:
-        p = realloc(h.start, (nb + 1) * sizeof(int64_t))
-        if p == NULL: return PYC_ENOMEM
-        h.start = <int64_t*>p
-        p = realloc(h.cursor, nb * sizeof(int64_t))
-        if p == NULL: return PYC_ENOMEM
-        h.cursor = <int64_t*>p
+        if (_grow_buffer(<void**>&h.start, (nb + 1) * sizeof(int64_t))
+                or _grow_buffer(<void**>&h.cursor, nb * sizeof(int64_t))):
+            return PYC_ENOMEM
         h.bcapacity = nb
     return PYC_OK
 

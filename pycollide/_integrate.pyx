@@ -134,27 +134,20 @@ class NonFiniteState(FloatingPointError):
         super().__init__(reason)
 
 
-cdef void _permute2(double *a, const int32_t *p, double *tmp, int64_t n, int nt) noexcept nogil:
+ctypedef fused elem_t:
+    double
+    int64_t
+
+
+cdef void _permute(elem_t *a, const int32_t *p, elem_t *tmp, int64_t n, int width,
+                   int nt) noexcept nogil:
+    """a[k] = a[p[k]] for rows of `width` elements, through tmp (n * width)."""
     cdef int64_t k
+    cdef int c
     for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-        tmp[2 * k] = a[2 * p[k]]
-        tmp[2 * k + 1] = a[2 * p[k] + 1]
-    memcpy(a, tmp, 2 * n * sizeof(double))
-
-
-cdef void _permute_i64x2(int64_t *a, const int32_t *p, int64_t *tmp, int64_t n, int nt) noexcept nogil:
-    cdef int64_t k
-    for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-        tmp[2 * k] = a[2 * p[k]]
-        tmp[2 * k + 1] = a[2 * p[k] + 1]
-    memcpy(a, tmp, 2 * n * sizeof(int64_t))
-
-
-cdef void _permute1(double *a, const int32_t *p, double *tmp, int64_t n, int nt) noexcept nogil:
-    cdef int64_t k
-    for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-        tmp[k] = a[p[k]]
-    memcpy(a, tmp, n * sizeof(double))
+        for c in range(width):
+            tmp[width * k + c] = a[width * p[k] + c]
+    memcpy(a, tmp, width * n * sizeof(elem_t))
 
 
 cdef class Engine:
@@ -392,13 +385,13 @@ cdef class Engine:
         if err != PYC_OK:
             return err
         p = self.hsort.order
-        _permute2(s.x, p, self.scratch_d, n, nt)
-        _permute2(s.v, p, self.scratch_d, n, nt)
-        _permute2(s.f, p, self.scratch_d, n, nt)
-        _permute1(s.m, p, self.scratch_d, n, nt)
-        _permute1(s.invm, p, self.scratch_d, n, nt)
-        _permute1(s.r, p, self.scratch_d, n, nt)
-        _permute_i64x2(s.img, p, <int64_t*>self.scratch_d, n, nt)
+        _permute(s.x, p, self.scratch_d, n, 2, nt)
+        _permute(s.v, p, self.scratch_d, n, 2, nt)
+        _permute(s.f, p, self.scratch_d, n, 2, nt)
+        _permute(s.m, p, self.scratch_d, n, 1, nt)
+        _permute(s.invm, p, self.scratch_d, n, 1, nt)
+        _permute(s.r, p, self.scratch_d, n, 1, nt)
+        _permute(s.img, p, <int64_t*>self.scratch_d, n, 2, nt)
         for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
             self.scratch_i[k] = s.ids[p[k]]
         memcpy(s.ids, self.scratch_i, n * sizeof(int32_t))
