@@ -54,6 +54,8 @@ class Frame:
     wall_per_step  mean wall-clock seconds per step since the previous frame (0 for frame 0)
     pairs       int64 (P, 2) touching pairs i < j (only when asked for, else None)
     cells       CellInfo (only when asked for, else None)
+    images      int64 (N, 2) periodic box lengths crossed (unwrapped x = x + images * L);
+                None outside a periodic box
     """
 
     step: int
@@ -68,3 +70,4 @@ class Frame:
     wall_per_step: float = 0.0
     pairs: Optional[np.ndarray] = None
     cells: Optional[CellInfo] = None
+    images: Optional[np.ndarray] = None

@@ -209,7 +209,8 @@ class Simulation:
                      kinetic=e.kinetic, potential=e.potential, total=e.total,
                      contacts=e.contacts, max_overlap=e.max_overlap, wall_per_step=wall_per_step,
                      pairs=self.contacts() if pairs else None,
-                     cells=self.cells() if cells else None)
+                     cells=self.cells() if cells else None,
+                     images=self._engine.images() if self.scene.periodic is not None else None)
 
     def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
             cells: bool = False, progress: Optional[Callable[[int, float], None]] = None,

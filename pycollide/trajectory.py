@@ -6,6 +6,8 @@ Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)
     /particles/all/box         dimension = 2, boundary = periodic|none; edges (periodic)
     /particles/all/position/   value [frames, N, 2], step [frames], time [frames]
     /particles/all/velocity/   value [frames, N, 2], step, time (hard links to position's)
+    /particles/all/image/      value [frames, N, 2] int64 (periodic box only): box lengths
+                               crossed, unwrapped position = position + image * edges
     /particles/all/mass        [N]      (time-independent)
     /particles/all/radius      [N]      (pycollide extension)
     /particles/all/fixed       [N] int8 (pycollide extension)
@@ -99,6 +101,11 @@ class TrajectoryWriter:
         self._pos = self._time_series(part, "position", (n, 2), np.float64, frames_per_chunk)
         self._vel = self._time_series(part, "velocity", (n, 2), np.float64, frames_per_chunk,
                                       share=part["position"])
+        # H5MD's image: box lengths crossed, so unwrapped positions (and the
+        # gravity energy) can be recomputed from the file
+        self._img = (self._time_series(part, "image", (n, 2), np.int64, frames_per_chunk,
+                                       share=part["position"])
+                     if scene.periodic is not None else None)
         obs = f.create_group("observables")
         self._obs = {}
         for name in OBSERVABLES:
@@ -148,7 +155,10 @@ class TrajectoryWriter:
         # middle of the writes leaves them queued, and close() writes them again
         # into the same slots
         frames = self._buf
-        for grp, attr in ((self._pos, "positions"), (self._vel, "velocities")):
+        series = [(self._pos, "positions"), (self._vel, "velocities")]
+        if self._img is not None:
+            series.append((self._img, "images"))
+        for grp, attr in series:
             ds = grp["value"]
             ds.resize(k + m, axis=0)
             ds[k:k + m] = np.stack([getattr(fr, attr) for fr in frames])
@@ -204,4 +214,6 @@ def read_trajectory(path: str) -> dict:
         }
         for name in OBSERVABLES:
             out[name] = f[f"observables/{name}/value"][:nframes]
+        if "image" in f["particles/all"]:
+            out["image"] = f["particles/all/image/value"][:nframes]
         return out

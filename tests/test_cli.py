@@ -206,3 +206,23 @@ def test_trajectory_flush_interrupted_keeps_frames(tmp_path, monkeypatch):
     t = read_trajectory(str(tmp_path / "t.h5"))
     assert list(t["step"]) == [1, 2, 3]
     np.testing.assert_array_equal(t["velocity"][2], frames[2].velocities)
+
+
+def test_periodic_trajectory_has_images(tmp_path):
+    from _reference import gas_scene
+
+    scene = gas_scene(200, seed=5, overlaps=False, steps=400)
+    path = tmp_path / "g.txt"
+    pc.write_scene(scene, str(path))
+    out = tmp_path / "t.h5"
+    r = run("simulate", str(path), "--out", str(out), "--every", "100", "--quiet")
+    assert r.returncode == 0, r.stderr
+    t = read_trajectory(str(out))
+    assert t["image"].shape == (5, 200, 2) and t["image"].dtype == np.int64
+    L = np.array(scene.periodic.lengths)
+    unwrapped = t["position"] + t["image"] * L
+    # unwrapped motion is continuous: no jump of a box length between frames 100 steps apart
+    assert np.abs(np.diff(unwrapped, axis=0)).max() < 0.5 * L.min()
+    assert (t["image"][-1] != 0).any()  # some discs did cross the seam
+    # and without the images those discs would jump by a box length
+    assert np.abs(np.diff(t["position"], axis=0)).max() > 0.5 * L.min()
