@@ -334,17 +334,82 @@ cdef enum:
     MODE_EXACT = 1      # d < r_i + r_j + H exactly as the force kernel decides contact
 
 
+cdef inline int64_t _accept(const Entry *e, int64_t i, double xi, double yi, double ri,
+                            double H, double extra, int mode, int half,
+                            int periodic, double Lx, double Ly,
+                            const unsigned char *fixed) noexcept nogil:
+    """The candidate test for one hashed disc: its index, or -1."""
+    cdef int64_t j = e.j
+    cdef double dx, dy, d2, reach, cut
+    if j == i or (half and j < i):
+        return -1
+    if fixed != NULL and fixed[i] and fixed[j]:
+        return -1
+    dx = xi - e.x
+    dy = yi - e.y
+    if periodic:
+        dx = min_image(dx, Lx)
+        dy = min_image(dy, Ly)
+    d2 = dx * dx + dy * dy
+    reach = ri + e.r + H
+    if mode == MODE_EXACT:
+        if not (sqrt(d2) < reach):
+            return -1
+    else:
+        cut = (reach + extra) * (1.0 + 1e-12)
+        if not (d2 <= cut * cut):
+            return -1
+    return j
+
+
+cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t ay,
+                              int64_t i, double xi, double yi, double ri,
+                              double H, double extra, int mode, int half,
+                              int periodic, double Lx, double Ly, const unsigned char *fixed,
+                              int32_t *out, int64_t cnt, int64_t room,
+                              int64_t *visits) noexcept nogil:
+    """Cells ax0..ax1 of row ay, all in one 4x4 block: their buckets are
+    consecutive (cell_hash), so their entries are one contiguous range.
+    Entries of other cells in those buckets are aliases.  Returns the new count."""
+    cdef int64_t b0 = <int64_t>cell_hash(ax0, ay, h.mask)
+    cdef int64_t k, kend = h.start[b0 + (ax1 - ax0) + 1], j
+    cdef const Entry *e
+    if visits != NULL:
+        visits[0] += kend - h.start[b0] + (ax1 - ax0 + 1)
+    for k in range(h.start[b0], kend):
+        e = &h.ent[k]
+        if e.cy != ay or e.cx < ax0 or e.cx > ax1:
+            continue            # hash alias: another cell in the same buckets
+        j = _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
+        if j < 0:
+            continue
+        if out != NULL and cnt < room:
+            out[cnt] = <int32_t>j
+        cnt += 1
+    return cnt
+
+
+cdef inline int64_t _wrap_cell(int64_t a, int64_t nc, int periodic) noexcept nogil:
+    if periodic:
+        if a < 0:
+            return a + nc
+        if a >= nc:
+            return a - nc
+    return a
+
+
 cdef inline int64_t _search_level(const Hash *h, const double *x, const double *r, int64_t i,
                                   double H, double extra, int mode, int half,
                                   int periodic, double Lx, double Ly,
                                   const unsigned char *fixed, int32_t *out,
                                   int64_t room, int64_t *visits) noexcept nogil:
     """Candidates of particle i among the points of one level (see _search_row).
-    visits (may be NULL): add the bucket entries examined -- the search's work."""
-    cdef int64_t qx, qy, kx, ky, ax, ay, bx, by, xlo, xhi, ylo, yhi, k, kend, cnt = 0, j, b
+    visits (may be NULL): add the bucket entries examined, plus one per cell
+    looked up -- the search's work."""
+    cdef int64_t qx, qy, ax, ay, bx, by, xlo, xhi, ylo, yhi, cnt = 0
+    cdef int64_t a0, a1, run0, run1, c
     cdef int64_t hwx = 1, hwy = 1
-    cdef const Entry *e
-    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i], dx, dy, d2, reach, cut, span
+    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i], span
     if h.n == 0:
         return 0
     if ri > h.rmax:
@@ -365,45 +430,21 @@ cdef inline int64_t _search_level(const Hash *h, const double *x, const double *
         if 2 * hwy + 1 >= h.ncy:
             ylo = 0; yhi = h.ncy - 1
     for by in range(ylo, yhi + 1):
-        ay = by
-        if periodic:
-            if ay < 0: ay = ay + h.ncy
-            elif ay >= h.ncy: ay = ay - h.ncy
-        for bx in range(xlo, xhi + 1):
-            ax = bx
-            if periodic:
-                if ax < 0: ax = ax + h.ncx
-                elif ax >= h.ncx: ax = ax - h.ncx
-            b = <int64_t>cell_hash(ax, ay, h.mask)
-            kend = h.start[b + 1]
-            if visits != NULL:
-                visits[0] += kend - h.start[b] + 1
-            for k in range(h.start[b], kend):
-                e = &h.ent[k]
-                if e.cx != ax or e.cy != ay:
-                    continue            # hash alias: another cell in the same bucket
-                j = e.j
-                if j == i or (half and j < i):
+        ay = _wrap_cell(by, h.ncy, periodic)
+        # the row's cells in runs of consecutive cells of one 4x4 block
+        run0 = _wrap_cell(xlo, h.ncx, periodic)
+        run1 = run0
+        for bx in range(xlo + 1, xhi + 2):
+            if bx <= xhi:
+                ax = _wrap_cell(bx, h.ncx, periodic)
+                if ax == run1 + 1 and (ax >> 2) == (run0 >> 2):
+                    run1 = ax
                     continue
-                if fixed != NULL and fixed[i] and fixed[j]:
-                    continue
-                dx = xi - e.x
-                dy = yi - e.y
-                if periodic:
-                    dx = min_image(dx, Lx)
-                    dy = min_image(dy, Ly)
-                d2 = dx * dx + dy * dy
-                reach = ri + e.r + H
-                if mode == MODE_EXACT:
-                    if not (sqrt(d2) < reach):
-                        continue
-                else:
-                    cut = (reach + extra) * (1.0 + 1e-12)
-                    if not (d2 <= cut * cut):
-                        continue
-                if out != NULL and cnt < room:
-                    out[cnt] = <int32_t>j
-                cnt += 1
+            cnt = _scan_run(h, run0, run1, ay, i, xi, yi, ri, H, extra, mode, half, periodic,
+                            Lx, Ly, fixed, out, cnt, room, visits)
+            if bx <= xhi:
+                run0 = ax
+                run1 = ax
     return cnt
 
 
