@@ -18,9 +18,9 @@ writing only that particle's own entries: the result is bitwise the same for
 any thread count.
 """
 from cython.parallel cimport prange
-from libc.math cimport isfinite, sqrt
+from libc.math cimport isfinite, sqrt as csqrt
 from libc.stdint cimport int32_t, int64_t
-from libc.string cimport memset
+from libc.string cimport memcpy
 
 import numpy as np
 
@@ -28,11 +28,9 @@ from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, grid_snapshot)
-from libc.math cimport sqrt as csqrt
-from libc.string cimport memcpy
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport compute_forces, compute_energy, contact_counts, contact_fill
-from ._hash import _check, _error_message, radius_levels
+from ._hash import _check, radius_levels
 
 cdef enum:
     EXPLICIT_EULER = 0

@@ -12,7 +12,8 @@ cdef enum:
     PYC_ENOMEM = 1          # malloc/realloc failed
     PYC_EXTENT = 2          # positions span more cells than int64 cell coordinates allow
     PYC_NONFINITE = 3       # a NaN/inf position showed up while hashing
-    PYC_TUNNEL = 4          # a particle moved more than a periodic box length in one step
+    PYC_TUNNEL = 4          # the state went bad in a step (Engine.bad says how: a particle
+                            # moved more than a periodic box length, or NaN/inf)
 
 
 ctypedef struct System:
