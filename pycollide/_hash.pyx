@@ -710,6 +710,12 @@ def _check(int code):
         raise FloatingPointError(_error_message(code))
 
 
+def _box_origin_lengths(box):
+    """(xmin, ymin, Lx, Ly) of a periodic box given as (xmin, ymin, xmax, ymax)."""
+    xmin, ymin = float(box[0]), float(box[1])
+    return xmin, ymin, float(box[2]) - xmin, float(box[3]) - ymin
+
+
 def radius_levels(radii, double factor=4.0):
     """Split discs into radius classes a factor apart (at most MAXLEV).
 
@@ -740,8 +746,7 @@ def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, d
     if n == 0:
         return np.zeros((0, 2), dtype=np.int64)
     if periodic:
-        bxmin, bymin = float(box[0]), float(box[1])
-        Lx, Ly = float(box[2]) - bxmin, float(box[3]) - bymin
+        bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
     lvl_arr, nlev = radius_levels(radii)
     lv = lvl_arr
     start_arr = np.zeros(n + 1, dtype=np.int64)
@@ -788,8 +793,7 @@ def hash_cells(const double[:, ::1] positions, radii, double thickness, box, int
     lvl_arr, nlev = radius_levels(r_arr)
     cdef unsigned char[::1] lv = lvl_arr if n > 0 else np.zeros(1, dtype=np.uint8)
     if periodic:
-        bxmin, bymin = float(box[0]), float(box[1])
-        Lx, Ly = float(box[2]) - bxmin, float(box[3]) - bymin
+        bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
     grid_init(&g)
     try:
         with nogil:
@@ -841,8 +845,7 @@ def search_work(const double[:, ::1] positions, const double[::1] radii, double 
     if n == 0:
         return work_arr[:0]
     if periodic:
-        bxmin, bymin = float(box[0]), float(box[1])
-        Lx, Ly = float(box[2]) - bxmin, float(box[3]) - bymin
+        bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
     lvl_arr, nlev = radius_levels(radii) if classes else (np.zeros(n, dtype=np.uint8), 1)
     lv = lvl_arr
     grid_init(&g)
