@@ -41,6 +41,9 @@ cdef enum:
 # below this many particles every kernel runs on one thread
 PARALLEL_MIN = 1000
 
+cdef enum:
+    AUTO_WINDOW = 4     # list builds per measurement window of the automatic skin
+
 INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
                     "velocity-verlet": VELOCITY_VERLET, "implicit-euler": IMPLICIT_EULER}
 
@@ -179,6 +182,10 @@ cdef class Engine:
     cdef readonly int nthreads
     cdef int nt_eff
     cdef readonly double skin
+    cdef readonly int auto_skin
+    cdef double skin_min, skin_max, win_t0, last_cost
+    cdef int skin_dir
+    cdef int64_t win_steps0, win_builds0, steps_run
     cdef readonly double t_list, t_force, t_integrate
     cdef readonly int64_t force_evals
 
@@ -278,17 +285,25 @@ cdef class Engine:
         self.nthreads = max(1, nthreads)
         s.nthreads = self.nthreads
         self._set_nt_eff()
+        # a buffer for the motion of the smallest class; large discs keep
+        # their own cells, so their size does not inflate everyone's list
+        rsmall = float(self.r[lvl == 0].max()) if n > 0 else 0.0
+        reach_small = 2.0 * rsmall + s.H
+        # the neighbour cutoff must stay below half a periodic box for a unique image
+        limit = (max(0.0, 0.5 * min(s.Lx, s.Ly) - (2.0 * s.rmax + s.H))
+                 if (s.periodic and s.has_contact) else float("inf"))
+        self.auto_skin = skin is None
         if skin is None:
-            # a buffer for the motion of the smallest class; large discs keep
-            # their own cells, so their size does not inflate everyone's list
-            rsmall = float(self.r[lvl == 0].max()) if n > 0 else 0.0
-            skin = 0.3 * (2.0 * rsmall + s.H)
-        self.skin = float(skin)
-        if not (self.skin >= 0.0):
+            skin = 0.3 * reach_small
+        if not (float(skin) >= 0.0):
             raise ValueError(f"skin must be >= 0, got {skin}")
-        if s.periodic and s.has_contact:
-            # the neighbour cutoff must stay below half the box for a unique image
-            self.skin = min(self.skin, max(0.0, 0.5 * min(s.Lx, s.Ly) - (2.0 * s.rmax + s.H)))
+        self.skin = min(float(skin), limit)
+        # automatic skin: a hill climb on the measured cost per step between
+        # 0.05 and 1 reach (results do not depend on the skin: only speed does)
+        self.skin_min = min(0.05 * reach_small, self.skin)
+        self.skin_max = min(1.0 * reach_small, limit)
+        self.skin_dir = 1
+        self.last_cost = -1.0
         if nlist_init(&self.nl, n) != PYC_OK:
             raise MemoryError("neighbour list")
         self.nl.skin = self.skin
@@ -335,6 +350,8 @@ cdef class Engine:
         self.forces_fresh = 0
 
     def set_skin(self, double skin):
+        """A fixed skin from now on (the automatic choice is switched off)."""
+        self.auto_skin = 0
         self.skin = skin
         self.nl.skin = skin
         self.nl.valid = 0
@@ -346,6 +363,8 @@ cdef class Engine:
         t0 = omp_get_wtime()
         cdef int err = PYC_OK
         if nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff):
+            if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
+                self._tune_skin()
             if self.reorder_every > 0 and self.nl.builds % self.reorder_every == 0:
                 err = self._reorder()
                 if err != PYC_OK:
@@ -354,6 +373,33 @@ cdef class Engine:
             err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff)
         self.t_list += omp_get_wtime() - t0
         return err
+
+    cdef void _tune_skin(self) noexcept nogil:
+        """Every AUTO_WINDOW list builds: the cost per step of the window just
+        ended against the one before; keep moving the skin (x1.25 or x0.8) in
+        the direction that made it cheaper, turn round when it got dearer.
+        The skin only changes speed -- rows are sorted and tested against the
+        exact contact condition, so results are bitwise the same -- which is
+        why a timing-driven choice is allowed here."""
+        cdef double t = self.t_list + self.t_force + self.t_integrate, cost, new
+        cdef int64_t steps = self.steps_run - self.win_steps0
+        if steps > 0 and self.win_builds0 > 0:
+            cost = (t - self.win_t0) / steps
+            if self.last_cost > 0.0 and cost > self.last_cost:
+                self.skin_dir = -self.skin_dir
+            self.last_cost = cost
+            new = self.skin * (1.25 if self.skin_dir > 0 else 0.8)
+            if new > self.skin_max:
+                new = self.skin_max
+                self.skin_dir = -1
+            if new < self.skin_min:
+                new = self.skin_min
+                self.skin_dir = 1
+            self.skin = new
+            self.nl.skin = new
+        self.win_t0 = t
+        self.win_steps0 = self.steps_run
+        self.win_builds0 = self.nl.builds
 
     cdef int _reorder(self) noexcept nogil:
         """Sort the particles in memory by coarse cell (row-major), so that
@@ -472,6 +518,7 @@ cdef class Engine:
                 self.bad = bad
                 return PYC_TUNNEL
             done[0] += 1
+            self.steps_run += 1
         return PYC_OK
 
     def step(self, int64_t nsteps, double dt, str integrator):
@@ -583,4 +630,4 @@ cdef class Engine:
     def timers(self):
         return {"list": self.t_list, "force": self.t_force, "integrate": self.t_integrate,
                 "builds": self.nl.builds, "force_evals": self.force_evals,
-                "reorders": self.reorders}
+                "reorders": self.reorders, "skin": self.skin}
