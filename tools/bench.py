@@ -13,8 +13,9 @@ normal velocities; penalty contact K = 1e3 (C = H = 0); velocity Verlet,
 dt = 1e-3; no output.  The initial state is generated ONCE per N and the same
 arrays go to every implementation (through an .npz file).
 
-Implementations: ``pycollide`` (``Simulation(scene, threads=T, skin=0.3)``,
-one ``step(S)`` call), ``cKDTree`` (``tools/peers/ckdtree.py``: plain numpy +
+Implementations: ``pycollide`` (``Simulation(scene, threads=T)``: its
+automatic skin, which starts at 0.3 and is tuned on the measured cost per
+step -- ``--pycollide-skin 0.3`` fixes it to the peers' 0.3; one ``step(S)`` call), ``cKDTree`` (``tools/peers/ckdtree.py``: plain numpy +
 scipy, single-threaded, run once per N) and, with ``--peers``, every peer of
 ``tools/peers/`` that is installed (``pip install .[peers]``; a missing one is
 listed as such and skipped).  Each peer module says what its timed part holds;
@@ -118,6 +119,12 @@ def _vmhwm_kib() -> int:
     return -1
 
 
+# the timers() entries that are seconds spent (the others are counts, or the skin)
+SECONDS_KEYS = ("list", "force", "integrate")
+# "auto" (pycollide's default) or a fixed skin; set by --pycollide-skin, passed to workers
+PYCOLLIDE_SKIN = os.environ.get("PYCOLLIDE_BENCH_SKIN", "auto")
+
+
 def run_pycollide(x0, v0, L, steps, threads, profile=None):
     """pycollide on the benchmark scene: (final_x, final_v, total_energy, seconds).
     Timed: the one ``sim.step(steps)`` call (the first call builds the hash and
@@ -133,10 +140,11 @@ def run_pycollide(x0, v0, L, steps, threads, profile=None):
                         integrator="velocity-verlet", contact=pc.Contact(peers.K),
                         periodic=pc.Box(0.0, 0.0, float(L), float(L)))
 
-    warm = pc.Simulation(scene_of(x0[:4096], v0[:4096]), threads=int(threads), skin=peers.SKIN)
+    skin = None if PYCOLLIDE_SKIN == "auto" else float(PYCOLLIDE_SKIN)
+    warm = pc.Simulation(scene_of(x0[:4096], v0[:4096]), threads=int(threads), skin=skin)
     warm.step(2)
     del warm
-    sim = pc.Simulation(scene_of(x0, v0), threads=int(threads), skin=peers.SKIN)
+    sim = pc.Simulation(scene_of(x0, v0), threads=int(threads), skin=skin)
     t0 = time.perf_counter()
     sim.step(int(steps))
     seconds = time.perf_counter() - t0
@@ -389,6 +397,8 @@ def main(argv=None) -> int:
                     help="all (default: every installed peer), none, or a list: " + ",".join(PEERS))
     ap.add_argument("--no-ckdtree", action="store_true", help="skip the cKDTree reference")
     ap.add_argument("--profile", action="store_true", help="print pycollide's timers()")
+    ap.add_argument("--pycollide-skin", default="auto",
+                    help="pycollide's skin: auto (its default) or a number (the peers use 0.3)")
     ap.add_argument("--check-n", type=float, default=None,
                     help="N of the agreement check (default: the smallest --n; 0: no check)")
     ap.add_argument("--check-steps", type=int, default=100)
@@ -404,6 +414,12 @@ def main(argv=None) -> int:
     ap.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--check", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.worker is None:
+        # the driver hands the choice to its workers through the environment
+        global PYCOLLIDE_SKIN
+        if args.pycollide_skin != "auto":
+            float(args.pycollide_skin)
+        PYCOLLIDE_SKIN = os.environ["PYCOLLIDE_BENCH_SKIN"] = args.pycollide_skin
     if args.worker is not None:
         args.threads = args.threads[0]
         args.steps = int(args.steps or 0)
@@ -583,7 +599,7 @@ def main(argv=None) -> int:
             if r["impl"] != "pycollide" or r.get("status") != "ok" or "timers" not in r:
                 continue
             tm, wall = r["timers"], r["seconds"]
-            secs = sum(v for v in tm.values() if isinstance(v, float))
+            secs = sum(tm[k] for k in SECONDS_KEYS if isinstance(tm.get(k), float))
             row = [r["n"], r["threads"], r["steps"], f"{wall:.3f}"]
             for k in keys:
                 v = tm.get(k)
@@ -595,7 +611,7 @@ def main(argv=None) -> int:
             prof_rows.append(row)
         print()
         print("pycollide profile: Simulation.timers() after the timed run (seconds: share of "
-              "wall); other = wall - sum of the seconds")
+              f"wall); other = wall - ({' + '.join(SECONDS_KEYS)}); skin: the skin at the end")
         print(_fmt_table(["N", "T", "steps", "wall s"] + keys + ["other"], prof_rows))
 
     if args.json:
