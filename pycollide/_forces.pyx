@@ -15,7 +15,7 @@ from cython.parallel cimport prange
 from libc.math cimport sqrt, isfinite
 from libc.stdint cimport int32_t, int64_t
 
-from ._system cimport NList, System, min_image, pair_overlap
+from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps
 
 
 cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
@@ -63,25 +63,20 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
 
 
 cdef inline void _wall_force(const System *s, int64_t i, double *fx, double *fy) noexcept nogil:
-    # F = K_w delta n - C (v . n) n for each wall whose plane is nearer than r + H
-    cdef double reach = s.r[i] + s.H, delta, fn
-    cdef double x = s.x[2 * i], y = s.x[2 * i + 1], vx = s.v[2 * i], vy = s.v[2 * i + 1]
-    delta = reach - (x - s.wxmin)
-    if delta > 0.0:
-        fn = s.wK * delta - s.C * vx
-        fx[0] = fx[0] + fn
-    delta = reach - (s.wxmax - x)
-    if delta > 0.0:
-        fn = s.wK * delta + s.C * vx
-        fx[0] = fx[0] - fn
-    delta = reach - (y - s.wymin)
-    if delta > 0.0:
-        fn = s.wK * delta - s.C * vy
-        fy[0] = fy[0] + fn
-    delta = reach - (s.wymax - y)
-    if delta > 0.0:
-        fn = s.wK * delta + s.C * vy
-        fy[0] = fy[0] - fn
+    # F = K_w delta n - C (v . n) n for each wall whose plane is nearer than r + H,
+    # n = +x, -x, +y, -y (the order of wall_overlaps)
+    cdef double d[4]
+    cdef double *f
+    cdef double sign, vn, fn
+    cdef int k
+    wall_overlaps(s, i, d)
+    for k in range(4):
+        if d[k] > 0.0:
+            sign = 1.0 if k % 2 == 0 else -1.0
+            vn = sign * s.v[2 * i + k // 2]
+            fn = s.wK * d[k] - s.C * vn
+            f = fx if k < 2 else fy
+            f[0] = f[0] + sign * fn
 
 
 cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) noexcept nogil:
@@ -105,24 +100,15 @@ cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
 
 
 cdef inline double _wall_energy(const System *s, int64_t i, double *maxov) noexcept nogil:
-    cdef double reach = s.r[i] + s.H, delta, e = 0.0
-    cdef double x = s.x[2 * i], y = s.x[2 * i + 1]
-    delta = reach - (x - s.wxmin)
-    if delta > 0.0:
-        e = e + 0.5 * s.wK * delta * delta
-        if delta > maxov[0]: maxov[0] = delta
-    delta = reach - (s.wxmax - x)
-    if delta > 0.0:
-        e = e + 0.5 * s.wK * delta * delta
-        if delta > maxov[0]: maxov[0] = delta
-    delta = reach - (y - s.wymin)
-    if delta > 0.0:
-        e = e + 0.5 * s.wK * delta * delta
-        if delta > maxov[0]: maxov[0] = delta
-    delta = reach - (s.wymax - y)
-    if delta > 0.0:
-        e = e + 0.5 * s.wK * delta * delta
-        if delta > maxov[0]: maxov[0] = delta
+    cdef double d[4]
+    cdef double e = 0.0
+    cdef int k
+    wall_overlaps(s, i, d)
+    for k in range(4):
+        if d[k] > 0.0:
+            e = e + 0.5 * s.wK * d[k] * d[k]
+            if d[k] > maxov[0]:
+                maxov[0] = d[k]
     return e
 
 

@@ -729,6 +729,28 @@ def radius_levels(radii, double factor=4.0):
     return lvl.astype(np.uint8).reshape(-1), int(len(used))
 
 
+cdef tuple _grid_for(Grid *g, const double[:, ::1] positions, const double[::1] radii,
+                     double thickness, box, int nthreads, bint classes=True):
+    """Build g (grid_init'ed by the caller, who frees it) as find_pairs does:
+    radius classes (or one class), cells of 2 r_max + thickness, open space or a
+    periodic box.  Returns (Lx, Ly), 0 in open space; raises on a kernel error."""
+    cdef int64_t n = positions.shape[0]
+    cdef int periodic = box is not None
+    cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
+    cdef int err, nlev
+    cdef unsigned char[::1] lv
+    if periodic:
+        bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
+    lvl_arr, nlev = radius_levels(radii) if classes else (np.zeros(n, dtype=np.uint8), 1)
+    lv = lvl_arr if n > 0 else np.zeros(1, dtype=np.uint8)
+    with nogil:
+        err = grid_build(g, &positions[0, 0] if n > 0 else NULL,
+                         &radii[0] if n > 0 else NULL, &lv[0], nlev, n, thickness, 0.0,
+                         periodic, bxmin, bymin, Lx, Ly, nthreads)
+    _check(err)
+    return Lx, Ly
+
+
 def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, double thickness,
                       box, int nthreads):
     """All pairs i < j with d < r_i + r_j + thickness, rows sorted (int64 (P, 2)).
@@ -738,25 +760,16 @@ def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, d
     cdef Grid g
     cdef int64_t n = positions.shape[0], i, total
     cdef int periodic = box is not None
-    cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
-    cdef int err, nlev
+    cdef double Lx, Ly
     cdef int64_t[::1] start
     cdef int32_t[::1] idx
-    cdef unsigned char[::1] lv
     if n == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    if periodic:
-        bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
-    lvl_arr, nlev = radius_levels(radii)
-    lv = lvl_arr
     start_arr = np.zeros(n + 1, dtype=np.int64)
     start = start_arr
     grid_init(&g)
     try:
-        with nogil:
-            err = grid_build(&g, &positions[0, 0], &radii[0], &lv[0], nlev, n, thickness, 0.0,
-                             periodic, bxmin, bymin, Lx, Ly, nthreads)
-        _check(err)
+        Lx, Ly = _grid_for(&g, positions, radii, thickness, box, nthreads)
         with nogil:
             for i in prange(n, num_threads=nthreads, schedule='static'):
                 start[i + 1] = _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0,
@@ -785,21 +798,10 @@ def hash_cells(const double[:, ::1] positions, radii, double thickness, box, int
     Returns a list with one dict per radius class (see hash_snapshot)."""
     cdef Grid g
     cdef int64_t n = positions.shape[0]
-    cdef int periodic = box is not None
-    cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
-    cdef int err, nlev
     r_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,)))
-    cdef const double[::1] r = r_arr if n > 0 else np.ones(1)
-    lvl_arr, nlev = radius_levels(r_arr)
-    cdef unsigned char[::1] lv = lvl_arr if n > 0 else np.zeros(1, dtype=np.uint8)
-    if periodic:
-        bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
     grid_init(&g)
     try:
-        with nogil:
-            err = grid_build(&g, &positions[0, 0] if n > 0 else NULL, &r[0], &lv[0], nlev, n,
-                             thickness, 0.0, periodic, bxmin, bymin, Lx, Ly, nthreads)
-        _check(err)
+        _grid_for(&g, positions, r_arr, thickness, box, nthreads)
         return grid_snapshot(&g)
     finally:
         grid_free(&g)
@@ -837,23 +839,14 @@ def search_work(const double[:, ::1] positions, const double[::1] radii, double 
     cdef Grid g
     cdef int64_t n = positions.shape[0], i
     cdef int periodic = box is not None
-    cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
-    cdef int err, nlev
-    cdef unsigned char[::1] lv
+    cdef double Lx, Ly
     work_arr = np.zeros(max(n, 1), dtype=np.int64)
     cdef int64_t[::1] work = work_arr
     if n == 0:
         return work_arr[:0]
-    if periodic:
-        bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
-    lvl_arr, nlev = radius_levels(radii) if classes else (np.zeros(n, dtype=np.uint8), 1)
-    lv = lvl_arr
     grid_init(&g)
     try:
-        with nogil:
-            err = grid_build(&g, &positions[0, 0], &radii[0], &lv[0], nlev, n, thickness, 0.0,
-                             periodic, bxmin, bymin, Lx, Ly, nthreads)
-        _check(err)
+        Lx, Ly = _grid_for(&g, positions, radii, thickness, box, nthreads, classes)
         with nogil:
             for i in prange(n, num_threads=nthreads, schedule='static'):
                 _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0, MODE_EXACT, 1,

@@ -25,7 +25,7 @@ from libc.stdint cimport int32_t, int64_t
 from libc.stdlib cimport malloc, realloc, free
 from libc.string cimport memset
 
-from ._system cimport NList, System, min_image, pair_overlap, PYC_OK, PYC_ENOMEM
+from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps, PYC_OK, PYC_ENOMEM
 from ._forces cimport compute_forces
 
 cdef enum:
@@ -90,7 +90,9 @@ cdef inline void _normals(System *s, NList *nl, ImplicitWork *w, int64_t i) noex
     """Contact normal of each neighbour entry of i (0, 0 when not touching) and
     i's wall terms; the same test as the force kernel."""
     cdef int64_t k, j
-    cdef double nx, ny, reach, wxx = 0.0, wyy = 0.0
+    cdef double nx, ny, wxx = 0.0, wyy = 0.0
+    cdef double dw[4]
+    cdef int q
     for k in range(nl.start[i], nl.start[i + 1]):
         j = nl.idx[k]
         nx = ny = 0.0
@@ -100,15 +102,13 @@ cdef inline void _normals(System *s, NList *nl, ImplicitWork *w, int64_t i) noex
         w.nrm[2 * k] = nx
         w.nrm[2 * k + 1] = ny
     if s.has_walls:
-        reach = s.r[i] + s.H
-        if reach - (s.x[2 * i] - s.wxmin) > 0.0:
-            wxx = wxx + 1.0
-        if reach - (s.wxmax - s.x[2 * i]) > 0.0:
-            wxx = wxx + 1.0
-        if reach - (s.x[2 * i + 1] - s.wymin) > 0.0:
-            wyy = wyy + 1.0
-        if reach - (s.wymax - s.x[2 * i + 1]) > 0.0:
-            wyy = wyy + 1.0
+        wall_overlaps(s, i, dw)      # the force kernel's wall contacts
+        for q in range(4):
+            if dw[q] > 0.0:
+                if q < 2:
+                    wxx = wxx + 1.0
+                else:
+                    wyy = wyy + 1.0
     w.wdiag[2 * i] = wxx
     w.wdiag[2 * i + 1] = wyy
 

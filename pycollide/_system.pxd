@@ -169,3 +169,14 @@ cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
         nx[0] = 1.0 if s.ids[i] > s.ids[j] else -1.0
         ny[0] = 0.0
     return reach - d
+
+
+cdef inline void wall_overlaps(const System *s, int64_t i, double *d) noexcept nogil:
+    """d[0:4] = r_i + H minus the distance to the left, right, bottom and top
+    wall plane (> 0: in contact; an open side at +-inf never is).  Walls use
+    the wall normals +x, -x, +y, -y in that order."""
+    cdef double reach = s.r[i] + s.H, x = s.x[2 * i], y = s.x[2 * i + 1]
+    d[0] = reach - (x - s.wxmin)
+    d[1] = reach - (s.wxmax - x)
+    d[2] = reach - (y - s.wymin)
+    d[3] = reach - (s.wymax - y)
