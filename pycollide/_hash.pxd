@@ -4,7 +4,7 @@ from ._system cimport Grid, Hash, NList, System
 cdef int hash_init(Hash *h) noexcept nogil
 cdef void hash_free(Hash *h) noexcept nogil
 cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members, int64_t n, double cell,
-                    int dense, double ox, double oy, double ext,
+                    int dense, double ox, double oy, const double *ext,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
                     int nthreads) noexcept nogil
 cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double *ext,

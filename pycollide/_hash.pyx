@@ -31,7 +31,7 @@ from libc.string cimport memcpy
 
 import numpy as np
 
-from ._openmp_helpers cimport pyc_atomic_fetch_add
+from ._openmp_helpers cimport pyc_atomic_fetch_add, omp_get_wtime
 from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, min_image,
                        PYC_OK, PYC_ENOMEM, PYC_EXTENT, PYC_NONFINITE)
 
@@ -44,6 +44,7 @@ cdef double MAX_CELL_COORD = 4.0e18   # well inside int64
 
 cdef enum:
     NCHUNK = 64
+    BSHIFT_MAX = 5
 
 
 cdef int hash_init(Hash *h) noexcept nogil:
@@ -53,6 +54,7 @@ cdef int hash_init(Hash *h) noexcept nogil:
     h.bcapacity = 0
     h.members = NULL
     h.dense = 0
+    h.bshift = 2
     h.rmax = 0.0
     h.cx = NULL; h.cy = NULL; h.pb = NULL; h.order = NULL
     h.ent = NULL; h.start = NULL; h.cursor = NULL
@@ -159,16 +161,22 @@ cdef inline void _bucket_sort(Hash *h, int64_t b) noexcept nogil:
 
 
 cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members, int64_t n, double cell,
-                    int dense, double ox, double oy, double ext,
+                    int dense, double ox, double oy, const double *ext,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
                     int nthreads) noexcept nogil:
     """Hash the n points x[members[k]] (k < n; members NULL: x[k]) into cells of side >= cell.
 
     Open space: (ox, oy) is the lower-left corner of the bounding box of all
-    points and ext its larger side (see bounding_box), so cell coordinates stay
+    points and ext[0:3] its sides (see bounding_box), so cell coordinates stay
     small even far from (0, 0).  Periodic box: the box is split into
-    ncx x ncy equal cells, each side >= cell.  dense: buckets are the row-major
-    cell index (a counting sort of the points by cell, for memory order).
+    ncx x ncy equal cells, each side >= cell.
+
+    The bucket of a cell: when the cells spanned by the box (periodic) or the
+    bounding box (open space) are no more than the table's buckets (a power of
+    two >= n), the row-major cell index -- a perfect hash: no aliases, and a
+    row of cells is one run of buckets; otherwise cell_hash (Teschner), whose
+    aliases the search filters.  dense: always row-major, and no entries (a
+    counting sort of the points by cell, for memory order).
     """
     cdef int64_t nb = 16, i, b, k
     cdef double side
@@ -186,29 +194,33 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
         h.sx = Lx / h.ncx
         h.sy = Ly / h.ncy
     else:
-        side = cell * (1.0 + CELL_MARGIN) + EXTENT_MARGIN * ext
-        if ext / side > MAX_CELL_COORD:
+        side = cell * (1.0 + CELL_MARGIN) + EXTENT_MARGIN * ext[0]
+        if ext[0] / side > MAX_CELL_COORD:
             return PYC_EXTENT
         h.ox = ox
         h.oy = oy
         h.sx = side
         h.sy = side
-        h.ncx = h.ncy = 0
-        if dense:
-            h.ncx = h.ncy = <int64_t>floor(ext / side) + 1
+        h.ncx = <int64_t>floor(ext[1] / side) + 1
+        h.ncy = <int64_t>floor(ext[2] / side) + 1
     h.isx = 1.0 / h.sx
     h.isy = 1.0 / h.sy
-    if dense:
+    while nb < n:
+        nb *= 2
+    # the product in floating point: ncx * ncy may overflow int64
+    h.linear = dense or <double>h.ncx * <double>h.ncy <= <double>nb
+    if h.linear:
         nb = h.ncx * h.ncy
-    else:
-        while nb < n:
-            nb *= 2
     err = _hash_reserve(h, n, nb)
     if err != PYC_OK:
         return err
     h.n = n
     h.nbuckets = nb
     h.mask = <uint64_t>(nb - 1)
+    # blocks as large as 32 x 32 cells while the table holds at least 4 of them
+    h.bshift = 2
+    while h.bshift < BSHIFT_MAX and (<int64_t>4) << (2 * (h.bshift + 1)) <= nb:
+        h.bshift += 1
     if n == 0:
         for b in range(nb + 1):
             h.start[b] = 0
@@ -249,7 +261,8 @@ cdef inline void _fill_entry(Hash *h, const double *x, const double *r, int64_t 
 
 cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double *ext,
                       int nthreads) noexcept nogil:
-    """Lower-left corner and larger side of the points' bounding box.
+    """Lower-left corner and sides of the points' bounding box: ext[0] the
+    larger side, ext[1] and ext[2] the x and y sides.
 
     By fixed chunks (min/max are exact, so any split gives the same answer);
     also catches NaN/inf before they become cells."""
@@ -257,7 +270,7 @@ cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double
     cdef double xmin, xmax, ymin, ymax
     cdef int64_t c, chunk
     if n == 0:
-        ox[0] = oy[0] = ext[0] = 0.0
+        ox[0] = oy[0] = ext[0] = ext[1] = ext[2] = 0.0
         return PYC_OK
     chunk = (n + NCHUNK - 1) // NCHUNK
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
@@ -274,7 +287,9 @@ cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double
         if cmin[5 * c + 3] > ymax: ymax = cmin[5 * c + 3]
     ox[0] = xmin
     oy[0] = ymin
-    ext[0] = max(xmax - xmin, ymax - ymin)
+    ext[1] = xmax - xmin
+    ext[2] = ymax - ymin
+    ext[0] = max(ext[1], ext[2])
     if not isfinite(ext[0]):
         return PYC_EXTENT
     return PYC_OK
@@ -301,12 +316,19 @@ cdef inline void _chunk_bounds(const double *x, int64_t lo, int64_t hi, double *
     out[4] = 1.0 if bad else 0.0
 
 
+cdef inline int64_t _ifloor(double v) noexcept nogil:
+    # floor() for |v| < 2**63 without a libm call (baseline x86-64 has no
+    # roundsd): the cast truncates towards zero, one step down for negatives
+    cdef int64_t a = <int64_t>v
+    return a - 1 if v < <double>a else a
+
+
 cdef inline void _cell_of(const Hash *h, const double *x, int64_t g,
                          int64_t *cx, int64_t *cy) noexcept nogil:
     """Cell of point x[g] in this hash (the same formula for hashing and querying)."""
-    cdef int64_t a = <int64_t>floor((x[2 * g] - h.ox) * h.isx)
-    cdef int64_t b = <int64_t>floor((x[2 * g + 1] - h.oy) * h.isy)
-    if h.periodic or h.dense:
+    cdef int64_t a = _ifloor((x[2 * g] - h.ox) * h.isx)
+    cdef int64_t b = _ifloor((x[2 * g + 1] - h.oy) * h.isy)
+    if h.periodic or h.linear:
         # a point a rounding error below the upper edge belongs to the last cell
         if a >= h.ncx: a = h.ncx - 1
         if a < 0: a = 0
@@ -319,10 +341,13 @@ cdef inline void _cell_of(const Hash *h, const double *x, int64_t g,
 cdef inline void _hash_point(Hash *h, const double *x, int64_t k) noexcept nogil:
     cdef int64_t g = h.members[k] if h.members != NULL else k
     _cell_of(h, x, g, &h.cx[k], &h.cy[k])
-    if h.dense:
-        h.pb[k] = h.cy[k] * h.ncx + h.cx[k]
-    else:
-        h.pb[k] = <int64_t>cell_hash(h.cx[k], h.cy[k], h.mask)
+    h.pb[k] = _bucket(h, h.cx[k], h.cy[k])
+
+
+cdef inline int64_t _bucket(const Hash *h, int64_t cx, int64_t cy) noexcept nogil:
+    if h.linear:
+        return cy * h.ncx + cx
+    return <int64_t>cell_hash(cx, cy, h.mask, h.bshift)
 
 
 cdef enum:
@@ -338,13 +363,11 @@ cdef inline int64_t _accept(const Entry *e, int64_t i, double xi, double yi, dou
                             double H, double extra, int mode, int half,
                             int periodic, double Lx, double Ly,
                             const unsigned char *fixed) noexcept nogil:
-    """The candidate test for one hashed disc: its index, or -1."""
+    """The candidate test for one hashed disc: its index, or -1.  Evaluated
+    without early exits, so that the compiler can make it branch-free."""
     cdef int64_t j = e.j
     cdef double dx, dy, d2, reach, cut
-    if j == i or (half and j < i):
-        return -1
-    if fixed != NULL and fixed[i] and fixed[j]:
-        return -1
+    cdef int ok
     dx = xi - e.x
     dy = yi - e.y
     if periodic:
@@ -353,13 +376,17 @@ cdef inline int64_t _accept(const Entry *e, int64_t i, double xi, double yi, dou
     d2 = dx * dx + dy * dy
     reach = ri + e.r + H
     if mode == MODE_EXACT:
-        if not (sqrt(d2) < reach):
-            return -1
+        ok = sqrt(d2) < reach
     else:
         cut = (reach + extra) * (1.0 + 1e-12)
-        if not (d2 <= cut * cut):
-            return -1
-    return j
+        ok = d2 <= cut * cut
+    ok = ok & (j != i)
+    if half:
+        ok = ok & (j > i)
+    if fixed != NULL:
+        # two fixed discs never interact (fixed is NULL when none is fixed)
+        ok = ok & ((fixed[i] & fixed[j]) == 0)
+    return j if ok else -1
 
 
 cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t ay,
@@ -368,18 +395,30 @@ cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t a
                               int periodic, double Lx, double Ly, const unsigned char *fixed,
                               int32_t *out, int64_t cnt, int64_t room,
                               int64_t *visits) noexcept nogil:
-    """Cells ax0..ax1 of row ay, all in one 4x4 block: their buckets are
-    consecutive (cell_hash), so their entries are one contiguous range.
+    """Cells ax0..ax1 of row ay, all in one block of cell_hash (or any run of
+    a row-major table): their buckets are consecutive, so their entries are
+    one contiguous range.
     Entries of other cells in those buckets are aliases.  Returns the new count."""
-    cdef int64_t b0 = <int64_t>cell_hash(ax0, ay, h.mask)
+    cdef int64_t b0 = _bucket(h, ax0, ay)
     cdef int64_t k, kend = h.start[b0 + (ax1 - ax0) + 1], j
     cdef const Entry *e
     if visits != NULL:
         visits[0] += kend - h.start[b0] + (ax1 - ax0 + 1)
+    if out != NULL and cnt + (kend - h.start[b0]) <= room:
+        # room for every entry of the run: write each candidate, count the
+        # accepted ones (no branch on the accept test, a coin toss to the predictor)
+        for k in range(h.start[b0], kend):
+            e = &h.ent[k]
+            if e.cy != ay or e.cx < ax0 or e.cx > ax1:
+                continue            # hash alias: another cell in the same buckets
+            j = _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
+            out[cnt] = <int32_t>j
+            cnt += j >= 0
+        return cnt
     for k in range(h.start[b0], kend):
         e = &h.ent[k]
         if e.cy != ay or e.cx < ax0 or e.cx > ax1:
-            continue            # hash alias: another cell in the same buckets
+            continue
         j = _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
         if j < 0:
             continue
@@ -429,15 +468,21 @@ cdef inline int64_t _search_level(const Hash *h, const double *x, const double *
             xlo = 0; xhi = h.ncx - 1
         if 2 * hwy + 1 >= h.ncy:
             ylo = 0; yhi = h.ncy - 1
+    elif h.linear:
+        # a row-major table covers just the cells of the bounding box
+        if xlo < 0: xlo = 0
+        if ylo < 0: ylo = 0
+        if xhi >= h.ncx: xhi = h.ncx - 1
+        if yhi >= h.ncy: yhi = h.ncy - 1
     for by in range(ylo, yhi + 1):
         ay = _wrap_cell(by, h.ncy, periodic)
-        # the row's cells in runs of consecutive cells of one 4x4 block
+        # the row's cells in runs of consecutive cells of one block
         run0 = _wrap_cell(xlo, h.ncx, periodic)
         run1 = run0
         for bx in range(xlo + 1, xhi + 2):
             if bx <= xhi:
                 ax = _wrap_cell(bx, h.ncx, periodic)
-                if ax == run1 + 1 and (ax >> 2) == (run0 >> 2):
+                if ax == run1 + 1 and (h.linear or (ax >> h.bshift) == (run0 >> h.bshift)):
                     run1 = ax
                     continue
             cnt = _scan_run(h, run0, run1, ay, i, xi, yi, ri, H, extra, mode, half, periodic,
@@ -457,8 +502,9 @@ cdef inline int64_t _search_row(const Grid *g, const double *x, const double *r,
     NULL) in search order and returns how many.  MODE_CUTOFF: d <= reach + extra
     (a superset of the contacts, for the Verlet list); MODE_EXACT: d < reach, the
     force kernel's contact test.  half: only j > i.  fixed (may be NULL): skip
-    pairs of two fixed particles (they never interact).  At most room entries
-    are written; the count returned is the full one (so the caller can grow).
+    pairs of two fixed particles (they never interact).  Writes stay below
+    out[room] (a rejected candidate may be written past the last accepted one,
+    never past room); the count returned is the full one (so the caller can grow).
 
     Which j are returned depends only on the distances, never on the cells, so
     the rows are the same for any cell size, skin or level split."""
@@ -501,19 +547,20 @@ cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned ch
     cdef int64_t cnt[MAXLEV]
     cdef int64_t off[MAXLEV]
     cdef int l, err
-    cdef double ox = 0.0, oy = 0.0, ext = 0.0
+    cdef double ox = 0.0, oy = 0.0
+    cdef double ext[3]
     cdef double rmax[MAXLEV]
     cdef void *p
     if nlev < 1: nlev = 1
     if nlev > MAXLEV: nlev = MAXLEV
     g.nlev = nlev
     if not periodic:
-        err = bounding_box(x, n, &ox, &oy, &ext, nthreads)
+        err = bounding_box(x, n, &ox, &oy, ext, nthreads)
         if err != PYC_OK:
             return err
     else:
         # NaN/inf check in a periodic box (the bounding box does it in open space)
-        err = bounding_box(x, n, &ox, &oy, &ext, nthreads)
+        err = bounding_box(x, n, &ox, &oy, ext, nthreads)
         if err == PYC_NONFINITE:
             return err
     if nlev == 1:
@@ -559,6 +606,7 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
     nl.valid = 0
     nl.builds = 0
     nl.skin = 0.0
+    nl.t_hash = nl.t_search = nl.t_check = 0.0
     # zeroed: a list that was never built has empty rows (used when there are no contacts)
     nl.start = <int64_t*>calloc(n + 1, sizeof(int64_t))
     nl.xref = <double*>malloc((2 * n + 1) * sizeof(double))
@@ -602,17 +650,19 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
     does not fit grows the buffer and is searched again.  Row lengths go to
     nl.start[i + 1]."""
     cdef int64_t i, used = 0, cnt, room
+    # no fixed disc: no test for pairs of them
+    cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
     for i in range(lo, hi):
         if _grow(nl, c, used + 64) != PYC_OK:
             return PYC_ENOMEM
         room = nl.ccap[c] - used
         cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
-                          s.fixed, nl.cbuf[c] + used, room)
+                          fixed, nl.cbuf[c] + used, room)
         if cnt > room:
             if _grow(nl, c, used + cnt) != PYC_OK:
                 return PYC_ENOMEM
             _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
-                        s.fixed, nl.cbuf[c] + used, cnt)
+                        fixed, nl.cbuf[c] + used, cnt)
         sort_row_by_ids(nl.cbuf[c] + used, cnt, s.ids)
         nl.start[i + 1] = cnt
         used += cnt
@@ -631,10 +681,13 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     cdef int c, err
     cdef int bad = 0
     cdef int nch = nl.nchunks
+    cdef double t0 = omp_get_wtime(), t1
     err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
                      s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
     if err != PYC_OK:
         return err
+    t1 = omp_get_wtime()
+    nl.t_hash += t1 - t0
     per = (n + nch - 1) // nch
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='dynamic'):
         # an OR-reduction: a failure in any chunk, on any thread, is seen
@@ -658,6 +711,7 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
         memcpy(nl.xref, s.x, 2 * n * sizeof(double))
     nl.valid = 1
     nl.builds += 1
+    nl.t_search += omp_get_wtime() - t1
     return PYC_OK
 
 
@@ -682,15 +736,17 @@ cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil:
     (LAMMPS `neigh_modify check yes`): then a pair now in contact may be missing."""
     cdef int64_t i
     cdef int flag = 0
-    cdef double half
+    cdef double half, t0
     if not nl.valid:
         return 1
+    t0 = omp_get_wtime()
     # a slightly smaller trigger than skin/2 absorbs rounding in the distances
     half = 0.5 * nl.skin * (1.0 - 1e-9)
     if half <= 0.0:
         half = 0.0
     for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
         flag |= _moved_too_far(s.x, nl.xref, i, half * half, s.periodic, s.Lx, s.Ly)
+    nl.t_check += omp_get_wtime() - t0
     return flag != 0
 
 
@@ -781,8 +837,11 @@ def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, d
         idx = idx_arr
         with nogil:
             for i in prange(n, num_threads=nthreads, schedule='static'):
+                # the row's exact room: rows are adjacent, and the search may
+                # write a rejected candidate one slot past its last pair
                 _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0,
-                            MODE_EXACT, 1, periodic, Lx, Ly, NULL, &idx[start[i]])
+                            MODE_EXACT, 1, periodic, Lx, Ly, NULL, &idx[start[i]],
+                            start[i + 1] - start[i])
                 _sort_i32(&idx[start[i]], start[i + 1] - start[i])
     finally:
         grid_free(&g)
@@ -822,7 +881,8 @@ cdef object hash_snapshot(Hash *h):
         m[k] = h.members[k] if h.members != NULL else k
     # cx/cy/pb are per hashed point k; members[k] is its global index
     return {"members": members, "cx": cx, "cy": cy, "bucket": pb, "origin": (h.ox, h.oy),
-            "size": (h.sx, h.sy), "nbuckets": h.nbuckets, "rmax": h.rmax}
+            "size": (h.sx, h.sy), "nbuckets": h.nbuckets, "rmax": h.rmax,
+            "linear": bool(h.linear)}
 
 
 cdef object grid_snapshot(Grid *g):

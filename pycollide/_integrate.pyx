@@ -186,7 +186,7 @@ cdef class Engine:
     cdef double skin_min, skin_max, win_t0, last_cost
     cdef int skin_dir
     cdef int64_t win_steps0, win_builds0, steps_run
-    cdef readonly double t_list, t_force, t_integrate
+    cdef readonly double t_list, t_force, t_integrate, t_reorder
     cdef readonly int64_t force_evals
 
     def __cinit__(self):
@@ -357,7 +357,7 @@ cdef class Engine:
         self.nl.valid = 0
 
     cdef int _ensure_list(self) noexcept nogil:
-        cdef double t0
+        cdef double t0, t1
         if not self.s.has_contact:
             return PYC_OK
         t0 = omp_get_wtime()
@@ -366,7 +366,9 @@ cdef class Engine:
             if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
                 self._tune_skin()
             if self.reorder_every > 0 and self.nl.builds % self.reorder_every == 0:
+                t1 = omp_get_wtime()
                 err = self._reorder()
+                self.t_reorder += omp_get_wtime() - t1
                 if err != PYC_OK:
                     self.t_list += omp_get_wtime() - t0
                     return err
@@ -411,17 +413,19 @@ cdef class Engine:
         cdef int64_t n = s.n, k, q, nm
         cdef int err
         cdef int nt = self.nt_eff
-        cdef double ox = 0.0, oy = 0.0, ext = 0.0, side
+        cdef double ox = 0.0, oy = 0.0, side
+        cdef double ext[3]
         cdef int32_t *p
         if n < 2:
             return PYC_OK
-        err = bounding_box(s.x, n, &ox, &oy, &ext, nt)
+        err = bounding_box(s.x, n, &ox, &oy, ext, nt)
         if err != PYC_OK:
             return err
         if s.periodic:
-            ext = s.Lx if s.Lx > s.Ly else s.Ly
-        # about two particles per coarse cell
-        side = ext * csqrt(2.0 / n)
+            ext[0] = s.Lx if s.Lx > s.Ly else s.Ly
+        # about two particles per coarse cell of the larger side's square
+        # (at most n/2 cells whatever the shape)
+        side = ext[0] * csqrt(2.0 / n)
         if not (side > 0.0):
             return PYC_OK           # all particles at one point: nothing to sort
         err = hash_build(&self.hsort, s.x, s.r, NULL, n, side, 1, ox, oy, ext, s.periodic,
@@ -629,5 +633,7 @@ cdef class Engine:
 
     def timers(self):
         return {"list": self.t_list, "force": self.t_force, "integrate": self.t_integrate,
+                "hash": self.nl.t_hash, "search": self.nl.t_search, "check": self.nl.t_check,
+                "reorder": self.t_reorder,
                 "builds": self.nl.builds, "force_evals": self.force_evals,
                 "reorders": self.reorders, "skin": self.skin}

@@ -66,13 +66,15 @@ ctypedef struct Hash:
     int32_t *members        # global index of each hashed point (NULL: points are 0..n-1)
     double rmax             # largest radius among them
     int dense
+    int linear              # bucket = row-major cell index (the cells fit the table)
+    int bshift              # buckets come in blocks of 2**bshift x 2**bshift cells (cell_hash)
     int64_t nbuckets        # power of two >= max(n, 16) (dense: ncx * ncy)
     uint64_t mask
     double ox, oy           # world position of the corner of cell (0, 0)
     double sx, sy           # cell sides
     double isx, isy         # 1/sx, 1/sy
     int periodic
-    int64_t ncx, ncy        # cells per side (periodic box, or dense mode); 0 otherwise
+    int64_t ncx, ncy        # cells per side (of the box, or of the points' bounding box)
     int64_t capacity        # allocated point slots
     int64_t bcapacity       # allocated buckets
     int64_t *cx             # (n) cell of each hashed point
@@ -110,20 +112,24 @@ ctypedef struct NList:
     int valid
     int64_t builds
     # per-chunk row buffers of the single-pass build (chunks of consecutive rows)
+    double t_hash, t_search, t_check     # seconds: grid builds, row searches + CSR, rebuild checks
     int nchunks
     int32_t **cbuf
     int64_t *ccap
 
 
-cdef inline uint64_t cell_hash(int64_t cx, int64_t cy, uint64_t mask) noexcept nogil:
-    # Teschner et al. 2003 (large primes, xor), applied to blocks of 4x4 cells:
-    # the block's 16 cells get 16 consecutive buckets.  The 3x3 search around a
-    # cell then reads one or two blocks -- a few cache lines -- instead of nine
-    # scattered buckets, while empty space still costs nothing.  Unsigned
-    # arithmetic makes negative cells well defined; >> on int64 floors (gcc).
-    cdef uint64_t slot = ((<uint64_t>(cx >> 2)) * <uint64_t>73856093ULL
-                          ^ (<uint64_t>(cy >> 2)) * <uint64_t>19349663ULL) & (mask >> 4)
-    return (slot << 4) | <uint64_t>((cx & 3) | ((cy & 3) << 2))
+cdef inline uint64_t cell_hash(int64_t cx, int64_t cy, uint64_t mask, int bshift) noexcept nogil:
+    # Teschner et al. 2003 (large primes, xor), applied to blocks of B x B cells
+    # (B = 2**bshift, 4 to 32): the block's B*B cells get B*B consecutive
+    # buckets, row-major.  A 3x3 search then reads one to four blocks, a few
+    # short contiguous runs, and -- with particles stored in bucket order (see
+    # Engine._reorder) -- a block of space is one stretch of memory, while empty
+    # space still costs nothing.  Unsigned arithmetic makes negative cells well
+    # defined; >> on int64 floors (gcc).
+    cdef int64_t bm = (<int64_t>1 << bshift) - 1
+    cdef uint64_t slot = ((<uint64_t>(cx >> bshift)) * <uint64_t>73856093ULL
+                          ^ (<uint64_t>(cy >> bshift)) * <uint64_t>19349663ULL) & (mask >> (2 * bshift))
+    return (slot << (2 * bshift)) | <uint64_t>((cx & bm) | ((cy & bm) << bshift))
 
 
 cdef inline double min_image(double d, double L) noexcept nogil:

@@ -30,6 +30,27 @@ def test_uniform_thickness():
     check(x, rng.uniform(0.2, 0.4, 3000), thickness=0.15)
 
 
+@pytest.mark.parametrize("side,linear", [(40.0, True), (400.0, False)])
+@pytest.mark.parametrize("periodic", [False, True])
+def test_both_bucket_maps(side, linear, periodic):
+    """Cells that fit the table get the row-major (perfect) bucket map; a sparse
+    scene gets Teschner's hash with its aliases.  Both give the exact pairs."""
+    from pycollide import _hash
+
+    rng = np.random.default_rng(12)
+    n = 4000
+    x = rng.uniform(0, side, (n, 2))
+    r = rng.uniform(0.3, 0.5, n)
+    if side > 100:
+        # a sparse scene still needs contacts to be a test: a few dense patches
+        x[: n // 2] = rng.uniform(0, 20, (n // 2, 2))
+    box = (0.0, 0.0, side, side) if periodic else None
+    (snap,) = _hash.hash_cells(np.ascontiguousarray(x), r, 0.0, box, 1)
+    assert snap["linear"] == linear
+    ref = check(x, r, box=box)
+    assert len(ref) > 500
+
+
 def test_clustered():
     rng = np.random.default_rng(3)
     centres = rng.uniform(-1e4, 1e4, (20, 2))  # far-apart clusters: empty space costs nothing
