@@ -59,7 +59,10 @@ class BuildExt(build_ext):
         else:
             print("pycollide: WARNING: OpenMP not available; building SERIAL kernels", file=sys.stderr)
         for ext in self.extensions:
-            ext.extra_compile_args = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c11"]
+            # -fno-math-errno: sqrt becomes one instruction (no errno branch);
+            # it changes no result, only whether errno is set
+            ext.extra_compile_args = ["-O3", "-ffp-contract=off", "-fno-fast-math",
+                                      "-fno-math-errno", "-std=c11"]
             ext.define_macros = [("PYCOLLIDE_OPENMP", "1" if openmp else "0"),
                                  ("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")]
             if openmp:

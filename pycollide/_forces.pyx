@@ -15,6 +15,9 @@ from cython.parallel cimport prange
 from libc.math cimport sqrt, isfinite
 from libc.stdint cimport int32_t, int64_t
 
+cdef extern from "_select.h" nogil:
+    double pyc_positive_part(double a)
+
 from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps
 
 
@@ -30,7 +33,7 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
     cdef double vxi = s.v[2 * i], vyi = s.v[2 * i + 1]
     cdef double K = s.K, C = s.C, Lx = s.Lx, Ly = s.Ly
     cdef int periodic = s.periodic
-    cdef double dx, dy, d2, d, reach, inv, nx, ny, fn, vn, ax = 0.0, ay = 0.0
+    cdef double dx, dy, d2, d, reach, inv, nx, ny, fn, vn, delta, ax = 0.0, ay = 0.0
     for k in range(nl.start[i], kend):
         j = idx[k]
         dx = xi - x[2 * j]
@@ -40,11 +43,11 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
             dy = min_image(dy, Ly)
         d2 = dx * dx + dy * dy
         reach = ri + r[j] + H          # (r_i + r_j) + H, as everywhere
-        if d2 > reach * reach * (1.0 + 1e-14):
-            continue
         d = sqrt(d2)
-        if not (d < reach):
-            continue
+        # no branch on contact (a coin toss for the predictor): a listed
+        # neighbour out of reach adds an exact zero (ax is never -0.0)
+        # (reach - d > 0 exactly when d < reach: gradual underflow, no fast-math)
+        delta = pyc_positive_part(reach - d)
         if d > 0.0:
             inv = 1.0 / d
             nx = dx * inv
@@ -52,10 +55,10 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
         else:
             nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
             ny = 0.0
-        fn = K * (reach - d)
+        fn = K * delta
         if C != 0.0:
             vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
-            fn = fn - C * vn
+            fn = (fn - C * vn) * <double>(delta > 0.0)
         ax = ax + fn * nx
         ay = ay + fn * ny
     fx[0] = ax

@@ -359,12 +359,13 @@ cdef enum:
     MODE_EXACT = 1      # d < r_i + r_j + H exactly as the force kernel decides contact
 
 
-cdef inline int64_t _accept(const Entry *e, int64_t i, double xi, double yi, double ri,
+cdef inline int _accept(const Entry *e, int64_t i, double xi, double yi, double ri,
                             double H, double extra, int mode, int half,
                             int periodic, double Lx, double Ly,
                             const unsigned char *fixed) noexcept nogil:
-    """The candidate test for one hashed disc: its index, or -1.  Evaluated
-    without early exits, so that the compiler can make it branch-free."""
+    """The candidate test for one hashed disc: 1 (a neighbour) or 0.  Evaluated
+    without early exits, as comparisons turned into integers, so that it
+    compiles without a branch (accepting is a coin toss to the predictor)."""
     cdef int64_t j = e.j
     cdef double dx, dy, d2, reach, cut
     cdef int ok
@@ -386,7 +387,7 @@ cdef inline int64_t _accept(const Entry *e, int64_t i, double xi, double yi, dou
     if fixed != NULL:
         # two fixed discs never interact (fixed is NULL when none is fixed)
         ok = ok & ((fixed[i] & fixed[j]) == 0)
-    return j if ok else -1
+    return ok
 
 
 cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t ay,
@@ -411,19 +412,17 @@ cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t a
             e = &h.ent[k]
             if e.cy != ay or e.cx < ax0 or e.cx > ax1:
                 continue            # hash alias: another cell in the same buckets
-            j = _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
-            out[cnt] = <int32_t>j
-            cnt += j >= 0
+            out[cnt] = e.j
+            cnt += _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
         return cnt
     for k in range(h.start[b0], kend):
         e = &h.ent[k]
         if e.cy != ay or e.cx < ax0 or e.cx > ax1:
             continue
-        j = _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
-        if j < 0:
+        if not _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed):
             continue
         if out != NULL and cnt < room:
-            out[cnt] = <int32_t>j
+            out[cnt] = e.j
         cnt += 1
     return cnt
 

@@ -1,0 +1,16 @@
+/* Branch-free selects for the inner loops.  A contact test is a coin toss to
+ * the branch predictor and gcc turns `a > 0 ? a : 0` into a branch, so the
+ * clamp is written with the SSE2 max instruction where there is one (x86-64
+ * always has it).  maxsd(a, 0) is a when a > 0, else 0 (also for NaN): exactly
+ * the C expression it replaces, so results do not depend on which is used. */
+#ifndef PYC_SELECT_H
+#define PYC_SELECT_H
+#if defined(__SSE2__)
+#include <emmintrin.h>
+static inline double pyc_positive_part(double a) {
+    return _mm_cvtsd_f64(_mm_max_sd(_mm_set_sd(a), _mm_setzero_pd()));
+}
+#else
+static inline double pyc_positive_part(double a) { return a > 0.0 ? a : 0.0; }
+#endif
+#endif
