@@ -25,7 +25,8 @@ from libc.string cimport memcpy
 import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
-from ._system cimport Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE
+from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
+                       min_image)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
@@ -51,16 +52,37 @@ INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLE
 cdef enum:
     BAD_TUNNEL = 1       # moved more than a periodic box length in one step
     BAD_NONFINITE = 2    # NaN or inf in x or v
+    MOVED = 4            # (not bad) some particle moved more than skin/2 since the list build
+    BAD_KICK = 8         # NaN or inf in v after the closing half kick of a fused pass
+    BAD_ANY = 11
 
 
-cdef inline int _finish(System *s, int64_t i) noexcept nogil:
-    """After a drift: flag non-finite state, wrap into the periodic box."""
+ctypedef struct Drift:
+    # what a drift pass needs for the rebuild check it does on the side
+    # (LAMMPS `neigh_modify check yes`, without a pass of its own)
+    const double *xref   # positions at the last list build (NULL: no check)
+    double lim2          # (skin/2)^2, a little less
+
+
+cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
+    """After a drift: flag non-finite state, wrap into the periodic box, and
+    flag a displacement of more than skin/2 since the list build (MOVED)."""
     cdef int bad = 0
+    cdef double dx, dy
     if not (isfinite(s.x[2 * i]) and isfinite(s.x[2 * i + 1])
             and isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])):
         return BAD_NONFINITE
     if s.periodic:
         bad = _wrap(s, i)
+    if dr.xref != NULL:
+        # the same test as nlist_needs_rebuild's (_moved_too_far), on the wrapped x
+        dx = s.x[2 * i] - dr.xref[2 * i]
+        dy = s.x[2 * i + 1] - dr.xref[2 * i + 1]
+        if s.periodic:
+            dx = min_image(dx, s.Lx)
+            dy = min_image(dy, s.Ly)
+        if not (dx * dx + dy * dy <= dr.lim2):
+            bad = bad | MOVED
     return bad
 
 
@@ -90,33 +112,54 @@ cdef inline int _wrap(System *s, int64_t i) noexcept nogil:
     return BAD_TUNNEL if not (x >= s.bxmin and x < s.bxmax and y >= s.bymin and y < s.bymax) else 0
 
 
-cdef inline int _explicit_euler(System *s, int64_t i, double h) noexcept nogil:
+cdef inline int _explicit_euler(System *s, int64_t i, double h, const Drift *dr) noexcept nogil:
     cdef double ax = s.f[2 * i] * s.invm[i], ay = s.f[2 * i + 1] * s.invm[i]
     s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
     s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
     s.v[2 * i] = s.v[2 * i] + h * ax
     s.v[2 * i + 1] = s.v[2 * i + 1] + h * ay
-    return _finish(s, i)
+    return _finish(s, i, dr)
 
 
-cdef inline int _symplectic_euler(System *s, int64_t i, double h) noexcept nogil:
+cdef inline int _symplectic_euler(System *s, int64_t i, double h, const Drift *dr) noexcept nogil:
     s.v[2 * i] = s.v[2 * i] + h * (s.f[2 * i] * s.invm[i])
     s.v[2 * i + 1] = s.v[2 * i + 1] + h * (s.f[2 * i + 1] * s.invm[i])
     s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
     s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
-    return _finish(s, i)
+    return _finish(s, i, dr)
 
 
-cdef inline int _kick_drift(System *s, int64_t i, double half, double h) noexcept nogil:
+cdef inline int _kick_drift(System *s, int64_t i, double half, double h, const Drift *dr) noexcept nogil:
     s.v[2 * i] = s.v[2 * i] + half * (s.f[2 * i] * s.invm[i])
     s.v[2 * i + 1] = s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])
     s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
     s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
-    return _finish(s, i)
+    return _finish(s, i, dr)
 
 
-cdef inline int _check_only(System *s, int64_t i) noexcept nogil:
-    return _finish(s, i)
+cdef inline int _kick_kick_drift(System *s, int64_t i, double half, double h,
+                                 const Drift *dr) noexcept nogil:
+    """The closing half kick of one velocity-Verlet step and the opening kick
+    and drift of the next, in one pass over memory: the same operations in the
+    same order as _kick then _kick_drift, so the same bits.  Allowed when no
+    force depends on v (the force between the two kicks is the same)."""
+    cdef double ax = s.f[2 * i] * s.invm[i], ay = s.f[2 * i + 1] * s.invm[i]
+    cdef double vx = s.v[2 * i] + half * ax, vy = s.v[2 * i + 1] + half * ay
+    if not (isfinite(vx) and isfinite(vy)):
+        s.v[2 * i] = vx
+        s.v[2 * i + 1] = vy
+        return BAD_KICK
+    vx = vx + half * ax
+    vy = vy + half * ay
+    s.v[2 * i] = vx
+    s.v[2 * i + 1] = vy
+    s.x[2 * i] = s.x[2 * i] + h * vx
+    s.x[2 * i + 1] = s.x[2 * i + 1] + h * vy
+    return _finish(s, i, dr)
+
+
+cdef inline int _check_only(System *s, int64_t i, const Drift *dr) noexcept nogil:
+    return _finish(s, i, dr)
 
 
 cdef inline int _kick(System *s, int64_t i, double half) noexcept nogil:
@@ -172,6 +215,9 @@ cdef class Engine:
     cdef object _ekin, _epot, _ncont, _maxov
     cdef double[:, ::1] _xv, _vv, _fv
     cdef int forces_fresh
+    cdef int vv_open        # within _run: this velocity-Verlet step's kick and drift are done
+    cdef int moved_known    # moved holds the rebuild check for the current x (from a drift)
+    cdef int moved
     cdef int vel_dependent
     cdef int has_forces
     cdef int bad
@@ -348,6 +394,7 @@ cdef class Engine:
         """Call after changing x or v from Python: forces and the neighbour list are stale."""
         self.nl.valid = 0
         self.forces_fresh = 0
+        self.moved_known = 0
 
     def set_skin(self, double skin):
         """A fixed skin from now on (the automatic choice is switched off)."""
@@ -362,7 +409,12 @@ cdef class Engine:
             return PYC_OK
         t0 = omp_get_wtime()
         cdef int err = PYC_OK
-        if nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff):
+        cdef int rebuild
+        if self.nl.valid and self.moved_known:
+            rebuild = self.moved        # found by the last drift pass
+        else:
+            rebuild = nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff)
+        if rebuild:
             if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
                 self._tune_skin()
             if self.reorder_every > 0 and self.nl.builds % self.reorder_every == 0:
@@ -373,6 +425,9 @@ cdef class Engine:
                     self.t_list += omp_get_wtime() - t0
                     return err
             err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff)
+            # x == xref now; a later drift pass says again
+            self.moved = 0
+            self.moved_known = err == PYC_OK
         self.t_list += omp_get_wtime() - t0
         return err
 
@@ -472,12 +527,33 @@ cdef class Engine:
         self.force_evals += 1
         return PYC_OK
 
+    cdef void _drift_setup(self, Drift *dr) noexcept nogil:
+        if self.s.has_contact and self.nl.valid:
+            dr.xref = self.nl.xref
+            # a slightly smaller trigger than skin/2 absorbs rounding (as nlist_needs_rebuild)
+            dr.lim2 = 0.5 * self.nl.skin * (1.0 - 1e-9)
+            dr.lim2 = dr.lim2 * dr.lim2 if dr.lim2 > 0.0 else 0.0
+        else:
+            dr.xref = NULL
+            dr.lim2 = 0.0
+
+    cdef int _drift_done(self, int bad, const Drift *dr) noexcept nogil:
+        """Record the rebuild check of a drift pass; return the bad bits."""
+        if dr.xref != NULL:
+            self.moved = (bad & MOVED) != 0
+            self.moved_known = 1
+        else:
+            self.moved_known = 0
+        return bad & BAD_ANY
+
     cdef int _run(self, int64_t nsteps, double h, int integrator, int64_t *done) noexcept nogil:
         cdef int64_t it, ii, nm = self.s.nmovable
         cdef int err = PYC_OK, bad
         cdef double half = 0.5 * h, t0
         cdef System *s = &self.s
         cdef int nt = self.nt_eff
+        cdef Drift dr
+        cdef int fuse
         for it in range(nsteps):
             bad = 0
             if not self.forces_fresh:
@@ -485,9 +561,11 @@ cdef class Engine:
                 if err != PYC_OK:
                     return err
             t0 = omp_get_wtime()
+            self._drift_setup(&dr)
             if integrator == EXPLICIT_EULER:
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
-                    bad |= _explicit_euler(s, s.movable[ii], h)
+                    bad |= _explicit_euler(s, s.movable[ii], h, &dr)
+                bad = self._drift_done(bad, &dr)
                 self.forces_fresh = 0
             elif integrator == IMPLICIT_EULER:
                 self.iw.tol = self.cg_tol
@@ -496,15 +574,22 @@ cdef class Engine:
                 if err != PYC_OK:
                     return err
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
-                    bad |= _check_only(s, s.movable[ii])
+                    bad |= _check_only(s, s.movable[ii], &dr)
+                bad = self._drift_done(bad, &dr)
                 self.forces_fresh = 0
             elif integrator == SYMPLECTIC_EULER:
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
-                    bad |= _symplectic_euler(s, s.movable[ii], h)
+                    bad |= _symplectic_euler(s, s.movable[ii], h, &dr)
+                bad = self._drift_done(bad, &dr)
                 self.forces_fresh = 0
             else:
-                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
-                    bad |= _kick_drift(s, s.movable[ii], half, h)
+                # velocity Verlet.  Unless the step opened with a fused pass
+                # (below), kick and drift here.
+                if not self.vv_open:
+                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                        bad |= _kick_drift(s, s.movable[ii], half, h, &dr)
+                    bad = self._drift_done(bad, &dr)
+                self.vv_open = 0
                 self.t_integrate += omp_get_wtime() - t0
                 if bad:
                     self.bad = bad
@@ -513,9 +598,32 @@ cdef class Engine:
                 if err != PYC_OK:
                     return err
                 t0 = omp_get_wtime()
+                # F(x', v*) equals F(x', v') unless a force depends on velocity;
+                # then the closing kick of this step and the opening kick and
+                # drift of the next go in one pass
+                fuse = it + 1 < nsteps and not self.vel_dependent
+                if fuse:
+                    self._drift_setup(&dr)
+                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                        bad |= _kick_kick_drift(s, s.movable[ii], half, h, &dr)
+                    if bad & BAD_KICK:
+                        # this step's closing kick went bad: it is the failing step
+                        self.t_integrate += omp_get_wtime() - t0
+                        self.bad = BAD_NONFINITE
+                        return PYC_TUNNEL
+                    bad = self._drift_done(bad, &dr)
+                    self.forces_fresh = 1
+                    self.t_integrate += omp_get_wtime() - t0
+                    done[0] += 1
+                    self.steps_run += 1
+                    if bad:
+                        # the next step's drift went bad
+                        self.bad = bad
+                        return PYC_TUNNEL
+                    self.vv_open = 1
+                    continue
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
                     bad |= _kick(s, s.movable[ii], half)
-                # F(x', v*) equals F(x', v') unless a force depends on velocity
                 self.forces_fresh = not self.vel_dependent
             self.t_integrate += omp_get_wtime() - t0
             if bad:

@@ -106,3 +106,51 @@ def test_polydisperse_1_to_100_bitwise_across_threads():
                      contact=pc.Contact(1e3, 0.1), walls=pc.Walls(0, 0, W, W, 1e3), gravity=(0, -1))
     digests = {t: trajectory_digest(scene, t, per_block=25)[0] for t in (1, 2, 4)}
     assert len(set(digests.values())) == 1
+
+
+@pytest.mark.parametrize("damping", [0.0, 2.0])
+def test_one_call_equals_single_step_calls(damping):
+    """Regression for the fused pass (the closing kick of one velocity-Verlet
+    step, the opening kick and drift of the next, and the rebuild check, in one
+    pass over memory: only inside a multi-step call, only without damping).
+    200 steps in one call and 200 calls of one step give the same bits, the
+    same list rebuilds (a fixed skin: the automatic one follows timings) and
+    the same energy."""
+    scene = gas_scene(2000, seed=5, damping=damping)
+    one = pc.Simulation(scene, threads=2, skin=0.3)
+    one.step(200)
+    many = pc.Simulation(scene, threads=2, skin=0.3)
+    for _ in range(200):
+        many.step(1)
+    np.testing.assert_array_equal(one.positions, many.positions)
+    np.testing.assert_array_equal(one.velocities, many.velocities)
+    assert one.energy() == many.energy()
+    assert one.neighbour_builds == many.neighbour_builds > 5
+
+
+def _walled_blowup():
+    rng = np.random.default_rng(0)
+    n, W, K = 300, 20.0, 1e9
+    return pc.Scene(positions=rng.uniform(1, W - 1, (n, 2)), velocities=rng.normal(size=(n, 2)),
+                    masses=np.ones(n), radii=np.full(n, 0.5), dt=3e-3, steps=10,
+                    contact=pc.Contact(K), walls=pc.Walls(0, 0, W, W, K))
+
+
+@pytest.mark.parametrize("scene_fn,reason", [
+    (_walled_blowup, "non-finite"),
+    (lambda: gas_scene(500, seed=6, stiffness=1e9, dt=3e-3, overlaps=False), "box length")])
+def test_blowup_step_is_the_same_in_one_call(scene_fn, reason):
+    """The step an instability is reported at does not depend on how the steps
+    were split into calls (the fused pass spans two steps): velocities that
+    overflow to inf in a walled box, and a disc that jumps more than a box
+    length in one step."""
+    scene = scene_fn()
+    with pytest.raises(pc.InstabilityError) as e1:
+        pc.Simulation(scene, threads=1).step(10_000)
+    sim = pc.Simulation(scene, threads=1)
+    with pytest.raises(pc.InstabilityError) as e2:
+        for _ in range(10_000):
+            sim.step(1)
+    assert e1.value.step == e2.value.step > 5
+    assert e1.value.particle == e2.value.particle
+    assert reason in e1.value.reason and e1.value.reason == e2.value.reason
