@@ -146,14 +146,32 @@ cdef inline void sort_row_by_ids(int32_t *a, int64_t n, const int32_t *ids) noex
             a[i] = <int32_t>(scratch[i] & low)
         free(scratch)
         return
+    cdef int32_t keys[48]
+    if n > 48:
+        # no memory for the scratch keys: sort in place, looking the keys up
+        for i in range(1, n):
+            key = a[i]
+            kid = ids[key]
+            j = i - 1
+            while j >= 0 and ids[a[j]] > kid:
+                a[j + 1] = a[j]
+                j -= 1
+            a[j + 1] = key
+        return
+    # short rows: the keys into a local array first (independent loads), then
+    # an insertion sort of (key, index) pairs with no load in its inner loop
+    for i in range(n):
+        keys[i] = ids[a[i]]
     for i in range(1, n):
         key = a[i]
-        kid = ids[key]
+        kid = keys[i]
         j = i - 1
-        while j >= 0 and ids[a[j]] > kid:
+        while j >= 0 and keys[j] > kid:
             a[j + 1] = a[j]
+            keys[j + 1] = keys[j]
             j -= 1
         a[j + 1] = key
+        keys[j + 1] = kid
 
 
 cdef inline void _bucket_sort(Hash *h, int64_t b) noexcept nogil:
@@ -228,24 +246,77 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
 
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
         h.cursor[b] = 0
-    for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
-        _hash_point(h, x, i)
-        pyc_atomic_fetch_add(&h.cursor[h.pb[i]], 1)
-    # exclusive scan of the counts (integers: exact in any order)
-    h.start[0] = 0
-    for b in range(nb):
-        h.start[b + 1] = h.start[b] + h.cursor[b]
-        h.cursor[b] = h.start[b]
-    for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
-        k = pyc_atomic_fetch_add(&h.cursor[h.pb[i]], 1)
-        h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
-    # the scatter's order inside a bucket depends on the threads: make it canonical
-    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
-        _bucket_sort(h, b)
+    if nthreads == 1:
+        # one thread: plain increments, and a scatter in index order leaves
+        # every bucket sorted by index already (members ascend) -- no sort
+        for i in range(n):
+            _hash_point(h, x, i)
+            h.cursor[h.pb[i]] += 1
+        exclusive_scan(h.cursor, h.start, nb, 1)
+        for i in range(n):
+            k = h.cursor[h.pb[i]]
+            h.cursor[h.pb[i]] = k + 1
+            h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
+    else:
+        for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
+            _hash_point(h, x, i)
+            pyc_atomic_fetch_add(&h.cursor[h.pb[i]], 1)
+        exclusive_scan(h.cursor, h.start, nb, nthreads)
+        for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
+            k = pyc_atomic_fetch_add(&h.cursor[h.pb[i]], 1)
+            h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
+        # the scatter's order inside a bucket depends on the threads: make it canonical
+        for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
+            _bucket_sort(h, b)
     if not dense:
         for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
             _fill_entry(h, x, r, k)
     return PYC_OK
+
+
+cdef void exclusive_scan(int64_t *count, int64_t *start, int64_t n, int nthreads) noexcept nogil:
+    """start[0:n+1] = exclusive prefix sums of count[0:n], and count[b] = start[b]
+    (the scatter cursors).  In NCHUNK fixed chunks, in parallel: integer sums
+    are exact, so the result is the same for any split."""
+    cdef int64_t sums[NCHUNK]
+    cdef int64_t chunk, c, b, run, t
+    if n <= 4096 or nthreads == 1:
+        run = 0
+        for b in range(n):
+            t = count[b]
+            start[b] = run
+            count[b] = run
+            run += t
+        start[n] = run
+        return
+    chunk = (n + NCHUNK - 1) // NCHUNK
+    for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
+        sums[c] = _chunk_sum(count, c * chunk, min((c + 1) * chunk, n))
+    run = 0
+    for c in range(NCHUNK):
+        t = sums[c]
+        sums[c] = run
+        run += t
+    start[n] = run
+    for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
+        _chunk_scan(count, start, c * chunk, min((c + 1) * chunk, n), sums[c])
+
+
+cdef inline int64_t _chunk_sum(const int64_t *a, int64_t lo, int64_t hi) noexcept nogil:
+    cdef int64_t b, t = 0
+    for b in range(lo, hi):
+        t += a[b]
+    return t
+
+
+cdef inline void _chunk_scan(int64_t *count, int64_t *start, int64_t lo, int64_t hi,
+                             int64_t run) noexcept nogil:
+    cdef int64_t b, t
+    for b in range(lo, hi):
+        t = count[b]
+        start[b] = run
+        count[b] = run
+        run += t
 
 
 cdef inline void _fill_entry(Hash *h, const double *x, const double *r, int64_t k) noexcept nogil:
@@ -644,10 +715,11 @@ cdef int _grow(NList *nl, int c, int64_t need) noexcept nogil:
     return PYC_OK
 
 
-cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t hi) noexcept nogil:
+cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t hi,
+                      int64_t *total) noexcept nogil:
     """Rows lo..hi-1 into chunk c's buffer with one search per row; a row that
     does not fit grows the buffer and is searched again.  Row lengths go to
-    nl.start[i + 1]."""
+    nl.start[i + 1], their sum to total."""
     cdef int64_t i, used = 0, cnt, room
     # no fixed disc: no test for pairs of them
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
@@ -665,6 +737,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
         sort_row_by_ids(nl.cbuf[c] + used, cnt, s.ids)
         nl.start[i + 1] = cnt
         used += cnt
+    total[0] = used
     return PYC_OK
 
 
@@ -680,6 +753,8 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     cdef int c, err
     cdef int bad = 0
     cdef int nch = nl.nchunks
+    cdef int64_t ctot[NLCHUNKS]
+    cdef int64_t coff[NLCHUNKS]
     cdef double t0 = omp_get_wtime(), t1
     err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
                      s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
@@ -690,13 +765,15 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     per = (n + nch - 1) // nch
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='dynamic'):
         # an OR-reduction: a failure in any chunk, on any thread, is seen
-        bad |= _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n)) != PYC_OK
+        bad |= _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n),
+                            &ctot[c]) != PYC_OK
     if bad:
         return PYC_ENOMEM
-    nl.start[0] = 0
-    for i in range(n):
-        nl.start[i + 1] += nl.start[i]
-    total = nl.start[n]
+    # chunk offsets (serial, nch of them); rows are scanned within each chunk below
+    total = 0
+    for c in range(nch):
+        coff[c] = total
+        total += ctot[c]
     if total > nl.capacity:
         newcap = total + total // 4 + 64
         p = realloc(nl.idx, newcap * sizeof(int32_t))
@@ -704,19 +781,27 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
             return PYC_ENOMEM
         nl.idx = <int32_t*>p
         nl.capacity = newcap
+    nl.start[0] = 0
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='static'):
-        _copy_chunk(nl, min(c * per, n), min((c + 1) * per, n), c)
-    if n > 0:
-        memcpy(nl.xref, s.x, 2 * n * sizeof(double))
+        _place_chunk(nl, s, min(c * per, n), min((c + 1) * per, n), c, coff[c], ctot[c])
     nl.valid = 1
     nl.builds += 1
     nl.t_search += omp_get_wtime() - t1
     return PYC_OK
 
 
-cdef inline void _copy_chunk(NList *nl, int64_t lo, int64_t hi, int c) noexcept nogil:
-    if hi > lo:
-        memcpy(nl.idx + nl.start[lo], nl.cbuf[c], (nl.start[hi] - nl.start[lo]) * sizeof(int32_t))
+cdef inline void _place_chunk(NList *nl, const System *s, int64_t lo, int64_t hi, int c,
+                              int64_t off, int64_t cnt) noexcept nogil:
+    """Chunk c's rows into the CSR at off: row lengths -> offsets (integer
+    sums: the same for any split), the indices, and the reference positions."""
+    cdef int64_t i, run = off
+    if hi <= lo:
+        return
+    for i in range(lo, hi):
+        run += nl.start[i + 1]
+        nl.start[i + 1] = run
+    memcpy(nl.idx + off, nl.cbuf[c], cnt * sizeof(int32_t))
+    memcpy(nl.xref + 2 * lo, s.x + 2 * lo, 2 * (hi - lo) * sizeof(double))
 
 
 cdef inline int _moved_too_far(const double *x, const double *xref, int64_t i, double lim2,
