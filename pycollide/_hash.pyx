@@ -7,10 +7,9 @@ Design (see README "How contacts are found"):
 * every disc is hashed by its integer grid cell (cell side >= the largest
   contact reach, plus a rounding margin) into a table of ~n buckets with the
   Teschner hash; no dense grid, so empty space costs nothing;
-* buckets are built by a counting sort: parallel histogram (integer atomics:
-  the counts do not depend on the order), a scan, a parallel scatter, then each
-  bucket is sorted by particle index -- so the layout is identical for every
-  thread count;
+* buckets are built by a stable counting sort without atomics (each thread
+  owns a range of buckets), so every bucket holds its particles in index
+  order and the layout is identical for every thread count;
 * candidates of particle i come from the buckets of the 3x3 block of cells
   around i's cell; entries whose cell differs from the searched cell are hash
   aliases and are skipped, which also removes duplicates when two searched
@@ -31,7 +30,7 @@ from libc.string cimport memcpy
 
 import numpy as np
 
-from ._openmp_helpers cimport pyc_atomic_fetch_add, omp_get_wtime
+from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, min_image,
                        PYC_OK, PYC_ENOMEM, PYC_EXTENT, PYC_NONFINITE)
 
@@ -174,10 +173,6 @@ cdef inline void sort_row_by_ids(int32_t *a, int64_t n, const int32_t *ids) noex
         keys[j + 1] = kid
 
 
-cdef inline void _bucket_sort(Hash *h, int64_t b) noexcept nogil:
-    _sort_i32(h.order + h.start[b], h.start[b + 1] - h.start[b])
-
-
 cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members, int64_t n, double cell,
                     int dense, double ox, double oy, const double *ext,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
@@ -197,6 +192,7 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
     counting sort of the points by cell, for memory order).
     """
     cdef int64_t nb = 16, i, b, k
+    cdef int t
     cdef double side
     cdef int err
     h.members = members
@@ -246,32 +242,45 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
 
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
         h.cursor[b] = 0
+    # A stable counting sort without atomics: thread t owns the buckets of one
+    # contiguous range and reads every point's bucket, keeping its own.  Points
+    # are scattered in index order, so each bucket comes out sorted by index --
+    # the same layout for any number of threads, and no sort afterwards.
+    # (Points are stored roughly in bucket order, so the range test predicts well.)
     if nthreads == 1:
-        # one thread: plain increments, and a scatter in index order leaves
-        # every bucket sorted by index already (members ascend) -- no sort
         for i in range(n):
             _hash_point(h, x, i)
             h.cursor[h.pb[i]] += 1
-        exclusive_scan(h.cursor, h.start, nb, 1)
-        for i in range(n):
-            k = h.cursor[h.pb[i]]
-            h.cursor[h.pb[i]] = k + 1
-            h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
     else:
         for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
             _hash_point(h, x, i)
-            pyc_atomic_fetch_add(&h.cursor[h.pb[i]], 1)
-        exclusive_scan(h.cursor, h.start, nb, nthreads)
-        for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
-            k = pyc_atomic_fetch_add(&h.cursor[h.pb[i]], 1)
-            h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
-        # the scatter's order inside a bucket depends on the threads: make it canonical
-        for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
-            _bucket_sort(h, b)
+        for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+            _count_range(h, n, (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
+    exclusive_scan(h.cursor, h.start, nb, nthreads)
+    for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+        _scatter_range(h, n, (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
     if not dense:
         for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
             _fill_entry(h, x, r, k)
     return PYC_OK
+
+
+cdef inline void _count_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noexcept nogil:
+    cdef int64_t i, b
+    for i in range(n):
+        b = h.pb[i]
+        if b >= lo and b < hi:
+            h.cursor[b] += 1
+
+
+cdef inline void _scatter_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noexcept nogil:
+    cdef int64_t i, b, k
+    for i in range(n):
+        b = h.pb[i]
+        if b >= lo and b < hi:
+            k = h.cursor[b]
+            h.cursor[b] = k + 1
+            h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
 
 
 cdef void exclusive_scan(int64_t *count, int64_t *start, int64_t n, int nthreads) noexcept nogil:
