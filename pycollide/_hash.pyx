@@ -26,7 +26,7 @@ from cython.parallel cimport prange
 from libc.math cimport floor, ceil, sqrt, isfinite, fabs
 from libc.stdint cimport int32_t, int64_t, uint64_t, INT64_MAX
 from libc.stdlib cimport malloc, calloc, realloc, free, qsort
-from libc.string cimport memcpy
+from libc.string cimport memcpy, memmove
 
 import numpy as np
 
@@ -50,19 +50,20 @@ cdef int hash_init(Hash *h) noexcept nogil:
     h.n = 0
     h.nbuckets = 0
     h.capacity = 0
+    h.ecapacity = 0
     h.bcapacity = 0
     h.members = NULL
     h.dense = 0
     h.bshift = 2
     h.rmax = 0.0
-    h.cx = NULL; h.cy = NULL; h.pb = NULL; h.order = NULL
-    h.ent = NULL; h.start = NULL; h.cursor = NULL
+    h.pb = NULL; h.order = NULL
+    h.ent = NULL; h.start = NULL
     return PYC_OK
 
 
 cdef void hash_free(Hash *h) noexcept nogil:
-    free(h.cx); free(h.cy); free(h.pb); free(h.order)
-    free(h.ent); free(h.start); free(h.cursor)
+    free(h.pb); free(h.order)
+    free(h.ent); free(h.start)
     hash_init(h)
 
 
@@ -76,17 +77,19 @@ cdef inline int _grow_buffer(void **buf, size_t nbytes) noexcept nogil:
 
 
 cdef int _hash_reserve(Hash *h, int64_t n, int64_t nb) noexcept nogil:
+    # per point: its bucket, its place in bucket order and (not in dense mode,
+    # which only sorts) its packed entry; per bucket: one offset
     if n > h.capacity:
-        if (_grow_buffer(<void**>&h.cx, n * sizeof(int64_t))
-                or _grow_buffer(<void**>&h.cy, n * sizeof(int64_t))
-                or _grow_buffer(<void**>&h.pb, n * sizeof(int64_t))
-                or _grow_buffer(<void**>&h.order, n * sizeof(int32_t))
-                or _grow_buffer(<void**>&h.ent, n * sizeof(Entry))):
+        if (_grow_buffer(<void**>&h.pb, n * sizeof(int64_t))
+                or _grow_buffer(<void**>&h.order, n * sizeof(int32_t))):
             return PYC_ENOMEM
         h.capacity = n
+    if not h.dense and n > h.ecapacity:
+        if _grow_buffer(<void**>&h.ent, n * sizeof(Entry)):
+            return PYC_ENOMEM
+        h.ecapacity = n
     if nb > h.bcapacity:
-        if (_grow_buffer(<void**>&h.start, (nb + 1) * sizeof(int64_t))
-                or _grow_buffer(<void**>&h.cursor, nb * sizeof(int64_t))):
+        if _grow_buffer(<void**>&h.start, (nb + 1) * sizeof(int64_t)):
             return PYC_ENOMEM
         h.bcapacity = nb
     return PYC_OK
@@ -241,7 +244,7 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
         return PYC_OK
 
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
-        h.cursor[b] = 0
+        h.start[b] = 0
     # A stable counting sort without atomics: thread t owns the buckets of one
     # contiguous range and reads every point's bucket, keeping its own.  Points
     # are scattered in index order, so each bucket comes out sorted by index --
@@ -250,15 +253,18 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
     if nthreads == 1:
         for i in range(n):
             _hash_point(h, x, i)
-            h.cursor[h.pb[i]] += 1
+            h.start[h.pb[i]] += 1
     else:
         for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
             _hash_point(h, x, i)
         for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
             _count_range(h, n, (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
-    exclusive_scan(h.cursor, h.start, nb, nthreads)
+    # counts -> starts; the scatter then moves each start to its bucket's end,
+    # and a shift by one bucket puts the starts back (no cursor array)
+    exclusive_scan(h.start, nb, nthreads)
     for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
         _scatter_range(h, n, (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
+    _shift_right(h.start, nb, nthreads)
     if not dense:
         for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
             _fill_entry(h, x, r, k)
@@ -270,7 +276,7 @@ cdef inline void _count_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noexce
     for i in range(n):
         b = h.pb[i]
         if b >= lo and b < hi:
-            h.cursor[b] += 1
+            h.start[b] += 1
 
 
 cdef inline void _scatter_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noexcept nogil:
@@ -278,37 +284,36 @@ cdef inline void _scatter_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noex
     for i in range(n):
         b = h.pb[i]
         if b >= lo and b < hi:
-            k = h.cursor[b]
-            h.cursor[b] = k + 1
+            k = h.start[b]
+            h.start[b] = k + 1
             h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
 
 
-cdef void exclusive_scan(int64_t *count, int64_t *start, int64_t n, int nthreads) noexcept nogil:
-    """start[0:n+1] = exclusive prefix sums of count[0:n], and count[b] = start[b]
-    (the scatter cursors).  In NCHUNK fixed chunks, in parallel: integer sums
-    are exact, so the result is the same for any split."""
+cdef void exclusive_scan(int64_t *a, int64_t n, int nthreads) noexcept nogil:
+    """In place: a[0:n] counts -> a[0:n+1] exclusive prefix sums (a[n] = total).
+    In NCHUNK fixed chunks, in parallel: integer sums are exact, so the result
+    is the same for any split."""
     cdef int64_t sums[NCHUNK]
     cdef int64_t chunk, c, b, run, t
     if n <= 4096 or nthreads == 1:
         run = 0
         for b in range(n):
-            t = count[b]
-            start[b] = run
-            count[b] = run
+            t = a[b]
+            a[b] = run
             run += t
-        start[n] = run
+        a[n] = run
         return
     chunk = (n + NCHUNK - 1) // NCHUNK
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
-        sums[c] = _chunk_sum(count, c * chunk, min((c + 1) * chunk, n))
+        sums[c] = _chunk_sum(a, c * chunk, min((c + 1) * chunk, n))
     run = 0
     for c in range(NCHUNK):
         t = sums[c]
         sums[c] = run
         run += t
-    start[n] = run
+    a[n] = run
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
-        _chunk_scan(count, start, c * chunk, min((c + 1) * chunk, n), sums[c])
+        _chunk_scan(a, c * chunk, min((c + 1) * chunk, n), sums[c])
 
 
 cdef inline int64_t _chunk_sum(const int64_t *a, int64_t lo, int64_t hi) noexcept nogil:
@@ -318,14 +323,39 @@ cdef inline int64_t _chunk_sum(const int64_t *a, int64_t lo, int64_t hi) noexcep
     return t
 
 
-cdef inline void _chunk_scan(int64_t *count, int64_t *start, int64_t lo, int64_t hi,
-                             int64_t run) noexcept nogil:
+cdef inline void _chunk_scan(int64_t *a, int64_t lo, int64_t hi, int64_t run) noexcept nogil:
     cdef int64_t b, t
     for b in range(lo, hi):
-        t = count[b]
-        start[b] = run
-        count[b] = run
+        t = a[b]
+        a[b] = run
         run += t
+
+
+cdef void _shift_right(int64_t *a, int64_t n, int nthreads) noexcept nogil:
+    """a[1:n] = a[0:n-1], a[0] = 0 (a[n] is kept), by chunks in parallel: each
+    chunk's incoming value is read before any chunk moves."""
+    cdef int64_t first[NCHUNK]
+    cdef int64_t chunk, c, lo
+    if n <= 4096 or nthreads == 1:
+        if n > 1:
+            memmove(a + 1, a, (n - 1) * sizeof(int64_t))
+        if n > 0:
+            a[0] = 0
+        return
+    chunk = (n + NCHUNK - 1) // NCHUNK
+    for c in range(NCHUNK):
+        lo = c * chunk
+        first[c] = a[lo - 1] if (lo > 0 and lo < n) else 0
+    for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
+        _chunk_shift(a, c * chunk, min((c + 1) * chunk, n), first[c])
+
+
+cdef inline void _chunk_shift(int64_t *a, int64_t lo, int64_t hi, int64_t first) noexcept nogil:
+    if hi <= lo:
+        return
+    if hi - lo > 1:
+        memmove(a + lo + 1, a + lo, (hi - lo - 1) * sizeof(int64_t))
+    a[lo] = first
 
 
 cdef inline void _fill_entry(Hash *h, const double *x, const double *r, int64_t k) noexcept nogil:
@@ -420,8 +450,9 @@ cdef inline void _cell_of(const Hash *h, const double *x, int64_t g,
 
 cdef inline void _hash_point(Hash *h, const double *x, int64_t k) noexcept nogil:
     cdef int64_t g = h.members[k] if h.members != NULL else k
-    _cell_of(h, x, g, &h.cx[k], &h.cy[k])
-    h.pb[k] = _bucket(h, h.cx[k], h.cy[k])
+    cdef int64_t cx, cy
+    _cell_of(h, x, g, &cx, &cy)
+    h.pb[k] = _bucket(h, cx, cy)
 
 
 cdef inline int64_t _bucket(const Hash *h, int64_t cx, int64_t cy) noexcept nogil:
@@ -954,13 +985,14 @@ def hash_cells(const double[:, ::1] positions, radii, double thickness, box, int
     grid_init(&g)
     try:
         _grid_for(&g, positions, r_arr, thickness, box, nthreads)
-        return grid_snapshot(&g)
+        return grid_snapshot(&g, &positions[0, 0] if n > 0 else NULL)
     finally:
         grid_free(&g)
 
 
-cdef object hash_snapshot(Hash *h):
-    """One level as numpy: the cell and bucket of each hashed particle (by global index)."""
+cdef object hash_snapshot(Hash *h, const double *x):
+    """One level as numpy: the cell and bucket of each hashed particle (by global
+    index).  x: the positions the hash was built from (cells are not stored)."""
     cdef int64_t n = h.n, k
     cx = np.empty(n, dtype=np.int64)
     cy = np.empty(n, dtype=np.int64)
@@ -968,8 +1000,7 @@ cdef object hash_snapshot(Hash *h):
     members = np.empty(n, dtype=np.int64)
     cdef int64_t[::1] a = cx, b = cy, c = pb, m = members
     for k in range(n):
-        a[k] = h.cx[k]
-        b[k] = h.cy[k]
+        _cell_of(h, x, h.members[k] if h.members != NULL else k, &a[k], &b[k])
         c[k] = h.pb[k]
         m[k] = h.members[k] if h.members != NULL else k
     # cx/cy/pb are per hashed point k; members[k] is its global index
@@ -978,8 +1009,8 @@ cdef object hash_snapshot(Hash *h):
             "linear": bool(h.linear)}
 
 
-cdef object grid_snapshot(Grid *g):
-    return [hash_snapshot(&g.lev[l]) for l in range(g.nlev)]
+cdef object grid_snapshot(Grid *g, const double *x):
+    return [hash_snapshot(&g.lev[l], x) for l in range(g.nlev)]
 
 
 def search_work(const double[:, ::1] positions, const double[::1] radii, double thickness,

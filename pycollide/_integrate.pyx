@@ -716,7 +716,8 @@ cdef class Engine:
         with nogil:
             err = self._ensure_list()
         _check(err)
-        levels = grid_snapshot(&self.g)
+        # cells as hashed: from the positions of the last list build
+        levels = grid_snapshot(&self.g, self.nl.xref)
         for lev in levels:
             lev["members"] = self.ids_arr[lev["members"]].astype(np.int64)
         return levels

@@ -59,29 +59,28 @@ ctypedef struct Entry:
 
 
 ctypedef struct Hash:
-    # Teschner-style spatial hash of one radius class: cell (cx, cy) -> bucket
-    # (cx*p1 ^ cy*p2) & mask.  In "dense" mode (used to sort particles in memory)
-    # the bucket is the row-major cell index instead.
+    # Spatial hash of one radius class: cell (cx, cy) -> bucket, the row-major
+    # cell index when the cells fit the table (linear), else cell_hash
+    # (Teschner).  "dense" mode (used to sort particles in memory) is always
+    # row-major and keeps no entries.
     int64_t n               # points hashed
     int32_t *members        # global index of each hashed point (NULL: points are 0..n-1)
     double rmax             # largest radius among them
     int dense
     int linear              # bucket = row-major cell index (the cells fit the table)
     int bshift              # buckets come in blocks of 2**bshift x 2**bshift cells (cell_hash)
-    int64_t nbuckets        # power of two >= max(n, 16) (dense: ncx * ncy)
+    int64_t nbuckets        # power of two >= max(n, 16) (linear: ncx * ncy)
     uint64_t mask
     double ox, oy           # world position of the corner of cell (0, 0)
     double sx, sy           # cell sides
     double isx, isy         # 1/sx, 1/sy
     int periodic
     int64_t ncx, ncy        # cells per side (of the box, or of the points' bounding box)
-    int64_t capacity        # allocated point slots
+    int64_t capacity        # allocated point slots (pb, order)
+    int64_t ecapacity       # allocated entries
     int64_t bcapacity       # allocated buckets
-    int64_t *cx             # (n) cell of each hashed point
-    int64_t *cy
     int64_t *pb             # (n) bucket of each hashed point
     int64_t *start          # (nbuckets + 1) bucket b holds order[start[b]:start[b+1]]
-    int64_t *cursor         # (nbuckets) scatter cursors
     int32_t *order          # (n) global indices sorted by bucket, ascending within a bucket
     Entry *ent              # (n) the discs order[k], packed (not filled in dense mode)
 
