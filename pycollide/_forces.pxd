@@ -2,8 +2,8 @@ from libc.stdint cimport int64_t
 from ._system cimport NList, System
 
 cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil
-cdef void compute_energy(System *s, NList *nl, double *ekin, double *epot, int64_t *ncont,
-                         double *maxov, int nthreads) noexcept nogil
+cdef void compute_energy(System *s, NList *nl, int64_t nchunks, double *ekin, double *epot,
+                         int64_t *ncont, double *maxov, int nthreads) noexcept nogil
 cdef void contact_counts(System *s, NList *nl, int64_t *cnt, int nthreads) noexcept nogil
 cdef void contact_fill(System *s, NList *nl, const int64_t *start, int64_t *pairs,
                        int nthreads) noexcept nogil

@@ -117,6 +117,7 @@ cdef inline double _wall_energy(const System *s, int64_t i, double *maxov) noexc
 
 cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, double *ekin,
                                   double *epot, int64_t *ncont, double *maxov) noexcept nogil:
+    # the energies of particle i go to ekin[0], epot[0], ncont[0], maxov[0]
     cdef int64_t k, j, cnt = 0
     cdef double nx = 0.0, ny = 0.0, delta, e = 0.0, mo = 0.0
     cdef double vx = s.v[2 * i], vy = s.v[2 * i + 1]
@@ -141,20 +142,43 @@ cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, d
                                   + s.gy * (s.x[2 * i + 1] + s.img[2 * i + 1] * s.Ly))
             else:
                 e = e - s.m[i] * (s.gx * s.x[2 * i] + s.gy * s.x[2 * i + 1])
-    ekin[i] = 0.5 * s.m[i] * (vx * vx + vy * vy)
-    epot[i] = e
-    ncont[i] = cnt
-    maxov[i] = mo
+    ekin[0] = 0.5 * s.m[i] * (vx * vx + vy * vy)
+    epot[0] = e
+    ncont[0] = cnt
+    maxov[0] = mo
 
 
-cdef void compute_energy(System *s, NList *nl, double *ekin, double *epot, int64_t *ncont,
-                         double *maxov, int nthreads) noexcept nogil:
-    """Per-particle kinetic and potential energy, contacts (j > i) and deepest overlap.
+cdef inline void _energy_chunk(const System *s, const NList *nl, int64_t lo, int64_t hi,
+                               double *ekin, double *epot, int64_t *ncont,
+                               double *maxov) noexcept nogil:
+    # users lo..hi-1 in their order, summed one after the other
+    cdef int64_t u, i, nc = 0, c
+    cdef double ek = 0.0, ep = 0.0, mo = 0.0, a, b, d
+    for u in range(lo, hi):
+        i = s.inv[u]
+        _particle_energy(s, nl, i, &a, &b, &c, &d)
+        ek = ek + a
+        ep = ep + b
+        nc += c
+        if d > mo:
+            mo = d
+    ekin[0] = ek
+    epot[0] = ep
+    ncont[0] = nc
+    maxov[0] = mo
 
-    The caller sums the per-particle arrays in index order (fixed order)."""
-    cdef int64_t i
-    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
-        _particle_energy(s, nl, i, ekin, epot, ncont, maxov)
+
+cdef void compute_energy(System *s, NList *nl, int64_t nchunks, double *ekin, double *epot,
+                         int64_t *ncont, double *maxov, int nthreads) noexcept nogil:
+    """Kinetic and potential energy, contacts (j > i) and deepest overlap of
+    the particles with user ids in each of nchunks fixed chunks (chunk c:
+    ekin[c], ...), each summed in user order.  The caller adds the chunks in
+    order: a fixed order that depends on neither the threads nor the memory
+    order, and no per-particle buffers."""
+    cdef int64_t c, chunk = (s.n + nchunks - 1) // nchunks
+    for c in prange(nchunks, nogil=True, num_threads=nthreads, schedule='static'):
+        _energy_chunk(s, nl, min(c * chunk, s.n), min((c + 1) * chunk, s.n),
+                      &ekin[c], &epot[c], &ncont[c], &maxov[c])
 
 
 cdef inline int64_t _contact_row(const System *s, const NList *nl, int64_t i,

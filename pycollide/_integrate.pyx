@@ -44,6 +44,7 @@ PARALLEL_MIN = 1000
 
 cdef enum:
     AUTO_WINDOW = 4     # list builds per measurement window of the automatic skin
+    ENERGY_CHUNKS = 256 # fixed chunks of user ids the energy is summed in
 
 INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
                     "velocity-verlet": VELOCITY_VERLET, "implicit-euler": IMPLICIT_EULER}
@@ -204,15 +205,13 @@ cdef class Engine:
     cdef Hash hsort
     cdef NList nl
     cdef readonly object ids_arr, inv_arr, img_arr
-    cdef object _lvl, _scratch_d, _scratch_i
+    cdef object _lvl, _scratch_i
     cdef int32_t *inv
-    cdef double *scratch_d
     cdef int32_t *scratch_i
     cdef readonly int reorder_every
     cdef readonly int64_t reorders
     cdef readonly object x, v, f, m, r, fixed_arr
     cdef object _invm, _movable, _keep
-    cdef object _ekin, _epot, _ncont, _maxov
     cdef double[:, ::1] _xv, _vv, _fv
     cdef int forces_fresh
     cdef int vv_open        # within _run: this velocity-Verlet step's kick and drift are done
@@ -266,10 +265,6 @@ cdef class Engine:
         self._movable = np.flatnonzero(~fixed).astype(np.int32)
         if len(self._movable) == 0:
             self._movable = np.zeros(1, dtype=np.int32)   # keep a valid pointer
-        self._ekin = np.zeros(max(n, 1))
-        self._epot = np.zeros(max(n, 1))
-        self._ncont = np.zeros(max(n, 1), dtype=np.int64)
-        self._maxov = np.zeros(max(n, 1))
         self._xv = self.x if n > 0 else np.zeros((1, 2))
         self._vv = self.v if n > 0 else np.zeros((1, 2))
         self._fv = self.f if n > 0 else np.zeros((1, 2))
@@ -286,15 +281,12 @@ cdef class Engine:
         lvl, nlev = radius_levels(self.r)
         self._lvl = lvl if n > 0 else np.zeros(1, dtype=np.uint8)
         cdef unsigned char[::1] lvv = self._lvl
-        self._scratch_d = np.zeros(2 * max(n, 1))
         self._scratch_i = np.zeros(max(n, 1), dtype=np.int32)
-        cdef double[::1] sdv = self._scratch_d
         cdef int32_t[::1] siv = self._scratch_i
-        self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, sdv, siv, imgv)
+        self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, siv, imgv)
         self.s.img = &imgv[0, 0]
         self.inv = &invv[0]
         self.s.inv = &invv[0]
-        self.scratch_d = &sdv[0]
         self.scratch_i = &siv[0]
         self.reorder_every = max(0, reorder_every)
         s = &self.s
@@ -488,13 +480,16 @@ cdef class Engine:
         if err != PYC_OK:
             return err
         p = self.hsort.order
-        _permute(s.x, p, self.scratch_d, n, 2, nt)
-        _permute(s.v, p, self.scratch_d, n, 2, nt)
-        _permute(s.f, p, self.scratch_d, n, 2, nt)
-        _permute(s.m, p, self.scratch_d, n, 1, nt)
-        _permute(s.invm, p, self.scratch_d, n, 1, nt)
-        _permute(s.r, p, self.scratch_d, n, 1, nt)
-        _permute(s.img, p, <int64_t*>self.scratch_d, n, 2, nt)
+        # the force buffer is the scratch space (2n doubles): forces are
+        # computed again before they are next used (F(x, v) of the same state
+        # gives the same bits), so there is no buffer of its own to keep
+        _permute(s.x, p, s.f, n, 2, nt)
+        _permute(s.v, p, s.f, n, 2, nt)
+        _permute(s.m, p, s.f, n, 1, nt)
+        _permute(s.invm, p, s.f, n, 1, nt)
+        _permute(s.r, p, s.f, n, 1, nt)
+        _permute(s.img, p, <int64_t*>s.f, n, 2, nt)
+        self.forces_fresh = 0
         for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
             self.scratch_i[k] = s.ids[p[k]]
         memcpy(s.ids, self.scratch_i, n * sizeof(int32_t))
@@ -662,26 +657,30 @@ cdef class Engine:
         return done
 
     def energy(self):
-        """(kinetic, potential, contacts, max_overlap) of the current state, summed in index order."""
-        cdef int64_t n = self.s.n, i, u, nc = 0
+        """(kinetic, potential, contacts, max_overlap) of the current state.
+
+        Summed over ENERGY_CHUNKS fixed chunks of user ids, each in user order,
+        then the chunks in order: the same bits for any thread count and
+        memory order, with no per-particle buffers."""
+        cdef int64_t n = self.s.n, c, nc = 0
         cdef double ek = 0.0, ep = 0.0, mo = 0.0
-        cdef double[::1] a = self._ekin, b = self._epot, d = self._maxov
-        cdef int64_t[::1] c = self._ncont
+        cdef double a[ENERGY_CHUNKS]
+        cdef double b[ENERGY_CHUNKS]
+        cdef double d[ENERGY_CHUNKS]
+        cdef int64_t k[ENERGY_CHUNKS]
         cdef int err
         if n == 0:
             return 0.0, 0.0, 0, 0.0
         with nogil:
             err = self._ensure_list()
             if err == PYC_OK:
-                compute_energy(&self.s, &self.nl, &a[0], &b[0], &c[0], &d[0], self.nt_eff)
-                # summed in the user's particle order: independent of the memory order
-                for u in range(n):
-                    i = self.inv[u]
-                    ek += a[i]
-                    ep += b[i]
-                    nc += c[i]
-                    if d[i] > mo:
-                        mo = d[i]
+                compute_energy(&self.s, &self.nl, ENERGY_CHUNKS, a, b, k, d, self.nt_eff)
+                for c in range(ENERGY_CHUNKS):
+                    ek += a[c]
+                    ep += b[c]
+                    nc += k[c]
+                    if d[c] > mo:
+                        mo = d[c]
         _check(err)
         return ek, ep, int(nc), mo
 
