@@ -11,6 +11,10 @@ cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double
                       int nthreads) noexcept nogil
 cdef int grid_init(Grid *g) noexcept nogil
 cdef void grid_free(Grid *g) noexcept nogil
+cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned char *lvl,
+                    int nlev, int64_t n, double H, double extra,
+                    int periodic, double bxmin, double bymin, double Lx, double Ly,
+                    int nthreads) noexcept nogil
 cdef int nlist_init(NList *nl, int64_t n) noexcept nogil
 cdef void nlist_free(NList *nl) noexcept nogil
 cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil

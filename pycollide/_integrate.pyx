@@ -27,7 +27,7 @@ import numpy as np
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
                        min_image)
-from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free,
+from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport compute_forces, compute_energy, contact_counts, contact_fill
@@ -451,9 +451,10 @@ cdef class Engine:
         self.win_builds0 = self.nl.builds
 
     cdef int _reorder(self) noexcept nogil:
-        """Sort the particles in memory by coarse cell (row-major), so that
-        neighbours are near in memory: one counting sort by cell, then every
-        per-particle array is permuted.  Invisible from outside: ids / inv map
+        """Sort the particles in memory by cell (row-major), so that
+        neighbours are near in memory: one counting sort by cell (the contact
+        hash's own when its buckets are the row-major cells, else a coarse
+        one), then every per-particle array is permuted.  Invisible from outside: ids / inv map
         between memory order and the user's numbering, and every
         order-sensitive choice (row order, tie-breaks, sums) uses the user's."""
         cdef System *s = &self.s
@@ -465,21 +466,32 @@ cdef class Engine:
         cdef int32_t *p
         if n < 2:
             return PYC_OK
-        err = bounding_box(s.x, n, &ox, &oy, ext, nt)
-        if err != PYC_OK:
-            return err
-        if s.periodic:
-            ext[0] = s.Lx if s.Lx > s.Ly else s.Ly
-        # about two particles per coarse cell of the larger side's square
-        # (at most n/2 cells whatever the shape)
-        side = ext[0] * csqrt(2.0 / n)
-        if not (side > 0.0):
-            return PYC_OK           # all particles at one point: nothing to sort
-        err = hash_build(&self.hsort, s.x, s.r, NULL, n, side, 1, ox, oy, ext, s.periodic,
-                         s.bxmin, s.bymin, s.Lx, s.Ly, nt)
-        if err != PYC_OK:
-            return err
-        p = self.hsort.order
+        p = NULL
+        if s.nlev == 1:
+            # the contact hash itself, when its buckets are the row-major cells
+            # (any dense scene): no second hash to keep
+            err = grid_build(&self.g, s.x, s.r, s.lvl, s.nlev, n, s.H, self.nl.skin, s.periodic,
+                             s.bxmin, s.bymin, s.Lx, s.Ly, nt)
+            if err != PYC_OK:
+                return err
+            if self.g.lev[0].linear:
+                p = self.g.lev[0].order
+        if p == NULL:
+            err = bounding_box(s.x, n, &ox, &oy, ext, nt)
+            if err != PYC_OK:
+                return err
+            if s.periodic:
+                ext[0] = s.Lx if s.Lx > s.Ly else s.Ly
+            # about two particles per coarse cell of the larger side's square
+            # (at most n/2 cells whatever the shape)
+            side = ext[0] * csqrt(2.0 / n)
+            if not (side > 0.0):
+                return PYC_OK           # all particles at one point: nothing to sort
+            err = hash_build(&self.hsort, s.x, s.r, NULL, n, side, 1, ox, oy, ext, s.periodic,
+                             s.bxmin, s.bymin, s.Lx, s.Ly, nt)
+            if err != PYC_OK:
+                return err
+            p = self.hsort.order
         # the force buffer is the scratch space (2n doubles): forces are
         # computed again before they are next used (F(x, v) of the same state
         # gives the same bits), so there is no buffer of its own to keep
