@@ -519,6 +519,13 @@ cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t a
     if out != NULL and cnt + (kend - h.start[b0]) <= room:
         # room for every entry of the run: write each candidate, count the
         # accepted ones (no branch on the accept test, a coin toss to the predictor)
+        if h.linear:
+            # row-major buckets: the run holds exactly its cells, no aliases
+            for k in range(h.start[b0], kend):
+                e = &h.ent[k]
+                out[cnt] = e.j
+                cnt += _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
+            return cnt
         for k in range(h.start[b0], kend):
             e = &h.ent[k]
             if e.cy != ay or e.cx < ax0 or e.cx > ax1:
