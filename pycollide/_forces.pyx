@@ -17,6 +17,7 @@ from libc.stdint cimport int32_t, int64_t
 
 cdef extern from "_select.h" nogil:
     double pyc_positive_part(double a)
+    double pyc_where_positive(double c, double v)
 
 from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps
 
@@ -58,9 +59,11 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
         fn = K * delta
         if C != 0.0:
             vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
-            fn = (fn - C * vn) * <double>(delta > 0.0)
-        ax = ax + fn * nx
-        ay = ay + fn * ny
+            fn = fn - C * vn
+        # a neighbour out of reach adds exactly +0.0, even if its position or
+        # velocity is not finite (a bit mask: 0 * inf would be NaN)
+        ax = ax + pyc_where_positive(delta, fn * nx)
+        ay = ay + pyc_where_positive(delta, fn * ny)
     fx[0] = ax
     fy[0] = ay
 
@@ -100,6 +103,23 @@ cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
     cdef int64_t ii
     for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
         _particle_force(s, nl, s.movable[ii])
+
+
+cdef inline int _kick_is_finite(const System *s, int64_t i, double half) noexcept nogil:
+    # v + half * a, exactly as the integrator's half kick computes it
+    return (isfinite(s.v[2 * i] + half * (s.f[2 * i] * s.invm[i]))
+            and isfinite(s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])))
+
+
+cdef int compute_forces_kick_ok(System *s, NList *nl, double half, int nthreads) noexcept nogil:
+    """compute_forces, and whether every movable particle's half kick v + half * f / m
+    will be finite (1) -- so that a fused pass after it cannot fail half way."""
+    cdef int64_t ii
+    cdef int bad = 0
+    for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
+        _particle_force(s, nl, s.movable[ii])
+        bad |= not _kick_is_finite(s, s.movable[ii], half)
+    return bad == 0
 
 
 cdef inline double _wall_energy(const System *s, int64_t i, double *maxov) noexcept nogil:

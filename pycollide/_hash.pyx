@@ -803,6 +803,8 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     cdef int64_t ctot[NLCHUNKS]
     cdef int64_t coff[NLCHUNKS]
     cdef double t0 = omp_get_wtime(), t1
+    # invalid until complete: a failure half way must not leave a list in use
+    nl.valid = 0
     err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
                      s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
     if err != PYC_OK:
@@ -968,8 +970,8 @@ def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, d
         idx = idx_arr
         with nogil:
             for i in prange(n, num_threads=nthreads, schedule='static'):
-                # the row's exact room: rows are adjacent, and the search may
-                # write a rejected candidate one slot past its last pair
+                # the row's exact room: rows are adjacent, and the search
+                # writes rejected candidates too (never past the room it is given)
                 _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0,
                             MODE_EXACT, 1, periodic, Lx, Ly, NULL, &idx[start[i]],
                             start[i + 1] - start[i])

@@ -30,7 +30,8 @@ from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
-from ._forces cimport compute_forces, compute_energy, contact_counts, contact_fill
+from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
+                       contact_fill)
 from ._hash import _check, radius_levels
 
 cdef enum:
@@ -72,7 +73,7 @@ cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
     cdef double dx, dy
     if not (isfinite(s.x[2 * i]) and isfinite(s.x[2 * i + 1])
             and isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])):
-        return BAD_NONFINITE
+        return BAD_NONFINITE | MOVED    # a NaN position also forces a rebuild (which reports it)
     if s.periodic:
         bad = _wrap(s, i)
     if dr.xref != NULL:
@@ -215,6 +216,7 @@ cdef class Engine:
     cdef double[:, ::1] _xv, _vv, _fv
     cdef int forces_fresh
     cdef int vv_open        # within _run: this velocity-Verlet step's kick and drift are done
+    cdef int kick_ok        # every half kick with the current f is finite (see _forces)
     cdef int moved_known    # moved holds the rebuild check for the current x (from a drift)
     cdef int moved
     cdef int vel_dependent
@@ -520,16 +522,22 @@ cdef class Engine:
         self.reorders += 1
         return PYC_OK
 
-    cdef int _forces(self) noexcept nogil:
+    cdef int _forces(self, double half=0.0) noexcept nogil:
+        """f = F(x, v).  half != 0: also find out whether every half kick with
+        it will be finite (kick_ok), which the fused velocity-Verlet pass needs."""
         cdef double t0
         cdef int err
+        self.kick_ok = 1
         if not self.has_forces:
             return PYC_OK
         err = self._ensure_list()
         if err != PYC_OK:
             return err
         t0 = omp_get_wtime()
-        compute_forces(&self.s, &self.nl, self.nt_eff)
+        if half != 0.0:
+            self.kick_ok = compute_forces_kick_ok(&self.s, &self.nl, half, self.nt_eff)
+        else:
+            compute_forces(&self.s, &self.nl, self.nt_eff)
         self.t_force += omp_get_wtime() - t0
         self.force_evals += 1
         return PYC_OK
@@ -546,7 +554,10 @@ cdef class Engine:
 
     cdef int _drift_done(self, int bad, const Drift *dr) noexcept nogil:
         """Record the rebuild check of a drift pass; return the bad bits."""
-        if dr.xref != NULL:
+        if bad & BAD_ANY:
+            # a pass that failed part way: the check says nothing reliable
+            self.moved_known = 0
+        elif dr.xref != NULL:
             self.moved = (bad & MOVED) != 0
             self.moved_known = 1
         else:
@@ -601,14 +612,16 @@ cdef class Engine:
                 if bad:
                     self.bad = bad
                     return PYC_TUNNEL
-                err = self._forces()
+                err = self._forces(half)
                 if err != PYC_OK:
                     return err
                 t0 = omp_get_wtime()
                 # F(x', v*) equals F(x', v') unless a force depends on velocity;
                 # then the closing kick of this step and the opening kick and
-                # drift of the next go in one pass
-                fuse = it + 1 < nsteps and not self.vel_dependent
+                # drift of the next go in one pass -- unless some closing kick
+                # will not be finite: then this step fails in the plain kick
+                # below, leaving the state as it always did
+                fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)
                     for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):

@@ -133,7 +133,8 @@ def _walled_blowup():
     n, W, K = 300, 20.0, 1e9
     return pc.Scene(positions=rng.uniform(1, W - 1, (n, 2)), velocities=rng.normal(size=(n, 2)),
                     masses=np.ones(n), radii=np.full(n, 0.5), dt=3e-3, steps=10,
-                    contact=pc.Contact(K), walls=pc.Walls(0, 0, W, W, K))
+                    integrator="velocity-verlet", contact=pc.Contact(K),
+                    walls=pc.Walls(0, 0, W, W, K))
 
 
 @pytest.mark.parametrize("scene_fn,reason", [
@@ -154,3 +155,43 @@ def test_blowup_step_is_the_same_in_one_call(scene_fn, reason):
     assert e1.value.step == e2.value.step > 5
     assert e1.value.particle == e2.value.particle
     assert reason in e1.value.reason and e1.value.reason == e2.value.reason
+
+
+def test_failed_closing_kick_leaves_the_unfused_state():
+    """Regression (review of the fused pass): when a closing half kick turns
+    non-finite, the other discs must not have been drifted on into the next
+    step.  Two big discs meet deep in one step, so F(x') overflows to inf at
+    K = 1e308 while F(x) was zero; a third disc flies alone.  One call of 5
+    steps and single-step calls fail at the same step with the same state."""
+    scene = pc.Scene(positions=[[0.0, 0.0], [20.1, 0.0], [100.0, 0.0]],
+                     velocities=[[5.0, 0.0], [-5.0, 0.0], [1.0, 1.0]],
+                     masses=[1.0, 1.0, 1.0], radii=[10.0, 10.0, 1.0], dt=1.0, steps=5,
+                     integrator="velocity-verlet", contact=pc.Contact(1e308))
+    one = pc.Simulation(scene, threads=1)
+    with pytest.raises(pc.InstabilityError) as e1:
+        one.step(5)
+    many = pc.Simulation(scene, threads=1)
+    with pytest.raises(pc.InstabilityError) as e2:
+        for _ in range(5):
+            many.step(1)
+    assert e1.value.step == e2.value.step == 1
+    assert e1.value.particle == e2.value.particle
+    np.testing.assert_array_equal(one.positions, many.positions)
+    np.testing.assert_array_equal(one.velocities, many.velocities)
+    np.testing.assert_array_equal(one.positions[2], [101.0, 1.0])   # drifted once, not twice
+
+
+def test_nan_state_is_reported_after_a_blowup():
+    """Regression (review): a non-finite position found by a drift pass must
+    make the next list check rebuild (which reports it), not pass as 'nobody
+    moved': one disc's drift overflows to inf, the other barely moves."""
+    scene = pc.Scene(positions=[[0.0, 0.0], [50.0, 0.0]], velocities=[[1e308, 0.0], [1e-3, 0.0]],
+                     masses=[1.0, 1.0], radii=[0.5, 0.5], dt=10.0, steps=5,
+                     integrator="velocity-verlet", contact=pc.Contact(1e3))
+    sim = pc.Simulation(scene, threads=1)
+    with pytest.raises(pc.InstabilityError) as e:
+        sim.step(5)
+    assert e.value.step == 1 and e.value.particle == 0
+    assert not np.isfinite(sim.positions[0]).all()
+    with pytest.raises(FloatingPointError):
+        sim.energy()
