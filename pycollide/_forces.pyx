@@ -17,7 +17,6 @@ from libc.stdint cimport int32_t, int64_t
 
 cdef extern from "_select.h" nogil:
     double pyc_positive_part(double a)
-    double pyc_where_positive(double c, double v)
 
 from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps
 
@@ -59,11 +58,11 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
         fn = K * delta
         if C != 0.0:
             vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
-            fn = fn - C * vn
-        # a neighbour out of reach adds exactly +0.0, even if its position or
-        # velocity is not finite (a bit mask: 0 * inf would be NaN)
-        ax = ax + pyc_where_positive(delta, fn * nx)
-        ay = ay + pyc_where_positive(delta, fn * ny)
+            fn = (fn - C * vn) * <double>(delta > 0.0)
+        # (a neighbour out of reach whose position is not finite would give
+        # 0 * inf = NaN here; states are checked finite after every drift)
+        ax = ax + fn * nx
+        ay = ay + fn * ny
     fx[0] = ax
     fy[0] = ay
 

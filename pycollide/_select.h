@@ -10,14 +10,7 @@
 static inline double pyc_positive_part(double a) {
     return _mm_cvtsd_f64(_mm_max_sd(_mm_set_sd(a), _mm_setzero_pd()));
 }
-/* v where c > 0, else +0.0 -- also when v is NaN or inf (a bit mask, not a
- * product: 0 * inf would be NaN) */
-static inline double pyc_where_positive(double c, double v) {
-    return _mm_cvtsd_f64(_mm_and_pd(_mm_cmpgt_sd(_mm_set_sd(c), _mm_setzero_pd()),
-                                    _mm_set_sd(v)));
-}
 #else
 static inline double pyc_positive_part(double a) { return a > 0.0 ? a : 0.0; }
-static inline double pyc_where_positive(double c, double v) { return c > 0.0 ? v : 0.0; }
 #endif
 #endif
