@@ -294,24 +294,14 @@ cdef void exclusive_scan(int64_t *a, int64_t n, int nthreads) noexcept nogil:
     In NCHUNK fixed chunks, in parallel: integer sums are exact, so the result
     is the same for any split."""
     cdef int64_t sums[NCHUNK]
-    cdef int64_t chunk, c, b, run, t
+    cdef int64_t chunk, c
     if n <= 4096 or nthreads == 1:
-        run = 0
-        for b in range(n):
-            t = a[b]
-            a[b] = run
-            run += t
-        a[n] = run
+        a[n] = _chunk_scan(a, 0, n, 0)
         return
     chunk = (n + NCHUNK - 1) // NCHUNK
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
         sums[c] = _chunk_sum(a, c * chunk, min((c + 1) * chunk, n))
-    run = 0
-    for c in range(NCHUNK):
-        t = sums[c]
-        sums[c] = run
-        run += t
-    a[n] = run
+    a[n] = _chunk_scan(sums, 0, NCHUNK, 0)      # the chunks' offsets
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
         _chunk_scan(a, c * chunk, min((c + 1) * chunk, n), sums[c])
 
@@ -323,12 +313,14 @@ cdef inline int64_t _chunk_sum(const int64_t *a, int64_t lo, int64_t hi) noexcep
     return t
 
 
-cdef inline void _chunk_scan(int64_t *a, int64_t lo, int64_t hi, int64_t run) noexcept nogil:
+cdef inline int64_t _chunk_scan(int64_t *a, int64_t lo, int64_t hi, int64_t run) noexcept nogil:
+    """a[lo:hi] counts -> exclusive prefix sums starting at run; returns the end."""
     cdef int64_t b, t
     for b in range(lo, hi):
         t = a[b]
         a[b] = run
         run += t
+    return run
 
 
 cdef void _shift_right(int64_t *a, int64_t n, int nthreads) noexcept nogil:
@@ -519,17 +511,12 @@ cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t a
     if out != NULL and cnt + (kend - h.start[b0]) <= room:
         # room for every entry of the run: write each candidate, count the
         # accepted ones (no branch on the accept test, a coin toss to the predictor)
-        if h.linear:
-            # row-major buckets: the run holds exactly its cells, no aliases
-            for k in range(h.start[b0], kend):
-                e = &h.ent[k]
-                out[cnt] = e.j
-                cnt += _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
-            return cnt
         for k in range(h.start[b0], kend):
             e = &h.ent[k]
-            if e.cy != ay or e.cx < ax0 or e.cx > ax1:
-                continue            # hash alias: another cell in the same buckets
+            # a hash alias (another cell in the same buckets); row-major
+            # buckets hold exactly their cells, so the test is skipped there
+            if not h.linear and (e.cy != ay or e.cx < ax0 or e.cx > ax1):
+                continue
             out[cnt] = e.j
             cnt += _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
         return cnt
