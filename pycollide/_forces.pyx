@@ -18,7 +18,7 @@ from libc.stdint cimport int32_t, int64_t
 cdef extern from "_select.h" nogil:
     double pyc_positive_part(double a)
 
-from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps
+from ._system cimport NList, System, kick_velocity, min_image, pair_overlap, wall_overlaps
 
 
 cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
@@ -105,9 +105,9 @@ cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
 
 
 cdef inline int _kick_is_finite(const System *s, int64_t i, double half) noexcept nogil:
-    # v + half * a, exactly as the integrator's half kick computes it
-    return (isfinite(s.v[2 * i] + half * (s.f[2 * i] * s.invm[i]))
-            and isfinite(s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])))
+    cdef double vx, vy
+    kick_velocity(s, i, half, s.v[2 * i], s.v[2 * i + 1], &vx, &vy)
+    return isfinite(vx) and isfinite(vy)
 
 
 cdef int compute_forces_kick_ok(System *s, NList *nl, double half, int nthreads) noexcept nogil:

@@ -32,7 +32,8 @@ import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, min_image,
-                       PYC_OK, PYC_ENOMEM, PYC_EXTENT, PYC_NONFINITE)
+                       moved_too_far, rebuild_lim2, PYC_OK, PYC_ENOMEM, PYC_EXTENT,
+                       PYC_NONFINITE)
 
 # Cells are (1 + CELL_MARGIN) larger than the reach, plus a term that grows with
 # the extent, so that rounding in (x - origin) / side can never put two touching
@@ -329,10 +330,7 @@ cdef void _shift_right(int64_t *a, int64_t n, int nthreads) noexcept nogil:
     cdef int64_t first[NCHUNK]
     cdef int64_t chunk, c, lo
     if n <= 4096 or nthreads == 1:
-        if n > 1:
-            memmove(a + 1, a, (n - 1) * sizeof(int64_t))
-        if n > 0:
-            a[0] = 0
+        _chunk_shift(a, 0, n, 0)
         return
     chunk = (n + NCHUNK - 1) // NCHUNK
     for c in range(NCHUNK):
@@ -504,7 +502,7 @@ cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t a
     one contiguous range.
     Entries of other cells in those buckets are aliases.  Returns the new count."""
     cdef int64_t b0 = _bucket(h, ax0, ay)
-    cdef int64_t k, kend = h.start[b0 + (ax1 - ax0) + 1], j
+    cdef int64_t k, kend = h.start[b0 + (ax1 - ax0) + 1]
     cdef const Entry *e
     if visits != NULL:
         visits[0] += kend - h.start[b0] + (ax1 - ax0 + 1)
@@ -840,32 +838,18 @@ cdef inline void _place_chunk(NList *nl, const System *s, int64_t lo, int64_t hi
     memcpy(nl.xref + 2 * lo, s.x + 2 * lo, 2 * (hi - lo) * sizeof(double))
 
 
-cdef inline int _moved_too_far(const double *x, const double *xref, int64_t i, double lim2,
-                               int periodic, double Lx, double Ly) noexcept nogil:
-    cdef double dx = x[2 * i] - xref[2 * i]
-    cdef double dy = x[2 * i + 1] - xref[2 * i + 1]
-    if periodic:
-        dx = min_image(dx, Lx)
-        dy = min_image(dy, Ly)
-    # "not <=" so that a NaN position also forces a rebuild (which reports it)
-    return not (dx * dx + dy * dy <= lim2)
-
-
 cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil:
     """True when some particle moved more than skin/2 since the last build
     (LAMMPS `neigh_modify check yes`): then a pair now in contact may be missing."""
     cdef int64_t i
     cdef int flag = 0
-    cdef double half, t0
+    cdef double lim2, t0
     if not nl.valid:
         return 1
     t0 = omp_get_wtime()
-    # a slightly smaller trigger than skin/2 absorbs rounding in the distances
-    half = 0.5 * nl.skin * (1.0 - 1e-9)
-    if half <= 0.0:
-        half = 0.0
+    lim2 = rebuild_lim2(nl.skin)
     for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
-        flag |= _moved_too_far(s.x, nl.xref, i, half * half, s.periodic, s.Lx, s.Ly)
+        flag |= moved_too_far(s.x, nl.xref, i, lim2, s.periodic, s.Lx, s.Ly)
     nl.t_check += omp_get_wtime() - t0
     return flag != 0
 

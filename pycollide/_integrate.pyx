@@ -26,7 +26,7 @@ import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
-                       min_image)
+                       kick_velocity, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
@@ -55,8 +55,7 @@ cdef enum:
     BAD_TUNNEL = 1       # moved more than a periodic box length in one step
     BAD_NONFINITE = 2    # NaN or inf in x or v
     MOVED = 4            # (not bad) some particle moved more than skin/2 since the list build
-    BAD_KICK = 8         # NaN or inf in v after the closing half kick of a fused pass
-    BAD_ANY = 11
+    BAD_ANY = 3
 
 
 ctypedef struct Drift:
@@ -70,21 +69,14 @@ cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
     """After a drift: flag non-finite state, wrap into the periodic box, and
     flag a displacement of more than skin/2 since the list build (MOVED)."""
     cdef int bad = 0
-    cdef double dx, dy
     if not (isfinite(s.x[2 * i]) and isfinite(s.x[2 * i + 1])
             and isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])):
         return BAD_NONFINITE | MOVED    # a NaN position also forces a rebuild (which reports it)
     if s.periodic:
         bad = _wrap(s, i)
-    if dr.xref != NULL:
-        # the same test as nlist_needs_rebuild's (_moved_too_far), on the wrapped x
-        dx = s.x[2 * i] - dr.xref[2 * i]
-        dy = s.x[2 * i + 1] - dr.xref[2 * i + 1]
-        if s.periodic:
-            dx = min_image(dx, s.Lx)
-            dy = min_image(dy, s.Ly)
-        if not (dx * dx + dy * dy <= dr.lim2):
-            bad = bad | MOVED
+    # nlist_needs_rebuild's test, on the wrapped x
+    if dr.xref != NULL and moved_too_far(s.x, dr.xref, i, dr.lim2, s.periodic, s.Lx, s.Ly):
+        bad = bad | MOVED
     return bad
 
 
@@ -114,28 +106,31 @@ cdef inline int _wrap(System *s, int64_t i) noexcept nogil:
     return BAD_TUNNEL if not (x >= s.bxmin and x < s.bxmax and y >= s.bymin and y < s.bymax) else 0
 
 
-cdef inline int _explicit_euler(System *s, int64_t i, double h, const Drift *dr) noexcept nogil:
-    cdef double ax = s.f[2 * i] * s.invm[i], ay = s.f[2 * i + 1] * s.invm[i]
+cdef inline void _drift(System *s, int64_t i, double h) noexcept nogil:
     s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
     s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
-    s.v[2 * i] = s.v[2 * i] + h * ax
-    s.v[2 * i + 1] = s.v[2 * i + 1] + h * ay
+
+
+cdef inline void _kick_only(System *s, int64_t i, double dt) noexcept nogil:
+    kick_velocity(s, i, dt, s.v[2 * i], s.v[2 * i + 1], &s.v[2 * i], &s.v[2 * i + 1])
+
+
+cdef inline int _explicit_euler(System *s, int64_t i, double h, const Drift *dr) noexcept nogil:
+    # x with the old v, then v
+    _drift(s, i, h)
+    _kick_only(s, i, h)
     return _finish(s, i, dr)
 
 
 cdef inline int _symplectic_euler(System *s, int64_t i, double h, const Drift *dr) noexcept nogil:
-    s.v[2 * i] = s.v[2 * i] + h * (s.f[2 * i] * s.invm[i])
-    s.v[2 * i + 1] = s.v[2 * i + 1] + h * (s.f[2 * i + 1] * s.invm[i])
-    s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
-    s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
+    _kick_only(s, i, h)
+    _drift(s, i, h)
     return _finish(s, i, dr)
 
 
 cdef inline int _kick_drift(System *s, int64_t i, double half, double h, const Drift *dr) noexcept nogil:
-    s.v[2 * i] = s.v[2 * i] + half * (s.f[2 * i] * s.invm[i])
-    s.v[2 * i + 1] = s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])
-    s.x[2 * i] = s.x[2 * i] + h * s.v[2 * i]
-    s.x[2 * i + 1] = s.x[2 * i + 1] + h * s.v[2 * i + 1]
+    _kick_only(s, i, half)
+    _drift(s, i, h)
     return _finish(s, i, dr)
 
 
@@ -144,19 +139,13 @@ cdef inline int _kick_kick_drift(System *s, int64_t i, double half, double h,
     """The closing half kick of one velocity-Verlet step and the opening kick
     and drift of the next, in one pass over memory: the same operations in the
     same order as _kick then _kick_drift, so the same bits.  Allowed when no
-    force depends on v (the force between the two kicks is the same)."""
-    cdef double ax = s.f[2 * i] * s.invm[i], ay = s.f[2 * i + 1] * s.invm[i]
-    cdef double vx = s.v[2 * i] + half * ax, vy = s.v[2 * i + 1] + half * ay
-    if not (isfinite(vx) and isfinite(vy)):
-        s.v[2 * i] = vx
-        s.v[2 * i + 1] = vy
-        return BAD_KICK
-    vx = vx + half * ax
-    vy = vy + half * ay
-    s.v[2 * i] = vx
-    s.v[2 * i + 1] = vy
-    s.x[2 * i] = s.x[2 * i] + h * vx
-    s.x[2 * i + 1] = s.x[2 * i + 1] + h * vy
+    force depends on v (the force between the two kicks is the same), and only
+    after compute_forces_kick_ok found every closing kick finite, so the first
+    kick cannot fail here.  (In registers: v is stored once.)"""
+    cdef double vx, vy
+    kick_velocity(s, i, half, s.v[2 * i], s.v[2 * i + 1], &vx, &vy)
+    kick_velocity(s, i, half, vx, vy, &s.v[2 * i], &s.v[2 * i + 1])
+    _drift(s, i, h)
     return _finish(s, i, dr)
 
 
@@ -165,8 +154,7 @@ cdef inline int _check_only(System *s, int64_t i, const Drift *dr) noexcept nogi
 
 
 cdef inline int _kick(System *s, int64_t i, double half) noexcept nogil:
-    s.v[2 * i] = s.v[2 * i] + half * (s.f[2 * i] * s.invm[i])
-    s.v[2 * i + 1] = s.v[2 * i + 1] + half * (s.f[2 * i + 1] * s.invm[i])
+    _kick_only(s, i, half)
     return 0 if (isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])) else BAD_NONFINITE
 
 
@@ -545,9 +533,7 @@ cdef class Engine:
     cdef void _drift_setup(self, Drift *dr) noexcept nogil:
         if self.s.has_contact and self.nl.valid:
             dr.xref = self.nl.xref
-            # a slightly smaller trigger than skin/2 absorbs rounding (as nlist_needs_rebuild)
-            dr.lim2 = 0.5 * self.nl.skin * (1.0 - 1e-9)
-            dr.lim2 = dr.lim2 * dr.lim2 if dr.lim2 > 0.0 else 0.0
+            dr.lim2 = rebuild_lim2(self.nl.skin)
         else:
             dr.xref = NULL
             dr.lim2 = 0.0
@@ -626,11 +612,6 @@ cdef class Engine:
                     self._drift_setup(&dr)
                     for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
                         bad |= _kick_kick_drift(s, s.movable[ii], half, h, &dr)
-                    if bad & BAD_KICK:
-                        # this step's closing kick went bad: it is the failing step
-                        self.t_integrate += omp_get_wtime() - t0
-                        self.bad = BAD_NONFINITE
-                        return PYC_TUNNEL
                     bad = self._drift_done(bad, &dr)
                     self.forces_fresh = 1
                     self.t_integrate += omp_get_wtime() - t0

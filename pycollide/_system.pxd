@@ -144,6 +144,34 @@ cdef inline double min_image(double d, double L) noexcept nogil:
     return d
 
 
+cdef inline void kick_velocity(const System *s, int64_t i, double dt, double vx0, double vy0,
+                               double *vx, double *vy) noexcept nogil:
+    """(vx0, vy0) + dt * f_i / m_i, as every integrator and check computes a
+    kick (one definition: the fused velocity-Verlet pass relies on a check made
+    in the force pass giving the very bits the kick will give)."""
+    vx[0] = vx0 + dt * (s.f[2 * i] * s.invm[i])
+    vy[0] = vy0 + dt * (s.f[2 * i + 1] * s.invm[i])
+
+
+cdef inline double rebuild_lim2(double skin) noexcept nogil:
+    """(skin/2)^2 for the rebuild test; a slightly smaller trigger than skin/2
+    absorbs rounding in the distances."""
+    cdef double half = 0.5 * skin * (1.0 - 1e-9)
+    return half * half if half > 0.0 else 0.0
+
+
+cdef inline int moved_too_far(const double *x, const double *xref, int64_t i, double lim2,
+                              int periodic, double Lx, double Ly) noexcept nogil:
+    """Particle i is further than sqrt(lim2) from where the list was built."""
+    cdef double dx = x[2 * i] - xref[2 * i]
+    cdef double dy = x[2 * i + 1] - xref[2 * i + 1]
+    if periodic:
+        dx = min_image(dx, Lx)
+        dy = min_image(dy, Ly)
+    # "not <=" so that a NaN position also forces a rebuild (which reports it)
+    return not (dx * dx + dy * dy <= lim2)
+
+
 cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
                                 double *nx, double *ny) noexcept nogil:
     """delta = r_i + r_j + H - d for the pair (i, j), and the unit normal n = (x_i - x_j)/d.
