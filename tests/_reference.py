@@ -72,3 +72,17 @@ def two_body_scene(v=1.0, m=1.0, radius=0.5, stiffness=1e4, damping=0.0, dt=None
     return pc.Scene(positions=x, velocities=[[v, 0.0], [-v, 0.0]], masses=[m, m],
                     radii=[radius, radius], dt=dt, steps=0, integrator=integrator,
                     contact=pc.Contact(stiffness, damping))
+
+
+def interrupt_on_call(real, n):
+    """A stand-in for the callable real that raises KeyboardInterrupt on its
+    n-th call (as a signal handler would there) and calls real otherwise."""
+    calls = {"n": 0}
+
+    def wrapper(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] == n:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    return wrapper

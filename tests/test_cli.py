@@ -178,7 +178,7 @@ def test_connect_to_nowhere_fails_before_writing(gas_file, tmp_path):
 def test_trajectory_flush_interrupted_keeps_frames(tmp_path, monkeypatch):
     """Regression: flush() emptied its queue before writing, so a signal during the
     writes lost the queued frames; now close() writes them again."""
-    from _reference import gas_scene
+    from _reference import gas_scene, interrupt_on_call
     from pycollide.trajectory import TrajectoryWriter
 
     scene = gas_scene(50, overlaps=False)
@@ -190,15 +190,7 @@ def test_trajectory_flush_interrupted_keeps_frames(tmp_path, monkeypatch):
         frames.append(sim.frame())
         w._buf.append(frames[-1])
     real_stack = np.stack
-    calls = {"n": 0}
-
-    def interrupted_stack(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt
-        return real_stack(*a, **k)
-
-    monkeypatch.setattr(np, "stack", interrupted_stack)
+    monkeypatch.setattr(np, "stack", interrupt_on_call(real_stack, 2))
     with pytest.raises(KeyboardInterrupt):
         w.flush()
     monkeypatch.setattr(np, "stack", real_stack)

@@ -327,16 +327,9 @@ def test_interrupt_inside_a_flush_loses_no_frame(tmp_path):
     scene = make_scene(n=50)
     path = tmp_path / "flush.rrd"
     rec = Recorder(scene, path, flush_every=10)
-    real = rec._rec.send_columns
-    calls = {"n": 0}
+    from _reference import interrupt_on_call
 
-    def flaky(*args, **kw):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
-
-    rec._rec.send_columns = flaky
+    rec._rec.send_columns = interrupt_on_call(rec._rec.send_columns, 3)
     fl = list(frames(scene, 25))
     with pytest.raises(KeyboardInterrupt):
         try:
