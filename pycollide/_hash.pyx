@@ -356,7 +356,6 @@ cdef inline void _fill_entry(Hash *h, const double *x, const double *r, int64_t 
     e.r = r[g]
     e.j = g
     e.pad = 0
-    _cell_of(h, x, g, &e.cx, &e.cy)
 
 
 cdef int bounding_box(const double *x, int64_t n, double *ox, double *oy, double *ext,
@@ -438,6 +437,15 @@ cdef inline void _cell_of(const Hash *h, const double *x, int64_t g,
     cy[0] = b
 
 
+cdef inline int _alias(const Hash *h, const Entry *e, int64_t ax0, int64_t ax1,
+                       int64_t ay) noexcept nogil:
+    """The entry's disc is not in cells ax0..ax1 of row ay (a hash alias).
+    Its cell is _cell_of's, computed from the same coordinates."""
+    cdef int64_t cx, cy
+    _cell_of(h, &e.x, 0, &cx, &cy)
+    return cy != ay or cx < ax0 or cx > ax1
+
+
 cdef inline void _hash_point(Hash *h, const double *x, int64_t k) noexcept nogil:
     cdef int64_t g = h.members[k] if h.members != NULL else k
     cdef int64_t cx, cy
@@ -513,14 +521,14 @@ cdef inline int64_t _scan_run(const Hash *h, int64_t ax0, int64_t ax1, int64_t a
             e = &h.ent[k]
             # a hash alias (another cell in the same buckets); row-major
             # buckets hold exactly their cells, so the test is skipped there
-            if not h.linear and (e.cy != ay or e.cx < ax0 or e.cx > ax1):
+            if not h.linear and _alias(h, e, ax0, ax1, ay):
                 continue
             out[cnt] = e.j
             cnt += _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed)
         return cnt
     for k in range(h.start[b0], kend):
         e = &h.ent[k]
-        if e.cy != ay or e.cx < ax0 or e.cx > ax1:
+        if not h.linear and _alias(h, e, ax0, ax1, ay):
             continue
         if not _accept(e, i, xi, yi, ri, H, extra, mode, half, periodic, Lx, Ly, fixed):
             continue
@@ -715,7 +723,9 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
     nl.nchunks = NLCHUNKS
     nl.cbuf = <int32_t**>calloc(NLCHUNKS, sizeof(int32_t*))
     nl.ccap = <int64_t*>calloc(NLCHUNKS, sizeof(int64_t))
-    if nl.start == NULL or nl.xref == NULL or nl.cbuf == NULL or nl.ccap == NULL:
+    nl.rbeg = <int64_t*>calloc(NLCHUNKS + 1, sizeof(int64_t))   # no room yet: all overflow
+    if (nl.start == NULL or nl.xref == NULL or nl.cbuf == NULL or nl.ccap == NULL
+            or nl.rbeg == NULL):
         return PYC_ENOMEM
     nl.start[0] = 0
     return PYC_OK
@@ -726,8 +736,8 @@ cdef void nlist_free(NList *nl) noexcept nogil:
     if nl.cbuf != NULL:
         for c in range(nl.nchunks):
             free(nl.cbuf[c])
-    free(nl.cbuf); free(nl.ccap)
-    nl.cbuf = NULL; nl.ccap = NULL
+    free(nl.cbuf); free(nl.ccap); free(nl.rbeg)
+    nl.cbuf = NULL; nl.ccap = NULL; nl.rbeg = NULL
     free(nl.start); free(nl.idx); free(nl.xref)
     nl.start = NULL; nl.idx = NULL; nl.xref = NULL
     nl.capacity = 0
@@ -748,44 +758,64 @@ cdef int _grow(NList *nl, int c, int64_t need) noexcept nogil:
 
 
 cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t hi,
-                      int64_t *total) noexcept nogil:
-    """Rows lo..hi-1 into chunk c's buffer with one search per row; a row that
-    does not fit grows the buffer and is searched again.  Row lengths go to
-    nl.start[i + 1], their sum to total."""
-    cdef int64_t i, used = 0, cnt, room
+                      int64_t *inreg, int64_t *total) noexcept nogil:
+    """Rows lo..hi-1, one search per row, into chunk c's region of idx; once a
+    row does not fit there, it and the rows after it go to the chunk's overflow
+    buffer (which grows; a row that does not fit is searched again).  Row
+    lengths go to nl.start[i + 1]; the rows kept in the region to inreg, all of
+    them to total."""
+    cdef int64_t i, used = 0, over = 0, cnt, room
+    cdef int32_t *out
+    cdef int32_t *reg = nl.idx + nl.rbeg[c] if nl.idx != NULL else NULL
+    cdef int64_t regcap = nl.rbeg[c + 1] - nl.rbeg[c]
+    cdef int in_region = reg != NULL
     # no fixed disc: no test for pairs of them
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
     for i in range(lo, hi):
-        if _grow(nl, c, used + 64) != PYC_OK:
-            return PYC_ENOMEM
-        room = nl.ccap[c] - used
-        cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
-                          fixed, nl.cbuf[c] + used, room)
-        if cnt > room:
-            if _grow(nl, c, used + cnt) != PYC_OK:
+        if in_region:
+            out = reg + used
+            room = regcap - used
+        else:
+            if _grow(nl, c, over + 64) != PYC_OK:
                 return PYC_ENOMEM
+            out = nl.cbuf[c] + over
+            room = nl.ccap[c] - over
+        cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
+                          fixed, out, room)
+        if cnt > room:
+            if in_region:
+                in_region = 0       # this row and the rest of the chunk: overflow
+            if _grow(nl, c, over + cnt) != PYC_OK:
+                return PYC_ENOMEM
+            out = nl.cbuf[c] + over
             _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
-                        fixed, nl.cbuf[c] + used, cnt)
-        sort_row_by_ids(nl.cbuf[c] + used, cnt, s.ids)
+                        fixed, out, cnt)
+        sort_row_by_ids(out, cnt, s.ids)
         nl.start[i + 1] = cnt
-        used += cnt
-    total[0] = used
+        if in_region:
+            used += cnt
+        else:
+            over += cnt
+    inreg[0] = used
+    total[0] = used + over
     return PYC_OK
 
 
 cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil:
     """Rebuild the full neighbour list of s from its positions (hash first).
 
-    One search per candidate: consecutive rows are written into per-chunk
-    buffers (which grow, never truncate); a scan of the row lengths gives the
-    CSR offsets and each chunk is copied into place with one memcpy."""
-    cdef int64_t n = s.n, i, total, lo, hi, per
-    cdef int64_t newcap
-    cdef void *p
+    One search per candidate: chunks of consecutive rows are searched in
+    parallel into their regions of idx (see NList), which are then slid down
+    into place, in order (each moves towards the front: no overlap is lost);
+    a scan of the row lengths gives the CSR offsets.  When a chunk overflowed,
+    the list moves into a new array whose regions are re-planned from this
+    build's chunk sizes (buffers grow, never truncate)."""
+    cdef int64_t n = s.n, total, per
     cdef int c, err
-    cdef int bad = 0
+    cdef int bad = 0, overflow = 0
     cdef int nch = nl.nchunks
     cdef int64_t ctot[NLCHUNKS]
+    cdef int64_t creg[NLCHUNKS]
     cdef int64_t coff[NLCHUNKS]
     cdef double t0 = omp_get_wtime(), t1
     # invalid until complete: a failure half way must not leave a list in use
@@ -800,7 +830,7 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='dynamic'):
         # an OR-reduction: a failure in any chunk, on any thread, is seen
         bad |= _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n),
-                            &ctot[c]) != PYC_OK
+                            &creg[c], &ctot[c]) != PYC_OK
     if bad:
         return PYC_ENOMEM
     # chunk offsets (serial, nch of them); rows are scanned within each chunk below
@@ -808,33 +838,73 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     for c in range(nch):
         coff[c] = total
         total += ctot[c]
-    if total > nl.capacity:
-        newcap = total + total // 4 + 64
-        p = realloc(nl.idx, newcap * sizeof(int32_t))
-        if p == NULL:
-            return PYC_ENOMEM
-        nl.idx = <int32_t*>p
-        nl.capacity = newcap
+        overflow = overflow or ctot[c] > creg[c]
+    if overflow:
+        err = _replan(nl, s, per, creg, ctot, coff, total, nthreads)
+        if err != PYC_OK:
+            return err
+    else:
+        for c in range(nch):
+            if coff[c] < nl.rbeg[c] and ctot[c] > 0:
+                memmove(nl.idx + coff[c], nl.idx + nl.rbeg[c], ctot[c] * sizeof(int32_t))
     nl.start[0] = 0
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='static'):
-        _place_chunk(nl, s, min(c * per, n), min((c + 1) * per, n), c, coff[c], ctot[c])
+        _place_chunk(nl, s, min(c * per, n), min((c + 1) * per, n), coff[c])
     nl.valid = 1
     nl.builds += 1
     nl.t_search += omp_get_wtime() - t1
     return PYC_OK
 
 
-cdef inline void _place_chunk(NList *nl, const System *s, int64_t lo, int64_t hi, int c,
-                              int64_t off, int64_t cnt) noexcept nogil:
-    """Chunk c's rows into the CSR at off: row lengths -> offsets (integer
-    sums: the same for any split), the indices, and the reference positions."""
+cdef int _replan(NList *nl, const System *s, int64_t per, const int64_t *creg,
+                 const int64_t *ctot, const int64_t *coff, int64_t total,
+                 int nthreads) noexcept nogil:
+    """A chunk outgrew its region: copy every chunk (region part, then overflow
+    part) to coff[c] of a new array, free the overflow buffers, and give each
+    chunk a region of its size now plus 1/8 and 64 (the list changes a little
+    from build to build; a larger automatic skin makes it longer)."""
+    cdef int nch = nl.nchunks
+    cdef int c
+    cdef int64_t newcap = 0, pos = 0
+    cdef int64_t room[NLCHUNKS]
+    cdef int32_t *idx
+    for c in range(nch):
+        room[c] = ctot[c] + ctot[c] // 8 + 64
+        newcap += room[c]
+    if newcap < nl.capacity:
+        room[nch - 1] += nl.capacity - newcap   # never shrink: the rest to the last chunk
+        newcap = nl.capacity
+    idx = <int32_t*>malloc(newcap * sizeof(int32_t))
+    if idx == NULL:
+        return PYC_ENOMEM
+    for c in prange(nch, nogil=True, num_threads=nthreads, schedule='static'):
+        if creg[c] > 0:
+            memcpy(idx + coff[c], nl.idx + nl.rbeg[c], creg[c] * sizeof(int32_t))
+        if ctot[c] > creg[c]:
+            memcpy(idx + coff[c] + creg[c], nl.cbuf[c], (ctot[c] - creg[c]) * sizeof(int32_t))
+    free(nl.idx)
+    nl.idx = idx
+    nl.capacity = newcap
+    for c in range(nch):
+        free(nl.cbuf[c])
+        nl.cbuf[c] = NULL
+        nl.ccap[c] = 0
+        nl.rbeg[c] = pos
+        pos += room[c]
+    nl.rbeg[nch] = pos
+    return PYC_OK
+
+
+cdef inline void _place_chunk(NList *nl, const System *s, int64_t lo, int64_t hi,
+                              int64_t off) noexcept nogil:
+    """Chunk c's row lengths -> CSR offsets from off (integer sums: the same
+    for any split), and its reference positions."""
     cdef int64_t i, run = off
     if hi <= lo:
         return
     for i in range(lo, hi):
         run += nl.start[i + 1]
         nl.start[i + 1] = run
-    memcpy(nl.idx + off, nl.cbuf[c], cnt * sizeof(int32_t))
     memcpy(nl.xref + 2 * lo, s.x + 2 * lo, 2 * (hi - lo) * sizeof(double))
 
 

@@ -51,11 +51,13 @@ ctypedef struct System:
 
 
 ctypedef struct Entry:
-    # one hashed disc, packed so that a candidate costs one cache line, not five
+    # one hashed disc, packed so that a candidate costs half a cache line, not
+    # four lines of x, r and the index.  Its cell is not stored: the alias test
+    # of a Teschner table recomputes it from x, y with the formula that hashed
+    # it (the same bits), and a row-major table has no aliases.
     double x, y, r
     int32_t j               # global (memory) index of the disc
     int32_t pad
-    int64_t cx, cy          # its cell: entries of another cell in the bucket are aliases
 
 
 ctypedef struct Hash:
@@ -110,10 +112,16 @@ ctypedef struct NList:
     double *xref            # (n, 2) positions at the last build
     int valid
     int64_t builds
-    # per-chunk row buffers of the single-pass build (chunks of consecutive rows)
     double t_hash, t_search, t_check     # seconds: grid builds, row searches + CSR, rebuild checks
+    # The single-pass build searches chunks of consecutive rows in parallel,
+    # chunk c straight into its region idx[rbeg[c]:rbeg[c+1]] (sized from the
+    # last build, with slack); the chunks are then slid down into one CSR.  A
+    # chunk that outgrows its region goes on in its own overflow buffer, and
+    # that build moves the list into a new, re-planned array: the list is held
+    # once, not once per chunk and again as the CSR.
     int nchunks
-    int32_t **cbuf
+    int64_t *rbeg           # (nchunks + 1) region starts in idx
+    int32_t **cbuf          # overflow buffers (NULL unless a chunk outgrew its region)
     int64_t *ccap
 
 
