@@ -750,4 +750,7 @@ cdef class Engine:
                 "hash": self.nl.t_hash, "search": self.nl.t_search, "check": self.nl.t_check,
                 "reorder": self.t_reorder,
                 "builds": self.nl.builds, "force_evals": self.force_evals,
-                "reorders": self.reorders, "skin": self.skin}
+                "reorders": self.reorders, "skin": self.skin,
+                # neighbour entries in the list now, and the array's room for them
+                "list_entries": self.nl.start[self.s.n] if self.nl.valid else 0,
+                "list_capacity": self.nl.capacity}

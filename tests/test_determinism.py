@@ -195,3 +195,32 @@ def test_nan_state_is_reported_after_a_blowup():
     assert not np.isfinite(sim.positions[0]).all()
     with pytest.raises(FloatingPointError):
         sim.energy()
+
+
+def test_list_outgrowing_its_regions_is_bitwise_identical():
+    """The list is built in place, each chunk of rows into a region sized from
+    the last build; a skin raised mid-run makes every chunk outgrow its region
+    (overflow buffers, then a re-planned array) and lowering it again slides
+    short chunks down.  Neither may change a bit."""
+    scene = gas_scene(2000, seed=5)
+    d_default, _ = trajectory_digest(scene, 2)
+    sim = pc.Simulation(scene, threads=3, skin=0.02)
+    h = hashlib.sha256()
+    skins = [0.02, 0.9 * scene.max_reach, 0.1, 0.7 * scene.max_reach]
+    caps = []
+    for block, skin in enumerate(skins):
+        sim._engine.set_skin(skin)
+        sim._engine.invalidate()
+        sim.step(50)
+        t = sim.timers()
+        assert 0 < t["list_entries"] <= t["list_capacity"]
+        caps.append(t["list_capacity"])
+        e = sim.energy()
+        h.update(sim.positions.tobytes())
+        h.update(sim.velocities.tobytes())
+        h.update(np.array([e.kinetic, e.potential, e.contacts, e.max_overlap]).tobytes())
+        h.update(sim.contacts().tobytes())
+    assert h.hexdigest() == d_default
+    # the large skin outgrew the regions (a new, larger array); the small one
+    # after it fitted in place (the array never shrinks)
+    assert caps[1] > 2 * caps[0] and caps[2] == caps[1] and caps[3] == caps[1]
