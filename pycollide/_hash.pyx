@@ -715,6 +715,7 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
     nl.idx = NULL
     nl.valid = 0
     nl.builds = 0
+    nl.kept = 0
     nl.skin = 0.0
     nl.t_hash = nl.t_search = nl.t_check = 0.0
     # zeroed: a list that was never built has empty rows (used when there are no contacts)
@@ -922,6 +923,85 @@ cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil:
         flag |= moved_too_far(s.x, nl.xref, i, lim2, s.periodic, s.Lx, s.Ly)
     nl.t_check += omp_get_wtime() - t0
     return flag != 0
+
+
+cdef enum:
+    MOVER_ROOM = 512    # candidates of one mover checked on the stack (more: rebuild)
+
+
+cdef inline int _row_has(const NList *nl, int64_t i, int64_t j) noexcept nogil:
+    cdef int64_t k
+    for k in range(nl.start[i], nl.start[i + 1]):
+        if nl.idx[k] == j:
+            return 1
+    return 0
+
+
+cdef inline int _mover_uncovered(const NList *nl, const Grid *g, const System *s, int64_t i,
+                                 double lim2, double far2,
+                                 const unsigned char *fixed) noexcept nogil:
+    """1 when particle i may have a partner in reach that its row lacks (then
+    the list must be rebuilt); 0 when i has not moved more than skin/2, or every
+    disc now in reach of i is in its row.
+
+    Candidates are searched in the list's own grid (positions at the build)
+    around where i is now, with the build's margin (reach + skin): a disc j
+    within reach of i now is within reach + d_j <= reach + skin of i of its
+    build position when d_j <= skin (a disc past skin fails the whole test by itself), so the
+    search finds it.  Each candidate within reach now (a hair more, to be safe)
+    must be in row i."""
+    cdef int32_t buf[MOVER_ROOM]
+    cdef int64_t cnt, k, j
+    cdef double dx, dy, reach
+    if not moved_too_far(s.x, nl.xref, i, lim2, s.periodic, s.Lx, s.Ly):
+        return 0
+    if moved_too_far(s.x, nl.xref, i, far2, s.periodic, s.Lx, s.Ly):
+        return 1
+    cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
+                      fixed, buf, MOVER_ROOM)
+    if cnt > MOVER_ROOM:
+        return 1
+    for k in range(cnt):
+        j = buf[k]
+        dx = s.x[2 * i] - s.x[2 * j]
+        dy = s.x[2 * i + 1] - s.x[2 * j + 1]
+        if s.periodic:
+            dx = min_image(dx, s.Lx)
+            dy = min_image(dy, s.Ly)
+        reach = s.r[i] + s.r[j] + s.H
+        if not (dx * dx + dy * dy > reach * reach * (1.0 + 1e-9)) and not _row_has(nl, i, j):
+            return 1
+    return 0
+
+
+cdef int nlist_covers_movers(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil:
+    """Some particle moved more than skin/2 since the build (the Verlet
+    trigger), yet the list may still be complete: a pair can only be missing if
+    one of its discs moved more than skin/2 (a "mover").  Returns 1 (no rebuild
+    needed) when no particle moved more than skin and every mover's row holds
+    every disc now in its reach; 0 otherwise.
+
+    One pass over the particles; a search only for the movers, which are few
+    when the trigger has just fired (the fastest tail of the velocity
+    distribution).  The answer is an OR over particles: the same for any
+    thread count.  It changes only when the list is rebuilt, never what the
+    forces are (rows hold every pair in reach either way), so results stay
+    bitwise those of a list rebuilt every step."""
+    cdef int64_t i
+    cdef int bad = 0
+    cdef double lim2, far2, t0
+    cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
+    if not nl.valid or not (nl.skin > 0.0):
+        return 0
+    t0 = omp_get_wtime()
+    lim2 = rebuild_lim2(nl.skin)
+    far2 = 4.0 * lim2           # skin, a little less
+    # (any disc past skin voids the movers' searches: it fails the whole test anyway)
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='dynamic', chunksize=4096):
+        bad |= _mover_uncovered(nl, g, s, i, lim2, far2, fixed)
+    nl.t_check += omp_get_wtime() - t0
+    nl.kept += bad == 0
+    return bad == 0
 
 
 def _error_message(int code):

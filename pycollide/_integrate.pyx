@@ -28,7 +28,8 @@ from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
                        kick_velocity, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
-                     nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, grid_snapshot)
+                     nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_covers_movers,
+                     grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        contact_fill)
@@ -383,6 +384,9 @@ cdef class Engine:
         self.auto_skin = 0
         self.skin = skin
         self.nl.skin = skin
+        # the list (and its rebuild checks) must have been built with this skin
+        self.nl.valid = 0
+        self.moved_known = 0
         self.nl.valid = 0
 
     cdef int _ensure_list(self) noexcept nogil:
@@ -396,6 +400,9 @@ cdef class Engine:
             rebuild = self.moved        # found by the last drift pass
         else:
             rebuild = nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff)
+        if rebuild and self.nl.valid:
+            # the few discs past skin/2 may not have met anyone new yet
+            rebuild = not nlist_covers_movers(&self.nl, &self.g, &self.s, self.nt_eff)
         if rebuild:
             if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
                 self._tune_skin()
@@ -750,6 +757,7 @@ cdef class Engine:
                 "hash": self.nl.t_hash, "search": self.nl.t_search, "check": self.nl.t_check,
                 "reorder": self.t_reorder,
                 "builds": self.nl.builds, "force_evals": self.force_evals,
+                "kept": self.nl.kept,
                 "reorders": self.reorders, "skin": self.skin,
                 # neighbour entries in the list now, and the array's room for them
                 "list_entries": self.nl.start[self.s.n] if self.nl.valid else 0,

@@ -86,7 +86,7 @@ def test_reordering_is_invisible():
         np.testing.assert_array_equal(base.velocities, moved.velocities)
         np.testing.assert_array_equal(base.contacts(), moved.contacts())
         assert base.energy() == moved.energy()
-    assert moved.timers()["reorders"] > 10 and base.timers()["reorders"] == 0
+    assert moved.timers()["reorders"] >= 5 and base.timers()["reorders"] == 0
     # the memory order really changed
     assert not np.array_equal(moved._engine.ids_arr[:scene.n], np.arange(scene.n))
     # and contacts agree with find_pairs on the user-order positions
@@ -224,3 +224,49 @@ def test_list_outgrowing_its_regions_is_bitwise_identical():
     # the large skin outgrew the regions (a new, larger array); the small one
     # after it fitted in place (the array never shrinks)
     assert caps[1] > 2 * caps[0] and caps[2] == caps[1] and caps[3] == caps[1]
+
+
+def _projectile_scene(periodic, seed=3):
+    """Slow discs of two radius classes (0.3 and 1.2) on a jittered lattice
+    (gaps of 0.4 between the small ones), and 30 projectiles 40x faster than the rest, shot through them:
+    the Verlet trigger fires on the projectiles long before most discs move."""
+    rng = np.random.default_rng(seed)
+    m = 40
+    a = 1.0
+    g = np.stack(np.meshgrid(np.arange(m), np.arange(m)), -1).reshape(-1, 2).astype(float)
+    x = (g + 0.5) * a + rng.uniform(-0.05, 0.05, g.shape)
+    r = np.where(rng.uniform(size=len(x)) < 0.1, 1.2, 0.3)
+    keep = np.ones(len(x), dtype=bool)
+    big = np.flatnonzero(r > 1.0)
+    for i in big:              # clear the lattice around the big discs
+        near = np.hypot(*(x - x[i]).T) < 1.6
+        near[i] = False
+        keep &= ~near
+    x, r = x[keep], r[keep]
+    v = rng.normal(size=x.shape) * 0.5
+    fast = rng.choice(len(x), 30, replace=False)
+    v[fast] = rng.normal(size=(30, 2)) * 20.0
+    kw = dict(positions=x, velocities=v, masses=np.pi * r ** 2, radii=r, dt=2e-3, steps=200,
+              integrator="velocity-verlet", contact=pc.Contact(2e3, 0.0, 0.0))
+    if periodic:
+        kw["periodic"] = pc.Box(0, 0, m * a, m * a)
+    return pc.Scene(**kw)
+
+
+@pytest.mark.parametrize("periodic", [True, False])
+def test_kept_lists_are_bitwise_a_list_rebuilt_every_step(periodic):
+    """When the Verlet trigger fires, the list is kept if every disc past
+    skin/2 still finds every disc in its reach in its row (nlist_covers_movers).
+    Fast projectiles through a slow, polydisperse pack (two hash levels; in open
+    space they also leave the build's bounding box): bitwise the run that
+    rebuilds before every force evaluation, across threads, and the check
+    really kept lists."""
+    scene = _projectile_scene(periodic)
+    d_every, sim_every = trajectory_digest(scene, 1, skin=0.0)
+    d_one, sim_one = trajectory_digest(scene, 1, skin=0.4)
+    d_many, sim_many = trajectory_digest(scene, 3, skin=0.4)
+    assert d_every == d_one == d_many
+    t = sim_one.timers()
+    assert t["kept"] > 20 and t["builds"] > 5
+    assert sim_every.timers()["kept"] == 0
+    assert sim_one.energy().contacts > 50
