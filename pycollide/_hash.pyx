@@ -927,6 +927,7 @@ cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil:
 
 cdef enum:
     MOVER_ROOM = 512    # candidates of one mover checked on the stack (more: rebuild)
+    MOVER_SHARE = 256   # more movers than n / MOVER_SHARE (+ 8): rebuild instead
 
 
 cdef inline int _row_has(const NList *nl, int64_t i, int64_t j) noexcept nogil:
@@ -938,8 +939,7 @@ cdef inline int _row_has(const NList *nl, int64_t i, int64_t j) noexcept nogil:
 
 
 cdef inline int _mover_uncovered(const NList *nl, const Grid *g, const System *s, int64_t i,
-                                 double lim2, double far2,
-                                 const unsigned char *fixed) noexcept nogil:
+                                 double lim2, const unsigned char *fixed) noexcept nogil:
     """1 when particle i may have a partner in reach that its row lacks (then
     the list must be rebuilt); 0 when i has not moved more than skin/2, or every
     disc now in reach of i is in its row.
@@ -947,7 +947,7 @@ cdef inline int _mover_uncovered(const NList *nl, const Grid *g, const System *s
     Candidates are searched in the list's own grid (positions at the build)
     around where i is now, with the build's margin (reach + skin): a disc j
     within reach of i now is within reach + d_j <= reach + skin of i of its
-    build position when d_j <= skin (a disc past skin fails the whole test by itself), so the
+    build position when d_j <= skin (the caller has checked that for every j), so the
     search finds it.  Each candidate within reach now (a hair more, to be safe)
     must be in row i."""
     cdef int32_t buf[MOVER_ROOM]
@@ -955,8 +955,6 @@ cdef inline int _mover_uncovered(const NList *nl, const Grid *g, const System *s
     cdef double dx, dy, reach
     if not moved_too_far(s.x, nl.xref, i, lim2, s.periodic, s.Lx, s.Ly):
         return 0
-    if moved_too_far(s.x, nl.xref, i, far2, s.periodic, s.Lx, s.Ly):
-        return 1
     cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
                       fixed, buf, MOVER_ROOM)
     if cnt > MOVER_ROOM:
@@ -981,13 +979,15 @@ cdef int nlist_covers_movers(NList *nl, Grid *g, System *s, int nthreads) noexce
     needed) when no particle moved more than skin and every mover's row holds
     every disc now in its reach; 0 otherwise.
 
-    One pass over the particles; a search only for the movers, which are few
-    when the trigger has just fired (the fastest tail of the velocity
-    distribution).  The answer is an OR over particles: the same for any
+    A pass that counts the movers (and finds any disc past skin), then one
+    that searches for the movers only -- when they are few, as they are when
+    the trigger has just fired (the fastest tail of the velocity
+    distribution); more than n / MOVER_SHARE of them and a rebuild is
+    cheaper.  Both answers are exact integer reductions: the same for any
     thread count.  It changes only when the list is rebuilt, never what the
     forces are (rows hold every pair in reach either way), so results stay
     bitwise those of a list rebuilt every step."""
-    cdef int64_t i
+    cdef int64_t i, movers = 0
     cdef int bad = 0
     cdef double lim2, far2, t0
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
@@ -996,9 +996,38 @@ cdef int nlist_covers_movers(NList *nl, Grid *g, System *s, int nthreads) noexce
     t0 = omp_get_wtime()
     lim2 = rebuild_lim2(nl.skin)
     far2 = 4.0 * lim2           # skin, a little less
-    # (any disc past skin voids the movers' searches: it fails the whole test anyway)
-    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='dynamic', chunksize=4096):
-        bad |= _mover_uncovered(nl, g, s, i, lim2, far2, fixed)
+    # first count the movers: a search each costs about what rebuilding a row
+    # does, so once they are more than 1/MOVER_SHARE of the discs a rebuild is
+    # the cheaper answer (a choice of speed only; integer sums are exact)
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+        movers += moved_too_far(s.x, nl.xref, i, lim2, s.periodic, s.Lx, s.Ly)
+        bad |= moved_too_far(s.x, nl.xref, i, far2, s.periodic, s.Lx, s.Ly)
+    if not bad and movers <= s.n // MOVER_SHARE + 8:
+        for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='dynamic',
+                        chunksize=4096):
+            bad |= _mover_uncovered(nl, g, s, i, lim2, fixed)
+    else:
+        bad = 1
+    nl.t_check += omp_get_wtime() - t0
+    nl.kept += bad == 0
+    return bad == 0
+
+
+cdef int nlist_check_movers(NList *nl, Grid *g, System *s, const int32_t *movers,
+                            int64_t nmov, int nthreads) noexcept nogil:
+    """nlist_covers_movers for a drift pass that has already listed the movers
+    (every disc past skin/2, none past skin): 1 when all their rows hold every
+    disc in their reach.  Only the movers are visited."""
+    cdef int64_t k
+    cdef int bad = 0
+    cdef double lim2, t0
+    cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
+    if not nl.valid or not (nl.skin > 0.0):
+        return 0
+    t0 = omp_get_wtime()
+    lim2 = rebuild_lim2(nl.skin)
+    for k in prange(nmov, nogil=True, num_threads=nthreads, schedule='dynamic', chunksize=16):
+        bad |= _mover_uncovered(nl, g, s, movers[k], lim2, fixed)
     nl.t_check += omp_get_wtime() - t0
     nl.kept += bad == 0
     return bad == 0

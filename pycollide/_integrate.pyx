@@ -29,6 +29,7 @@ from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL
                        kick_velocity, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_covers_movers,
+                     nlist_check_movers,
                      grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
@@ -56,6 +57,7 @@ cdef enum:
     BAD_TUNNEL = 1       # moved more than a periodic box length in one step
     BAD_NONFINITE = 2    # NaN or inf in x or v
     MOVED = 4            # (not bad) some particle moved more than skin/2 since the list build
+    FAR = 8              # (not bad) some particle moved more than skin since the list build
     BAD_ANY = 3
 
 
@@ -64,12 +66,23 @@ ctypedef struct Drift:
     # (LAMMPS `neigh_modify check yes`, without a pass of its own)
     const double *xref   # positions at the last list build (NULL: no check)
     double lim2          # (skin/2)^2, a little less
+    double far2          # skin^2, a little less
+    # the discs past skin/2 ("movers", for nlist_check_movers): their count,
+    # and the first cap of them in any order (more than cap: rebuild anyway)
+    long long *nmov
+    int32_t *movers
+    int64_t cap
+
+
+cdef extern from "_select.h" nogil:
+    long long pyc_fetch_add(long long *p, long long v)
 
 
 cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
     """After a drift: flag non-finite state, wrap into the periodic box, and
     flag a displacement of more than skin/2 since the list build (MOVED)."""
     cdef int bad = 0
+    cdef long long k
     if not (isfinite(s.x[2 * i]) and isfinite(s.x[2 * i + 1])
             and isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])):
         return BAD_NONFINITE | MOVED    # a NaN position also forces a rebuild (which reports it)
@@ -78,6 +91,11 @@ cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
     # nlist_needs_rebuild's test, on the wrapped x
     if dr.xref != NULL and moved_too_far(s.x, dr.xref, i, dr.lim2, s.periodic, s.Lx, s.Ly):
         bad = bad | MOVED
+        k = pyc_fetch_add(dr.nmov, 1)
+        if k < dr.cap:
+            dr.movers[k] = <int32_t>i
+        if moved_too_far(s.x, dr.xref, i, dr.far2, s.periodic, s.Lx, s.Ly):
+            bad = bad | FAR
     return bad
 
 
@@ -208,6 +226,12 @@ cdef class Engine:
     cdef int kick_ok        # every half kick with the current f is finite (see _forces)
     cdef int moved_known    # moved holds the rebuild check for the current x (from a drift)
     cdef int moved
+    cdef int moved_far      # with moved: some particle moved more than skin
+    cdef long long nmov     # with moved: how many moved more than skin/2 ...
+    cdef long long nmov_pass
+    cdef int32_t *movers    # ... and (up to movers_cap of) which
+    cdef int64_t movers_cap
+    cdef object _movers_arr
     cdef int vel_dependent
     cdef int has_forces
     cdef int bad
@@ -273,6 +297,12 @@ cdef class Engine:
         self._lvl = lvl if n > 0 else np.zeros(1, dtype=np.uint8)
         cdef unsigned char[::1] lvv = self._lvl
         self._scratch_i = np.zeros(max(n, 1), dtype=np.int32)
+        # more movers than this and the list is rebuilt: each costs a search,
+        # a rebuild costs about n of them (and random accesses cost more)
+        self.movers_cap = n // 256 + 8
+        self._movers_arr = np.zeros(self.movers_cap, dtype=np.int32)
+        cdef int32_t[::1] mov_buf = self._movers_arr
+        self.movers = &mov_buf[0]
         cdef int32_t[::1] siv = self._scratch_i
         self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, siv, imgv)
         self.s.img = &imgv[0, 0]
@@ -398,11 +428,14 @@ cdef class Engine:
         cdef int rebuild
         if self.nl.valid and self.moved_known:
             rebuild = self.moved        # found by the last drift pass
+            if rebuild and not self.moved_far and self.nmov <= self.movers_cap:
+                # the few discs past skin/2 may not have met anyone new yet
+                rebuild = not nlist_check_movers(&self.nl, &self.g, &self.s, self.movers,
+                                                 self.nmov, self.nt_eff)
         else:
             rebuild = nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff)
-        if rebuild and self.nl.valid:
-            # the few discs past skin/2 may not have met anyone new yet
-            rebuild = not nlist_covers_movers(&self.nl, &self.g, &self.s, self.nt_eff)
+            if rebuild and self.nl.valid:
+                rebuild = not nlist_covers_movers(&self.nl, &self.g, &self.s, self.nt_eff)
         if rebuild:
             if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
                 self._tune_skin()
@@ -538,12 +571,21 @@ cdef class Engine:
         return PYC_OK
 
     cdef void _drift_setup(self, Drift *dr) noexcept nogil:
+        # (a pass's own counter: a setup that no pass follows -- the top of a
+        # velocity-Verlet step opened by the fused pass -- must not clear the
+        # count of the state the rebuild check is about)
+        dr.nmov = &self.nmov_pass
+        dr.movers = self.movers
+        dr.cap = self.movers_cap
+        self.nmov_pass = 0
         if self.s.has_contact and self.nl.valid:
             dr.xref = self.nl.xref
             dr.lim2 = rebuild_lim2(self.nl.skin)
+            dr.far2 = 4.0 * dr.lim2
         else:
             dr.xref = NULL
             dr.lim2 = 0.0
+            dr.far2 = 0.0
 
     cdef int _drift_done(self, int bad, const Drift *dr) noexcept nogil:
         """Record the rebuild check of a drift pass; return the bad bits."""
@@ -552,6 +594,8 @@ cdef class Engine:
             self.moved_known = 0
         elif dr.xref != NULL:
             self.moved = (bad & MOVED) != 0
+            self.moved_far = (bad & FAR) != 0
+            self.nmov = self.nmov_pass
             self.moved_known = 1
         else:
             self.moved_known = 0

@@ -13,4 +13,10 @@ static inline double pyc_positive_part(double a) {
 #else
 static inline double pyc_positive_part(double a) { return a > 0.0 ? a : 0.0; }
 #endif
+
+/* The next free slot of a shared list (relaxed: only the count matters, and
+ * the set of indices written, never their order). */
+static inline long long pyc_fetch_add(long long *p, long long v) {
+    return __atomic_fetch_add(p, v, __ATOMIC_RELAXED);
+}
 #endif
