@@ -19,7 +19,6 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil
 cdef void nlist_free(NList *nl) noexcept nogil
 cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
 cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil
-cdef int nlist_covers_movers(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
 cdef int nlist_check_movers(NList *nl, Grid *g, System *s, const int32_t *movers,
                             int64_t nmov, int nthreads) noexcept nogil
 cdef object hash_snapshot(Hash *h, const double *x)

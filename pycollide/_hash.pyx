@@ -927,7 +927,6 @@ cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil:
 
 cdef enum:
     MOVER_ROOM = 512    # candidates of one mover checked on the stack (more: rebuild)
-    MOVER_SHARE = 256   # more movers than n / MOVER_SHARE (+ 8): rebuild instead
 
 
 cdef inline int _row_has(const NList *nl, int64_t i, int64_t j) noexcept nogil:
@@ -972,52 +971,20 @@ cdef inline int _mover_uncovered(const NList *nl, const Grid *g, const System *s
     return 0
 
 
-cdef int nlist_covers_movers(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil:
-    """Some particle moved more than skin/2 since the build (the Verlet
-    trigger), yet the list may still be complete: a pair can only be missing if
-    one of its discs moved more than skin/2 (a "mover").  Returns 1 (no rebuild
-    needed) when no particle moved more than skin and every mover's row holds
-    every disc now in its reach; 0 otherwise.
-
-    A pass that counts the movers (and finds any disc past skin), then one
-    that searches for the movers only -- when they are few, as they are when
-    the trigger has just fired (the fastest tail of the velocity
-    distribution); more than n / MOVER_SHARE of them and a rebuild is
-    cheaper.  Both answers are exact integer reductions: the same for any
-    thread count.  It changes only when the list is rebuilt, never what the
-    forces are (rows hold every pair in reach either way), so results stay
-    bitwise those of a list rebuilt every step."""
-    cdef int64_t i, movers = 0
-    cdef int bad = 0
-    cdef double lim2, far2, t0
-    cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
-    if not nl.valid or not (nl.skin > 0.0):
-        return 0
-    t0 = omp_get_wtime()
-    lim2 = rebuild_lim2(nl.skin)
-    far2 = 4.0 * lim2           # skin, a little less
-    # first count the movers: a search each costs about what rebuilding a row
-    # does, so once they are more than 1/MOVER_SHARE of the discs a rebuild is
-    # the cheaper answer (a choice of speed only; integer sums are exact)
-    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
-        movers += moved_too_far(s.x, nl.xref, i, lim2, s.periodic, s.Lx, s.Ly)
-        bad |= moved_too_far(s.x, nl.xref, i, far2, s.periodic, s.Lx, s.Ly)
-    if not bad and movers <= s.n // MOVER_SHARE + 8:
-        for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='dynamic',
-                        chunksize=4096):
-            bad |= _mover_uncovered(nl, g, s, i, lim2, fixed)
-    else:
-        bad = 1
-    nl.t_check += omp_get_wtime() - t0
-    nl.kept += bad == 0
-    return bad == 0
-
-
 cdef int nlist_check_movers(NList *nl, Grid *g, System *s, const int32_t *movers,
                             int64_t nmov, int nthreads) noexcept nogil:
-    """nlist_covers_movers for a drift pass that has already listed the movers
-    (every disc past skin/2, none past skin): 1 when all their rows hold every
-    disc in their reach.  Only the movers are visited."""
+    """Some particle moved more than skin/2 since the build (the Verlet
+    trigger), yet the list may still be complete: a pair can only be missing if
+    one of its discs moved more than skin/2 (a "mover").  The drift pass has
+    listed the movers (movers[0:nmov]) and found none past skin; returns 1 (no
+    rebuild needed) when every mover's row holds every disc now in its reach.
+
+    Only the movers are visited, and they are few when the trigger has just
+    fired (the fastest tail of the velocity distribution); the caller rebuilds
+    instead once they are many.  The answer is an OR over movers: the same for
+    any thread count and order.  It decides only when the list is rebuilt,
+    never what the forces are (rows hold every pair in reach either way), so
+    results stay bitwise those of a list rebuilt every step."""
     cdef int64_t k
     cdef int bad = 0
     cdef double lim2, t0

@@ -28,8 +28,7 @@ from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
                        kick_velocity, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
-                     nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_covers_movers,
-                     nlist_check_movers,
+                     nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
@@ -434,8 +433,6 @@ cdef class Engine:
                                                  self.nmov, self.nt_eff)
         else:
             rebuild = nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff)
-            if rebuild and self.nl.valid:
-                rebuild = not nlist_covers_movers(&self.nl, &self.g, &self.s, self.nt_eff)
         if rebuild:
             if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
                 self._tune_skin()

@@ -112,7 +112,7 @@ ctypedef struct NList:
     double *xref            # (n, 2) positions at the last build
     int valid
     int64_t builds
-    int64_t kept            # Verlet triggers that nlist_covers_movers answered: no rebuild
+    int64_t kept            # Verlet triggers that nlist_check_movers answered: no rebuild
     double t_hash, t_search, t_check     # seconds: grid builds, row searches + CSR, rebuild checks
     # The single-pass build searches chunks of consecutive rows in parallel,
     # chunk c straight into its region idx[rbeg[c]:rbeg[c+1]] (sized from the

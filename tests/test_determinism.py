@@ -256,7 +256,7 @@ def _projectile_scene(periodic, seed=3):
 @pytest.mark.parametrize("periodic", [True, False])
 def test_kept_lists_are_bitwise_a_list_rebuilt_every_step(periodic):
     """When the Verlet trigger fires, the list is kept if every disc past
-    skin/2 still finds every disc in its reach in its row (nlist_covers_movers).
+    skin/2 still finds every disc in its reach in its row (nlist_check_movers).
     Fast projectiles through a slow, polydisperse pack (two hash levels; in open
     space they also leave the build's bounding box): bitwise the run that
     rebuilds before every force evaluation, across threads, and the check
@@ -270,3 +270,16 @@ def test_kept_lists_are_bitwise_a_list_rebuilt_every_step(periodic):
     assert t["kept"] > 20 and t["builds"] > 5
     assert sim_every.timers()["kept"] == 0
     assert sim_one.energy().contacts > 50
+
+
+def test_many_movers_rebuild_instead():
+    """More movers than the drift pass lists (n/256 + 8) and the list is
+    rebuilt, not checked: a lattice translating as one body moves every disc
+    past skin/2 in the same step.  Still bitwise the every-step rebuild."""
+    scene = gas_scene(3000, seed=2, overlaps=False, dt=5e-3)
+    scene.velocities[:] = [3.0, 1.0]
+    d_every, _ = trajectory_digest(scene, 2, skin=0.0, blocks=2)
+    d, sim = trajectory_digest(scene, 2, skin=0.3, blocks=2)
+    assert d == d_every
+    t = sim.timers()
+    assert t["builds"] > 5 and t["kept"] == 0
