@@ -552,8 +552,11 @@ PILE = ROOT / "examples" / "pile.txt"
 def test_cli_sigterm_keeps_a_verified_recording(tmp_path):
     out = tmp_path / "term.rrd"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([PKG_PARENT, os.environ.get("PYTHONPATH", "")]))
+    # Regression (flaky once the kernels got faster): the example's 20,000
+    # steps took 0.5 s, so the run could end before the signal came; 10^7
+    # steps cannot.
     proc = subprocess.Popen([sys.executable, "-m", "pycollide", "simulate", str(PILE), "--rrd", str(out),
-                             "--every", "100", "--quiet", "--threads", "1"],
+                             "--every", "100", "--quiet", "--threads", "1", "--steps", "10000000"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
                             env=env)
     try:
