@@ -121,6 +121,9 @@ def _vmhwm_kib() -> int:
 
 # the timers() entries that are seconds spent (the others are counts, or the skin)
 SECONDS_KEYS = ("list", "force", "integrate")
+# timers() entries that are seconds (shown with their share of the wall time);
+# the rest are counts or the skin
+TIME_KEYS = ("list", "force", "integrate", "hash", "search", "check", "reorder")
 # "auto" (pycollide's default) or a fixed skin; set by --pycollide-skin, passed to workers
 PYCOLLIDE_SKIN = os.environ.get("PYCOLLIDE_BENCH_SKIN", "auto")
 
@@ -603,8 +606,10 @@ def main(argv=None) -> int:
             row = [r["n"], r["threads"], r["steps"], f"{wall:.3f}"]
             for k in keys:
                 v = tm.get(k)
-                if isinstance(v, float):
+                if isinstance(v, float) and k in TIME_KEYS:
                     row.append(f"{v:.3f} ({100 * v / wall:.0f}%)")
+                elif isinstance(v, float):
+                    row.append(f"{v:.3f}")
                 else:
                     row.append("-" if v is None else str(v))
             row.append(f"{wall - secs:.3f} ({100 * (wall - secs) / wall:.0f}%)")
