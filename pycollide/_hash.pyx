@@ -784,8 +784,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
         cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
                           fixed, out, room)
         if cnt > room:
-            if in_region:
-                in_region = 0       # this row and the rest of the chunk: overflow
+            in_region = 0           # this row and the rest of the chunk: overflow
             if _grow(nl, c, over + cnt) != PYC_OK:
                 return PYC_ENOMEM
             out = nl.cbuf[c] + over
@@ -841,7 +840,7 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
         total += ctot[c]
         overflow = overflow or ctot[c] > creg[c]
     if overflow:
-        err = _replan(nl, s, per, creg, ctot, coff, total, nthreads)
+        err = _replan(nl, creg, ctot, coff, nthreads)
         if err != PYC_OK:
             return err
     else:
@@ -857,8 +856,7 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     return PYC_OK
 
 
-cdef int _replan(NList *nl, const System *s, int64_t per, const int64_t *creg,
-                 const int64_t *ctot, const int64_t *coff, int64_t total,
+cdef int _replan(NList *nl, const int64_t *creg, const int64_t *ctot, const int64_t *coff,
                  int nthreads) noexcept nogil:
     """A chunk outgrew its region: copy every chunk (region part, then overflow
     part) to coff[c] of a new array, free the overflow buffers, and give each
@@ -938,10 +936,9 @@ cdef inline int _row_has(const NList *nl, int64_t i, int64_t j) noexcept nogil:
 
 
 cdef inline int _mover_uncovered(const NList *nl, const Grid *g, const System *s, int64_t i,
-                                 double lim2, const unsigned char *fixed) noexcept nogil:
-    """1 when particle i may have a partner in reach that its row lacks (then
-    the list must be rebuilt); 0 when i has not moved more than skin/2, or every
-    disc now in reach of i is in its row.
+                                 const unsigned char *fixed) noexcept nogil:
+    """1 when mover i may have a partner in reach that its row lacks (then
+    the list must be rebuilt); 0 when every disc now in reach of i is in its row.
 
     Candidates are searched in the list's own grid (positions at the build)
     around where i is now, with the build's margin (reach + skin): a disc j
@@ -952,8 +949,6 @@ cdef inline int _mover_uncovered(const NList *nl, const Grid *g, const System *s
     cdef int32_t buf[MOVER_ROOM]
     cdef int64_t cnt, k, j
     cdef double dx, dy, reach
-    if not moved_too_far(s.x, nl.xref, i, lim2, s.periodic, s.Lx, s.Ly):
-        return 0
     cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
                       fixed, buf, MOVER_ROOM)
     if cnt > MOVER_ROOM:
@@ -987,14 +982,13 @@ cdef int nlist_check_movers(NList *nl, Grid *g, System *s, const int32_t *movers
     results stay bitwise those of a list rebuilt every step."""
     cdef int64_t k
     cdef int bad = 0
-    cdef double lim2, t0
+    cdef double t0
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
     if not nl.valid or not (nl.skin > 0.0):
         return 0
     t0 = omp_get_wtime()
-    lim2 = rebuild_lim2(nl.skin)
     for k in prange(nmov, nogil=True, num_threads=nthreads, schedule='dynamic', chunksize=16):
-        bad |= _mover_uncovered(nl, g, s, movers[k], lim2, fixed)
+        bad |= _mover_uncovered(nl, g, s, movers[k], fixed)
     nl.t_check += omp_get_wtime() - t0
     nl.kept += bad == 0
     return bad == 0

@@ -227,7 +227,6 @@ cdef class Engine:
     cdef int moved
     cdef int moved_far      # with moved: some particle moved more than skin
     cdef long long nmov     # with moved: how many moved more than skin/2 ...
-    cdef long long nmov_pass
     cdef int32_t *movers    # ... and (up to movers_cap of) which
     cdef int64_t movers_cap
     cdef object _movers_arr
@@ -413,9 +412,6 @@ cdef class Engine:
         self.auto_skin = 0
         self.skin = skin
         self.nl.skin = skin
-        # the list (and its rebuild checks) must have been built with this skin
-        self.nl.valid = 0
-        self.moved_known = 0
         self.nl.valid = 0
 
     cdef int _ensure_list(self) noexcept nogil:
@@ -568,13 +564,12 @@ cdef class Engine:
         return PYC_OK
 
     cdef void _drift_setup(self, Drift *dr) noexcept nogil:
-        # (a pass's own counter: a setup that no pass follows -- the top of a
-        # velocity-Verlet step opened by the fused pass -- must not clear the
-        # count of the state the rebuild check is about)
-        dr.nmov = &self.nmov_pass
+        # right before a drift pass only: it clears the movers of the state
+        # the rebuild check is about
+        dr.nmov = &self.nmov
         dr.movers = self.movers
         dr.cap = self.movers_cap
-        self.nmov_pass = 0
+        self.nmov = 0
         if self.s.has_contact and self.nl.valid:
             dr.xref = self.nl.xref
             dr.lim2 = rebuild_lim2(self.nl.skin)
@@ -592,7 +587,6 @@ cdef class Engine:
         elif dr.xref != NULL:
             self.moved = (bad & MOVED) != 0
             self.moved_far = (bad & FAR) != 0
-            self.nmov = self.nmov_pass
             self.moved_known = 1
         else:
             self.moved_known = 0
@@ -613,7 +607,8 @@ cdef class Engine:
                 if err != PYC_OK:
                     return err
             t0 = omp_get_wtime()
-            self._drift_setup(&dr)
+            if not self.vv_open:        # (the fused pass did this step's drift)
+                self._drift_setup(&dr)
             if integrator == EXPLICIT_EULER:
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
                     bad |= _explicit_euler(s, s.movable[ii], h, &dr)
