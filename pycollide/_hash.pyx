@@ -627,6 +627,92 @@ cdef inline int64_t _search_row(const Grid *g, const double *x, const double *r,
     return cnt
 
 
+cdef inline int64_t _run_cutoff(const Entry *ent, int64_t k0, int64_t k1, int64_t i,
+                                double xi, double yi, double ri, double H, double extra,
+                                int periodic, double Lx, double Ly, int32_t *out,
+                                int64_t cnt) noexcept nogil:
+    """_accept's MODE_CUTOFF test (the same expressions, so the same answers)
+    over entries k0..k1-1, every candidate written and the accepted counted."""
+    cdef int64_t k
+    cdef const Entry *e
+    cdef double dx, dy, d2, cut
+    for k in range(k0, k1):
+        e = &ent[k]
+        dx = xi - e.x
+        dy = yi - e.y
+        if periodic:
+            dx = min_image(dx, Lx)
+            dy = min_image(dy, Ly)
+        d2 = dx * dx + dy * dy
+        cut = ((ri + e.r + H) + extra) * (1.0 + 1e-12)
+        out[cnt] = e.j
+        cnt += (d2 <= cut * cut) & (e.j != i)
+    return cnt
+
+
+cdef inline int _row_fast_ok(const Grid *g, const unsigned char *fixed) noexcept nogil:
+    """_search_row_linear applies: one radius class in a row-major table (no
+    aliases, every block 3x3), no fixed discs, and a periodic box at least 3
+    cells wide each way (the 3 columns and rows of a block are distinct)."""
+    cdef const Hash *h = &g.lev[0]
+    return (g.nlev == 1 and h.linear and not h.dense and fixed == NULL
+            and (not h.periodic or (h.ncx >= 3 and h.ncy >= 3)))
+
+
+cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const double *r,
+                                       int64_t i, double H, double extra, int periodic,
+                                       double Lx, double Ly, int32_t *out,
+                                       int64_t room) noexcept nogil:
+    """_search_row(MODE_CUTOFF, not half, no fixed discs) where _row_fast_ok:
+    the same candidates (in another order: rows are sorted afterwards), with
+    the 3x3 block read as at most six runs of buckets and nothing else
+    tested.  A run that might not fit in room goes to _search_row, which
+    honours room and returns the full count."""
+    cdef const Hash *h = &g.lev[0]
+    cdef const int64_t *start = h.start
+    cdef int64_t qx, qy, by, ay, base, b0, b1, b2, b3, cnt = 0
+    cdef int64_t ncx = h.ncx, ncy = h.ncy
+    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i]
+    if h.n == 0:
+        return 0
+    _cell_of(h, x, i, &qx, &qy)
+    for by in range(qy - 1, qy + 2):
+        if periodic:
+            ay = _wrap_cell(by, ncy, 1)
+        elif by < 0 or by >= ncy:
+            continue
+        else:
+            ay = by
+        base = ay * ncx
+        # buckets [b0, b1) and [b2, b3): one run, or two across the periodic seam
+        b2 = b3 = 0
+        if qx == 0:
+            b0 = base
+            b1 = base + 2
+            if periodic:
+                b2 = base + ncx - 1
+                b3 = base + ncx
+        elif qx == ncx - 1:
+            b0 = base + qx - 1
+            b1 = base + ncx
+            if periodic:
+                b2 = base
+                b3 = base + 1
+        else:
+            b0 = base + qx - 1
+            b1 = base + qx + 2
+        if b1 > base + ncx:
+            b1 = base + ncx      # (open space, one column: qx == 0 == ncx - 1)
+        if cnt + (start[b1] - start[b0]) + (start[b3] - start[b2]) > room:
+            return _search_row(g, x, r, i, H, extra, MODE_CUTOFF, 0, periodic, Lx, Ly, NULL,
+                               out, room)
+        cnt = _run_cutoff(h.ent, start[b0], start[b1], i, xi, yi, ri, H, extra, periodic,
+                          Lx, Ly, out, cnt)
+        cnt = _run_cutoff(h.ent, start[b2], start[b3], i, xi, yi, ri, H, extra, periodic,
+                          Lx, Ly, out, cnt)
+    return cnt
+
+
 cdef int grid_init(Grid *g) noexcept nogil:
     cdef int l
     g.nlev = 0
@@ -772,6 +858,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
     cdef int in_region = reg != NULL
     # no fixed disc: no test for pairs of them
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
+    cdef int fast = _row_fast_ok(g, fixed)
     for i in range(lo, hi):
         if in_region:
             out = reg + used
@@ -781,8 +868,12 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
                 return PYC_ENOMEM
             out = nl.cbuf[c] + over
             room = nl.ccap[c] - over
-        cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic, s.Lx, s.Ly,
-                          fixed, out, room)
+        if fast:
+            cnt = _search_row_linear(g, s.x, s.r, i, s.H, nl.skin, s.periodic, s.Lx, s.Ly,
+                                     out, room)
+        else:
+            cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic,
+                              s.Lx, s.Ly, fixed, out, room)
         if cnt > room:
             in_region = 0           # this row and the rest of the chunk: overflow
             if _grow(nl, c, over + cnt) != PYC_OK:
