@@ -17,6 +17,7 @@ from libc.stdint cimport int32_t, int64_t
 
 cdef extern from "_select.h" nogil:
     double pyc_positive_part(double a)
+    double pyc_select_keep(double a, int keep)
 
 from ._system cimport NList, System, kick_velocity, min_image, pair_overlap, wall_overlaps
 
@@ -97,11 +98,153 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
     s.f[2 * i + 1] = fy
 
 
+cdef enum:
+    GATHER_ROWS = 64        # rows per parallel work item
+    GATHER_ROOM = 1024      # pair terms per block, on the stack
+
+
+cdef inline void _particle_rest(const System *s, int64_t i, double fx, double fy) noexcept nogil:
+    # _particle_force after the contacts (fx, fy): walls, gravity, store
+    if s.has_walls:
+        _wall_force(s, i, &fx, &fy)
+    if s.has_gravity:
+        fx = fx + s.m[i] * s.gx
+        fy = fy + s.m[i] * s.gy
+    s.f[2 * i] = fx
+    s.f[2 * i + 1] = fy
+
+
+cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
+                             int check) noexcept nogil:
+    """f of discs lo..hi-1 (all movable: movable[i] == i) and, if check, 1 when
+    some half kick with it is not finite.  The same bits as _particle_force.
+
+    A row is a few pairs long, and about half of them are in the skin, not in
+    contact.  Row by row, the short loop's exit is mispredicted with a sqrt and
+    a division in flight for each pair; here the block's pairs go through flat
+    loops instead: a cheap screen (pair_overlap's pre-test: a superset of the
+    contacts) lists the pairs that may touch, then their terms are computed
+    exactly as _contact_gather computes them and summed into their rows in
+    row order, each row from 0.0 (the row changes without a branch).  A pair
+    screened out would have added an exact zero (rows never sum to -0.0), so
+    skipping it changes no bit.  A block of more than GATHER_ROOM pairs goes
+    row by row through _contact_gather."""
+    cdef int32_t ti[GATHER_ROOM]
+    cdef int32_t ci[GATHER_ROOM]
+    cdef int32_t cj[GATHER_ROOM]
+    cdef double ax_[GATHER_ROWS]
+    cdef double ay_[GATHER_ROWS]
+    cdef const int64_t *start = nl.start
+    cdef const int32_t *idx = nl.idx
+    cdef int64_t k0 = start[lo], m = start[hi] - start[lo], t, i, j, prev, c
+    cdef const double *x = s.x
+    cdef const double *r = s.r
+    cdef const double *v = s.v
+    cdef double H = s.H, K = s.K, C = s.C, Lx = s.Lx, Ly = s.Ly
+    cdef int periodic = s.periodic
+    cdef double dx, dy, d2, d, reach, inv, nx, ny, fn, vn, delta, ax, ay
+    cdef int bad = 0
+    if m > GATHER_ROOM:
+        for i in range(lo, hi):
+            ax = 0.0
+            ay = 0.0
+            _contact_gather(s, nl, i, &ax, &ay)
+            _particle_rest(s, i, ax, ay)
+            if check:
+                bad |= not _kick_is_finite(s, i, half)
+        return bad
+    # the row of each pair: the last row starting at a pair's position (rows
+    # ascend, so an empty row is overwritten by the next), carried forward
+    for t in range(m):
+        ti[t] = -1
+    for i in range(lo, hi):
+        ax_[i - lo] = 0.0
+        ay_[i - lo] = 0.0
+        if start[i] - k0 < m:
+            ti[start[i] - k0] = <int32_t>i
+    for t in range(1, m):
+        ti[t] = ti[t] if ti[t] > ti[t - 1] else ti[t - 1]
+    # screen: the pairs that may touch (a superset: pair_overlap's pre-test)
+    c = 0
+    for t in range(m):
+        i = ti[t]
+        j = idx[k0 + t]
+        dx = x[2 * i] - x[2 * j]
+        dy = x[2 * i + 1] - x[2 * j + 1]
+        if periodic:
+            dx = min_image(dx, Lx)
+            dy = min_image(dy, Ly)
+        d2 = dx * dx + dy * dy
+        reach = r[i] + r[j] + H
+        ci[c] = <int32_t>i
+        cj[c] = <int32_t>j
+        c += d2 <= reach * reach * (1.0 + 1e-14)
+    ax = 0.0
+    ay = 0.0
+    prev = -1
+    for t in range(c):
+        i = ci[t]
+        j = cj[t]
+        dx = x[2 * i] - x[2 * j]
+        dy = x[2 * i + 1] - x[2 * j + 1]
+        if periodic:
+            dx = min_image(dx, Lx)
+            dy = min_image(dy, Ly)
+        d2 = dx * dx + dy * dy
+        reach = r[i] + r[j] + H
+        d = sqrt(d2)
+        delta = pyc_positive_part(reach - d)
+        if d > 0.0:
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+        else:
+            nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
+            ny = 0.0
+        fn = K * delta
+        if C != 0.0:
+            vn = (v[2 * i] - v[2 * j]) * nx + (v[2 * i + 1] - v[2 * j + 1]) * ny
+            fn = (fn - C * vn) * <double>(delta > 0.0)
+        # a new row starts from 0.0 (a select: the same bits as a fresh sum)
+        ax = pyc_select_keep(ax, i == prev) + fn * nx
+        ay = pyc_select_keep(ay, i == prev) + fn * ny
+        ax_[i - lo] = ax
+        ay_[i - lo] = ay
+        prev = i
+    for i in range(lo, hi):
+        _particle_rest(s, i, ax_[i - lo], ay_[i - lo])
+        if check:
+            bad |= not _kick_is_finite(s, i, half)
+    return bad
+
+
+cdef inline int _gather_movable(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
+                                int check) noexcept nogil:
+    # some discs fixed: row by row, through movable
+    cdef int64_t ii, i
+    cdef int bad = 0
+    for ii in range(lo, hi):
+        i = s.movable[ii]
+        _particle_force(s, nl, i)
+        if check:
+            bad |= not _kick_is_finite(s, i, half)
+    return bad
+
+
 cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
     """f[i] for every movable i from the current x, v (neighbour list must be valid)."""
-    cdef int64_t ii
-    for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
-        _particle_force(s, nl, s.movable[ii])
+    cdef int64_t ii, b, nb
+    if not s.has_contact:
+        for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
+            _particle_force(s, nl, s.movable[ii])
+        return
+    nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
+    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
+        if s.nmovable == s.n:
+            _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n), 0.0, 0)
+        else:
+            _gather_movable(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.nmovable),
+                            0.0, 0)
 
 
 cdef inline int _kick_is_finite(const System *s, int64_t i, double half) noexcept nogil:
@@ -113,11 +256,21 @@ cdef inline int _kick_is_finite(const System *s, int64_t i, double half) noexcep
 cdef int compute_forces_kick_ok(System *s, NList *nl, double half, int nthreads) noexcept nogil:
     """compute_forces, and whether every movable particle's half kick v + half * f / m
     will be finite (1) -- so that a fused pass after it cannot fail half way."""
-    cdef int64_t ii
+    cdef int64_t ii, b, nb
     cdef int bad = 0
-    for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
-        _particle_force(s, nl, s.movable[ii])
-        bad |= not _kick_is_finite(s, s.movable[ii], half)
+    if not s.has_contact:
+        for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
+            _particle_force(s, nl, s.movable[ii])
+            bad |= not _kick_is_finite(s, s.movable[ii], half)
+        return bad == 0
+    nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
+    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
+        if s.nmovable == s.n:
+            bad |= _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n),
+                                half, 1)
+        else:
+            bad |= _gather_movable(s, nl, b * GATHER_ROWS,
+                                   min((b + 1) * GATHER_ROWS, s.nmovable), half, 1)
     return bad == 0
 
 

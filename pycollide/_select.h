@@ -14,6 +14,14 @@ static inline double pyc_positive_part(double a) {
 static inline double pyc_positive_part(double a) { return a > 0.0 ? a : 0.0; }
 #endif
 
+/* a when keep, else +0.0, without a branch (a bit mask: exactly a or 0.0). */
+static inline double pyc_select_keep(double a, int keep) {
+    union { double d; unsigned long long u; } c;
+    c.d = a;
+    c.u &= -(unsigned long long)(keep != 0);
+    return c.d;
+}
+
 /* The next free slot of a shared list (relaxed: only the count matters, and
  * the set of indices written, never their order). */
 static inline long long pyc_fetch_add(long long *p, long long v) {
