@@ -141,7 +141,8 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef const double *r = s.r
     cdef const double *v = s.v
     cdef double H = s.H, K = s.K, C = s.C, Lx = s.Lx, Ly = s.Ly
-    cdef int periodic = s.periodic
+    cdef int periodic = s.periodic, ur = s.uniform_r
+    cdef double reach0 = (s.r0 + s.r0) + H     # (r_i + r_j) + H when all radii are r0
     cdef double dx, dy, d2, d, reach, inv, nx, ny, fn, vn, delta, ax, ay
     cdef int bad = 0
     if m > GATHER_ROOM:
@@ -175,7 +176,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
             dx = min_image(dx, Lx)
             dy = min_image(dy, Ly)
         d2 = dx * dx + dy * dy
-        reach = r[i] + r[j] + H
+        reach = reach0 if ur else r[i] + r[j] + H
         ci[c] = <int32_t>i
         cj[c] = <int32_t>j
         c += d2 <= reach * reach * (1.0 + 1e-14)
@@ -191,7 +192,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
             dx = min_image(dx, Lx)
             dy = min_image(dy, Ly)
         d2 = dx * dx + dy * dy
-        reach = r[i] + r[j] + H
+        reach = reach0 if ur else r[i] + r[j] + H
         d = sqrt(d2)
         delta = pyc_positive_part(reach - d)
         if d > 0.0:
@@ -240,7 +241,7 @@ cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
         return
     nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
-        if s.nmovable == s.n:
+        if s.nmovable == s.n and not s.general:
             _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n), 0.0, 0)
         else:
             _gather_movable(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.nmovable),
@@ -265,7 +266,7 @@ cdef int compute_forces_kick_ok(System *s, NList *nl, double half, int nthreads)
         return bad == 0
     nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
-        if s.nmovable == s.n:
+        if s.nmovable == s.n and not s.general:
             bad |= _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n),
                                 half, 1)
         else:

@@ -858,7 +858,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
     cdef int in_region = reg != NULL
     # no fixed disc: no test for pairs of them
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
-    cdef int fast = _row_fast_ok(g, fixed)
+    cdef int fast = _row_fast_ok(g, fixed) and not s.general
     for i in range(lo, hi):
         if in_region:
             out = reg + used

@@ -216,6 +216,7 @@ cdef class Engine:
     cdef int32_t *inv
     cdef int32_t *scratch_i
     cdef readonly int reorder_every
+    cdef int uniform_mass   # every m the same
     cdef readonly int64_t reorders
     cdef readonly object x, v, f, m, r, fixed_arr
     cdef object _invm, _movable, _keep
@@ -323,6 +324,12 @@ cdef class Engine:
         s.lvl = &lvv[0]
         s.nlev = nlev
         s.rmax = float(self.r.max()) if n > 0 else 0.0
+        s.general = 0
+        self.uniform_mass = n > 0 and bool(np.all(self.m == self.m[0]))
+        s.uniform_r = n > 0 and bool(np.all(self.r == self.r[0]))
+        s.r0 = float(self.r[0]) if s.uniform_r else 0.0
+        s.uniform_m = n > 0 and bool(np.all(self._invm == self._invm[0])) and self._invm[0] > 0
+        s.invm0 = float(self._invm[0]) if s.uniform_m else 0.0
         s.has_contact = contact is not None
         s.K, s.C, s.H = (float(contact[0]), float(contact[1]), float(contact[2])) if contact else (0.0, 0.0, 0.0)
         s.has_walls = walls is not None
@@ -406,6 +413,15 @@ cdef class Engine:
         self.nl.valid = 0
         self.forces_fresh = 0
         self.moved_known = 0
+
+    def use_general_paths(self):
+        """Run only the general kernels from now on: no uniform-radius or
+        uniform-mass shortcuts, no specialised row search, the force gathered
+        row by row.  For tests: every specialised path must give the same bits."""
+        self.s.general = 1
+        self.s.uniform_r = 0
+        self.s.uniform_m = 0
+        self.uniform_mass = 0
 
     def set_skin(self, double skin):
         """A fixed skin from now on (the automatic choice is switched off)."""
@@ -520,9 +536,13 @@ cdef class Engine:
         # gives the same bits), so there is no buffer of its own to keep
         _permute(s.x, p, s.f, n, 2, nt)
         _permute(s.v, p, s.f, n, 2, nt)
-        _permute(s.m, p, s.f, n, 1, nt)
-        _permute(s.invm, p, s.f, n, 1, nt)
-        _permute(s.r, p, s.f, n, 1, nt)
+        # (arrays of one value need no permuting)
+        if not self.uniform_mass:
+            _permute(s.m, p, s.f, n, 1, nt)
+        if not s.uniform_m:
+            _permute(s.invm, p, s.f, n, 1, nt)
+        if not s.uniform_r:
+            _permute(s.r, p, s.f, n, 1, nt)
         _permute(s.img, p, <int64_t*>s.f, n, 2, nt)
         self.forces_fresh = 0
         for k in prange(n, nogil=True, num_threads=nt, schedule='static'):

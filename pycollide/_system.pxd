@@ -48,6 +48,12 @@ ctypedef struct System:
     int has_gravity
     double gx, gy
     double rmax
+    # every disc the same radius r0 / every disc movable with the same 1/m
+    # (invm0): the hot loops then read no per-disc radius or mass (the same
+    # values, so the same bits), and at large N that is bandwidth saved
+    int uniform_r, uniform_m
+    double r0, invm0
+    int general             # 1: none of the specialised paths (tests compare the two)
 
 
 ctypedef struct Entry:
@@ -158,8 +164,9 @@ cdef inline void kick_velocity(const System *s, int64_t i, double dt, double vx0
     """(vx0, vy0) + dt * f_i / m_i, as every integrator and check computes a
     kick (one definition: the fused velocity-Verlet pass relies on a check made
     in the force pass giving the very bits the kick will give)."""
-    vx[0] = vx0 + dt * (s.f[2 * i] * s.invm[i])
-    vy[0] = vy0 + dt * (s.f[2 * i + 1] * s.invm[i])
+    cdef double im = s.invm0 if s.uniform_m else s.invm[i]
+    vx[0] = vx0 + dt * (s.f[2 * i] * im)
+    vy[0] = vy0 + dt * (s.f[2 * i + 1] * im)
 
 
 cdef inline double rebuild_lim2(double skin) noexcept nogil:

@@ -283,3 +283,54 @@ def test_many_movers_rebuild_instead():
     assert d == d_every
     t = sim.timers()
     assert t["builds"] > 5 and t["kept"] == 0
+
+
+def _general_digest(scene, threads, general):
+    sim = pc.Simulation(scene, threads=threads)
+    if general:
+        sim._engine.use_general_paths()
+    h = hashlib.sha256()
+    for _ in range(4):
+        sim.step(40)
+        e = sim.energy()
+        for a in (sim.positions, sim.velocities,
+                  np.array([e.kinetic, e.potential, e.contacts, e.max_overlap])):
+            h.update(a.tobytes())
+    return h.hexdigest(), sim
+
+
+def _uniform_pile():
+    # one radius, one mass, no fixed disc: every shortcut, in open space with
+    # walls, gravity and damping
+    rng = np.random.default_rng(5)
+    n = 1500
+    x = np.stack([rng.uniform(1, 39, n), rng.uniform(1, 60, n)], axis=1)
+    return pc.Scene(positions=x, velocities=rng.normal(size=(n, 2)), masses=np.full(n, 2.0),
+                    radii=np.full(n, 0.5), dt=1e-3, steps=160, integrator="velocity-verlet",
+                    contact=pc.Contact(1e3, 1.0), walls=pc.Walls(0, 0, 40, 80, 1e3),
+                    gravity=(0, -9.81))
+
+
+def _polydisperse_periodic():
+    # radii and masses differ, no fixed disc: the flat force gather with per-disc data
+    rng = np.random.default_rng(6)
+    n = 1500
+    r = rng.uniform(0.4, 0.6, n)
+    return pc.Scene(positions=rng.uniform(0, 45, (n, 2)), velocities=rng.normal(size=(n, 2)),
+                    masses=np.pi * r ** 2, radii=r, dt=1e-3, steps=160,
+                    integrator="velocity-verlet", contact=pc.Contact(1e3, 0.5),
+                    periodic=(0, 0, 45, 45))
+
+
+@pytest.mark.parametrize("scene_fn", [lambda: gas_scene(2000, seed=4), _uniform_pile,
+                                      _polydisperse_periodic, lambda: mixed_scene(2000)],
+                         ids=["gas", "uniform-pile", "polydisperse-periodic", "mixed"])
+def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
+    """The uniform-radius and uniform-mass shortcuts, the row search of a
+    row-major table and the flat force gather give the bits of the general
+    row-by-row kernels (Engine.use_general_paths), on 1 and 3 threads."""
+    scene = scene_fn()
+    general, sim = _general_digest(scene, 1, True)
+    assert sim.energy().contacts > 50
+    for t in (1, 3):
+        assert _general_digest(scene, t, False)[0] == general
