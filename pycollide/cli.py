@@ -226,11 +226,19 @@ def cmd_simulate(args) -> int:
     old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     bar = None
     try:
+        # (_open_writers removes what it created if this is cut short)
         writers = _open_writers(args, scene, overlays)
-    except BaseException:
+    except BaseException as e:
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
-        raise
+        if not isinstance(e, (KeyboardInterrupt, Terminated)):
+            raise
+        # a signal while the outputs were being opened: no step was run,
+        # nothing is kept, and the message is the usual one, not a traceback
+        interrupted = isinstance(e, KeyboardInterrupt)
+        _err(f"{'interrupted' if interrupted else 'terminated'} before the first step; "
+             "no output was written")
+        return EXIT_INT if interrupted else EXIT_TERM
     try:
         progress = None
         if not args.quiet and sys.stderr.isatty():
@@ -295,13 +303,15 @@ def _open_writers(args, scene, overlays) -> list:
     writers, created = [], []
     try:
         if args.rrd or args.connect:
-            existed = bool(args.rrd) and os.path.exists(args.rrd)
-            writers.append(Recorder(scene, path=args.rrd, overlays=overlays, connect=args.connect))
-            if args.rrd and not existed:
+            # created before the constructor runs: one cut short (a signal,
+            # an error) may have made the file already
+            if args.rrd and not os.path.exists(args.rrd):
                 created.append(args.rrd)
+            writers.append(Recorder(scene, path=args.rrd, overlays=overlays, connect=args.connect))
         if args.out:
+            if args.overwrite or not os.path.exists(args.out):
+                created.append(args.out)     # (never a file the writer refuses to replace)
             writers.append(TrajectoryWriter(args.out, scene, overwrite=args.overwrite))
-            created.append(args.out)
         return writers
     except BaseException as err:
         for w in writers:

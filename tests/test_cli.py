@@ -218,3 +218,29 @@ def test_periodic_trajectory_has_images(tmp_path):
     assert (t["image"][-1] != 0).any()  # some discs did cross the seam
     # and without the images those discs would jump by a box length
     assert np.abs(np.diff(t["position"], axis=0)).max() > 0.5 * L.min()
+
+
+@pytest.mark.parametrize("signal_name, code", [("Terminated", 143), ("KeyboardInterrupt", 130)])
+def test_signal_while_opening_outputs_writes_nothing(gas_file, tmp_path, monkeypatch, capsys,
+                                                     signal_name, code):
+    """Regression: a SIGTERM that came while the recording was being opened
+    (its static data already on disk, no step run) escaped as a traceback and
+    left a partial .rrd behind."""
+    from pycollide import cli, recording
+
+    exc = cli.Terminated if signal_name == "Terminated" else KeyboardInterrupt
+    real_init = recording.Recorder.__init__
+
+    def init_then_signal(self, *a, **kw):
+        real_init(self, *a, **kw)       # the file exists now, with the static data
+        raise exc()
+
+    monkeypatch.setattr(recording.Recorder, "__init__", init_then_signal)
+    rrd, h5 = tmp_path / "cut.rrd", tmp_path / "cut.h5"
+    status = cli.main(["simulate", gas_file, "--rrd", str(rrd), "--out", str(h5), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == code
+    assert "before the first step" in err and "Traceback" not in err
+    assert not rrd.exists() and not h5.exists()
+    # the handlers are the caller's again
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL

@@ -561,7 +561,10 @@ def test_cli_sigterm_keeps_a_verified_recording(tmp_path):
                             env=env)
     try:
         deadline = time.monotonic() + 30
-        while not (out.exists() and out.stat().st_size > 20000):   # some frames are on disk
+        # some frames are on disk: the static data alone is some 50 kB (a
+        # threshold of 20 kB sent the signal while the recording was still
+        # being opened -- flaky), the first batch of frames half a megabyte
+        while not (out.exists() and out.stat().st_size > 300000):
             assert proc.poll() is None, proc.communicate()[1]
             assert time.monotonic() < deadline, "no frames written within 30 s"
             time.sleep(0.1)
