@@ -41,6 +41,9 @@ cdef enum:
     VELOCITY_VERLET = 2
     IMPLICIT_EULER = 3
 
+# the automatic skin's starting point, x the contact reach of the smallest class
+DEFAULT_SKIN = 0.45
+
 # below this many particles every kernel runs on one thread
 PARALLEL_MIN = 1000
 
@@ -358,7 +361,10 @@ cdef class Engine:
                  if (s.periodic and s.has_contact) else float("inf"))
         self.auto_skin = skin is None
         if skin is None:
-            skin = 0.3 * reach_small
+            # where the automatic skin starts: its hill climb settles at 0.45-0.75
+            # reach on the benchmark gas at every N (starting at 0.3, a run of
+            # a hundred steps at N = 1e6 or more ended before it got there)
+            skin = DEFAULT_SKIN * reach_small
         if not (float(skin) >= 0.0):
             raise ValueError(f"skin must be >= 0, got {skin}")
         self.skin = min(float(skin), limit)

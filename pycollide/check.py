@@ -68,7 +68,6 @@ DEEP_OVERLAP = 0.1             # of the smaller radius of the pair (of the disc,
 PRECISION_LIMIT = 1e-3         # ulp/2 against the smallest motion per step / overlap scale
 CROWDED_BUCKET = 64            # discs in the fullest hash bucket
 RADIUS_RATIO = 10.0
-DEFAULT_SKIN = 0.3             # the engine's default Verlet skin, x the largest reach
 
 EXPLICIT = ("explicit-euler", "symplectic-euler", "velocity-verlet")
 
@@ -363,6 +362,7 @@ def _hash_levels(scene: Scene, nthreads: int, notes: dict) -> list:
     engine's default skin (``hash_cells(x, cell, box, threads)``), or one hash per radius
     class (``hash_cells(x, radii, thickness, box, threads)`` -> list)."""
     from . import _hash
+    from ._integrate import DEFAULT_SKIN     # the engine's starting Verlet skin
 
     x = np.ascontiguousarray(scene.positions)
     H = scene.contact.thickness
