@@ -81,7 +81,7 @@ cdef int _hash_reserve(Hash *h, int64_t n, int64_t nb) noexcept nogil:
     # per point: its bucket, its place in bucket order and (not in dense mode,
     # which only sorts) its packed entry; per bucket: one offset
     if n > h.capacity:
-        if (_grow_buffer(<void**>&h.pb, n * sizeof(int64_t))
+        if (_grow_buffer(<void**>&h.pb, n * sizeof(int32_t))
                 or _grow_buffer(<void**>&h.order, n * sizeof(int32_t))):
             return PYC_ENOMEM
         h.capacity = n
@@ -90,7 +90,7 @@ cdef int _hash_reserve(Hash *h, int64_t n, int64_t nb) noexcept nogil:
             return PYC_ENOMEM
         h.ecapacity = n
     if nb > h.bcapacity:
-        if _grow_buffer(<void**>&h.start, (nb + 1) * sizeof(int64_t)):
+        if _grow_buffer(<void**>&h.start, (nb + 1) * sizeof(int32_t)):
             return PYC_ENOMEM
         h.bcapacity = nb
     return PYC_OK
@@ -286,48 +286,52 @@ cdef inline void _scatter_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noex
         b = h.pb[i]
         if b >= lo and b < hi:
             k = h.start[b]
-            h.start[b] = k + 1
+            h.start[b] = <int32_t>(k + 1)
             h.order[k] = h.members[i] if h.members != NULL else <int32_t>i
 
 
-cdef void exclusive_scan(int64_t *a, int64_t n, int nthreads) noexcept nogil:
-    """In place: a[0:n] counts -> a[0:n+1] exclusive prefix sums (a[n] = total).
-    In NCHUNK fixed chunks, in parallel: integer sums are exact, so the result
-    is the same for any split."""
+cdef void exclusive_scan(int32_t *a, int64_t n, int nthreads) noexcept nogil:
+    """In place: a[0:n] counts -> a[0:n+1] exclusive prefix sums (a[n] = total,
+    below 2**31: the points hashed).  In NCHUNK fixed chunks, in parallel:
+    integer sums are exact, so the result is the same for any split."""
     cdef int64_t sums[NCHUNK]
-    cdef int64_t chunk, c
+    cdef int64_t chunk, c, run = 0, t
     if n <= 4096 or nthreads == 1:
-        a[n] = _chunk_scan(a, 0, n, 0)
+        a[n] = <int32_t>_chunk_scan(a, 0, n, 0)
         return
     chunk = (n + NCHUNK - 1) // NCHUNK
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
         sums[c] = _chunk_sum(a, c * chunk, min((c + 1) * chunk, n))
-    a[n] = _chunk_scan(sums, 0, NCHUNK, 0)      # the chunks' offsets
+    for c in range(NCHUNK):             # the chunks' offsets
+        t = sums[c]
+        sums[c] = run
+        run += t
+    a[n] = <int32_t>run
     for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
         _chunk_scan(a, c * chunk, min((c + 1) * chunk, n), sums[c])
 
 
-cdef inline int64_t _chunk_sum(const int64_t *a, int64_t lo, int64_t hi) noexcept nogil:
+cdef inline int64_t _chunk_sum(const int32_t *a, int64_t lo, int64_t hi) noexcept nogil:
     cdef int64_t b, t = 0
     for b in range(lo, hi):
         t += a[b]
     return t
 
 
-cdef inline int64_t _chunk_scan(int64_t *a, int64_t lo, int64_t hi, int64_t run) noexcept nogil:
+cdef inline int64_t _chunk_scan(int32_t *a, int64_t lo, int64_t hi, int64_t run) noexcept nogil:
     """a[lo:hi] counts -> exclusive prefix sums starting at run; returns the end."""
     cdef int64_t b, t
     for b in range(lo, hi):
         t = a[b]
-        a[b] = run
+        a[b] = <int32_t>run
         run += t
     return run
 
 
-cdef void _shift_right(int64_t *a, int64_t n, int nthreads) noexcept nogil:
+cdef void _shift_right(int32_t *a, int64_t n, int nthreads) noexcept nogil:
     """a[1:n] = a[0:n-1], a[0] = 0 (a[n] is kept), by chunks in parallel: each
     chunk's incoming value is read before any chunk moves."""
-    cdef int64_t first[NCHUNK]
+    cdef int32_t first[NCHUNK]
     cdef int64_t chunk, c, lo
     if n <= 4096 or nthreads == 1:
         _chunk_shift(a, 0, n, 0)
@@ -340,11 +344,11 @@ cdef void _shift_right(int64_t *a, int64_t n, int nthreads) noexcept nogil:
         _chunk_shift(a, c * chunk, min((c + 1) * chunk, n), first[c])
 
 
-cdef inline void _chunk_shift(int64_t *a, int64_t lo, int64_t hi, int64_t first) noexcept nogil:
+cdef inline void _chunk_shift(int32_t *a, int64_t lo, int64_t hi, int32_t first) noexcept nogil:
     if hi <= lo:
         return
     if hi - lo > 1:
-        memmove(a + lo + 1, a + lo, (hi - lo - 1) * sizeof(int64_t))
+        memmove(a + lo + 1, a + lo, (hi - lo - 1) * sizeof(int32_t))
     a[lo] = first
 
 
@@ -450,7 +454,7 @@ cdef inline void _hash_point(Hash *h, const double *x, int64_t k) noexcept nogil
     cdef int64_t g = h.members[k] if h.members != NULL else k
     cdef int64_t cx, cy
     _cell_of(h, x, g, &cx, &cy)
-    h.pb[k] = _bucket(h, cx, cy)
+    h.pb[k] = <int32_t>_bucket(h, cx, cy)
 
 
 cdef inline int64_t _bucket(const Hash *h, int64_t cx, int64_t cy) noexcept nogil:
@@ -669,7 +673,7 @@ cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const dou
     tested.  A run that might not fit in room goes to _search_row, which
     honours room and returns the full count."""
     cdef const Hash *h = &g.lev[0]
-    cdef const int64_t *start = h.start
+    cdef const int32_t *start = h.start
     cdef int64_t qx, qy, by, ay, base, b0, b1, b2, b3, cnt = 0
     cdef int64_t ncx = h.ncx, ncy = h.ncy
     cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i]
@@ -1094,6 +1098,17 @@ def _error_message(int code):
     }.get(code, f"kernel error {code}")
 
 
+MAX_PARTICLES = 2 ** 31 - 1
+
+
+def check_particle_count(n):
+    """Disc indices, bucket offsets and list entries' partners are int32: more
+    discs than that is refused, never wrapped round."""
+    if n > MAX_PARTICLES:
+        raise ValueError(f"{n} particles: at most {MAX_PARTICLES} are supported "
+                         "(indices are 32-bit)")
+
+
 def _check(int code):
     if code == PYC_ENOMEM:
         raise MemoryError(_error_message(code))
@@ -1130,6 +1145,7 @@ cdef tuple _grid_for(Grid *g, const double[:, ::1] positions, const double[::1] 
     cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
     cdef int err, nlev
     cdef unsigned char[::1] lv
+    check_particle_count(n)
     if periodic:
         bxmin, bymin, Lx, Ly = _box_origin_lengths(box)
     lvl_arr, nlev = radius_levels(radii) if classes else (np.zeros(n, dtype=np.uint8), 1)

@@ -33,7 +33,7 @@ from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, 
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        contact_fill)
-from ._hash import _check, radius_levels
+from ._hash import _check, check_particle_count, radius_levels
 
 cdef enum:
     EXPLICIT_EULER = 0
@@ -269,6 +269,7 @@ cdef class Engine:
     def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
                  periodic=None, gravity=None, int nthreads=1, skin=None, int reorder_every=8):
         cdef int64_t n = len(positions)
+        check_particle_count(n)
         self.x = np.array(positions, dtype=np.float64, order="C").reshape(n, 2)
         self.v = np.array(velocities, dtype=np.float64, order="C").reshape(n, 2)
         self.m = np.array(masses, dtype=np.float64, order="C").reshape(n)

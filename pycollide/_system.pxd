@@ -87,8 +87,10 @@ ctypedef struct Hash:
     int64_t capacity        # allocated point slots (pb, order)
     int64_t ecapacity       # allocated entries
     int64_t bcapacity       # allocated buckets
-    int64_t *pb             # (n) bucket of each hashed point
-    int64_t *start          # (nbuckets + 1) bucket b holds order[start[b]:start[b+1]]
+    # int32: points and buckets are fewer than 2**31 (Engine and find_pairs
+    # refuse more), and half the bytes are half the memory traffic of a build
+    int32_t *pb             # (n) bucket of each hashed point
+    int32_t *start          # (nbuckets + 1) bucket b holds order[start[b]:start[b+1]]
     int32_t *order          # (n) global indices sorted by bucket, ascending within a bucket
     Entry *ent              # (n) the discs order[k], packed (not filled in dense mode)
 

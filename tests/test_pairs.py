@@ -233,3 +233,14 @@ def test_nan_positions_are_reported_by_the_hash():
 
     with pytest.raises(FloatingPointError, match="NaN"):
         _hash.hash_cells(np.array([[0.0, 0.0], [np.nan, 0.0], [1.0, 1.0]]), 0.5, 0.0, None, 1)
+
+
+def test_more_than_int32_particles_is_refused():
+    """Indices, bucket offsets and list partners are int32: 2**31 discs must be
+    refused with a message, never wrapped round (the check runs before any
+    array of that size would be needed)."""
+    from pycollide import _hash
+
+    _hash.check_particle_count(2 ** 31 - 1)
+    with pytest.raises(ValueError, match="at most 2147483647"):
+        _hash.check_particle_count(2 ** 31)
