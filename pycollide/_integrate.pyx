@@ -18,7 +18,7 @@ writing only that particle's own entries: the result is bitwise the same for
 any thread count.
 """
 from cython.parallel cimport prange
-from libc.math cimport isfinite, sqrt as csqrt
+from libc.math cimport isfinite, pow, sqrt as csqrt
 from libc.stdint cimport int32_t, int64_t
 from libc.string cimport memcpy
 
@@ -49,6 +49,8 @@ PARALLEL_MIN = 1000
 
 cdef enum:
     AUTO_WINDOW = 4     # list builds per measurement window of the automatic skin
+    AUTO_RUNGS = 16     # its ladder: start x 1.25^k, |k| <= AUTO_RUNGS
+    AUTO_FORGET = 32    # windows after which the other rungs' costs are forgotten
     ENERGY_CHUNKS = 256 # fixed chunks of user ids the energy is summed in
 
 INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
@@ -245,8 +247,10 @@ cdef class Engine:
     cdef int nt_eff
     cdef readonly double skin
     cdef readonly int auto_skin
-    cdef double skin_min, skin_max, win_t0, last_cost
-    cdef int skin_dir
+    cdef double skin_min, skin_max, win_t0, skin0
+    cdef int skin_dir, rung
+    cdef int64_t windows
+    cdef double rung_cost[2 * AUTO_RUNGS + 1]     # least cost per step seen (-1: none yet)
     cdef int64_t win_steps0, win_builds0, steps_run
     cdef readonly double t_list, t_force, t_integrate, t_reorder
     cdef readonly int64_t force_evals
@@ -374,7 +378,11 @@ cdef class Engine:
         self.skin_min = min(0.05 * reach_small, self.skin)
         self.skin_max = min(1.0 * reach_small, limit)
         self.skin_dir = 1
-        self.last_cost = -1.0
+        self.skin0 = self.skin
+        self.rung = 0
+        self.windows = 0
+        for k in range(2 * AUTO_RUNGS + 1):
+            self.rung_cost[k] = -1.0
         if nlist_init(&self.nl, n) != PYC_OK:
             raise MemoryError("neighbour list")
         self.nl.skin = self.skin
@@ -471,30 +479,64 @@ cdef class Engine:
 
     cdef void _tune_skin(self) noexcept nogil:
         """Every AUTO_WINDOW list builds: the cost per step of the window just
-        ended against the one before; keep moving the skin (x1.25 or x0.8) in
-        the direction that made it cheaper, turn round when it got dearer.
+        ended is put on its rung of a ladder of skins (start x 1.25^k, within
+        skin_min..skin_max), each rung keeping the least cost seen there: a
+        busy machine only ever adds time, so the minimum is the estimate that
+        noise cannot pull down.  A hill climb on those estimates: back if
+        this rung is dearer than the one it was reached from, else onwards
+        to an untried rung, else to the cheapest of this rung and its two
+        neighbours -- at a minimum the skin stays and its estimate keeps
+        sharpening.  Every
+        AUTO_FORGET windows the other rungs are forgotten (the best skin moves
+        as a run heats or cools).
         The skin only changes speed -- rows are sorted and tested against the
         exact contact condition, so results are bitwise the same -- which is
         why a timing-driven choice is allowed here."""
-        cdef double t = self.t_list + self.t_force + self.t_integrate, cost, new
+        cdef double t = self.t_list + self.t_force + self.t_integrate, cost, c
         cdef int64_t steps = self.steps_run - self.win_steps0
-        if steps > 0 and self.win_builds0 > 0:
+        cdef int k = self.rung, nxt, d, j
+        if steps > 0 and self.win_builds0 > 0 and self.skin0 > 0.0:
             cost = (t - self.win_t0) / steps
-            if self.last_cost > 0.0 and cost > self.last_cost:
-                self.skin_dir = -self.skin_dir
-            self.last_cost = cost
-            new = self.skin * (1.25 if self.skin_dir > 0 else 0.8)
-            if new > self.skin_max:
-                new = self.skin_max
-                self.skin_dir = -1
-            if new < self.skin_min:
-                new = self.skin_min
-                self.skin_dir = 1
-            self.skin = new
-            self.nl.skin = new
+            self.windows += 1
+            if self.windows % AUTO_FORGET == 0:
+                for j in range(2 * AUTO_RUNGS + 1):
+                    self.rung_cost[j] = -1.0
+            c = self.rung_cost[k + AUTO_RUNGS]
+            if c < 0.0 or cost < c:
+                self.rung_cost[k + AUTO_RUNGS] = cost
+            # (this rung was reached from k - d)
+            d = self.skin_dir
+            nxt = k
+            if (self._rung_ok(k - d) and self.rung_cost[k - d + AUTO_RUNGS] >= 0.0
+                    and self.rung_cost[k + AUTO_RUNGS] > self.rung_cost[k - d + AUTO_RUNGS]):
+                nxt = k - d             # dearer than where it came from: back
+            elif self._rung_ok(k + d) and self.rung_cost[k + d + AUTO_RUNGS] < 0.0:
+                nxt = k + d             # cheaper (or no comparison yet): onwards
+            elif self._rung_ok(k - d) and self.rung_cost[k - d + AUTO_RUNGS] < 0.0:
+                nxt = k - d
+            else:
+                for j in range(-1, 2, 2):
+                    if (self._rung_ok(k + j) and self.rung_cost[k + j + AUTO_RUNGS]
+                            < self.rung_cost[nxt + AUTO_RUNGS]):
+                        nxt = k + j
+            if nxt != k:
+                self.skin_dir = 1 if nxt > k else -1
+                self.rung = nxt
+                self.skin = self._rung_skin(nxt)
+                self.nl.skin = self.skin
         self.win_t0 = t
         self.win_steps0 = self.steps_run
         self.win_builds0 = self.nl.builds
+
+    cdef inline double _rung_skin(self, int k) noexcept nogil:
+        return self.skin0 * pow(1.25, k)
+
+    cdef inline int _rung_ok(self, int k) noexcept nogil:
+        cdef double sk
+        if k < -AUTO_RUNGS or k > AUTO_RUNGS:
+            return 0
+        sk = self._rung_skin(k)
+        return sk >= self.skin_min * (1.0 - 1e-12) and sk <= self.skin_max * (1.0 + 1e-12)
 
     cdef int _reorder(self) noexcept nogil:
         """Sort the particles in memory by cell (row-major), so that
