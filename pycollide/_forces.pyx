@@ -240,7 +240,7 @@ cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
             _particle_force(s, nl, s.movable[ii])
         return
     nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
-    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
+    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
         if s.nmovable == s.n and not s.general:
             _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n), 0.0, 0)
         else:
@@ -265,7 +265,10 @@ cdef int compute_forces_kick_ok(System *s, NList *nl, double half, int nthreads)
             bad |= not _kick_is_finite(s, s.movable[ii], half)
         return bad == 0
     nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
-    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='static'):
+    # guided, not static: a thread whose core the host slows for a while does
+    # less, instead of everyone waiting for it (each disc's force is its own,
+    # so who computes it changes no bit)
+    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
         if s.nmovable == s.n and not s.general:
             bad |= _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n),
                                 half, 1)

@@ -679,7 +679,7 @@ cdef class Engine:
             if not self.vv_open:        # (the fused pass did this step's drift)
                 self._drift_setup(&dr)
             if integrator == EXPLICIT_EULER:
-                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                     bad |= _explicit_euler(s, s.movable[ii], h, &dr)
                 bad = self._drift_done(bad, &dr)
                 self.forces_fresh = 0
@@ -689,12 +689,12 @@ cdef class Engine:
                 err = implicit_euler_step(s, &self.nl, &self.iw, h, nt)
                 if err != PYC_OK:
                     return err
-                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                     bad |= _check_only(s, s.movable[ii], &dr)
                 bad = self._drift_done(bad, &dr)
                 self.forces_fresh = 0
             elif integrator == SYMPLECTIC_EULER:
-                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                     bad |= _symplectic_euler(s, s.movable[ii], h, &dr)
                 bad = self._drift_done(bad, &dr)
                 self.forces_fresh = 0
@@ -702,7 +702,7 @@ cdef class Engine:
                 # velocity Verlet.  Unless the step opened with a fused pass
                 # (below), kick and drift here.
                 if not self.vv_open:
-                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                         bad |= _kick_drift(s, s.movable[ii], half, h, &dr)
                     bad = self._drift_done(bad, &dr)
                 self.vv_open = 0
@@ -722,7 +722,7 @@ cdef class Engine:
                 fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)
-                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                         bad |= _kick_kick_drift(s, s.movable[ii], half, h, &dr)
                     bad = self._drift_done(bad, &dr)
                     self.forces_fresh = 1
@@ -735,7 +735,7 @@ cdef class Engine:
                         return PYC_TUNNEL
                     self.vv_open = 1
                     continue
-                for ii in prange(nm, nogil=True, num_threads=nt, schedule='static'):
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                     bad |= _kick(s, s.movable[ii], half)
                 self.forces_fresh = not self.vel_dependent
             self.t_integrate += omp_get_wtime() - t0
