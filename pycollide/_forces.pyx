@@ -22,6 +22,33 @@ cdef extern from "_select.h" nogil:
 from ._system cimport NList, System, kick_velocity, min_image, pair_overlap, wall_overlaps
 
 
+cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
+                            double d2, double reach, double K, double C, double vxi,
+                            double vyi, double *tx, double *ty) noexcept nogil:
+    """The force on disc i from j (both gathers' one definition): (dx, dy) =
+    x_i - x_j (minimum image), d2 its square, reach = (r_i + r_j) + H, (vxi,
+    vyi) = v_i.  No branch on contact (a coin toss for the predictor): out of
+    reach it is an exact zero (reach - d > 0 exactly when d < reach: gradual
+    underflow, no fast-math).  (A neighbour out of reach whose position is not
+    finite would give 0 * inf = NaN; states are checked finite after every
+    drift.)"""
+    cdef double d = sqrt(d2), inv, nx, ny, fn, vn
+    cdef double delta = pyc_positive_part(reach - d)
+    if d > 0.0:
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+    else:
+        nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
+        ny = 0.0
+    fn = K * delta
+    if C != 0.0:
+        vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
+        fn = (fn - C * vn) * <double>(delta > 0.0)
+    tx[0] = fn * nx
+    ty[0] = fn * ny
+
+
 cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
                                  double *fx, double *fy) noexcept nogil:
     # pair_overlap's arithmetic, written out with i's data held in locals (the
@@ -34,7 +61,7 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
     cdef double vxi = s.v[2 * i], vyi = s.v[2 * i + 1]
     cdef double K = s.K, C = s.C, Lx = s.Lx, Ly = s.Ly
     cdef int periodic = s.periodic
-    cdef double dx, dy, d2, d, reach, inv, nx, ny, fn, vn, delta, ax = 0.0, ay = 0.0
+    cdef double dx, dy, d2, reach, tx, ty, ax = 0.0, ay = 0.0
     for k in range(nl.start[i], kend):
         j = idx[k]
         dx = xi - x[2 * j]
@@ -44,26 +71,10 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
             dy = min_image(dy, Ly)
         d2 = dx * dx + dy * dy
         reach = ri + r[j] + H          # (r_i + r_j) + H, as everywhere
-        d = sqrt(d2)
-        # no branch on contact (a coin toss for the predictor): a listed
-        # neighbour out of reach adds an exact zero (ax is never -0.0)
-        # (reach - d > 0 exactly when d < reach: gradual underflow, no fast-math)
-        delta = pyc_positive_part(reach - d)
-        if d > 0.0:
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-        else:
-            nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
-            ny = 0.0
-        fn = K * delta
-        if C != 0.0:
-            vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
-            fn = (fn - C * vn) * <double>(delta > 0.0)
-        # (a neighbour out of reach whose position is not finite would give
-        # 0 * inf = NaN here; states are checked finite after every drift)
-        ax = ax + fn * nx
-        ay = ay + fn * ny
+        # (a neighbour out of reach adds an exact zero: ax is never -0.0)
+        _pair_term(s, i, j, dx, dy, d2, reach, K, C, vxi, vyi, &tx, &ty)
+        ax = ax + tx
+        ay = ay + ty
     fx[0] = ax
     fy[0] = ay
 
@@ -85,10 +96,8 @@ cdef inline void _wall_force(const System *s, int64_t i, double *fx, double *fy)
             f[0] = f[0] + sign * fn
 
 
-cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) noexcept nogil:
-    cdef double fx = 0.0, fy = 0.0
-    if s.has_contact:
-        _contact_gather(s, nl, i, &fx, &fy)
+cdef inline void _particle_rest(const System *s, int64_t i, double fx, double fy) noexcept nogil:
+    # after the contacts (fx, fy): walls, gravity, store
     if s.has_walls:
         _wall_force(s, i, &fx, &fy)
     if s.has_gravity:
@@ -96,22 +105,18 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
         fy = fy + s.m[i] * s.gy
     s.f[2 * i] = fx
     s.f[2 * i + 1] = fy
+
+
+cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) noexcept nogil:
+    cdef double fx = 0.0, fy = 0.0
+    if s.has_contact:
+        _contact_gather(s, nl, i, &fx, &fy)
+    _particle_rest(s, i, fx, fy)
 
 
 cdef enum:
     GATHER_ROWS = 64        # rows per parallel work item
     GATHER_ROOM = 1024      # pair terms per block, on the stack
-
-
-cdef inline void _particle_rest(const System *s, int64_t i, double fx, double fy) noexcept nogil:
-    # _particle_force after the contacts (fx, fy): walls, gravity, store
-    if s.has_walls:
-        _wall_force(s, i, &fx, &fy)
-    if s.has_gravity:
-        fx = fx + s.m[i] * s.gx
-        fy = fy + s.m[i] * s.gy
-    s.f[2 * i] = fx
-    s.f[2 * i + 1] = fy
 
 
 cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
@@ -143,7 +148,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef double H = s.H, K = s.K, C = s.C, Lx = s.Lx, Ly = s.Ly
     cdef int periodic = s.periodic, ur = s.uniform_r
     cdef double reach0 = (s.r0 + s.r0) + H     # (r_i + r_j) + H when all radii are r0
-    cdef double dx, dy, d2, d, reach, inv, nx, ny, fn, vn, delta, ax, ay
+    cdef double dx, dy, d2, reach, tx, ty, ax, ay
     cdef int bad = 0
     if m > GATHER_ROOM:
         for i in range(lo, hi):
@@ -193,22 +198,10 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
             dy = min_image(dy, Ly)
         d2 = dx * dx + dy * dy
         reach = reach0 if ur else r[i] + r[j] + H
-        d = sqrt(d2)
-        delta = pyc_positive_part(reach - d)
-        if d > 0.0:
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-        else:
-            nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
-            ny = 0.0
-        fn = K * delta
-        if C != 0.0:
-            vn = (v[2 * i] - v[2 * j]) * nx + (v[2 * i + 1] - v[2 * j + 1]) * ny
-            fn = (fn - C * vn) * <double>(delta > 0.0)
+        _pair_term(s, i, j, dx, dy, d2, reach, K, C, v[2 * i], v[2 * i + 1], &tx, &ty)
         # a new row starts from 0.0 (a select: the same bits as a fresh sum)
-        ax = pyc_select_keep(ax, i == prev) + fn * nx
-        ay = pyc_select_keep(ay, i == prev) + fn * ny
+        ax = pyc_select_keep(ax, i == prev) + tx
+        ay = pyc_select_keep(ay, i == prev) + ty
         ax_[i - lo] = ax
         ay_[i - lo] = ay
         prev = i

@@ -635,22 +635,14 @@ cdef inline int64_t _run_cutoff(const Entry *ent, int64_t k0, int64_t k1, int64_
                                 double xi, double yi, double ri, double H, double extra,
                                 int periodic, double Lx, double Ly, int32_t *out,
                                 int64_t cnt) noexcept nogil:
-    """_accept's MODE_CUTOFF test (the same expressions, so the same answers)
-    over entries k0..k1-1, every candidate written and the accepted counted."""
+    """_accept's MODE_CUTOFF test over entries k0..k1-1 (mode, half and fixed
+    constant: the compiler folds them away), every candidate written and the
+    accepted counted."""
     cdef int64_t k
-    cdef const Entry *e
-    cdef double dx, dy, d2, cut
     for k in range(k0, k1):
-        e = &ent[k]
-        dx = xi - e.x
-        dy = yi - e.y
-        if periodic:
-            dx = min_image(dx, Lx)
-            dy = min_image(dy, Ly)
-        d2 = dx * dx + dy * dy
-        cut = ((ri + e.r + H) + extra) * (1.0 + 1e-12)
-        out[cnt] = e.j
-        cnt += (d2 <= cut * cut) & (e.j != i)
+        out[cnt] = ent[k].j
+        cnt += _accept(&ent[k], i, xi, yi, ri, H, extra, MODE_CUTOFF, 0, periodic, Lx, Ly,
+                       NULL)
     return cnt
 
 
@@ -737,6 +729,31 @@ cdef void grid_free(Grid *g) noexcept nogil:
     g.nlev = 0
 
 
+cdef double _max_of(const double *a, int64_t n, int nthreads) noexcept nogil:
+    """max(0, a[0:n]) by NCHUNK fixed chunks in parallel (a max is exact: the
+    same for any split), so a list build has no serial pass over the radii."""
+    cdef double cm[NCHUNK]
+    cdef double m = 0.0
+    cdef int64_t c, chunk = (n + NCHUNK - 1) // NCHUNK
+    if n <= 0:
+        return 0.0
+    for c in prange(NCHUNK, nogil=True, num_threads=nthreads, schedule='static'):
+        cm[c] = _chunk_max(a, c * chunk, min((c + 1) * chunk, n))
+    for c in range(NCHUNK):
+        if cm[c] > m:
+            m = cm[c]
+    return m
+
+
+cdef inline double _chunk_max(const double *a, int64_t lo, int64_t hi) noexcept nogil:
+    cdef int64_t i
+    cdef double m = 0.0
+    for i in range(lo, hi):
+        if a[i] > m:
+            m = a[i]
+    return m
+
+
 cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned char *lvl,
                     int nlev, int64_t n, double H, double extra,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
@@ -764,9 +781,7 @@ cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned ch
         if err == PYC_NONFINITE:
             return err
     if nlev == 1:
-        rmax[0] = 0.0
-        for i in range(n):
-            if r[i] > rmax[0]: rmax[0] = r[i]
+        rmax[0] = _max_of(r, n, nthreads)
         g.lev[0].rmax = rmax[0]
         return hash_build(&g.lev[0], x, r, NULL, n, 2.0 * rmax[0] + H + extra, 0, ox, oy, ext,
                           periodic, bxmin, bymin, Lx, Ly, nthreads)
