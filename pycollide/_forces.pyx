@@ -119,6 +119,17 @@ cdef enum:
     GATHER_ROOM = 1024      # pair terms per block, on the stack
 
 
+cdef inline double _separation(const double *x, int64_t i, int64_t j, int periodic,
+                               double Lx, double Ly, double *dx, double *dy) noexcept nogil:
+    """(dx, dy) = x_i - x_j (minimum image); returns its square length."""
+    dx[0] = x[2 * i] - x[2 * j]
+    dy[0] = x[2 * i + 1] - x[2 * j + 1]
+    if periodic:
+        dx[0] = min_image(dx[0], Lx)
+        dy[0] = min_image(dy[0], Ly)
+    return dx[0] * dx[0] + dy[0] * dy[0]
+
+
 cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
                              int check) noexcept nogil:
     """f of discs lo..hi-1 (all movable: movable[i] == i) and, if check, 1 when
@@ -175,12 +186,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     for t in range(m):
         i = ti[t]
         j = idx[k0 + t]
-        dx = x[2 * i] - x[2 * j]
-        dy = x[2 * i + 1] - x[2 * j + 1]
-        if periodic:
-            dx = min_image(dx, Lx)
-            dy = min_image(dy, Ly)
-        d2 = dx * dx + dy * dy
+        d2 = _separation(x, i, j, periodic, Lx, Ly, &dx, &dy)
         reach = reach0 if ur else r[i] + r[j] + H
         ci[c] = <int32_t>i
         cj[c] = <int32_t>j
@@ -191,12 +197,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     for t in range(c):
         i = ci[t]
         j = cj[t]
-        dx = x[2 * i] - x[2 * j]
-        dy = x[2 * i + 1] - x[2 * j + 1]
-        if periodic:
-            dx = min_image(dx, Lx)
-            dy = min_image(dy, Ly)
-        d2 = dx * dx + dy * dy
+        d2 = _separation(x, i, j, periodic, Lx, Ly, &dx, &dy)
         reach = reach0 if ur else r[i] + r[j] + H
         _pair_term(s, i, j, dx, dy, d2, reach, K, C, v[2 * i], v[2 * i + 1], &tx, &ty)
         # a new row starts from 0.0 (a select: the same bits as a fresh sum)
