@@ -247,7 +247,7 @@ cdef class Engine:
     cdef int nt_eff
     cdef readonly double skin
     cdef readonly int auto_skin
-    cdef double skin_min, skin_max, win_t0, skin0
+    cdef double skin_min, skin_max, skin_limit, win_t0, skin0
     cdef int skin_dir, rung
     cdef int64_t windows
     cdef double rung_cost[2 * AUTO_RUNGS + 1]     # least cost per step seen (-1: none yet)
@@ -373,6 +373,7 @@ cdef class Engine:
         if not (float(skin) >= 0.0):
             raise ValueError(f"skin must be >= 0, got {skin}")
         self.skin = min(float(skin), limit)
+        self.skin_limit = limit     # (inf in open space)
         # automatic skin: a hill climb on the measured cost per step between
         # 0.05 and 1 reach (results do not depend on the skin: only speed does)
         self.skin_min = min(0.05 * reach_small, self.skin)
@@ -439,10 +440,14 @@ cdef class Engine:
         self.uniform_mass = 0
 
     def set_skin(self, double skin):
-        """A fixed skin from now on (the automatic choice is switched off)."""
+        """A fixed skin from now on (the automatic choice is switched off),
+        capped as the constructor caps it: in a periodic box the neighbour
+        cutoff must stay below half the box (a unique image)."""
+        if not (skin >= 0.0):
+            raise ValueError(f"skin must be >= 0, got {skin}")
         self.auto_skin = 0
-        self.skin = skin
-        self.nl.skin = skin
+        self.skin = min(skin, self.skin_limit)
+        self.nl.skin = self.skin
         self.nl.valid = 0
 
     cdef int _ensure_list(self) noexcept nogil:

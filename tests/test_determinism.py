@@ -334,3 +334,18 @@ def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
     assert sim.energy().contacts > 50
     for t in (1, 3):
         assert _general_digest(scene, t, False)[0] == general
+
+
+def test_set_skin_is_capped_like_the_constructor():
+    """Regression: Engine.set_skin took any skin, while the constructor caps it
+    below half a periodic box (beyond that a pair has two images in reach)."""
+    scene = gas_scene(200, seed=2)          # a periodic box some 18 long
+    sim = pc.Simulation(scene, threads=1, skin=1e6)
+    capped = sim._engine.skin
+    assert 0 < capped < 0.5 * min(scene.periodic.lengths)
+    sim._engine.set_skin(1e6)
+    assert sim._engine.skin == capped
+    with pytest.raises(ValueError):
+        sim._engine.set_skin(-1.0)
+    with pytest.raises(ValueError):
+        sim._engine.set_skin(float("nan"))
