@@ -19,7 +19,8 @@ cdef extern from "_select.h" nogil:
     double pyc_positive_part(double a)
     double pyc_select_keep(double a, int keep)
 
-from ._system cimport NList, System, kick_velocity, min_image, pair_overlap, wall_overlaps
+from ._system cimport (NList, System, kick_velocity, may_touch, min_image, pair_overlap,
+                       wall_overlaps)
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -162,14 +163,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef double dx, dy, d2, reach, tx, ty, ax, ay
     cdef int bad = 0
     if m > GATHER_ROOM:
-        for i in range(lo, hi):
-            ax = 0.0
-            ay = 0.0
-            _contact_gather(s, nl, i, &ax, &ay)
-            _particle_rest(s, i, ax, ay)
-            if check:
-                bad |= not _kick_is_finite(s, i, half)
-        return bad
+        return _gather_each(s, nl, lo, hi, NULL, half, check)
     # the row of each pair: the last row starting at a pair's position (rows
     # ascend, so an empty row is overwritten by the next), carried forward
     for t in range(m):
@@ -190,7 +184,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
         reach = reach0 if ur else r[i] + r[j] + H
         ci[c] = <int32_t>i
         cj[c] = <int32_t>j
-        c += d2 <= reach * reach * (1.0 + 1e-14)
+        c += may_touch(d2, reach)
     ax = 0.0
     ay = 0.0
     prev = -1
@@ -213,33 +207,23 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     return bad
 
 
-cdef inline int _gather_movable(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
-                                int check) noexcept nogil:
-    # some discs fixed: row by row, through movable
+cdef inline int _gather_each(System *s, const NList *nl, int64_t lo, int64_t hi,
+                             const int32_t *which, double half, int check) noexcept nogil:
+    """Row by row: discs which[lo:hi] (which NULL: discs lo..hi-1)."""
     cdef int64_t ii, i
     cdef int bad = 0
     for ii in range(lo, hi):
-        i = s.movable[ii]
+        i = which[ii] if which != NULL else ii
         _particle_force(s, nl, i)
         if check:
             bad |= not _kick_is_finite(s, i, half)
     return bad
 
 
-cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
-    """f[i] for every movable i from the current x, v (neighbour list must be valid)."""
-    cdef int64_t ii, b, nb
-    if not s.has_contact:
-        for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
-            _particle_force(s, nl, s.movable[ii])
-        return
-    nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
-    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
-        if s.nmovable == s.n and not s.general:
-            _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n), 0.0, 0)
-        else:
-            _gather_movable(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.nmovable),
-                            0.0, 0)
+cdef inline int _gather_movable(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
+                                int check) noexcept nogil:
+    # some discs fixed (or the general paths asked for): movable[lo:hi], row by row
+    return _gather_each(s, nl, lo, hi, s.movable, half, check)
 
 
 cdef inline int _kick_is_finite(const System *s, int64_t i, double half) noexcept nogil:
@@ -248,28 +232,35 @@ cdef inline int _kick_is_finite(const System *s, int64_t i, double half) noexcep
     return isfinite(vx) and isfinite(vy)
 
 
-cdef int compute_forces_kick_ok(System *s, NList *nl, double half, int nthreads) noexcept nogil:
-    """compute_forces, and whether every movable particle's half kick v + half * f / m
-    will be finite (1) -- so that a fused pass after it cannot fail half way."""
-    cdef int64_t ii, b, nb
+cdef int _force_pass(System *s, NList *nl, double half, int check, int nthreads) noexcept nogil:
+    """f of every movable disc, in blocks of GATHER_ROWS; with check, 1 when
+    some half kick with it is not finite.  The flat gather when every disc is
+    movable (and the specialised paths are on), else row by row."""
+    cdef int64_t b, nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
     cdef int bad = 0
-    if not s.has_contact:
-        for ii in prange(s.nmovable, nogil=True, num_threads=nthreads, schedule='static'):
-            _particle_force(s, nl, s.movable[ii])
-            bad |= not _kick_is_finite(s, s.movable[ii], half)
-        return bad == 0
-    nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
+    cdef int flat = s.has_contact and s.nmovable == s.n and not s.general
     # guided, not static: a thread whose core the host slows for a while does
     # less, instead of everyone waiting for it (each disc's force is its own,
     # so who computes it changes no bit)
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
-        if s.nmovable == s.n and not s.general:
+        if flat:
             bad |= _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n),
-                                half, 1)
+                                half, check)
         else:
             bad |= _gather_movable(s, nl, b * GATHER_ROWS,
-                                   min((b + 1) * GATHER_ROWS, s.nmovable), half, 1)
-    return bad == 0
+                                   min((b + 1) * GATHER_ROWS, s.nmovable), half, check)
+    return bad
+
+
+cdef void compute_forces(System *s, NList *nl, int nthreads) noexcept nogil:
+    """f[i] for every movable i from the current x, v (neighbour list must be valid)."""
+    _force_pass(s, nl, 0.0, 0, nthreads)
+
+
+cdef int compute_forces_kick_ok(System *s, NList *nl, double half, int nthreads) noexcept nogil:
+    """compute_forces, and whether every movable particle's half kick v + half * f / m
+    will be finite (1) -- so that a fused pass after it cannot fail half way."""
+    return _force_pass(s, nl, half, 1, nthreads) == 0
 
 
 cdef inline double _wall_energy(const System *s, int64_t i, double *maxov) noexcept nogil:

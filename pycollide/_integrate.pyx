@@ -491,9 +491,8 @@ cdef class Engine:
         this rung is dearer than the one it was reached from, else onwards
         to an untried rung, else to the cheapest of this rung and its two
         neighbours -- at a minimum the skin stays and its estimate keeps
-        sharpening.  Every
-        AUTO_FORGET windows the other rungs are forgotten (the best skin moves
-        as a run heats or cools).
+        sharpening.  Every AUTO_FORGET windows the other rungs are forgotten
+        (the best skin moves as a run heats or cools).
         The skin only changes speed -- rows are sorted and tested against the
         exact contact condition, so results are bitwise the same -- which is
         why a timing-driven choice is allowed here."""

@@ -190,6 +190,12 @@ cdef inline int moved_too_far(const double *x, const double *xref, int64_t i, do
     return not (dx * dx + dy * dy <= lim2)
 
 
+cdef inline int may_touch(double d2, double reach) noexcept nogil:
+    """The cheap pre-test of contact: d^2 within reach^2 and a margin, a
+    superset of d < reach (the exact test) that needs no sqrt.  NaN: 0."""
+    return d2 <= reach * reach * (1.0 + 1e-14)
+
+
 cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
                                 double *nx, double *ny) noexcept nogil:
     """delta = r_i + r_j + H - d for the pair (i, j), and the unit normal n = (x_i - x_j)/d.
@@ -206,7 +212,7 @@ cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
     d2 = dx * dx + dy * dy
     reach = s.r[i] + s.r[j] + s.H
     # cheap reject before the sqrt; the margin keeps the exact test below authoritative
-    if d2 > reach * reach * (1.0 + 1e-14):
+    if not may_touch(d2, reach):
         return -1.0
     d = sqrt(d2)
     if not (d < reach):
