@@ -309,9 +309,12 @@ def _open_writers(args, scene, overlays) -> list:
                 created.append(args.rrd)
             writers.append(Recorder(scene, path=args.rrd, overlays=overlays, connect=args.connect))
         if args.out:
-            if args.overwrite or not os.path.exists(args.out):
-                created.append(args.out)     # (never a file the writer refuses to replace)
+            existed = os.path.exists(args.out)
+            if not existed:
+                created.append(args.out)
             writers.append(TrajectoryWriter(args.out, scene, overwrite=args.overwrite))
+            if existed:
+                created.append(args.out)     # overwritten: ours now (never before it was)
         return writers
     except BaseException as err:
         for w in writers:
