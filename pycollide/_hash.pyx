@@ -25,7 +25,14 @@ Design (see README "How contacts are found"):
 from cython.parallel cimport prange
 from libc.math cimport floor, ceil, sqrt, isfinite, fabs
 from libc.stdint cimport int32_t, int64_t, uint64_t, INT64_MAX
-from libc.stdlib cimport malloc, calloc, realloc, free, qsort
+from libc.stdlib cimport qsort
+
+cdef extern from "_mem.h" nogil:
+    # malloc / calloc / realloc / free: big buffers mapped with advice for transparent huge pages
+    void *pyc_malloc(size_t nbytes)
+    void *pyc_calloc(size_t count, size_t size)
+    void *pyc_realloc(void *p, size_t nbytes)
+    void pyc_free(void *p)
 from libc.string cimport memcpy, memmove
 
 import numpy as np
@@ -63,14 +70,14 @@ cdef int hash_init(Hash *h) noexcept nogil:
 
 
 cdef void hash_free(Hash *h) noexcept nogil:
-    free(h.pb); free(h.order)
-    free(h.ent); free(h.start)
+    pyc_free(h.pb); pyc_free(h.order)
+    pyc_free(h.ent); pyc_free(h.start)
     hash_init(h)
 
 
 cdef inline int _grow_buffer(void **buf, size_t nbytes) noexcept nogil:
     """realloc *buf to nbytes; on failure *buf is left as it was (still owned)."""
-    cdef void *p = realloc(buf[0], nbytes)
+    cdef void *p = pyc_realloc(buf[0], nbytes)
     if p == NULL:
         return PYC_ENOMEM
     buf[0] = p
@@ -139,7 +146,7 @@ cdef inline void sort_row_by_ids(int32_t *a, int64_t n, const int32_t *ids) noex
     if ids == NULL:
         _sort_i32(a, n)
         return
-    scratch = <int64_t*>malloc(n * sizeof(int64_t)) if n > 48 else NULL
+    scratch = <int64_t*>pyc_malloc(n * sizeof(int64_t)) if n > 48 else NULL
     if scratch != NULL:
         # pack (id << 32 | index) and sort the 64-bit keys
         for i in range(n):
@@ -147,7 +154,7 @@ cdef inline void sort_row_by_ids(int32_t *a, int64_t n, const int32_t *ids) noex
         qsort(scratch, n, sizeof(int64_t), _cmp_i64)
         for i in range(n):
             a[i] = <int32_t>(scratch[i] & low)
-        free(scratch)
+        pyc_free(scratch)
         return
     cdef int32_t keys[48]
     if n > 48:
@@ -723,7 +730,7 @@ cdef void grid_free(Grid *g) noexcept nogil:
     cdef int l
     for l in range(MAXLEV):
         hash_free(&g.lev[l])
-    free(g.mem)
+    pyc_free(g.mem)
     g.mem = NULL
     g.capacity = 0
     g.nlev = 0
@@ -786,7 +793,7 @@ cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned ch
         return hash_build(&g.lev[0], x, r, NULL, n, 2.0 * rmax[0] + H + extra, 0, ox, oy, ext,
                           periodic, bxmin, bymin, Lx, Ly, nthreads)
     if n > g.capacity:
-        p = realloc(g.mem, n * sizeof(int32_t))
+        p = pyc_realloc(g.mem, n * sizeof(int32_t))
         if p == NULL:
             return PYC_ENOMEM
         g.mem = <int32_t*>p
@@ -824,12 +831,12 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
     nl.skin = 0.0
     nl.t_hash = nl.t_search = nl.t_check = 0.0
     # zeroed: a list that was never built has empty rows (used when there are no contacts)
-    nl.start = <int64_t*>calloc(n + 1, sizeof(int64_t))
-    nl.xref = <double*>malloc((2 * n + 1) * sizeof(double))
+    nl.start = <int64_t*>pyc_calloc(n + 1, sizeof(int64_t))
+    nl.xref = <double*>pyc_malloc((2 * n + 1) * sizeof(double))
     nl.nchunks = NLCHUNKS
-    nl.cbuf = <int32_t**>calloc(NLCHUNKS, sizeof(int32_t*))
-    nl.ccap = <int64_t*>calloc(NLCHUNKS, sizeof(int64_t))
-    nl.rbeg = <int64_t*>calloc(NLCHUNKS + 1, sizeof(int64_t))   # no room yet: all overflow
+    nl.cbuf = <int32_t**>pyc_calloc(NLCHUNKS, sizeof(int32_t*))
+    nl.ccap = <int64_t*>pyc_calloc(NLCHUNKS, sizeof(int64_t))
+    nl.rbeg = <int64_t*>pyc_calloc(NLCHUNKS + 1, sizeof(int64_t))   # no room yet: all overflow
     if (nl.start == NULL or nl.xref == NULL or nl.cbuf == NULL or nl.ccap == NULL
             or nl.rbeg == NULL):
         return PYC_ENOMEM
@@ -841,10 +848,10 @@ cdef void nlist_free(NList *nl) noexcept nogil:
     cdef int c
     if nl.cbuf != NULL:
         for c in range(nl.nchunks):
-            free(nl.cbuf[c])
-    free(nl.cbuf); free(nl.ccap); free(nl.rbeg)
+            pyc_free(nl.cbuf[c])
+    pyc_free(nl.cbuf); pyc_free(nl.ccap); pyc_free(nl.rbeg)
     nl.cbuf = NULL; nl.ccap = NULL; nl.rbeg = NULL
-    free(nl.start); free(nl.idx); free(nl.xref)
+    pyc_free(nl.start); pyc_free(nl.idx); pyc_free(nl.xref)
     nl.start = NULL; nl.idx = NULL; nl.xref = NULL
     nl.capacity = 0
     nl.valid = 0
@@ -855,7 +862,7 @@ cdef int _grow(NList *nl, int c, int64_t need) noexcept nogil:
     if need <= nl.ccap[c]:
         return PYC_OK
     need = need + need // 2 + 1024
-    p = realloc(nl.cbuf[c], need * sizeof(int32_t))
+    p = pyc_realloc(nl.cbuf[c], need * sizeof(int32_t))
     if p == NULL:
         return PYC_ENOMEM
     nl.cbuf[c] = <int32_t*>p
@@ -983,7 +990,7 @@ cdef int _replan(NList *nl, const int64_t *creg, const int64_t *ctot, const int6
     if newcap < nl.capacity:
         room[nch - 1] += nl.capacity - newcap   # never shrink: the rest to the last chunk
         newcap = nl.capacity
-    idx = <int32_t*>malloc(newcap * sizeof(int32_t))
+    idx = <int32_t*>pyc_malloc(newcap * sizeof(int32_t))
     if idx == NULL:
         return PYC_ENOMEM
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='static'):
@@ -991,11 +998,11 @@ cdef int _replan(NList *nl, const int64_t *creg, const int64_t *ctot, const int6
             memcpy(idx + coff[c], nl.idx + nl.rbeg[c], creg[c] * sizeof(int32_t))
         if ctot[c] > creg[c]:
             memcpy(idx + coff[c] + creg[c], nl.cbuf[c], (ctot[c] - creg[c]) * sizeof(int32_t))
-    free(nl.idx)
+    pyc_free(nl.idx)
     nl.idx = idx
     nl.capacity = newcap
     for c in range(nch):
-        free(nl.cbuf[c])
+        pyc_free(nl.cbuf[c])
         nl.cbuf[c] = NULL
         nl.ccap[c] = 0
         nl.rbeg[c] = pos

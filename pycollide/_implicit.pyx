@@ -22,7 +22,12 @@ The preconditioner is the inverse of each particle's 2x2 diagonal block.
 from cython.parallel cimport prange
 from libc.math cimport sqrt
 from libc.stdint cimport int32_t, int64_t
-from libc.stdlib cimport malloc, realloc, free
+
+cdef extern from "_mem.h" nogil:
+    # malloc / realloc / free: big buffers mapped with advice for transparent huge pages
+    void *pyc_malloc(size_t nbytes)
+    void *pyc_realloc(void *p, size_t nbytes)
+    void pyc_free(void *p)
 from libc.string cimport memset
 
 from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps, PYC_OK, PYC_ENOMEM
@@ -35,16 +40,16 @@ cdef enum:
 cdef int implicit_init(ImplicitWork *w, int64_t n) noexcept nogil:
     cdef int64_t m = 2 * n + 2
     w.n = n
-    w.b = <double*>malloc(m * sizeof(double))
-    w.r = <double*>malloc(m * sizeof(double))
-    w.z = <double*>malloc(m * sizeof(double))
-    w.p = <double*>malloc(m * sizeof(double))
-    w.ap = <double*>malloc(m * sizeof(double))
-    w.dv = <double*>malloc(m * sizeof(double))
-    w.wdiag = <double*>malloc(m * sizeof(double))
-    w.pre = <double*>malloc((3 * n + 3) * sizeof(double))
+    w.b = <double*>pyc_malloc(m * sizeof(double))
+    w.r = <double*>pyc_malloc(m * sizeof(double))
+    w.z = <double*>pyc_malloc(m * sizeof(double))
+    w.p = <double*>pyc_malloc(m * sizeof(double))
+    w.ap = <double*>pyc_malloc(m * sizeof(double))
+    w.dv = <double*>pyc_malloc(m * sizeof(double))
+    w.wdiag = <double*>pyc_malloc(m * sizeof(double))
+    w.pre = <double*>pyc_malloc((3 * n + 3) * sizeof(double))
     w.nblocks = (n + BLOCK - 1) // BLOCK + 1
-    w.partial = <double*>malloc(w.nblocks * sizeof(double))
+    w.partial = <double*>pyc_malloc(w.nblocks * sizeof(double))
     w.nrm = NULL
     w.ncap = 0
     w.last_iters = w.total_iters = w.max_iters = w.unconverged = 0
@@ -56,8 +61,8 @@ cdef int implicit_init(ImplicitWork *w, int64_t n) noexcept nogil:
 
 
 cdef void implicit_free(ImplicitWork *w) noexcept nogil:
-    free(w.b); free(w.r); free(w.z); free(w.p); free(w.ap); free(w.dv)
-    free(w.wdiag); free(w.pre); free(w.partial); free(w.nrm)
+    pyc_free(w.b); pyc_free(w.r); pyc_free(w.z); pyc_free(w.p); pyc_free(w.ap); pyc_free(w.dv)
+    pyc_free(w.wdiag); pyc_free(w.pre); pyc_free(w.partial); pyc_free(w.nrm)
     w.b = w.r = w.z = w.p = w.ap = w.dv = w.wdiag = w.pre = w.partial = w.nrm = NULL
     w.ncap = 0
 
@@ -211,7 +216,7 @@ cdef int implicit_euler_step(System *s, NList *nl, ImplicitWork *w, double h,
     if s.has_contact:
         ncap = nl.start[n]
         if ncap > w.ncap:
-            q = realloc(w.nrm, (2 * ncap + 2) * sizeof(double))
+            q = pyc_realloc(w.nrm, (2 * ncap + 2) * sizeof(double))
             if q == NULL:
                 return PYC_ENOMEM
             w.nrm = <double*>q
