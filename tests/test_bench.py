@@ -32,6 +32,21 @@ def test_bench_runs_and_prints_its_table():
     assert {r[0] for r in timing} == {"pycollide", "cKDTree"}, out
     checks = [r for r in rows if r and r[0] in ("pycollide", "cKDTree") and r[-1] == "ok"]
     assert len(checks) == 2, out
+    assert all(r[10] == "1" for r in timing), out       # runs: the default --repeat 1
+
+
+@pytest.mark.parametrize("under,runs", [("1e9", "3"), ("0", "1")])
+def test_bench_repeat_under(under, runs):
+    """--repeat R makes R runs of each measurement, unless --repeat-under S
+    stops it after a run of S seconds or more; the runs column says which."""
+    cmd = [sys.executable, str(ROOT / "tools" / "bench.py"), "--n", "1000", "--steps", "3",
+           "--threads", "1", "--peers", "none", "--no-ckdtree", "--check-n", "0",
+           "--repeat", "3", "--repeat-under", under]
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    timing = [ln.split() for ln in proc.stdout.splitlines() if ln.startswith("pycollide ")]
+    assert len(timing) == 1 and timing[0][10] == runs, proc.stdout
 
 
 def test_ckdtree_reference_agrees_with_pycollide():

@@ -4,6 +4,7 @@
     python tools/bench.py [--n 1e4,1e5,1e6] [--threads 1,2] [--steps S]
                           [--peers all|none|lammps,numba,taichi,warp,jax-md]
                           [--profile] [--check-n N] [--check-steps 100] [--repeat R]
+                          [--repeat-under S]
                           [--json OUT.json]
 
 The scene (the same for everybody): ``pycollide.generate.gas(N, seed=--seed,
@@ -47,6 +48,12 @@ is chaotic: positions drift apart over longer runs, the energy stays put.
 key it returns (seconds, with their share of the wall time, and counters),
 plus "other" = wall - the sum of the seconds (Python overhead and whatever the
 engine does outside its timers).
+
+Repeats: ``--repeat R`` keeps the fastest of R runs of every measurement
+(memory: the largest peak of them); ``--repeat-under S`` repeats only while
+a run takes under S seconds.  This host's load comes in bursts of seconds
+that a long run averages over itself; a short run is at their mercy, and
+best-of-R is what evens that out.  The "runs" column says how many were made.
 
 Exit status: 0; 1 when an agreement check failed or a run failed.  Ratios are
 an implementation's particle-steps per second divided by pycollide's at the
@@ -407,6 +414,9 @@ def main(argv=None) -> int:
     ap.add_argument("--check-steps", type=int, default=100)
     ap.add_argument("--tol", type=float, default=1e-6, help="relative energy tolerance (1e-6)")
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement, best kept (1)")
+    ap.add_argument("--repeat-under", type=float, default=math.inf, metavar="S",
+                    help="repeat a measurement only while its runs take under S seconds "
+                         "(default: always)")
     ap.add_argument("--seed", type=int, default=2024, help="seed of the initial state (2024)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per run (1800)")
     ap.add_argument("--json", default=None, metavar="FILE", help="also write every result here")
@@ -464,8 +474,11 @@ def main(argv=None) -> int:
             return states[n]
 
         def measure(name, n, threads, steps, check=False):
-            """The fastest of --repeat runs (memory: the largest peak of them)."""
-            best, peak = None, 0
+            """The fastest of --repeat runs (memory: the largest peak of them);
+            with --repeat-under, no further run once one took S seconds or more
+            (a long run averages the host's bursts of load over itself; a
+            short one is at their mercy, and best-of-R is what evens it out)."""
+            best, peak, runs = None, 0, 0
             for i in range(max(1, args.repeat)):
                 r = call_worker(name, threads, tmp, state=state_for(n), steps=steps, check=check,
                                 profile=args.profile and name == "pycollide",
@@ -474,10 +487,13 @@ def main(argv=None) -> int:
                 if r.get("status") != "ok":
                     return r
                 peak = max(peak, r["rss_peak_kib"])
+                runs += 1
                 if best is None or r["seconds"] < best["seconds"]:
                     best = r
+                if r["seconds"] >= args.repeat_under:
+                    break
             best["rss_peak_kib"] = peak
-            best["repeats"] = max(1, args.repeat)
+            best["repeats"] = runs
             return best
 
         def runs_of(name):
@@ -545,19 +561,20 @@ def main(argv=None) -> int:
     for r in results:
         if r.get("status") != "ok":
             rows.append([r["impl"], r["n"], r["threads"], r["steps"], "-", "-", "-", "-", "-",
-                         "FAILED: " + r.get("error", "?").strip().splitlines()[-1][:60]])
+                         "FAILED: " + r.get("error", "?").strip().splitlines()[-1][:60], "-"])
             continue
         p = ref_rate(r["n"], r["threads"])
         rows.append([r["impl"], r["n"], r["threads"], r["steps"], f"{r['seconds']:.2f}",
                      f"{r['rate'] / 1e6:.3f}", _mib(r["rss_peak_kib"]),
                      _mib(r["rss_peak_kib"] - r["rss_base_kib"]),
-                     f"{r['rate'] / p:.2f}" if p else "-", f"{r['load_avg']:.1f}"])
+                     f"{r['rate'] / p:.2f}" if p else "-", f"{r['load_avg']:.1f}",
+                     r.get("repeats", 1)])
     print()
     print("Timings (Mps/s = million particle-steps per second; ratio = rate / pycollide's "
           "at the same N and T; peak / +run MiB: ru_maxrss of the run's process, and its "
-          "rise during the run)")
+          "rise during the run; runs: the best of how many)")
     print(_fmt_table(["impl", "N", "T", "steps", "s", "Mps/s", "peak MiB", "+run MiB",
-                      "ratio", "load"], rows))
+                      "ratio", "load", "runs"], rows))
     off = [r for r in results if r.get("status") == "ok" and r.get("hwm_peak_kib", -1) > 0
            and abs(r["rss_peak_kib"] - r["hwm_peak_kib"]) > max(10240, 0.05 * r["hwm_peak_kib"])]
     for r in off:
