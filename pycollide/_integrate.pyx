@@ -26,7 +26,7 @@ import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
-                       kick_velocity, moved_too_far, rebuild_lim2)
+                       kick_velocity, min_image, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
@@ -170,6 +170,93 @@ cdef inline int _kick_kick_drift(System *s, int64_t i, double half, double h,
     kick_velocity(s, i, half, vx, vy, &s.v[2 * i], &s.v[2 * i + 1])
     _drift(s, i, h)
     return _finish(s, i, dr)
+
+
+cdef enum:
+    VV_BLOCK = 1024     # discs per work item of the block kernel below
+
+
+cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, double h,
+                   const Drift *dr) noexcept nogil:
+    """Discs lo..hi-1 (all movable: memory index = movable index): `kicks`
+    (1 or 2) half kicks, the drift and _finish, as _kick_drift (kicks = 1) or
+    _kick_kick_drift (2) do them -- the same operations in the same order, so
+    the same bits.  Why a copy: through the System pointer every store to x
+    or v may alias its double fields (box, 1/m), so the per-disc functions
+    reload them after each store; here they are locals, kept in registers.
+    Returns the OR of the bad bits."""
+    cdef double *x = s.x
+    cdef double *v = s.v
+    cdef const double *f = s.f
+    cdef const double *invm = s.invm
+    cdef int64_t *img = s.img
+    cdef const double *xref = dr.xref
+    cdef int uniform_m = s.uniform_m, periodic = s.periodic
+    cdef double im0 = s.invm0
+    cdef double bxmin = s.bxmin, bxmax = s.bxmax, bymin = s.bymin, bymax = s.bymax
+    cdef double Lx = s.Lx, Ly = s.Ly, lim2 = dr.lim2, far2 = dr.far2
+    cdef double im, vx, vy, px, py, dx, dy
+    cdef int bad = 0, b
+    cdef int64_t i
+    cdef long long k
+    for i in range(lo, hi):
+        im = im0 if uniform_m else invm[i]
+        # kick_velocity, once or twice
+        vx = v[2 * i] + half * (f[2 * i] * im)
+        vy = v[2 * i + 1] + half * (f[2 * i + 1] * im)
+        if kicks == 2:
+            vx = vx + half * (f[2 * i] * im)
+            vy = vy + half * (f[2 * i + 1] * im)
+        v[2 * i] = vx
+        v[2 * i + 1] = vy
+        # _drift
+        px = x[2 * i] + h * vx
+        py = x[2 * i + 1] + h * vy
+        # _finish
+        if not (isfinite(px) and isfinite(py) and isfinite(vx) and isfinite(vy)):
+            x[2 * i] = px
+            x[2 * i + 1] = py
+            bad = bad | BAD_NONFINITE | MOVED
+            continue
+        b = 0
+        if periodic:
+            # _wrap
+            if px >= bxmax:
+                px = px - Lx
+                img[2 * i] += 1
+            elif px < bxmin:
+                px = px + Lx
+                img[2 * i] -= 1
+                if px >= bxmax:
+                    px = bxmin
+            if py >= bymax:
+                py = py - Ly
+                img[2 * i + 1] += 1
+            elif py < bymin:
+                py = py + Ly
+                img[2 * i + 1] -= 1
+                if py >= bymax:
+                    py = bymin
+            if not (px >= bxmin and px < bxmax and py >= bymin and py < bymax):
+                b = BAD_TUNNEL
+        x[2 * i] = px
+        x[2 * i + 1] = py
+        if xref != NULL:
+            # moved_too_far, on the wrapped x
+            dx = px - xref[2 * i]
+            dy = py - xref[2 * i + 1]
+            if periodic:
+                dx = min_image(dx, Lx)
+                dy = min_image(dy, Ly)
+            if not (dx * dx + dy * dy <= lim2):
+                b = b | MOVED
+                k = pyc_fetch_add(dr.nmov, 1)
+                if k < dr.cap:
+                    dr.movers[k] = <int32_t>i
+                if not (dx * dx + dy * dy <= far2):
+                    b = b | FAR
+        bad = bad | b
+    return bad
 
 
 cdef inline int _check_only(System *s, int64_t i, const Drift *dr) noexcept nogil:
@@ -673,6 +760,10 @@ cdef class Engine:
         cdef int nt = self.nt_eff
         cdef Drift dr
         cdef int fuse
+        # every disc movable, specialised paths on: velocity Verlet's passes
+        # go by blocks of VV_BLOCK (_vv_block)
+        cdef int block = nm == s.n and not s.general
+        cdef int64_t ib, nblk = (nm + VV_BLOCK - 1) // VV_BLOCK
         for it in range(nsteps):
             bad = 0
             if not self.forces_fresh:
@@ -706,8 +797,13 @@ cdef class Engine:
                 # velocity Verlet.  Unless the step opened with a fused pass
                 # (below), kick and drift here.
                 if not self.vv_open:
-                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
-                        bad |= _kick_drift(s, s.movable[ii], half, h, &dr)
+                    if block:
+                        for ib in prange(nblk, nogil=True, num_threads=nt, schedule='guided', chunksize=4):
+                            bad |= _vv_block(s, ib * VV_BLOCK, min((ib + 1) * VV_BLOCK, nm), 1,
+                                             half, h, &dr)
+                    else:
+                        for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
+                            bad |= _kick_drift(s, s.movable[ii], half, h, &dr)
                     bad = self._drift_done(bad, &dr)
                 self.vv_open = 0
                 self.t_integrate += omp_get_wtime() - t0
@@ -726,8 +822,13 @@ cdef class Engine:
                 fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)
-                    for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
-                        bad |= _kick_kick_drift(s, s.movable[ii], half, h, &dr)
+                    if block:
+                        for ib in prange(nblk, nogil=True, num_threads=nt, schedule='guided', chunksize=4):
+                            bad |= _vv_block(s, ib * VV_BLOCK, min((ib + 1) * VV_BLOCK, nm), 2,
+                                             half, h, &dr)
+                    else:
+                        for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
+                            bad |= _kick_kick_drift(s, s.movable[ii], half, h, &dr)
                     bad = self._drift_done(bad, &dr)
                     self.forces_fresh = 1
                     self.t_integrate += omp_get_wtime() - t0

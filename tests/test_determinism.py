@@ -336,6 +336,34 @@ def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
         assert _general_digest(scene, t, False)[0] == general
 
 
+@pytest.mark.parametrize("scene_fn", [
+    _walled_blowup,
+    lambda: gas_scene(500, seed=6, stiffness=1e9, dt=3e-3, overlaps=False),
+    lambda: pc.Scene(positions=[[0.0, 0.0], [50.0, 0.0]], velocities=[[1e308, 0.0], [1e-3, 0.0]],
+                     masses=[1.0, 1.0], radii=[0.5, 0.5], dt=10.0, steps=5,
+                     integrator="velocity-verlet", contact=pc.Contact(1e3))],
+    ids=["kick-overflow", "tunnel", "drift-overflow"])
+def test_blowup_state_of_the_block_kernel_is_the_general_one(scene_fn):
+    """Regression for the velocity-Verlet block kernel (_vv_block, every disc
+    movable): where a step goes bad -- velocities overflowing to inf, a disc
+    jumping more than a box length -- it reports the same step and disc and
+    leaves the same state as the general per-disc kernels."""
+    scene = scene_fn()
+    out = []
+    for general in (False, True):
+        sim = pc.Simulation(scene, threads=2)
+        if general:
+            sim._engine.use_general_paths()
+        with pytest.raises(pc.InstabilityError) as e:
+            sim.step(10_000)
+        out.append((e.value.step, e.value.particle, e.value.reason, sim.positions,
+                    sim.velocities))
+    (s1, p1, r1, x1, v1), (s2, p2, r2, x2, v2) = out
+    assert (s1, p1, r1) == (s2, p2, r2)
+    np.testing.assert_array_equal(x1, x2)       # (NaN where NaN)
+    np.testing.assert_array_equal(v1, v2)
+
+
 def test_set_skin_is_capped_like_the_constructor():
     """Regression: Engine.set_skin took any skin, while the constructor caps it
     below half a periodic box (beyond that a pair has two images in reach)."""
