@@ -131,6 +131,28 @@ cdef inline double _separation(const double *x, int64_t i, int64_t j, int period
     return dx[0] * dx[0] + dy[0] * dy[0]
 
 
+cdef void _undamped_terms(double K, double *sx, double *sy, const double *s2,
+                          const double *sr, int64_t c) noexcept nogil:
+    """_pair_term with C == 0 for c pairs at once: (sx, sy) = x_i - x_j in,
+    the force on i out; s2 their squares, sr the reaches.  The same
+    operations in the same order as _pair_term, in a loop with no branch and
+    no call, which the compiler turns into SIMD (sqrt and division by two
+    lanes with SSE2: correctly rounded, so the same bits).  d == 0 gives
+    garbage here; the caller redoes those pairs with _pair_term."""
+    cdef int64_t t
+    cdef double d, delta, inv, fn
+    for t in range(c):
+        d = sqrt(s2[t])
+        delta = sr[t] - d
+        # pyc_positive_part's value (delta if delta > 0 else +0.0, NaN -> 0),
+        # as a select the vectoriser knows
+        delta = delta if delta > 0.0 else 0.0
+        inv = 1.0 / d
+        fn = K * delta
+        sx[t] = fn * (sx[t] * inv)
+        sy[t] = fn * (sy[t] * inv)
+
+
 cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
                              int check) noexcept nogil:
     """f of discs lo..hi-1 (all movable: movable[i] == i) and, if check, 1 when
@@ -141,7 +163,8 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     a division in flight for each pair; here the block's pairs go through flat
     loops instead: a cheap screen (pair_overlap's pre-test: a superset of the
     contacts) lists the pairs that may touch, then their terms are computed
-    exactly as _contact_gather computes them and summed into their rows in
+    exactly as _contact_gather computes them (undamped: all at once, in SIMD,
+    by _undamped_terms) and summed into their rows in
     row order, each row from 0.0 (the row changes without a branch).  A pair
     screened out would have added an exact zero (rows never sum to -0.0), so
     skipping it changes no bit.  A block of more than GATHER_ROOM pairs goes
@@ -149,11 +172,17 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef int32_t ti[GATHER_ROOM]
     cdef int32_t ci[GATHER_ROOM]
     cdef int32_t cj[GATHER_ROOM]
+    # the screened pairs' separations, squares and reaches; then their terms
+    # (in place of the separations)
+    cdef double sx[GATHER_ROOM]
+    cdef double sy[GATHER_ROOM]
+    cdef double s2[GATHER_ROOM]
+    cdef double sr[GATHER_ROOM]
     cdef double ax_[GATHER_ROWS]
     cdef double ay_[GATHER_ROWS]
     cdef const int64_t *start = nl.start
     cdef const int32_t *idx = nl.idx
-    cdef int64_t k0 = start[lo], m = start[hi] - start[lo], t, i, j, prev, c
+    cdef int64_t k0 = start[lo], m = start[hi] - start[lo], t, i, j, prev, c, cur
     cdef const double *x = s.x
     cdef const double *r = s.r
     cdef const double *v = s.v
@@ -173,30 +202,46 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
         ay_[i - lo] = 0.0
         if start[i] - k0 < m:
             ti[start[i] - k0] = <int32_t>i
-    for t in range(1, m):
-        ti[t] = ti[t] if ti[t] > ti[t - 1] else ti[t - 1]
-    # screen: the pairs that may touch (a superset: pair_overlap's pre-test)
+    # screen: the pairs that may touch (a superset: pair_overlap's pre-test),
+    # with their separations, squares and reaches.  The row is carried
+    # forward here (a pass of its own would put a compare-and-move chain,
+    # two cycles a pair, on the critical path)
     c = 0
+    cur = -1
     for t in range(m):
-        i = ti[t]
+        cur = ti[t] if ti[t] > cur else cur
+        i = cur
         j = idx[k0 + t]
         d2 = _separation(x, i, j, periodic, Lx, Ly, &dx, &dy)
         reach = reach0 if ur else r[i] + r[j] + H
         ci[c] = <int32_t>i
         cj[c] = <int32_t>j
+        sx[c] = dx
+        sy[c] = dy
+        s2[c] = d2
+        sr[c] = reach
         c += may_touch(d2, reach)
+    # the terms, into sx, sy
+    if C == 0.0:
+        # (coincident centres, where it divided by zero, are redone below)
+        _undamped_terms(K, sx, sy, s2, sr, c)
+    else:
+        for t in range(c):
+            i = ci[t]
+            _pair_term(s, i, cj[t], sx[t], sy[t], s2[t], sr[t], K, C, v[2 * i], v[2 * i + 1],
+                       &sx[t], &sy[t])
+    # summed into their rows, in row order
     ax = 0.0
     ay = 0.0
     prev = -1
     for t in range(c):
         i = ci[t]
-        j = cj[t]
-        d2 = _separation(x, i, j, periodic, Lx, Ly, &dx, &dy)
-        reach = reach0 if ur else r[i] + r[j] + H
-        _pair_term(s, i, j, dx, dy, d2, reach, K, C, v[2 * i], v[2 * i + 1], &tx, &ty)
+        if C == 0.0 and s2[t] == 0.0:
+            # coincident centres: _pair_term itself
+            _pair_term(s, i, cj[t], 0.0, 0.0, 0.0, sr[t], K, C, 0.0, 0.0, &sx[t], &sy[t])
         # a new row starts from 0.0 (a select: the same bits as a fresh sum)
-        ax = pyc_select_keep(ax, i == prev) + tx
-        ay = pyc_select_keep(ay, i == prev) + ty
+        ax = pyc_select_keep(ax, i == prev) + sx[t]
+        ay = pyc_select_keep(ay, i == prev) + sy[t]
         ax_[i - lo] = ax
         ay_[i - lo] = ay
         prev = i

@@ -1,4 +1,5 @@
 """SPEC section 6: bitwise identical results for every thread count and run."""
+import dataclasses
 import hashlib
 
 import numpy as np
@@ -322,9 +323,20 @@ def _polydisperse_periodic():
                     periodic=(0, 0, 45, 45))
 
 
+def _gas_with_coincident_pairs():
+    # undamped: the flat gather's SIMD terms, whose coincident centres (d = 0:
+    # a division by zero there) must be redone exactly as _pair_term does them
+    scene = gas_scene(2000, seed=4)
+    x = scene.positions.copy()
+    x[1:200:10] = x[0:200:10]
+    return dataclasses.replace(scene, positions=x)
+
+
 @pytest.mark.parametrize("scene_fn", [lambda: gas_scene(2000, seed=4), _uniform_pile,
-                                      _polydisperse_periodic, lambda: mixed_scene(2000)],
-                         ids=["gas", "uniform-pile", "polydisperse-periodic", "mixed"])
+                                      _polydisperse_periodic, lambda: mixed_scene(2000),
+                                      _gas_with_coincident_pairs],
+                         ids=["gas", "uniform-pile", "polydisperse-periodic", "mixed",
+                              "coincident-pairs"])
 def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
     """The uniform-radius and uniform-mass shortcuts, the row search of a
     row-major table and the flat force gather give the bits of the general
