@@ -14,8 +14,8 @@ Loop order of one step (a = F(x, v) / m, forces from pycollide._forces):
 After every drift, positions in a periodic box are wrapped into [min, max).
 Before every force evaluation the neighbour list is checked (max displacement
 > skin/2 -> rebuild from the hash).  Every loop is a prange over particles
-writing only that particle's own entries: the result is bitwise the same for
-any thread count.
+(or blocks of them) writing only each particle's own entries: the result is
+bitwise the same for any thread count.
 """
 from cython.parallel cimport prange
 from libc.math cimport isfinite, pow, sqrt as csqrt
@@ -752,6 +752,27 @@ cdef class Engine:
             self.moved_known = 0
         return bad & BAD_ANY
 
+    cdef int _vv_pass(self, int kicks, double half, double h, const Drift *dr) noexcept nogil:
+        """Velocity Verlet's kick(s) and drift over every movable disc:
+        kicks = 1, _kick_drift; 2, _kick_kick_drift.  Every disc movable and
+        the specialised paths on: by blocks of VV_BLOCK (_vv_block).  Returns
+        the OR of the bad bits."""
+        cdef System *s = &self.s
+        cdef int64_t ii, ib, nm = s.nmovable, nblk = (nm + VV_BLOCK - 1) // VV_BLOCK
+        cdef int nt = self.nt_eff
+        cdef int bad = 0
+        if nm == s.n and not s.general:
+            for ib in prange(nblk, nogil=True, num_threads=nt, schedule='guided', chunksize=4):
+                bad |= _vv_block(s, ib * VV_BLOCK, min((ib + 1) * VV_BLOCK, nm), kicks, half, h,
+                                 dr)
+        elif kicks == 1:
+            for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
+                bad |= _kick_drift(s, s.movable[ii], half, h, dr)
+        else:
+            for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
+                bad |= _kick_kick_drift(s, s.movable[ii], half, h, dr)
+        return bad
+
     cdef int _run(self, int64_t nsteps, double h, int integrator, int64_t *done) noexcept nogil:
         cdef int64_t it, ii, nm = self.s.nmovable
         cdef int err = PYC_OK, bad
@@ -760,10 +781,6 @@ cdef class Engine:
         cdef int nt = self.nt_eff
         cdef Drift dr
         cdef int fuse
-        # every disc movable, specialised paths on: velocity Verlet's passes
-        # go by blocks of VV_BLOCK (_vv_block)
-        cdef int block = nm == s.n and not s.general
-        cdef int64_t ib, nblk = (nm + VV_BLOCK - 1) // VV_BLOCK
         for it in range(nsteps):
             bad = 0
             if not self.forces_fresh:
@@ -797,14 +814,7 @@ cdef class Engine:
                 # velocity Verlet.  Unless the step opened with a fused pass
                 # (below), kick and drift here.
                 if not self.vv_open:
-                    if block:
-                        for ib in prange(nblk, nogil=True, num_threads=nt, schedule='guided', chunksize=4):
-                            bad |= _vv_block(s, ib * VV_BLOCK, min((ib + 1) * VV_BLOCK, nm), 1,
-                                             half, h, &dr)
-                    else:
-                        for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
-                            bad |= _kick_drift(s, s.movable[ii], half, h, &dr)
-                    bad = self._drift_done(bad, &dr)
+                    bad = self._drift_done(self._vv_pass(1, half, h, &dr), &dr)
                 self.vv_open = 0
                 self.t_integrate += omp_get_wtime() - t0
                 if bad:
@@ -822,14 +832,7 @@ cdef class Engine:
                 fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)
-                    if block:
-                        for ib in prange(nblk, nogil=True, num_threads=nt, schedule='guided', chunksize=4):
-                            bad |= _vv_block(s, ib * VV_BLOCK, min((ib + 1) * VV_BLOCK, nm), 2,
-                                             half, h, &dr)
-                    else:
-                        for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
-                            bad |= _kick_kick_drift(s, s.movable[ii], half, h, &dr)
-                    bad = self._drift_done(bad, &dr)
+                    bad = self._drift_done(self._vv_pass(2, half, h, &dr), &dr)
                     self.forces_fresh = 1
                     self.t_integrate += omp_get_wtime() - t0
                     done[0] += 1

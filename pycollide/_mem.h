@@ -5,8 +5,9 @@
  * buffers that glibc maps with 4 KiB pages; this machine's THP setting is
  * "madvise" (the common default), so those buffers never get 2 MiB pages
  * unless somebody asks.  numpy asks for its own arrays (x, v, f); these
- * wrappers ask for ours.  Measured at N = 1e6, one thread: 55-57 -> 50-52 ns
- * per particle-step (GLIBC_TUNABLES=glibc.malloc.hugetlb=1 gives the same).
+ * wrappers ask for ours.  Measured at N = 1e6, one thread, interleaved A/B:
+ * 54.6-58.0 -> 53.0-55.5 ns per particle-step (integrate 13.3-14.1 ->
+ * 12.0-12.9).
  *
  * The advice is best effort and changes no value: without THP the pages are
  * plain ones, and a buffer below PYC_HUGE_MIN bytes comes from malloc.  Free
@@ -22,7 +23,8 @@
 #endif
 
 #define PYC_HUGE_MIN ((size_t)4 << 20)
-/* every block starts with this header (64 bytes: the data stay 64-byte aligned) */
+/* every block starts with this header (64 bytes, so the data keep the
+ * alignment of what is under them: a page for a mapping, 16 bytes for malloc) */
 #define PYC_MEM_HDR ((size_t)64)
 #define PYC_MEM_LIBC ((size_t)0x70796331u)   /* from malloc */
 #define PYC_MEM_MAP  ((size_t)0x70796332u)   /* from mmap, advised */

@@ -1,7 +1,8 @@
 # Plain C structs shared by the kernel modules, and the small inline helpers
 # (minimum image, cell hash) that every inner loop needs.  Arrays are raw
-# pointers into buffers owned by Python objects (numpy arrays) or malloc'd by
-# the owning cdef class; the kernels never allocate per step.
+# pointers into buffers owned by Python objects (numpy arrays) or allocated
+# (pyc_malloc, _mem.h) by the owning cdef class; the kernels never allocate
+# per step.
 from libc.stdint cimport int32_t, int64_t, uint64_t
 from libc.math cimport floor, rint, sqrt
 

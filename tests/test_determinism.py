@@ -294,7 +294,7 @@ def _general_digest(scene, threads, general):
     for _ in range(4):
         sim.step(40)
         e = sim.energy()
-        for a in (sim.positions, sim.velocities,
+        for a in (sim.positions, sim.velocities, sim._engine.images(),
                   np.array([e.kinetic, e.potential, e.contacts, e.max_overlap])):
             h.update(a.tobytes())
     return h.hexdigest(), sim
@@ -350,7 +350,7 @@ def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
 
 @pytest.mark.parametrize("scene_fn", [
     _walled_blowup,
-    lambda: gas_scene(500, seed=6, stiffness=1e9, dt=3e-3, overlaps=False),
+    lambda: gas_scene(1500, seed=6, stiffness=1e9, dt=3e-3, overlaps=False),
     lambda: pc.Scene(positions=[[0.0, 0.0], [50.0, 0.0]], velocities=[[1e308, 0.0], [1e-3, 0.0]],
                      masses=[1.0, 1.0], radii=[0.5, 0.5], dt=10.0, steps=5,
                      integrator="velocity-verlet", contact=pc.Contact(1e3))],
@@ -358,8 +358,9 @@ def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
 def test_blowup_state_of_the_block_kernel_is_the_general_one(scene_fn):
     """Regression for the velocity-Verlet block kernel (_vv_block, every disc
     movable): where a step goes bad -- velocities overflowing to inf, a disc
-    jumping more than a box length -- it reports the same step and disc and
-    leaves the same state as the general per-disc kernels."""
+    jumping more than a box length (1500 discs: two threads really run), a
+    drift overflowing -- it reports the same step and disc and leaves the
+    same state, periodic images included, as the general per-disc kernels."""
     scene = scene_fn()
     out = []
     for general in (False, True):
@@ -369,11 +370,50 @@ def test_blowup_state_of_the_block_kernel_is_the_general_one(scene_fn):
         with pytest.raises(pc.InstabilityError) as e:
             sim.step(10_000)
         out.append((e.value.step, e.value.particle, e.value.reason, sim.positions,
-                    sim.velocities))
-    (s1, p1, r1, x1, v1), (s2, p2, r2, x2, v2) = out
+                    sim.velocities, sim._engine.images()))
+    (s1, p1, r1, x1, v1, i1), (s2, p2, r2, x2, v2, i2) = out
     assert (s1, p1, r1) == (s2, p2, r2)
     np.testing.assert_array_equal(x1, x2)       # (NaN where NaN)
     np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_array_equal(i1, i2)       # periodic images crossed
+
+
+def _late_meeting():
+    # the middle disc is a "mover" (past skin/2) long before it meets the
+    # right one: the list is kept only as long as the mover check finds
+    # nobody new in its reach, which needs the drift pass to have listed it
+    return [[-30.0, 0.0], [0.0, 0.0], [1.41, 0.0]], [[0.0, 0.0], [1.0, 0.0], [-0.45, 0.0]], 1000
+
+
+def _head_on_past_the_skin():
+    # both discs move more than the skin before they touch: the FAR flag must
+    # force a rebuild (the mover check's grid search does not reach so far)
+    return [[-30.0, 0.0], [0.0, 0.0], [2.1, 0.0]], [[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0]], 1500
+
+
+@pytest.mark.parametrize("case", [_late_meeting, _head_on_past_the_skin],
+                         ids=["mover-listed", "far-flag"])
+@pytest.mark.parametrize("general", [False, True], ids=["block-kernel", "general"])
+def test_kept_list_never_misses_a_contact(case, general):
+    """Regression (review of the block kernel: dropping the movers' list or
+    the FAR flag passed every other test): with a fixed skin, the list kept
+    or rebuilt by the drift pass's findings gives bitwise the run that
+    rebuilds on every step (skin 0)."""
+    x, v, steps = case()
+    scene = pc.Scene(positions=x, velocities=v, masses=np.ones(3), radii=np.full(3, 0.5),
+                     dt=1e-3, steps=steps, integrator="velocity-verlet",
+                     contact=pc.Contact(1e3))
+    out = []
+    for skin in (0.4, 0.0):
+        sim = pc.Simulation(scene, threads=1, skin=skin, reorder_every=0)
+        if general:
+            sim._engine.use_general_paths()
+        sim.step(steps)
+        out.append((sim.positions, sim.velocities))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    # they did collide: equal masses swap their velocities (to within 2e-4)
+    np.testing.assert_allclose(out[0][1][1:, 0], np.array(v)[:0:-1, 0], atol=2e-4)
 
 
 def test_set_skin_is_capped_like_the_constructor():
