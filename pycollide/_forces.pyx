@@ -18,9 +18,11 @@ from libc.stdint cimport int32_t, int64_t
 cdef extern from "_select.h" nogil:
     double pyc_positive_part(double a)
     double pyc_select_keep(double a, int keep)
+    void pyc_prefetch(const void *p)
+    void pyc_prefetch_w(const void *p)
 
-from ._system cimport (NList, System, kick_velocity, may_touch, min_image, pair_overlap,
-                       wall_overlaps)
+from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, may_touch, min_image,
+                       pair_overlap, wall_overlaps)
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -191,8 +193,23 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef double reach0 = (s.r0 + s.r0) + H     # (r_i + r_j) + H when all radii are r0
     cdef double dx, dy, d2, reach, tx, ty, ax, ay
     cdef int bad = 0
+    cdef int64_t nn = s.n, ktot = start[s.n], k1 = start[hi]
+    cdef int pf = nn >= PREFETCH_MIN
+    if not pf:
+        ktot = 0                    # (no neighbour prefetch in the screen)
     if m > GATHER_ROOM:
         return _gather_each(s, nl, lo, hi, NULL, half, check)
+    # ask for the next block's rows: its x, f, offsets, and the pair indices of
+    # the next two blocks (this host's hardware prefetch does not keep up at
+    # large N; the screen below asks for the next block's neighbours' x)
+    if pf:
+        for t in range(hi, min(hi + GATHER_ROWS, nn), 4):
+            pyc_prefetch(&x[2 * t])
+            pyc_prefetch_w(&s.f[2 * t])
+        for t in range(hi, min(hi + GATHER_ROWS, nn), 8):
+            pyc_prefetch(&start[t])
+        for t in range(k1 + m, min(k1 + 2 * m, ktot), 16):
+            pyc_prefetch(&idx[t])
     # the row of each pair: the last row starting at a pair's position (rows
     # ascend, so an empty row is overwritten by the next), carried forward
     for t in range(m):
@@ -209,6 +226,8 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     c = 0
     cur = -1
     for t in range(m):
+        if k1 + t < ktot:
+            pyc_prefetch(&x[2 * idx[k1 + t]])
         cur = ti[t] if ti[t] > cur else cur
         i = cur
         j = idx[k0 + t]

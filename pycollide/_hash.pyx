@@ -27,6 +27,13 @@ from libc.math cimport floor, ceil, sqrt, isfinite, fabs
 from libc.stdint cimport int32_t, int64_t, uint64_t, INT64_MAX
 from libc.stdlib cimport qsort
 
+cdef extern from "_select.h" nogil:
+    void pyc_prefetch(const void *p)
+    void pyc_prefetch_w(const void *p)
+
+cdef enum:
+    HASH_AHEAD = 64     # points ahead that the hashing passes prefetch
+
 cdef extern from "_mem.h" nogil:
     # malloc / calloc / realloc / free: big buffers mapped with advice for transparent huge pages
     void *pyc_malloc(size_t nbytes)
@@ -40,7 +47,7 @@ import numpy as np
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, min_image,
                        moved_too_far, rebuild_lim2, PYC_OK, PYC_ENOMEM, PYC_EXTENT,
-                       PYC_NONFINITE)
+                       PYC_NONFINITE, PREFETCH_MIN)
 
 # Cells are (1 + CELL_MARGIN) larger than the reach, plus a term that grows with
 # the extent, so that rounding in (x - origin) / side can never put two touching
@@ -362,6 +369,13 @@ cdef inline void _chunk_shift(int32_t *a, int64_t lo, int64_t hi, int32_t first)
 cdef inline void _fill_entry(Hash *h, const double *x, const double *r, int64_t k) noexcept nogil:
     cdef int32_t g = h.order[k]
     cdef Entry *e = &h.ent[k]
+    cdef int32_t ga
+    # (prefetch: see _hash_point)
+    if k + HASH_AHEAD < h.n and h.n >= PREFETCH_MIN:
+        ga = h.order[k + HASH_AHEAD]
+        pyc_prefetch(&x[2 * ga])
+        pyc_prefetch(&r[ga])
+        pyc_prefetch_w(&h.ent[k + HASH_AHEAD])
     e.x = x[2 * g]
     e.y = x[2 * g + 1]
     e.r = r[g]
@@ -460,6 +474,12 @@ cdef inline int _alias(const Hash *h, const Entry *e, int64_t ax0, int64_t ax1,
 cdef inline void _hash_point(Hash *h, const double *x, int64_t k) noexcept nogil:
     cdef int64_t g = h.members[k] if h.members != NULL else k
     cdef int64_t cx, cy
+    # this host's hardware prefetch does not keep up with this stream at large
+    # N (1e6: 12.5 -> 4.4 ns per point with it)
+    if k + HASH_AHEAD < h.n and h.n >= PREFETCH_MIN:
+        pyc_prefetch(&x[2 * (h.members[k + HASH_AHEAD] if h.members != NULL
+                             else k + HASH_AHEAD)])
+        pyc_prefetch_w(&h.pb[k + HASH_AHEAD])
     _cell_of(h, x, g, &cx, &cy)
     h.pb[k] = <int32_t>_bucket(h, cx, cy)
 

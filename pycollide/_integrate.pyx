@@ -26,6 +26,7 @@ import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
+                       PREFETCH_MIN,
                        kick_velocity, min_image, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
@@ -80,6 +81,8 @@ ctypedef struct Drift:
 
 cdef extern from "_select.h" nogil:
     long long pyc_fetch_add(long long *p, long long v)
+    void pyc_prefetch(const void *p)
+    void pyc_prefetch_w(const void *p)
 
 
 cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
@@ -174,6 +177,7 @@ cdef inline int _kick_kick_drift(System *s, int64_t i, double half, double h,
 
 cdef enum:
     VV_BLOCK = 1024     # discs per work item of the block kernel below
+    VV_AHEAD = 64       # discs ahead that it prefetches (4 per 64-byte line)
 
 
 cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, double h,
@@ -197,9 +201,15 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
     cdef double Lx = s.Lx, Ly = s.Ly, lim2 = dr.lim2, far2 = dr.far2
     cdef double im, vx, vy, px, py, dx, dy
     cdef int bad = 0, b
-    cdef int64_t i
+    cdef int64_t i, n = s.n
     cdef long long k
     for i in range(lo, hi):
+        if (i & 3) == 0 and i + VV_AHEAD < n and n >= PREFETCH_MIN:
+            pyc_prefetch_w(&x[2 * (i + VV_AHEAD)])
+            pyc_prefetch_w(&v[2 * (i + VV_AHEAD)])
+            pyc_prefetch(&f[2 * (i + VV_AHEAD)])
+            if xref != NULL:
+                pyc_prefetch(&xref[2 * (i + VV_AHEAD)])
         im = im0 if uniform_m else invm[i]
         # kick_velocity, once or twice
         vx = v[2 * i] + half * (f[2 * i] * im)

@@ -27,4 +27,16 @@ static inline double pyc_select_keep(double a, int keep) {
 static inline long long pyc_fetch_add(long long *p, long long v) {
     return __atomic_fetch_add(p, v, __ATOMIC_RELAXED);
 }
+
+/* Software prefetch: a hint, never a fault, no effect on any value.  This
+ * host's hardware prefetch does not keep up with the streaming passes at
+ * large N (a hash pass over 1e6 discs: 12.5 -> 4.4 ns per disc with a
+ * prefetch 64 discs ahead), so the hot loops ask for their next lines. */
+#if defined(__GNUC__)
+static inline void pyc_prefetch(const void *p) { __builtin_prefetch(p, 0, 3); }
+static inline void pyc_prefetch_w(const void *p) { __builtin_prefetch(p, 1, 3); }
+#else
+static inline void pyc_prefetch(const void *p) { (void)p; }
+static inline void pyc_prefetch_w(const void *p) { (void)p; }
+#endif
 #endif

@@ -98,6 +98,9 @@ ctypedef struct Hash:
 
 cdef enum:
     MAXLEV = 6
+    # discs from which the hot loops prefetch their next lines (_select.h):
+    # below it everything sits in the caches and the hints only cost
+    PREFETCH_MIN = 32768
 
 
 ctypedef struct Grid:

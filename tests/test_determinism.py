@@ -334,13 +334,15 @@ def _gas_with_coincident_pairs():
 
 @pytest.mark.parametrize("scene_fn", [lambda: gas_scene(2000, seed=4), _uniform_pile,
                                       _polydisperse_periodic, lambda: mixed_scene(2000),
-                                      _gas_with_coincident_pairs],
+                                      _gas_with_coincident_pairs,
+                                      lambda: gas_scene(40000, seed=7)],
                          ids=["gas", "uniform-pile", "polydisperse-periodic", "mixed",
-                              "coincident-pairs"])
+                              "coincident-pairs", "gas-prefetching"])
 def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
     """The uniform-radius and uniform-mass shortcuts, the row search of a
     row-major table and the flat force gather give the bits of the general
-    row-by-row kernels (Engine.use_general_paths), on 1 and 3 threads."""
+    row-by-row kernels (Engine.use_general_paths), on 1 and 3 threads
+    (40000 discs: above PREFETCH_MIN, where the hot loops prefetch)."""
     scene = scene_fn()
     general, sim = _general_digest(scene, 1, True)
     assert sim.energy().contacts > 50
