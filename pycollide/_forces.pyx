@@ -193,10 +193,10 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef double reach0 = (s.r0 + s.r0) + H     # (r_i + r_j) + H when all radii are r0
     cdef double dx, dy, d2, reach, tx, ty, ax, ay
     cdef int bad = 0
-    cdef int64_t nn = s.n, ktot = start[s.n], k1 = start[hi]
+    cdef int64_t nn = s.n, k1 = start[hi]
     cdef int pf = nn >= PREFETCH_MIN
-    if not pf:
-        ktot = 0                    # (no neighbour prefetch in the screen)
+    # the pair entries whose neighbours the screen may prefetch (0: none)
+    cdef int64_t kpf = start[nn] if pf else 0
     if m > GATHER_ROOM:
         return _gather_each(s, nl, lo, hi, NULL, half, check)
     # ask for the next block's rows: its x, f, offsets, and the pair indices of
@@ -208,7 +208,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
             pyc_prefetch_w(&s.f[2 * t])
         for t in range(hi, min(hi + GATHER_ROWS, nn), 8):
             pyc_prefetch(&start[t])
-        for t in range(k1 + m, min(k1 + 2 * m, ktot), 16):
+        for t in range(k1 + m, min(k1 + 2 * m, kpf), 16):
             pyc_prefetch(&idx[t])
     # the row of each pair: the last row starting at a pair's position (rows
     # ascend, so an empty row is overwritten by the next), carried forward
@@ -226,7 +226,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     c = 0
     cur = -1
     for t in range(m):
-        if k1 + t < ktot:
+        if k1 + t < kpf:
             pyc_prefetch(&x[2 * idx[k1 + t]])
         cur = ti[t] if ti[t] > cur else cur
         i = cur

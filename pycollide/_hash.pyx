@@ -26,13 +26,11 @@ from cython.parallel cimport prange
 from libc.math cimport floor, ceil, sqrt, isfinite, fabs
 from libc.stdint cimport int32_t, int64_t, uint64_t, INT64_MAX
 from libc.stdlib cimport qsort
+from libc.string cimport memcpy, memmove
 
 cdef extern from "_select.h" nogil:
     void pyc_prefetch(const void *p)
     void pyc_prefetch_w(const void *p)
-
-cdef enum:
-    HASH_AHEAD = 64     # points ahead that the hashing passes prefetch
 
 cdef extern from "_mem.h" nogil:
     # malloc / calloc / realloc / free: big buffers mapped with advice for transparent huge pages
@@ -40,7 +38,9 @@ cdef extern from "_mem.h" nogil:
     void *pyc_calloc(size_t count, size_t size)
     void *pyc_realloc(void *p, size_t nbytes)
     void pyc_free(void *p)
-from libc.string cimport memcpy, memmove
+
+cdef enum:
+    HASH_AHEAD = 64     # points ahead that the hashing passes prefetch
 
 import numpy as np
 

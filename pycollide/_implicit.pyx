@@ -22,13 +22,13 @@ The preconditioner is the inverse of each particle's 2x2 diagonal block.
 from cython.parallel cimport prange
 from libc.math cimport sqrt
 from libc.stdint cimport int32_t, int64_t
+from libc.string cimport memset
 
 cdef extern from "_mem.h" nogil:
     # malloc / realloc / free: big buffers mapped with advice for transparent huge pages
     void *pyc_malloc(size_t nbytes)
     void *pyc_realloc(void *p, size_t nbytes)
     void pyc_free(void *p)
-from libc.string cimport memset
 
 from ._system cimport NList, System, min_image, pair_overlap, wall_overlaps, PYC_OK, PYC_ENOMEM
 from ._forces cimport compute_forces

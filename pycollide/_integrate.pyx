@@ -27,7 +27,7 @@ import numpy as np
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
                        PREFETCH_MIN,
-                       kick_velocity, min_image, moved_too_far, rebuild_lim2)
+                       kick_velocity, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
@@ -89,21 +89,29 @@ cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
     """After a drift: flag non-finite state, wrap into the periodic box, and
     flag a displacement of more than skin/2 since the list build (MOVED)."""
     cdef int bad = 0
-    cdef long long k
     if not (isfinite(s.x[2 * i]) and isfinite(s.x[2 * i + 1])
             and isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])):
         return BAD_NONFINITE | MOVED    # a NaN position also forces a rebuild (which reports it)
     if s.periodic:
         bad = _wrap(s, i)
-    # nlist_needs_rebuild's test, on the wrapped x
-    if dr.xref != NULL and moved_too_far(s.x, dr.xref, i, dr.lim2, s.periodic, s.Lx, s.Ly):
-        bad = bad | MOVED
+    return bad | _moved(s.x, i, dr, s.periodic, s.Lx, s.Ly)
+
+
+cdef inline int _moved(const double *x, int64_t i, const Drift *dr, int periodic, double Lx,
+                       double Ly) noexcept nogil:
+    """nlist_needs_rebuild's test on disc i's (wrapped) x: MOVED past skin/2
+    since the list build (and listed among the movers), with FAR past the
+    skin; 0 when no list is checked."""
+    cdef int bits = 0
+    cdef long long k
+    if dr.xref != NULL and moved_too_far(x, dr.xref, i, dr.lim2, periodic, Lx, Ly):
+        bits = MOVED
         k = pyc_fetch_add(dr.nmov, 1)
         if k < dr.cap:
             dr.movers[k] = <int32_t>i
-        if moved_too_far(s.x, dr.xref, i, dr.far2, s.periodic, s.Lx, s.Ly):
-            bad = bad | FAR
-    return bad
+        if moved_too_far(x, dr.xref, i, dr.far2, periodic, Lx, Ly):
+            bits = bits | FAR
+    return bits
 
 
 cdef inline int _wrap(System *s, int64_t i) noexcept nogil:
@@ -185,9 +193,10 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
     """Discs lo..hi-1 (all movable: memory index = movable index): `kicks`
     (1 or 2) half kicks, the drift and _finish, as _kick_drift (kicks = 1) or
     _kick_kick_drift (2) do them -- the same operations in the same order, so
-    the same bits.  Why a copy: through the System pointer every store to x
-    or v may alias its double fields (box, 1/m), so the per-disc functions
-    reload them after each store; here they are locals, kept in registers.
+    the same bits (the rebuild check is _finish's own, _moved).  Why a copy:
+    through the System pointer every store to x or v may alias its double
+    fields (box, 1/m), so the per-disc functions reload them after each
+    store; here they are locals, kept in registers.
     Returns the OR of the bad bits."""
     cdef double *x = s.x
     cdef double *v = s.v
@@ -195,16 +204,18 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
     cdef const double *invm = s.invm
     cdef int64_t *img = s.img
     cdef const double *xref = dr.xref
+    cdef Drift drl = dr[0]      # (a local copy: no store to x or v can alias it)
     cdef int uniform_m = s.uniform_m, periodic = s.periodic
     cdef double im0 = s.invm0
     cdef double bxmin = s.bxmin, bxmax = s.bxmax, bymin = s.bymin, bymax = s.bymax
-    cdef double Lx = s.Lx, Ly = s.Ly, lim2 = dr.lim2, far2 = dr.far2
-    cdef double im, vx, vy, px, py, dx, dy
+    cdef double Lx = s.Lx, Ly = s.Ly
+    cdef double im, vx, vy, px, py
     cdef int bad = 0, b
-    cdef int64_t i, n = s.n
-    cdef long long k
+    cdef int64_t i
+    # prefetch while a disc VV_AHEAD on exists, from PREFETCH_MIN discs up
+    cdef int64_t pf_end = s.n - VV_AHEAD if s.n >= PREFETCH_MIN else 0
     for i in range(lo, hi):
-        if (i & 3) == 0 and i + VV_AHEAD < n and n >= PREFETCH_MIN:
+        if (i & 3) == 0 and i < pf_end:
             pyc_prefetch_w(&x[2 * (i + VV_AHEAD)])
             pyc_prefetch_w(&v[2 * (i + VV_AHEAD)])
             pyc_prefetch(&f[2 * (i + VV_AHEAD)])
@@ -251,21 +262,7 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
                 b = BAD_TUNNEL
         x[2 * i] = px
         x[2 * i + 1] = py
-        if xref != NULL:
-            # moved_too_far, on the wrapped x
-            dx = px - xref[2 * i]
-            dy = py - xref[2 * i + 1]
-            if periodic:
-                dx = min_image(dx, Lx)
-                dy = min_image(dy, Ly)
-            if not (dx * dx + dy * dy <= lim2):
-                b = b | MOVED
-                k = pyc_fetch_add(dr.nmov, 1)
-                if k < dr.cap:
-                    dr.movers[k] = <int32_t>i
-                if not (dx * dx + dy * dy <= far2):
-                    b = b | FAR
-        bad = bad | b
+        bad = bad | b | _moved(x, i, &drl, periodic, Lx, Ly)
     return bad
 
 
