@@ -83,3 +83,27 @@ def test_installed_peer_agrees(peer):
         mod.init(1)
     x, v, e, _ = mod.run(scene.positions, scene.velocities, L, 100, 1)
     assert abs(e - e_pc) <= 1e-6 * abs(e_pc)
+
+
+def test_calibration_uses_the_marginal_cost_of_a_step(monkeypatch, tmp_path):
+    """Regression: the steps per N came from one 3-step run, whose time is
+    mostly the first step's one-off work (0.5 s at N = 1e6 against 0.05 s for
+    a later step), so N = 1e6 ran 29 steps (1.6 s) instead of ~--target
+    seconds.  Two runs, k and 4k steps: their difference is what a step costs."""
+    import bench
+
+    calls = []
+
+    def fake_worker(impl, threads, tmp, state=None, steps=0, **kw):
+        calls.append(steps)
+        return {"status": "ok", "seconds": 0.5 + 0.01 * steps,
+                "rate": 1e6 * steps / (0.5 + 0.01 * steps)}
+
+    monkeypatch.setattr(bench, "call_worker", fake_worker)
+    steps = bench.calibrate_steps(10**6, tmp_path / "s.npz", 1, 6.0, tmp_path, 60.0)
+    assert calls == [3, 12]
+    assert steps == 600                       # 6 s / 0.01 s per step
+    # noise that makes the longer run no slower: the longer run's average
+    monkeypatch.setattr(bench, "call_worker",
+                        lambda *a, steps=0, **kw: {"status": "ok", "seconds": 1.0})
+    assert bench.calibrate_steps(10**6, tmp_path / "s.npz", 1, 6.0, tmp_path, 60.0) == 72   # 6 s / (1 s / 12)

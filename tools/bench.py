@@ -33,9 +33,10 @@ the peer's library and its runtime start-up were loaded and the initial state
 was read, i.e. what the simulation itself needed, JIT compilation included).
 
 Steps: ``--steps`` or, by default, per N enough for about ``--target`` seconds
-(4) of pycollide at the smallest thread count (from a short in-process
-calibration run, ~1e6 particle-steps), at least 10; every implementation runs
-the same S at a given N.
+(4) of pycollide at the smallest thread count (from two short calibration
+runs of ~1e6 and ~4e6 particle-steps: their difference is the cost of a
+step after the first, whose one-off work would otherwise shorten the runs),
+at least 10; every implementation runs the same S at a given N.
 
 Agreement check (skip with ``--check-n 0``): at N = ``--check-n`` (default:
 the smallest N) every implementation and thread count runs ``--check-steps``
@@ -316,12 +317,26 @@ def new_state(n: int, seed: int, tmp: Path, timeout: float) -> Path:
 
 def calibrate_steps(n: int, state: Path, threads: int, target: float, tmp: Path,
                     timeout: float) -> int:
-    """Steps for ~target seconds of pycollide at this N (a short run in a worker)."""
+    """Steps for ~target seconds of pycollide at this N, from the marginal cost
+    per step of two short runs (k and 4k steps, each in a worker).
+
+    One short run is not enough: its time is mostly the first step (first
+    hash and list build from the random initial order, the first sort, the
+    first touch of every buffer: about 0.5 s at N = 1e6, against 0.05 s for
+    a later step), so at 1e6 a 3-step calibration gave 29 steps, 1.6 s
+    instead of the target.  The difference of the two runs cancels the first
+    step; the first step is still inside every timed run."""
     k = max(3, int(math.ceil(1e6 / n)))
-    r = call_worker("pycollide", threads, tmp, state=state, steps=k, timeout=timeout)
-    if r.get("status") != "ok":
-        raise RuntimeError(f"calibration run failed: {r.get('error')}")
-    return max(10, int(round(target * r["rate"] / n)))
+    secs = []
+    for steps in (k, 4 * k):
+        r = call_worker("pycollide", threads, tmp, state=state, steps=steps, timeout=timeout)
+        if r.get("status") != "ok":
+            raise RuntimeError(f"calibration run failed: {r.get('error')}")
+        secs.append(r["seconds"])
+    per_step = (secs[1] - secs[0]) / (3 * k)
+    if not per_step > 0.0:          # noise: fall back to the longer run's average
+        per_step = secs[1] / (4 * k)
+    return max(10, int(round(target / per_step)))
 
 
 def parse_ns(text: str) -> list[int]:
