@@ -1143,6 +1143,35 @@ def _error_message(int code):
 MAX_PARTICLES = 2 ** 31 - 1
 
 
+def _realloc_keeps_contents(sizes):
+    """For tests of _mem.h: one block reallocated through `sizes` (bytes) in
+    turn, each time filled with a pattern that the next size must keep (up to
+    the smaller size).  Returns the index of the first size whose block lost
+    contents, or -1.  Sizes on both sides of PYC_HUGE_MIN exercise the malloc
+    and mapped kinds and the moves between them."""
+    cdef unsigned char *p = NULL
+    cdef unsigned char *q
+    cdef size_t prev = 0, nb, k, keep
+    cdef Py_ssize_t t
+    try:
+        for t, size in enumerate(sizes):
+            nb = size
+            q = <unsigned char*>pyc_realloc(p, nb)
+            if q == NULL:
+                raise MemoryError(f"pyc_realloc({nb})")
+            p = q
+            keep = prev if prev < nb else nb
+            for k in range(keep):
+                if p[k] != <unsigned char>((k * 7 + prev) & 0xff):
+                    return t
+            for k in range(nb):
+                p[k] = <unsigned char>((k * 7 + nb) & 0xff)
+            prev = nb
+        return -1
+    finally:
+        pyc_free(p)
+
+
 def check_particle_count(n):
     """Disc indices, bucket offsets and list entries' partners are int32: more
     discs than that is refused, never wrapped round."""

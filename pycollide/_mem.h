@@ -91,13 +91,37 @@ static inline void *pyc_calloc(size_t count, size_t size) {
 }
 
 /* realloc: the contents up to the smaller size are kept; on failure NULL is
- * returned and the old block is still owned by the caller. */
+ * returned and the old block is still owned by the caller.  Neither kind is
+ * copied when it stays that kind: a mapping is moved by mremap (page tables,
+ * no copy, no fresh page faults for what it held) and a malloc block by
+ * realloc (which does the same for glibc's own mappings).  This matters at
+ * the first list build, whose overflow buffers grow by half a dozen steps
+ * each: at N = 1e6 copying them cost 0.1 s of the first step. */
 static inline void *pyc_realloc(void *old, size_t nbytes) {
-    size_t oldn;
+    size_t oldn, kind;
+    size_t *h;
     void *p;
     if (old == NULL)
         return pyc_malloc(nbytes);
-    oldn = ((size_t *)((char *)old - PYC_MEM_HDR))[1];
+    if (nbytes > (size_t)-1 - 2 * PYC_MEM_HDR)
+        return NULL;
+    h = (size_t *)((char *)old - PYC_MEM_HDR);
+    kind = h[0];
+    oldn = h[1];
+#if PYC_MEM_HUGE && defined(MREMAP_MAYMOVE)
+    if (kind == PYC_MEM_MAP && nbytes >= PYC_HUGE_MIN) {
+        p = mremap(h, oldn + PYC_MEM_HDR, nbytes + PYC_MEM_HDR, MREMAP_MAYMOVE);
+        if (p == MAP_FAILED)
+            return NULL;
+        (void)madvise(p, nbytes + PYC_MEM_HDR, MADV_HUGEPAGE);   /* advice only */
+        return pyc_mem_wrap(p, PYC_MEM_MAP, nbytes);
+    }
+#endif
+    if (kind == PYC_MEM_LIBC && !(PYC_MEM_HUGE && nbytes >= PYC_HUGE_MIN)) {
+        p = realloc(h, nbytes + PYC_MEM_HDR);
+        return p == NULL ? NULL : pyc_mem_wrap(p, PYC_MEM_LIBC, nbytes);
+    }
+    /* from one kind to the other */
     p = pyc_malloc(nbytes);
     if (p == NULL)
         return NULL;

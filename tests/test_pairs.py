@@ -244,3 +244,16 @@ def test_more_than_int32_particles_is_refused():
     _hash.check_particle_count(2 ** 31 - 1)
     with pytest.raises(ValueError, match="at most 2147483647"):
         _hash.check_particle_count(2 ** 31)
+
+
+@pytest.mark.parametrize("sizes", [
+    [100, 5000, 200_000, 3_000_000, 40],                         # malloc blocks (realloc)
+    [5 << 20, 9 << 20, (13 << 20) + 17, 6 << 20],                # mappings (mremap)
+    [1000, (4 << 20) + 1, 3 << 20, 64, 12 << 20, 100],           # across the kinds
+])
+def test_buffer_growth_keeps_contents(sizes):
+    """The buffers' realloc (_mem.h) moves blocks without copying when they
+    stay one kind (malloc: realloc; mapped: mremap) and copies across kinds;
+    every way must keep what the block held."""
+    from pycollide import _hash
+    assert _hash._realloc_keeps_contents(sizes) == -1
