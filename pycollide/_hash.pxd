@@ -17,7 +17,8 @@ cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned ch
                     int nthreads) noexcept nogil
 cdef int nlist_init(NList *nl, int64_t n) noexcept nogil
 cdef void nlist_free(NList *nl) noexcept nogil
-cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
+cdef void grid_renumbered(Grid *g, int32_t *scratch, int nthreads) noexcept nogil
+cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads, int hashed=*) noexcept nogil
 cdef int nlist_needs_rebuild(NList *nl, System *s, int nthreads) noexcept nogil
 cdef int nlist_check_movers(NList *nl, Grid *g, System *s, const int32_t *movers,
                             int64_t nmov, int nthreads) noexcept nogil

@@ -938,8 +938,29 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
     return PYC_OK
 
 
-cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil:
-    """Rebuild the full neighbour list of s from its positions (hash first).
+cdef void grid_renumbered(Grid *g, int32_t *scratch, int nthreads) noexcept nogil:
+    """The particles were just permuted into level 0's own bucket order
+    (Engine._reorder, one level, linear buckets): new index k is old index
+    order[k].  Makes the hash that grid_build would build from the permuted
+    positions, without hashing again: the same cells and bucket starts; the
+    order becomes the identity (the counting sort keeps indices ascending in
+    a bucket, and the permutation kept each bucket's points in that order);
+    each point's bucket is permuted like the particles (through scratch, n
+    int32); the packed entries keep their coordinates and point at
+    themselves."""
+    cdef Hash *h = &g.lev[0]
+    cdef int64_t k, n = h.n
+    for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
+        scratch[k] = h.pb[h.order[k]]
+    for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
+        h.pb[k] = scratch[k]
+        h.order[k] = <int32_t>k
+        h.ent[k].j = <int32_t>k
+
+
+cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads, int hashed=0) noexcept nogil:
+    """Rebuild the full neighbour list of s from its positions (hash first,
+    unless hashed: g already is the hash of these positions at this skin).
 
     One search per candidate: chunks of consecutive rows are searched in
     parallel into their regions of idx (see NList), which are then slid down
@@ -957,10 +978,11 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads) noexcept nogil
     cdef double t0 = omp_get_wtime(), t1
     # invalid until complete: a failure half way must not leave a list in use
     nl.valid = 0
-    err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
-                     s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
-    if err != PYC_OK:
-        return err
+    if not hashed:
+        err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
+                         s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
+        if err != PYC_OK:
+            return err
     t1 = omp_get_wtime()
     nl.t_hash += t1 - t0
     per = (n + nch - 1) // nch

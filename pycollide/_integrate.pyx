@@ -29,7 +29,7 @@ from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL
                        PREFETCH_MIN,
                        kick_velocity, moved_too_far, rebuild_lim2)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
-                     nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
+                     grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
@@ -37,6 +37,7 @@ from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, c
 from ._hash import _check, check_particle_count, radius_levels
 
 cdef enum:
+    PERMUTE_CHUNKS = 64     # chunks of _permute's copy back
     EXPLICIT_EULER = 0
     SYMPLECTIC_EULER = 1
     VELOCITY_VERLET = 2
@@ -288,17 +289,23 @@ class NonFiniteState(FloatingPointError):
 ctypedef fused elem_t:
     double
     int64_t
+    int32_t
 
 
 cdef void _permute(elem_t *a, const int32_t *p, elem_t *tmp, int64_t n, int width,
                    int nt) noexcept nogil:
-    """a[k] = a[p[k]] for rows of `width` elements, through tmp (n * width)."""
-    cdef int64_t k
-    cdef int c
+    """a[k] = a[p[k]] for rows of `width` elements, through tmp (n * width).
+    The copy back is by chunks in parallel too: a serial memcpy of 16 MB
+    was most of a reorder's time on two threads at N = 1e6."""
+    cdef int64_t k, c, chunk = (n + PERMUTE_CHUNKS - 1) // PERMUTE_CHUNKS
+    cdef int w
     for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-        for c in range(width):
-            tmp[width * k + c] = a[width * p[k] + c]
-    memcpy(a, tmp, width * n * sizeof(elem_t))
+        for w in range(width):
+            tmp[width * k + w] = a[width * p[k] + w]
+    for c in prange(PERMUTE_CHUNKS, nogil=True, num_threads=nt, schedule='static'):
+        if c * chunk < n:
+            memcpy(a + width * c * chunk, tmp + width * c * chunk,
+                   width * (min((c + 1) * chunk, n) - c * chunk) * sizeof(elem_t))
 
 
 cdef class Engine:
@@ -323,6 +330,7 @@ cdef class Engine:
     cdef int forces_fresh
     cdef int vv_open        # within _run: this velocity-Verlet step's kick and drift are done
     cdef int kick_ok        # every half kick with the current f is finite (see _forces)
+    cdef int hashed         # self.g is the hash of the current x at the list's skin (a reorder made it)
     cdef int moved_known    # moved holds the rebuild check for the current x (from a drift)
     cdef int moved
     cdef int moved_far      # with moved: some particle moved more than skin
@@ -569,7 +577,8 @@ cdef class Engine:
                 if err != PYC_OK:
                     self.t_list += omp_get_wtime() - t0
                     return err
-            err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff)
+            err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff, self.hashed)
+            self.hashed = 0
             # x == xref now; a later drift pass says again
             self.moved = 0
             self.moved_known = err == PYC_OK
@@ -692,21 +701,25 @@ cdef class Engine:
             _permute(s.r, p, s.f, n, 1, nt)
         _permute(s.img, p, <int64_t*>s.f, n, 2, nt)
         self.forces_fresh = 0
-        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-            self.scratch_i[k] = s.ids[p[k]]
-        memcpy(s.ids, self.scratch_i, n * sizeof(int32_t))
+        _permute(s.ids, p, self.scratch_i, n, 1, nt)
         for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
             self.scratch_i[k] = s.fixed[p[k]] | (s.lvl[p[k]] << 1)
         for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
             s.fixed[k] = <unsigned char>(self.scratch_i[k] & 1)
             s.lvl[k] = <unsigned char>(self.scratch_i[k] >> 1)
             self.inv[s.ids[k]] = <int32_t>k
-        nm = 0
-        for k in range(n):
-            if not s.fixed[k]:
-                s.movable[nm] = <int32_t>k
-                nm += 1
+        if s.nmovable < n:
+            # (every disc movable: the list is 0..n-1 before and after)
+            nm = 0
+            for k in range(n):
+                if not s.fixed[k]:
+                    s.movable[nm] = <int32_t>k
+                    nm += 1
         self.nl.valid = 0
+        if p == self.g.lev[0].order:
+            # the contact hash sorted them: renumber it rather than hash again
+            grid_renumbered(&self.g, self.scratch_i, nt)
+            self.hashed = 1
         self.reorders += 1
         return PYC_OK
 

@@ -257,3 +257,31 @@ def test_buffer_growth_keeps_contents(sizes):
     every way must keep what the block held."""
     from pycollide import _hash
     assert _hash._realloc_keeps_contents(sizes) == -1
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_hash_renumbered_by_a_reorder_is_the_fresh_hash(threads):
+    """A reorder sorts the discs by the contact hash's own buckets and then
+    renumbers that hash instead of hashing again (Engine._reorder,
+    grid_renumbered).  The first list build always reorders: the hash it
+    leaves (every disc's cell and bucket, as the recording's overlay reads
+    it) must be the one hashing the positions afresh gives."""
+    from pycollide import _hash, generate
+
+    scene = generate.gas(3000, seed=5, overlaps=True)
+    sim = pc.Simulation(scene, threads=threads, skin=0.3)
+    levels = sim._engine.cells()
+    assert sim.timers()["reorders"] == 1
+    box = (scene.periodic.xmin, scene.periodic.ymin, scene.periodic.xmax, scene.periodic.ymax)
+    (fresh,) = _hash.hash_cells(np.ascontiguousarray(scene.positions), 0.5, 0.3, box, threads)
+    (got,) = levels
+    assert got["linear"] and fresh["linear"]
+    assert got["nbuckets"] == fresh["nbuckets"] and got["size"] == fresh["size"]
+    for key in ("cx", "cy", "bucket"):
+        a = np.empty(3000, np.int64)
+        b = np.empty(3000, np.int64)
+        a[got["members"]] = got[key]
+        b[fresh["members"]] = fresh[key]
+        np.testing.assert_array_equal(a, b, err_msg=key)
+    # and the members come in bucket order, as a fresh hash of the sorted discs has them
+    assert np.all(np.diff(got["bucket"]) >= 0)
