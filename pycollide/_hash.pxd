@@ -14,7 +14,7 @@ cdef void grid_free(Grid *g) noexcept nogil
 cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned char *lvl,
                     int nlev, int64_t n, double H, double extra,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
-                    int nthreads) noexcept nogil
+                    int nthreads, double r_all=*) noexcept nogil
 cdef int nlist_init(NList *nl, int64_t n) noexcept nogil
 cdef void nlist_free(NList *nl) noexcept nogil
 cdef void grid_renumbered(Grid *g, int32_t *scratch, int nthreads) noexcept nogil

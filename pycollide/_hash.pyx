@@ -41,6 +41,7 @@ cdef extern from "_mem.h" nogil:
 
 cdef enum:
     HASH_AHEAD = 64     # points ahead that the hashing passes prefetch
+    MAXWIN = 32         # threads up to which the counting sort scans windows (else all points)
 
 import numpy as np
 
@@ -210,7 +211,10 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
     counting sort of the points by cell, for memory order).
     """
     cdef int64_t nb = 16, i, b, k
-    cdef int t
+    cdef int t, u, nt = 1
+    # (the scan windows of the counting sort, see below)
+    cdef int64_t wlo[MAXWIN * MAXWIN]
+    cdef int64_t whi[MAXWIN * MAXWIN]
     cdef double side
     cdef int err
     h.members = members
@@ -270,15 +274,28 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
             _hash_point(h, x, i)
             h.start[h.pb[i]] += 1
     else:
-        for i in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
-            _hash_point(h, x, i)
+        # Each thread t hashes its n/T points and notes, for every owner u,
+        # the first and last of them that fall in u's buckets; an owner then
+        # scans only from the first to the last over all threads -- in index
+        # order still, so the same result, but about n/T points instead of n
+        # when the points are stored by bucket (as a reorder leaves them).
+        nt = nthreads if nthreads <= MAXWIN else 1
         for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
-            _count_range(h, n, (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
+            _hash_chunk(h, x, (n * t) // nthreads, (n * (t + 1)) // nthreads, nb, nt,
+                        &wlo[t * MAXWIN] if nt > 1 else NULL,
+                        &whi[t * MAXWIN] if nt > 1 else NULL)
+        for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+            _count_range(h, _win_lo(wlo, nt, t, n), _win_hi(whi, nt, t, n),
+                         (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
     # counts -> starts; the scatter then moves each start to its bucket's end,
     # and a shift by one bucket puts the starts back (no cursor array)
     exclusive_scan(h.start, nb, nthreads)
-    for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
-        _scatter_range(h, n, (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
+    if nthreads == 1:
+        _scatter_range(h, 0, n, 0, nb)
+    else:
+        for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+            _scatter_range(h, _win_lo(wlo, nt, t, n), _win_hi(whi, nt, t, n),
+                           (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
     _shift_right(h.start, nb, nthreads)
     if not dense:
         for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
@@ -286,17 +303,78 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
     return PYC_OK
 
 
-cdef inline void _count_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noexcept nogil:
+cdef inline void _hash_chunk(Hash *h, const double *x, int64_t ilo, int64_t ihi, int64_t nb,
+                             int nt, int64_t *wlo, int64_t *whi) noexcept nogil:
+    """Buckets of points ilo..ihi-1; with nt > 1 owners (owner u: buckets
+    nb*u//nt .. nb*(u+1)//nt - 1, nt <= MAXWIN), wlo[u] / whi[u] = the first
+    point / one past the last point here in u's buckets (h.n / 0: none)."""
+    cdef int64_t i, b, blo, bhi
+    cdef int64_t bnd[MAXWIN + 1]
+    cdef int u
+    if nt <= 1:
+        for i in range(ilo, ihi):
+            _hash_point(h, x, i)
+        return
+    for u in range(nt + 1):
+        bnd[u] = (nb * u) // nt
+    for u in range(nt):
+        wlo[u] = h.n
+        whi[u] = 0
+    u = 0
+    blo = bnd[0]
+    bhi = bnd[1]
+    for i in range(ilo, ihi):
+        _hash_point(h, x, i)
+        b = h.pb[i]
+        if b < blo or b >= bhi:
+            # another owner: step to it from the last one (points come by bucket)
+            while b >= bnd[u + 1]:
+                u += 1
+            while b < bnd[u]:
+                u -= 1
+            blo = bnd[u]
+            bhi = bnd[u + 1]
+        if wlo[u] > i:
+            wlo[u] = i
+        whi[u] = i + 1
+
+
+cdef inline int64_t _win_lo(const int64_t *wlo, int nt, int u, int64_t n) noexcept nogil:
+    """First point in owner u's buckets, over every thread's notes (nt > 1), else 0."""
+    cdef int64_t lo = n if nt > 1 else 0
+    cdef int t
+    if nt > 1:
+        for t in range(nt):
+            if wlo[t * MAXWIN + u] < lo:
+                lo = wlo[t * MAXWIN + u]
+    return lo
+
+
+cdef inline int64_t _win_hi(const int64_t *whi, int nt, int u, int64_t n) noexcept nogil:
+    """One past the last point in owner u's buckets (nt > 1), else n."""
+    cdef int64_t hi = 0 if nt > 1 else n
+    cdef int t
+    if nt > 1:
+        for t in range(nt):
+            if whi[t * MAXWIN + u] > hi:
+                hi = whi[t * MAXWIN + u]
+    return hi
+
+
+cdef inline void _count_range(Hash *h, int64_t ilo, int64_t ihi, int64_t lo,
+                              int64_t hi) noexcept nogil:
+    """Count the points ilo..ihi-1 whose bucket is in lo..hi-1."""
     cdef int64_t i, b
-    for i in range(n):
+    for i in range(ilo, ihi):
         b = h.pb[i]
         if b >= lo and b < hi:
             h.start[b] += 1
 
 
-cdef inline void _scatter_range(Hash *h, int64_t n, int64_t lo, int64_t hi) noexcept nogil:
+cdef inline void _scatter_range(Hash *h, int64_t ilo, int64_t ihi, int64_t lo,
+                                int64_t hi) noexcept nogil:
     cdef int64_t i, b, k
-    for i in range(n):
+    for i in range(ilo, ihi):
         b = h.pb[i]
         if b >= lo and b < hi:
             k = h.start[b]
@@ -427,7 +505,10 @@ cdef inline void _chunk_bounds(const double *x, int64_t lo, int64_t hi, double *
     if lo < hi:
         xmin = xmax = x[2 * lo]
         ymin = ymax = x[2 * lo + 1]
+    cdef int pf = hi - lo >= PREFETCH_MIN // NCHUNK
     for i in range(lo, hi):
+        if pf and i + HASH_AHEAD < hi:
+            pyc_prefetch(&x[2 * (i + HASH_AHEAD)])
         a = x[2 * i]
         b = x[2 * i + 1]
         if not (isfinite(a) and isfinite(b)):
@@ -784,9 +865,10 @@ cdef inline double _chunk_max(const double *a, int64_t lo, int64_t hi) noexcept 
 cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned char *lvl,
                     int nlev, int64_t n, double H, double extra,
                     int periodic, double bxmin, double bymin, double Lx, double Ly,
-                    int nthreads) noexcept nogil:
+                    int nthreads, double r_all=0.0) noexcept nogil:
     """Hash every level: level l holds the particles with lvl[i] == l, in cells
-    of side 2 * rmax_l + H + extra.  lvl NULL: one level."""
+    of side 2 * rmax_l + H + extra.  lvl NULL: one level.  r_all > 0: every
+    radius is r_all (no pass over r for the largest)."""
     cdef int64_t i, k
     cdef int64_t cnt[MAXLEV]
     cdef int64_t off[MAXLEV]
@@ -808,7 +890,7 @@ cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned ch
         if err == PYC_NONFINITE:
             return err
     if nlev == 1:
-        rmax[0] = _max_of(r, n, nthreads)
+        rmax[0] = r_all if (r_all > 0.0 and n > 0) else _max_of(r, n, nthreads)
         g.lev[0].rmax = rmax[0]
         return hash_build(&g.lev[0], x, r, NULL, n, 2.0 * rmax[0] + H + extra, 0, ox, oy, ext,
                           periodic, bxmin, bymin, Lx, Ly, nthreads)
@@ -980,7 +1062,7 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads, int hashed=0) 
     nl.valid = 0
     if not hashed:
         err = grid_build(g, s.x, s.r, s.lvl, s.nlev, n, s.H, nl.skin, s.periodic,
-                         s.bxmin, s.bymin, s.Lx, s.Ly, nthreads)
+                         s.bxmin, s.bymin, s.Lx, s.Ly, nthreads, s.r0 if s.uniform_r else 0.0)
         if err != PYC_OK:
             return err
     t1 = omp_get_wtime()
@@ -1318,13 +1400,17 @@ cdef object hash_snapshot(Hash *h, const double *x):
     cy = np.empty(n, dtype=np.int64)
     pb = np.empty(n, dtype=np.int64)
     members = np.empty(n, dtype=np.int64)
-    cdef int64_t[::1] a = cx, b = cy, c = pb, m = members
+    order = np.empty(n, dtype=np.int64)
+    cdef int64_t[::1] a = cx, b = cy, c = pb, m = members, o = order
     for k in range(n):
+        o[k] = h.order[k]
         _cell_of(h, x, h.members[k] if h.members != NULL else k, &a[k], &b[k])
         c[k] = h.pb[k]
         m[k] = h.members[k] if h.members != NULL else k
     # cx/cy/pb are per hashed point k; members[k] is its global index
-    return {"members": members, "cx": cx, "cy": cy, "bucket": pb, "origin": (h.ox, h.oy),
+    # order: the global indices by bucket (bucket b: order[start[b]:start[b + 1]])
+    return {"members": members, "cx": cx, "cy": cy, "bucket": pb, "order": order,
+            "origin": (h.ox, h.oy),
             "size": (h.sx, h.sy), "nbuckets": h.nbuckets, "rmax": h.rmax,
             "linear": bool(h.linear)}
 

@@ -666,7 +666,7 @@ cdef class Engine:
             # the contact hash itself, when its buckets are the row-major cells
             # (any dense scene): no second hash to keep
             err = grid_build(&self.g, s.x, s.r, s.lvl, s.nlev, n, s.H, self.nl.skin, s.periodic,
-                             s.bxmin, s.bymin, s.Lx, s.Ly, nt)
+                             s.bxmin, s.bymin, s.Lx, s.Ly, nt, s.r0 if s.uniform_r else 0.0)
             if err != PYC_OK:
                 return err
             if self.g.lev[0].linear:
@@ -965,6 +965,7 @@ cdef class Engine:
         levels = grid_snapshot(&self.g, self.nl.xref)
         for lev in levels:
             lev["members"] = self.ids_arr[lev["members"]].astype(np.int64)
+            lev["order"] = self.ids_arr[lev["order"]].astype(np.int64)
         return levels
 
     def positions(self):

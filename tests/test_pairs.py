@@ -283,5 +283,33 @@ def test_hash_renumbered_by_a_reorder_is_the_fresh_hash(threads):
         a[got["members"]] = got[key]
         b[fresh["members"]] = fresh[key]
         np.testing.assert_array_equal(a, b, err_msg=key)
+    # the discs by bucket, in the user's numbering
+    np.testing.assert_array_equal(got["order"], fresh["order"])
     # and the members come in bucket order, as a fresh hash of the sorted discs has them
     assert np.all(np.diff(got["bucket"]) >= 0)
+
+
+@pytest.mark.parametrize("sort", [False, True])
+def test_hash_counting_sort_windows_any_thread_count(sort):
+    """The counting sort's owners scan windows of the points (the first to
+    the last one in their buckets, noted while hashing) up to 32 threads and
+    every point beyond; stored by cell (sort) or at random, the hash and the
+    pairs are those of one thread for 2, 3, 7, 32 and 40 threads."""
+    from pycollide import _hash
+
+    rng = np.random.default_rng(21)
+    n = 5000
+    x = rng.uniform(0, 60, (n, 2))
+    if sort:
+        x = x[np.lexsort((x[:, 0] // 1.05, x[:, 1] // 1.05))]
+    x = np.ascontiguousarray(x)
+    box = (0.0, 0.0, 60.0, 60.0)
+    (ref,) = _hash.hash_cells(x, 0.5, 0.05, box, 1)
+    pairs = pc.find_pairs(x, np.full(n, 0.5), 0.05, box=box, threads=1)
+    assert len(pairs) > 1000
+    for t in (2, 3, 7, 32, 40):
+        (got,) = _hash.hash_cells(x, 0.5, 0.05, box, t)
+        for key in ("members", "bucket", "cx", "cy", "order"):
+            np.testing.assert_array_equal(got[key], ref[key], err_msg=f"{key}, {t} threads")
+        np.testing.assert_array_equal(pc.find_pairs(x, np.full(n, 0.5), 0.05, box=box,
+                                                    threads=t), pairs)
