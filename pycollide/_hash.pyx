@@ -766,7 +766,7 @@ cdef inline int _row_fast_ok(const Grid *g, const unsigned char *fixed) noexcept
 cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const double *r,
                                        int64_t i, double H, double extra, int periodic,
                                        double Lx, double Ly, int32_t *out,
-                                       int64_t room) noexcept nogil:
+                                       int64_t room, int64_t *visits) noexcept nogil:
     """_search_row(MODE_CUTOFF, not half, no fixed discs) where _row_fast_ok:
     the same candidates (in another order: rows are sorted afterwards), with
     the 3x3 block read as at most six runs of buckets and nothing else
@@ -774,7 +774,7 @@ cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const dou
     honours room and returns the full count."""
     cdef const Hash *h = &g.lev[0]
     cdef const int32_t *start = h.start
-    cdef int64_t qx, qy, by, ay, base, b0, b1, b2, b3, cnt = 0
+    cdef int64_t qx, qy, by, ay, base, b0, b1, b2, b3, cnt = 0, wrow = 0
     cdef int64_t ncx = h.ncx, ncy = h.ncy
     cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i]
     if h.n == 0:
@@ -809,11 +809,14 @@ cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const dou
             b1 = base + ncx      # (open space, one column: qx == 0 == ncx - 1)
         if cnt + (start[b1] - start[b0]) + (start[b3] - start[b2]) > room:
             return _search_row(g, x, r, i, H, extra, MODE_CUTOFF, 0, periodic, Lx, Ly, NULL,
-                               out, room)
+                               out, room, visits)
+        # (the work as _scan_run counts it: entries examined, plus the cells)
+        wrow += (start[b1] - start[b0]) + (start[b3] - start[b2]) + (b1 - b0) + (b3 - b2)
         cnt = _run_cutoff(h.ent, start[b0], start[b1], i, xi, yi, ri, H, extra, periodic,
                           Lx, Ly, out, cnt)
         cnt = _run_cutoff(h.ent, start[b2], start[b3], i, xi, yi, ri, H, extra, periodic,
                           Lx, Ly, out, cnt)
+    visits[0] += wrow
     return cnt
 
 
@@ -930,6 +933,7 @@ cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
     nl.valid = 0
     nl.builds = 0
     nl.kept = 0
+    nl.work = 0
     nl.skin = 0.0
     nl.t_hash = nl.t_search = nl.t_check = 0.0
     # zeroed: a list that was never built has empty rows (used when there are no contacts)
@@ -973,13 +977,13 @@ cdef int _grow(NList *nl, int c, int64_t need) noexcept nogil:
 
 
 cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t hi,
-                      int64_t *inreg, int64_t *total) noexcept nogil:
+                      int64_t *inreg, int64_t *total, int64_t *work) noexcept nogil:
     """Rows lo..hi-1, one search per row, into chunk c's region of idx; once a
     row does not fit there, it and the rows after it go to the chunk's overflow
     buffer (which grows; a row that does not fit is searched again).  Row
     lengths go to nl.start[i + 1]; the rows kept in the region to inreg, all of
-    them to total."""
-    cdef int64_t i, used = 0, over = 0, cnt, room
+    them to total, the search's work (entries examined + cells) to work."""
+    cdef int64_t i, used = 0, over = 0, cnt, room, w = 0
     cdef int32_t *out
     cdef int32_t *reg = nl.idx + nl.rbeg[c] if nl.idx != NULL else NULL
     cdef int64_t regcap = nl.rbeg[c + 1] - nl.rbeg[c]
@@ -998,10 +1002,10 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
             room = nl.ccap[c] - over
         if fast:
             cnt = _search_row_linear(g, s.x, s.r, i, s.H, nl.skin, s.periodic, s.Lx, s.Ly,
-                                     out, room)
+                                     out, room, &w)
         else:
             cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic,
-                              s.Lx, s.Ly, fixed, out, room)
+                              s.Lx, s.Ly, fixed, out, room, &w)
         if cnt > room:
             in_region = 0           # this row and the rest of the chunk: overflow
             if _grow(nl, c, over + cnt) != PYC_OK:
@@ -1017,6 +1021,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
             over += cnt
     inreg[0] = used
     total[0] = used + over
+    work[0] = w
     return PYC_OK
 
 
@@ -1057,6 +1062,7 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads, int hashed=0) 
     cdef int64_t ctot[NLCHUNKS]
     cdef int64_t creg[NLCHUNKS]
     cdef int64_t coff[NLCHUNKS]
+    cdef int64_t cwork[NLCHUNKS]
     cdef double t0 = omp_get_wtime(), t1
     # invalid until complete: a failure half way must not leave a list in use
     nl.valid = 0
@@ -1071,14 +1077,16 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads, int hashed=0) 
     for c in prange(nch, nogil=True, num_threads=nthreads, schedule='dynamic'):
         # an OR-reduction: a failure in any chunk, on any thread, is seen
         bad |= _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n),
-                            &creg[c], &ctot[c]) != PYC_OK
+                            &creg[c], &ctot[c], &cwork[c]) != PYC_OK
     if bad:
         return PYC_ENOMEM
     # chunk offsets (serial, nch of them); rows are scanned within each chunk below
     total = 0
+    nl.work = 0
     for c in range(nch):
         coff[c] = total
         total += ctot[c]
+        nl.work += cwork[c]         # (integers: the same sum for any split)
         overflow = overflow or ctot[c] > creg[c]
     if overflow:
         err = _replan(nl, creg, ctot, coff, nthreads)

@@ -46,6 +46,19 @@ cdef enum:
 # the automatic skin's starting point, x the contact reach of the smallest class
 DEFAULT_SKIN = 0.45
 
+# The automatic skin's cost model (Engine._tune_skin), ns per disc on this
+# machine: the force pass per list entry and step; the search per unit of its
+# work (a bucket entry examined or a cell looked up: NList.work); a build's
+# other work per disc (the hash).  Fitted to fixed-skin runs of the benchmark
+# gas on one thread (skins 0.29-0.88 reach): at N = 1e5 and 1e6 the force pass
+# grew 3.2 ns per entry, the search took 6.1 ns per unit of work (its fixed
+# part, 9 cells a disc, cost a little less: the intercept is about 0), the
+# hash 12-17 ns.  With these the 1:100 polydisperse scene of
+# tools/bench_polydisperse.py settles on the skin the timed climb found.
+cdef double COST_ENTRY = 3.2
+cdef double COST_VISIT = 6.1
+cdef double COST_BUILD = 15.0
+
 # below this many particles every kernel runs on one thread
 PARALLEL_MIN = 1000
 
@@ -349,10 +362,10 @@ cdef class Engine:
     cdef int nt_eff
     cdef readonly double skin
     cdef readonly int auto_skin
-    cdef double skin_min, skin_max, skin_limit, win_t0, skin0
+    cdef double skin_min, skin_max, skin_limit, win_entries, win_work, skin0
     cdef int skin_dir, rung
     cdef int64_t windows
-    cdef double rung_cost[2 * AUTO_RUNGS + 1]     # least cost per step seen (-1: none yet)
+    cdef double rung_cost[2 * AUTO_RUNGS + 1]     # modelled cost per step (-1: none yet)
     cdef int64_t win_steps0, win_builds0, steps_run
     cdef readonly double t_list, t_force, t_integrate, t_reorder
     cdef readonly int64_t force_evals
@@ -476,7 +489,7 @@ cdef class Engine:
             raise ValueError(f"skin must be >= 0, got {skin}")
         self.skin = min(float(skin), limit)
         self.skin_limit = limit     # (inf in open space)
-        # automatic skin: a hill climb on the measured cost per step between
+        # automatic skin: a hill climb on the modelled cost per step between
         # 0.05 and 1 reach (results do not depend on the skin: only speed does)
         self.skin_min = min(0.05 * reach_small, self.skin)
         self.skin_max = min(1.0 * reach_small, limit)
@@ -579,6 +592,9 @@ cdef class Engine:
                     return err
             err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff, self.hashed)
             self.hashed = 0
+            if err == PYC_OK:
+                self.win_entries += <double>self.nl.start[self.s.n]
+                self.win_work += <double>self.nl.work
             # x == xref now; a later drift pass says again
             self.moved = 0
             self.moved_known = err == PYC_OK
@@ -588,29 +604,41 @@ cdef class Engine:
     cdef void _tune_skin(self) noexcept nogil:
         """Every AUTO_WINDOW list builds: the cost per step of the window just
         ended is put on its rung of a ladder of skins (start x 1.25^k, within
-        skin_min..skin_max), each rung keeping the least cost seen there: a
-        busy machine only ever adds time, so the minimum is the estimate that
-        noise cannot pull down.  A hill climb on those estimates: back if
-        this rung is dearer than the one it was reached from, else onwards
-        to an untried rung, else to the cheapest of this rung and its two
-        neighbours -- at a minimum the skin stays and its estimate keeps
-        sharpening.  Every AUTO_FORGET windows the other rungs are forgotten
-        (the best skin moves as a run heats or cools).
+        skin_min..skin_max).  A hill climb on those costs: back if this rung
+        is dearer than the one it was reached from, else onwards to an
+        untried rung, else to the cheapest of this rung and its two
+        neighbours -- at a minimum the skin stays.  Every AUTO_FORGET windows
+        the other rungs are forgotten (the best skin moves as a run heats or
+        cools).
+
+        The cost is a model of the work, not a clock: per disc and step,
+        COST_ENTRY * E + (COST_VISIT * W + COST_BUILD) * builds / steps, E
+        the list entries and W the search work (entries examined + cells
+        looked up) per disc of the window's builds.  Its inputs are
+        counts that follow from the trajectory alone, so the skins, the
+        builds and the lists are the same on any number of threads and
+        however busy the machine (a timed cost put the two-thread runs of
+        the benchmark on other skins than the one-thread runs, by noise:
+        at N = 1e5 once 0.88 against 0.45, 10 % slower).  The weights are
+        this machine's costs on the benchmark gas (see COST_ENTRY); the
+        optimum is flat (the gas at N = 1e5: within 5 % from 0.36 to 0.70
+        reach), so a machine with other costs loses little.
+
         The skin only changes speed -- rows are sorted and tested against the
-        exact contact condition, so results are bitwise the same -- which is
-        why a timing-driven choice is allowed here."""
-        cdef double t = self.t_list + self.t_force + self.t_integrate, cost, c
+        exact contact condition, so results are bitwise the same."""
+        cdef double cost, e, w
         cdef int64_t steps = self.steps_run - self.win_steps0
+        cdef int64_t builds = self.nl.builds - self.win_builds0
         cdef int k = self.rung, nxt, d, j
-        if steps > 0 and self.win_builds0 > 0 and self.skin0 > 0.0:
-            cost = (t - self.win_t0) / steps
+        if steps > 0 and builds > 0 and self.win_builds0 > 0 and self.skin0 > 0.0 and self.s.n > 0:
+            e = self.win_entries / (<double>builds * <double>self.s.n)
+            w = self.win_work / (<double>builds * <double>self.s.n)
+            cost = COST_ENTRY * e + (COST_VISIT * w + COST_BUILD) * (<double>builds / steps)
             self.windows += 1
             if self.windows % AUTO_FORGET == 0:
                 for j in range(2 * AUTO_RUNGS + 1):
                     self.rung_cost[j] = -1.0
-            c = self.rung_cost[k + AUTO_RUNGS]
-            if c < 0.0 or cost < c:
-                self.rung_cost[k + AUTO_RUNGS] = cost
+            self.rung_cost[k + AUTO_RUNGS] = cost
             # (this rung was reached from k - d)
             d = self.skin_dir
             nxt = k
@@ -631,7 +659,8 @@ cdef class Engine:
                 self.rung = nxt
                 self.skin = self._rung_skin(nxt)
                 self.nl.skin = self.skin
-        self.win_t0 = t
+        self.win_entries = 0.0
+        self.win_work = 0.0
         self.win_steps0 = self.steps_run
         self.win_builds0 = self.nl.builds
 
@@ -995,4 +1024,6 @@ cdef class Engine:
                 "reorders": self.reorders, "skin": self.skin,
                 # neighbour entries in the list now, and the array's room for them
                 "list_entries": self.nl.start[self.s.n] if self.nl.valid else 0,
-                "list_capacity": self.nl.capacity}
+                "list_capacity": self.nl.capacity,
+                # the last build's search work: bucket entries examined + cells looked up
+                "search_work": self.nl.work}

@@ -125,6 +125,7 @@ ctypedef struct NList:
     int valid
     int64_t builds
     int64_t kept            # Verlet triggers that nlist_check_movers answered: no rebuild
+    int64_t work            # the last build's search work: bucket entries examined + cells looked up
     double t_hash, t_search, t_check     # seconds: grid builds, row searches + CSR, rebuild checks
     # The single-pass build searches chunks of consecutive rows in parallel,
     # chunk c straight into its region idx[rbeg[c]:rbeg[c+1]] (sized from the

@@ -115,7 +115,8 @@ def test_one_call_equals_single_step_calls(damping):
     step, the opening kick and drift of the next, and the rebuild check, in one
     pass over memory: only inside a multi-step call, only without damping).
     200 steps in one call and 200 calls of one step give the same bits, the
-    same list rebuilds (a fixed skin: the automatic one follows timings) and
+    same list rebuilds (a fixed skin, which the automatic one also is between
+    its windows) and
     the same energy."""
     scene = gas_scene(2000, seed=5, damping=damping)
     one = pc.Simulation(scene, threads=2, skin=0.3)
@@ -431,3 +432,30 @@ def test_set_skin_is_capped_like_the_constructor():
         sim._engine.set_skin(-1.0)
     with pytest.raises(ValueError):
         sim._engine.set_skin(float("nan"))
+
+
+def test_automatic_skin_takes_the_same_path_on_any_thread_count():
+    """The automatic skin's hill climb rates each window by a model of the
+    work (list entries, builds per step), not a clock: regression for the
+    timed climb, which put the benchmark's two-thread runs on other skins
+    than the one-thread runs (by noise).  The skin after every block of
+    steps, the builds and the list are the same on 1, 2, 3 and 8 threads,
+    and the climb does move the skin."""
+    from pycollide import generate
+
+    scene = generate.gas(3000, seed=4, overlaps=True)
+    paths = {}
+    for t in (1, 2, 3, 8):
+        sim = pc.Simulation(scene, threads=t)
+        path = []
+        for _ in range(12):
+            sim.step(100)
+            tm = sim.timers()
+            path.append((tm["skin"], tm["builds"], tm["kept"], tm["list_entries"]))
+        paths[t] = path
+        x = sim.positions
+    assert paths[1] == paths[2] == paths[3] == paths[8]
+    skins = {p[0] for p in paths[1]}
+    assert len(skins) >= 2 or paths[1][0][0] != pc.Simulation(scene, threads=1)._engine.skin
+    assert paths[1][-1][1] >= 5 * 4          # several windows of 4 builds were rated
+    assert np.all(np.isfinite(x))

@@ -15,8 +15,9 @@ dt = 1e-3; no output.  The initial state is generated ONCE per N and the same
 arrays go to every implementation (through an .npz file).
 
 Implementations: ``pycollide`` (``Simulation(scene, threads=T)``: its
-automatic skin, which starts at 0.3 and is tuned on the measured cost per
-step -- ``--pycollide-skin 0.3`` fixes it to the peers' 0.3; one ``step(S)`` call), ``cKDTree`` (``tools/peers/ckdtree.py``: plain numpy +
+automatic skin, which starts at 0.45 and climbs on a modelled cost per
+step -- ``--pycollide-skin 0.3`` fixes it to the peers' 0.3; one ``step(S)``
+call), ``cKDTree`` (``tools/peers/ckdtree.py``: plain numpy +
 scipy, single-threaded, run once per N) and, with ``--peers``, every peer of
 ``tools/peers/`` that is installed (``pip install .[peers]``; a missing one is
 listed as such and skipped).  Each peer module says what its timed part holds;
