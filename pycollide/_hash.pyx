@@ -327,7 +327,11 @@ cdef inline void _hash_chunk(Hash *h, const double *x, int64_t ilo, int64_t ihi,
         _hash_point(h, x, i)
         b = h.pb[i]
         if b < blo or b >= bhi:
-            # another owner: step to it from the last one (points come by bucket)
+            # another owner: the largest u with bnd[u] <= b (one division;
+            # points stored by bucket seldom get here, random ones always)
+            u = <int>(((b + 1) * nt - 1) // nb)
+            if u > nt - 1: u = nt - 1
+            if u < 0: u = 0
             while b >= bnd[u + 1]:
                 u += 1
             while b < bnd[u]:
