@@ -211,7 +211,7 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
     counting sort of the points by cell, for memory order).
     """
     cdef int64_t nb = 16, i, b, k
-    cdef int t, u, nt = 1
+    cdef int t, nt = 1
     # (the scan windows of the counting sort, see below)
     cdef int64_t wlo[MAXWIN * MAXWIN]
     cdef int64_t whi[MAXWIN * MAXWIN]

@@ -343,7 +343,6 @@ cdef class Engine:
     cdef int forces_fresh
     cdef int vv_open        # within _run: this velocity-Verlet step's kick and drift are done
     cdef int kick_ok        # every half kick with the current f is finite (see _forces)
-    cdef int hashed         # self.g is the hash of the current x at the list's skin (a reorder made it)
     cdef int moved_known    # moved holds the rebuild check for the current x (from a drift)
     cdef int moved
     cdef int moved_far      # with moved: some particle moved more than skin
@@ -571,7 +570,7 @@ cdef class Engine:
             return PYC_OK
         t0 = omp_get_wtime()
         cdef int err = PYC_OK
-        cdef int rebuild
+        cdef int rebuild, hashed
         if self.nl.valid and self.moved_known:
             rebuild = self.moved        # found by the last drift pass
             if rebuild and not self.moved_far and self.nmov <= self.movers_cap:
@@ -583,15 +582,15 @@ cdef class Engine:
         if rebuild:
             if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
                 self._tune_skin()
+            hashed = 0
             if self.reorder_every > 0 and self.nl.builds % self.reorder_every == 0:
                 t1 = omp_get_wtime()
-                err = self._reorder()
+                err = self._reorder(&hashed)
                 self.t_reorder += omp_get_wtime() - t1
                 if err != PYC_OK:
                     self.t_list += omp_get_wtime() - t0
                     return err
-            err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff, self.hashed)
-            self.hashed = 0
+            err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff, hashed)
             if err == PYC_OK:
                 self.win_entries += <double>self.nl.start[self.s.n]
                 self.win_work += <double>self.nl.work
@@ -674,13 +673,16 @@ cdef class Engine:
         sk = self._rung_skin(k)
         return sk >= self.skin_min * (1.0 - 1e-12) and sk <= self.skin_max * (1.0 + 1e-12)
 
-    cdef int _reorder(self) noexcept nogil:
+    cdef int _reorder(self, int *hashed) noexcept nogil:
         """Sort the particles in memory by cell (row-major), so that
         neighbours are near in memory: one counting sort by cell (the contact
         hash's own when its buckets are the row-major cells, else a coarse
         one), then every per-particle array is permuted.  Invisible from outside: ids / inv map
         between memory order and the user's numbering, and every
-        order-sensitive choice (row order, tie-breaks, sums) uses the user's."""
+        order-sensitive choice (row order, tie-breaks, sums) uses the user's.
+        hashed[0] = 1 when self.g is left the hash of the new order at the
+        list's skin (the contact hash sorted them: see grid_renumbered), so
+        the list build that follows need not hash again."""
         cdef System *s = &self.s
         cdef int64_t n = s.n, k, q, nm
         cdef int err
@@ -748,7 +750,7 @@ cdef class Engine:
         if p == self.g.lev[0].order:
             # the contact hash sorted them: renumber it rather than hash again
             grid_renumbered(&self.g, self.scratch_i, nt)
-            self.hashed = 1
+            hashed[0] = 1
         self.reorders += 1
         return PYC_OK
 
