@@ -22,7 +22,7 @@ cdef extern from "_select.h" nogil:
     void pyc_prefetch_w(const void *p)
 
 from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, may_touch, min_image,
-                       pair_overlap, wall_overlaps)
+                       pair_overlap, thread_span_start, wall_overlaps)
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -301,18 +301,35 @@ cdef int _force_pass(System *s, NList *nl, double half, int check, int nthreads)
     some half kick with it is not finite.  The flat gather when every disc is
     movable (and the specialised paths are on), else row by row."""
     cdef int64_t b, nb = (s.nmovable + GATHER_ROWS - 1) // GATHER_ROWS
+    cdef int t
     cdef int bad = 0
     cdef int flat = s.has_contact and s.nmovable == s.n and not s.general
-    # guided, not static: a thread whose core the host slows for a while does
-    # less, instead of everyone waiting for it (each disc's force is its own,
-    # so who computes it changes no bit)
+    if flat:
+        # thread t gathers its own span (thread_span_start): the discs whose
+        # x and v the velocity-Verlet pass just wrote on this core, and whose
+        # f it will read here next
+        for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+            bad |= _gather_span(s, nl, thread_span_start(s.n, t, nthreads),
+                                thread_span_start(s.n, t + 1, nthreads), half, check)
+        return bad
+    # guided: a thread whose core the host slows for a while does less,
+    # instead of everyone waiting for it (each disc's force is its own, so who
+    # computes it changes no bit)
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
-        if flat:
-            bad |= _gather_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n),
-                                half, check)
-        else:
-            bad |= _gather_movable(s, nl, b * GATHER_ROWS,
-                                   min((b + 1) * GATHER_ROWS, s.nmovable), half, check)
+        bad |= _gather_movable(s, nl, b * GATHER_ROWS,
+                               min((b + 1) * GATHER_ROWS, s.nmovable), half, check)
+    return bad
+
+
+cdef inline int _gather_span(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
+                             int check) noexcept nogil:
+    """_gather_rows over discs lo..hi-1, GATHER_ROWS at a time."""
+    cdef int64_t b
+    cdef int bad = 0
+    b = lo
+    while b < hi:
+        bad |= _gather_rows(s, nl, b, min(b + GATHER_ROWS, hi), half, check)
+        b += GATHER_ROWS
     return bad
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
                        PREFETCH_MIN,
-                       kick_velocity, moved_too_far, rebuild_lim2)
+                       kick_velocity, moved_too_far, rebuild_lim2, thread_span_start)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
@@ -277,6 +277,17 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
         x[2 * i] = px
         x[2 * i + 1] = py
         bad = bad | b | _moved(x, i, &drl, periodic, Lx, Ly)
+    return bad
+
+
+cdef inline int _vv_span(System *s, int64_t lo, int64_t hi, int kicks, double half, double h,
+                         const Drift *dr) noexcept nogil:
+    """_vv_block over discs lo..hi-1, VV_BLOCK at a time."""
+    cdef int64_t b = lo
+    cdef int bad = 0
+    while b < hi:
+        bad |= _vv_block(s, b, min(b + VV_BLOCK, hi), kicks, half, h, dr)
+        b += VV_BLOCK
     return bad
 
 
@@ -811,11 +822,12 @@ cdef class Engine:
         cdef System *s = &self.s
         cdef int64_t ii, ib, nm = s.nmovable, nblk = (nm + VV_BLOCK - 1) // VV_BLOCK
         cdef int nt = self.nt_eff
-        cdef int bad = 0
+        cdef int bad = 0, t
         if nm == s.n and not s.general:
-            for ib in prange(nblk, nogil=True, num_threads=nt, schedule='guided', chunksize=4):
-                bad |= _vv_block(s, ib * VV_BLOCK, min((ib + 1) * VV_BLOCK, nm), kicks, half, h,
-                                 dr)
+            # thread t its own span, the one its force gather has (thread_span_start)
+            for t in prange(nt, nogil=True, num_threads=nt, schedule='static'):
+                bad |= _vv_span(s, thread_span_start(nm, t, nt), thread_span_start(nm, t + 1, nt),
+                                kicks, half, h, dr)
         elif kicks == 1:
             for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                 bad |= _kick_drift(s, s.movable[ii], half, h, dr)

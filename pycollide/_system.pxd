@@ -139,6 +139,25 @@ ctypedef struct NList:
     int64_t *ccap
 
 
+cdef enum:
+    SPAN_ALIGN = 64         # thread spans start at multiples of this many discs
+
+
+cdef inline int64_t thread_span_start(int64_t n, int t, int nthreads) noexcept nogil:
+    """Where thread t's span of discs 0..n-1 starts (t = nthreads: n).  The
+    passes over every disc that run each step -- the force gather and the
+    velocity-Verlet kick and drift -- give thread t these same discs, so the
+    f, x and v that one pass leaves in a core's cache are the ones the next
+    pass reads there (a dynamic schedule hands them to whichever thread comes,
+    and half the lines cross between the cores).  Who computes a disc changes
+    no bit: each disc's update is its own."""
+    cdef int64_t b
+    if t >= nthreads:
+        return n
+    b = (n * t) // nthreads
+    return b - b % SPAN_ALIGN
+
+
 cdef inline uint64_t cell_hash(int64_t cx, int64_t cy, uint64_t mask, int bshift) noexcept nogil:
     # Teschner et al. 2003 (large primes, xor), applied to blocks of B x B cells
     # (B = 2**bshift, 4 to 32): the block's B*B cells get B*B consecutive
