@@ -817,10 +817,10 @@ cdef class Engine:
     cdef int _vv_pass(self, int kicks, double half, double h, const Drift *dr) noexcept nogil:
         """Velocity Verlet's kick(s) and drift over every movable disc:
         kicks = 1, _kick_drift; 2, _kick_kick_drift.  Every disc movable and
-        the specialised paths on: by blocks of VV_BLOCK (_vv_block).  Returns
-        the OR of the bad bits."""
+        the specialised paths on: each thread its span (thread_span_start), by
+        blocks of VV_BLOCK (_vv_block).  Returns the OR of the bad bits."""
         cdef System *s = &self.s
-        cdef int64_t ii, ib, nm = s.nmovable, nblk = (nm + VV_BLOCK - 1) // VV_BLOCK
+        cdef int64_t ii, nm = s.nmovable
         cdef int nt = self.nt_eff
         cdef int bad = 0, t
         if nm == s.n and not s.general:
