@@ -215,6 +215,10 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
     # (the scan windows of the counting sort, see below)
     cdef int64_t wlo[MAXWIN * MAXWIN]
     cdef int64_t whi[MAXWIN * MAXWIN]
+    # (each thread's list of its points in other owners' buckets, see below)
+    cdef int64_t nfor[MAXWIN]
+    cdef int32_t *fl = NULL
+    cdef int64_t flcap = 0
     cdef double side
     cdef int err
     h.members = members
@@ -274,19 +278,38 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
             _hash_point(h, x, i)
             h.start[h.pb[i]] += 1
     else:
-        # Each thread t hashes its n/T points and notes, for every owner u,
-        # the first and last of them that fall in u's buckets; an owner then
-        # scans only from the first to the last over all threads -- in index
-        # order still, so the same result, but about n/T points instead of n
-        # when the points are stored by bucket (as a reorder leaves them).
+        # Each thread t hashes its n/T points (chunk t) and owns the buckets
+        # of band t.  Its points in other bands ("foreign") go, in index
+        # order, on a list of its own; owner u then counts and scatters chunk
+        # 0's foreign points, ..., its own chunk (those in its band), ...,
+        # chunk T-1's foreign points: every point of its band in index order,
+        # so the same layout as one thread, and about n/T + (foreign) points
+        # read instead of n.  After a reorder the foreign points are the few
+        # near band edges or wrapped across the box, so this scales where
+        # windows did not: one wrapped point stretched an owner's window over
+        # the whole array (every build of the benchmark gas at N = 1e5 on two
+        # threads).  The lists live in the entry array, unused until
+        # _fill_entry and eight int32 per point: every chunk fits.  Dense
+        # mode has no entries, and many threads on few points no room: there,
+        # each thread notes per owner the first and last of its points in the
+        # owner's band, and the owner scans from the first to the last over
+        # all threads (in index order still).
         nt = nthreads if nthreads <= MAXWIN else 1
+        if nt > 1 and not dense and n >= 64 * nt:
+            fl = <int32_t*>h.ent
+            flcap = ((n + nt - 1) // nt + 16) & ~(<int64_t>15)
         for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
-            _hash_chunk(h, x, (n * t) // nthreads, (n * (t + 1)) // nthreads, nb, nt,
+            _hash_chunk(h, x, (n * t) // nthreads, (n * (t + 1)) // nthreads, nb, nt, t,
                         &wlo[t * MAXWIN] if nt > 1 else NULL,
-                        &whi[t * MAXWIN] if nt > 1 else NULL)
+                        &whi[t * MAXWIN] if nt > 1 else NULL,
+                        &fl[t * flcap] if fl != NULL else NULL,
+                        &nfor[t] if fl != NULL else NULL)
         for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
-            _count_range(h, _win_lo(wlo, nt, t, n), _win_hi(whi, nt, t, n),
-                         (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
+            if fl != NULL:
+                _band_pass(h, 0, t, nt, n, nb, fl, flcap, nfor)
+            else:
+                _count_range(h, _win_lo(wlo, nt, t, n), _win_hi(whi, nt, t, n),
+                             (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
     # counts -> starts; the scatter then moves each start to its bucket's end,
     # and a shift by one bucket puts the starts back (no cursor array)
     exclusive_scan(h.start, nb, nthreads)
@@ -294,8 +317,11 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
         _scatter_range(h, 0, n, 0, nb)
     else:
         for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
-            _scatter_range(h, _win_lo(wlo, nt, t, n), _win_hi(whi, nt, t, n),
-                           (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
+            if fl != NULL:
+                _band_pass(h, 1, t, nt, n, nb, fl, flcap, nfor)
+            else:
+                _scatter_range(h, _win_lo(wlo, nt, t, n), _win_hi(whi, nt, t, n),
+                               (nb * t) // nthreads, (nb * (t + 1)) // nthreads)
     _shift_right(h.start, nb, nthreads)
     if not dense:
         for k in prange(n, nogil=True, num_threads=nthreads, schedule='static'):
@@ -304,11 +330,14 @@ cdef int hash_build(Hash *h, const double *x, const double *r, int32_t *members,
 
 
 cdef inline void _hash_chunk(Hash *h, const double *x, int64_t ilo, int64_t ihi, int64_t nb,
-                             int nt, int64_t *wlo, int64_t *whi) noexcept nogil:
-    """Buckets of points ilo..ihi-1; with nt > 1 owners (owner u: buckets
-    nb*u//nt .. nb*(u+1)//nt - 1, nt <= MAXWIN), wlo[u] / whi[u] = the first
-    point / one past the last point here in u's buckets (h.n / 0: none)."""
-    cdef int64_t i, b, blo, bhi
+                             int nt, int me, int64_t *wlo, int64_t *whi, int32_t *fl,
+                             int64_t *nfor) noexcept nogil:
+    """Buckets of points ilo..ihi-1 (chunk `me`).  With nt > 1 owners (owner
+    u: buckets nb*u//nt .. nb*(u+1)//nt - 1, nt <= MAXWIN): fl != NULL, the
+    points not in band `me`, ascending, to fl[0:nfor[0]]; else wlo[u] /
+    whi[u] = the first point / one past the last point here in u's band
+    (h.n / 0: none)."""
+    cdef int64_t i, b, blo, bhi, nf = 0
     cdef int64_t bnd[MAXWIN + 1]
     cdef int u
     if nt <= 1:
@@ -317,6 +346,17 @@ cdef inline void _hash_chunk(Hash *h, const double *x, int64_t ilo, int64_t ihi,
         return
     for u in range(nt + 1):
         bnd[u] = (nb * u) // nt
+    if fl != NULL:
+        blo = bnd[me]
+        bhi = bnd[me + 1]
+        for i in range(ilo, ihi):
+            _hash_point(h, x, i)
+            b = h.pb[i]
+            if b < blo or b >= bhi:
+                fl[nf] = <int32_t>i
+                nf += 1
+        nfor[0] = nf
+        return
     for u in range(nt):
         wlo[u] = h.n
         whi[u] = 0
@@ -341,6 +381,46 @@ cdef inline void _hash_chunk(Hash *h, const double *x, int64_t ilo, int64_t ihi,
         if wlo[u] > i:
             wlo[u] = i
         whi[u] = i + 1
+
+
+cdef inline void _band_pass(Hash *h, int scatter, int u, int nt, int64_t n, int64_t nb,
+                            const int32_t *fl, int64_t flcap, const int64_t *nfor) noexcept nogil:
+    """Owner u's count (scatter = 0) or scatter (1) over the points of its
+    band, in index order: chunk c's foreign list (c != u) or chunk u itself."""
+    cdef int64_t lo = (nb * u) // nt, hi = (nb * (u + 1)) // nt
+    cdef int c
+    for c in range(nt):
+        if c == u:
+            if scatter:
+                _scatter_range(h, (n * c) // nt, (n * (c + 1)) // nt, lo, hi)
+            else:
+                _count_range(h, (n * c) // nt, (n * (c + 1)) // nt, lo, hi)
+        elif scatter:
+            _scatter_list(h, &fl[c * flcap], nfor[c], lo, hi)
+        else:
+            _count_list(h, &fl[c * flcap], nfor[c], lo, hi)
+
+
+cdef inline void _count_list(Hash *h, const int32_t *pts, int64_t m, int64_t lo,
+                             int64_t hi) noexcept nogil:
+    """Count the points pts[0:m] whose bucket is in lo..hi-1."""
+    cdef int64_t k, b
+    for k in range(m):
+        b = h.pb[pts[k]]
+        if b >= lo and b < hi:
+            h.start[b] += 1
+
+
+cdef inline void _scatter_list(Hash *h, const int32_t *pts, int64_t m, int64_t lo,
+                               int64_t hi) noexcept nogil:
+    cdef int64_t k, b, i, q
+    for k in range(m):
+        i = pts[k]
+        b = h.pb[i]
+        if b >= lo and b < hi:
+            q = h.start[b]
+            h.start[b] = <int32_t>(q + 1)
+            h.order[q] = h.members[i] if h.members != NULL else <int32_t>i
 
 
 cdef inline int64_t _win_lo(const int64_t *wlo, int nt, int u, int64_t n) noexcept nogil:

@@ -407,7 +407,12 @@ cdef class Engine:
         self.fixed_arr = fixed.astype(np.uint8)
         # fixed particles never move: their velocity is zero whatever the file said
         self.v[fixed] = 0.0
-        self.f = np.zeros((n, 2), dtype=np.float64)
+        # np.full, not np.zeros: zeros are untouched pages until first written,
+        # and the first reorder writes f (its scratch), img and the int scratch
+        # in parallel -- two threads faulting pages in at once took longer than
+        # one (the first reorder of the benchmark gas at N = 1e5: permute
+        # 9-12.5 ms on two threads, 6-8 on one; touched here, 4.5-7 on two)
+        self.f = np.full((n, 2), 0.0)
         self._invm = np.where(fixed, 0.0, 1.0 / self.m)
         self._movable = np.flatnonzero(~fixed).astype(np.int32)
         if len(self._movable) == 0:
@@ -420,7 +425,7 @@ cdef class Engine:
         cdef double[::1] iv = self._invm if n > 0 else np.ones(1)
         cdef unsigned char[::1] fv = self.fixed_arr if n > 0 else np.zeros(1, dtype=np.uint8)
         cdef int32_t[::1] movv = self._movable
-        self.img_arr = np.zeros((max(n, 1), 2), dtype=np.int64)
+        self.img_arr = np.full((max(n, 1), 2), 0, dtype=np.int64)
         cdef int64_t[:, ::1] imgv = self.img_arr
         self.ids_arr = np.arange(max(n, 1), dtype=np.int32)
         self.inv_arr = np.arange(max(n, 1), dtype=np.int32)
@@ -428,7 +433,7 @@ cdef class Engine:
         lvl, nlev = radius_levels(self.r)
         self._lvl = lvl if n > 0 else np.zeros(1, dtype=np.uint8)
         cdef unsigned char[::1] lvv = self._lvl
-        self._scratch_i = np.zeros(max(n, 1), dtype=np.int32)
+        self._scratch_i = np.full(max(n, 1), 0, dtype=np.int32)
         # more movers than this and the list is rebuilt: each costs a search,
         # a rebuild costs about n of them (and random accesses cost more)
         self.movers_cap = n // 256 + 8

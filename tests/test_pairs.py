@@ -313,3 +313,55 @@ def test_hash_counting_sort_windows_any_thread_count(sort):
             np.testing.assert_array_equal(got[key], ref[key], err_msg=f"{key}, {t} threads")
         np.testing.assert_array_equal(pc.find_pairs(x, np.full(n, 0.5), 0.05, box=box,
                                                     threads=t), pairs)
+
+
+def _reference_order(members, buckets):
+    """A stable sort of the hashed points by bucket (global indices): what the
+    parallel counting sort must give for any thread count."""
+    return members[np.argsort(buckets, kind="stable")]
+
+
+@pytest.mark.parametrize("storage", ["random", "by-cell", "by-cell-wrapped", "two-classes"])
+def test_hash_layout_is_a_stable_sort_for_any_thread_count(storage):
+    """The hash's bucket order is the stable counting sort of one thread on 1,
+    2, 3, 4 and 8 threads, whatever the storage order.  Regression for the
+    counting sort's per-thread lists of points outside the thread's own band
+    of buckets (which replaced first/last windows that a single disc wrapped
+    across the box stretched over the whole array): points stored at random
+    (every other point foreign), stored by cell (a few foreign near band
+    edges), stored by cell with some wrapped to the far side of the box (the
+    case the lists were made for), and two radius classes (hashed through a
+    member list)."""
+    from pycollide import _hash
+
+    rng = np.random.default_rng(21)
+    n, side = 20000, 180.0
+    x = rng.uniform(0, side, (n, 2))
+    r = np.full(n, 0.5)
+    if storage != "random":
+        # row-major cell order, as a reorder leaves the particles
+        cell = 1.2
+        key = np.floor(x[:, 1] / cell) * 1e6 + np.floor(x[:, 0] / cell)
+        x = x[np.argsort(key, kind="stable")]
+    if storage == "by-cell-wrapped":
+        # discs at the bottom edge moved across the seam to the top, and back
+        low = np.flatnonzero(x[:, 1] < 0.3)[:40]
+        high = np.flatnonzero(x[:, 1] > side - 0.3)[:40]
+        x[low, 1] += side - 0.31
+        x[high, 1] -= side - 0.31
+    if storage == "two-classes":
+        r[rng.random(n) < 0.02] = 4.0
+    x = np.ascontiguousarray(x)
+    box = (0.0, 0.0, side, side)
+    layouts = {}
+    for t in (1, 2, 3, 4, 8):
+        levels = _hash.hash_cells(x, r, 0.0, box, t)
+        for lev in levels:
+            np.testing.assert_array_equal(lev["order"],
+                                          _reference_order(lev["members"], lev["bucket"]))
+        layouts[t] = levels
+    for t in (2, 3, 4, 8):
+        for a, b in zip(layouts[1], layouts[t]):
+            for key in ("members", "bucket", "order"):
+                np.testing.assert_array_equal(a[key], b[key])
+    assert len(layouts[1]) == (2 if storage == "two-classes" else 1)
