@@ -22,7 +22,8 @@ cdef extern from "_select.h" nogil:
     void pyc_prefetch_w(const void *p)
 
 from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, may_touch, min_image,
-                       pair_overlap, thread_span_start, wall_overlaps)
+                       pair_overlap, thread_span_start, span_claim, wall_overlaps,
+                       CLAIM_PAD, MAXCLAIM)
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -119,6 +120,7 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
 
 cdef enum:
     GATHER_ROWS = 64        # rows per parallel work item
+    CLAIM_DISCS = 1024      # rows per block a thread claims (span_claim)
     GATHER_ROOM = 1024      # pair terms per block, on the stack
 
 
@@ -304,13 +306,21 @@ cdef int _force_pass(System *s, NList *nl, double half, int check, int nthreads)
     cdef int t
     cdef int bad = 0
     cdef int flat = s.has_contact and s.nmovable == s.n and not s.general
+    cdef long long q[MAXCLAIM * CLAIM_PAD]
     if flat:
         # thread t gathers its own span (thread_span_start): the discs whose
         # x and v the velocity-Verlet pass just wrote on this core, and whose
-        # f it will read here next
-        for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
-            bad |= _gather_span(s, nl, thread_span_start(s.n, t, nthreads),
-                                thread_span_start(s.n, t + 1, nthreads), half, check)
+        # f it will read here next -- then, if it is done first, blocks from
+        # the far end of the others' (span_claim)
+        if nthreads <= MAXCLAIM:
+            for t in range(nthreads):
+                q[t * CLAIM_PAD] = 0
+            for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+                bad |= _gather_claims(s, nl, &q[0], t, nthreads, half, check)
+        else:
+            for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+                bad |= _gather_span(s, nl, thread_span_start(s.n, t, nthreads),
+                                    thread_span_start(s.n, t + 1, nthreads), half, check)
         return bad
     # guided: a thread whose core the host slows for a while does less,
     # instead of everyone waiting for it (each disc's force is its own, so who
@@ -330,6 +340,16 @@ cdef inline int _gather_span(System *s, const NList *nl, int64_t lo, int64_t hi,
     while b < hi:
         bad |= _gather_rows(s, nl, b, min(b + GATHER_ROWS, hi), half, check)
         b += GATHER_ROWS
+    return bad
+
+
+cdef inline int _gather_claims(System *s, const NList *nl, long long *q, int t, int nthreads,
+                               double half, int check) noexcept nogil:
+    """_gather_span over the blocks thread t claims (span_claim)."""
+    cdef int k = 0, bad = 0
+    cdef int64_t lo, hi
+    while span_claim(q, t, nthreads, s.n, CLAIM_DISCS, &k, &lo, &hi):
+        bad |= _gather_span(s, nl, lo, hi, half, check)
     return bad
 
 
@@ -451,3 +471,39 @@ cdef void contact_fill(System *s, NList *nl, const int64_t *start, int64_t *pair
     cdef int64_t i
     for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
         _contact_row(s, nl, i, pairs + 2 * start[i])
+
+
+def claimed_blocks(int64_t n, int nthreads, int64_t blk, int64_t stall=0):
+    """For tests of span_claim: int32 (n,) how many times each of discs
+    0..n-1 was claimed, and int32 (n,) by which thread (the last), when
+    nthreads threads claim blocks of blk as the passes do.  stall > 0: thread
+    0 spins that many iterations per block it claims (a slow core), so the
+    others take blocks from the back of its span."""
+    import numpy as np
+    if not (0 < nthreads <= MAXCLAIM) or blk < 1 or n < 0:
+        raise ValueError("need 0 < nthreads <= MAXCLAIM, blk >= 1, n >= 0")
+    times_arr = np.zeros(max(n, 1), dtype=np.int32)
+    who_arr = np.full(max(n, 1), -1, dtype=np.int32)
+    cdef int32_t[::1] times = times_arr, who = who_arr
+    cdef long long q[MAXCLAIM * CLAIM_PAD]
+    cdef int t
+    for t in range(nthreads):
+        q[t * CLAIM_PAD] = 0
+    for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+        _claim_all(&q[0], t, nthreads, n, blk, stall, &times[0], &who[0])
+    return times_arr[:n], who_arr[:n]
+
+
+cdef void _claim_all(long long *q, int t, int nthreads, int64_t n, int64_t blk, int64_t stall,
+                     int32_t *times, int32_t *who) noexcept nogil:
+    cdef int k = 0
+    cdef int64_t lo, hi, i
+    cdef volatile double spin = 0.0
+    while span_claim(q, t, nthreads, n, blk, &k, &lo, &hi):
+        if t == 0:
+            for i in range(stall):
+                spin = spin + 1.0
+        for i in range(lo, hi):
+            # (each disc is claimed by one thread only: these are not races)
+            times[i] += 1
+            who[i] = t

@@ -27,7 +27,8 @@ import numpy as np
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
                        PREFETCH_MIN,
-                       kick_velocity, moved_too_far, rebuild_lim2, thread_span_start)
+                       kick_velocity, moved_too_far, rebuild_lim2, thread_span_start,
+                       span_claim, CLAIM_PAD, MAXCLAIM)
 from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
                      grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
@@ -288,6 +289,16 @@ cdef inline int _vv_span(System *s, int64_t lo, int64_t hi, int kicks, double ha
     while b < hi:
         bad |= _vv_block(s, b, min(b + VV_BLOCK, hi), kicks, half, h, dr)
         b += VV_BLOCK
+    return bad
+
+
+cdef inline int _vv_claims(System *s, long long *q, int t, int nt, int kicks, double half,
+                           double h, const Drift *dr) noexcept nogil:
+    """_vv_block over the blocks of VV_BLOCK discs thread t claims (span_claim)."""
+    cdef int k = 0, bad = 0
+    cdef int64_t lo, hi
+    while span_claim(q, t, nt, s.nmovable, VV_BLOCK, &k, &lo, &hi):
+        bad |= _vv_block(s, lo, hi, kicks, half, h, dr)
     return bad
 
 
@@ -828,8 +839,16 @@ cdef class Engine:
         cdef int64_t ii, nm = s.nmovable
         cdef int nt = self.nt_eff
         cdef int bad = 0, t
-        if nm == s.n and not s.general:
-            # thread t its own span, the one its force gather has (thread_span_start)
+        cdef long long q[MAXCLAIM * CLAIM_PAD]
+        if nm == s.n and not s.general and nt <= MAXCLAIM:
+            # thread t its own span, the one its force gather has
+            # (thread_span_start), then blocks from the far end of the others'
+            # (span_claim)
+            for t in range(nt):
+                q[t * CLAIM_PAD] = 0
+            for t in prange(nt, nogil=True, num_threads=nt, schedule='static'):
+                bad |= _vv_claims(s, &q[0], t, nt, kicks, half, h, dr)
+        elif nm == s.n and not s.general:
             for t in prange(nt, nogil=True, num_threads=nt, schedule='static'):
                 bad |= _vv_span(s, thread_span_start(nm, t, nt), thread_span_start(nm, t + 1, nt),
                                 kicks, half, h, dr)

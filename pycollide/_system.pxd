@@ -141,6 +141,12 @@ ctypedef struct NList:
 
 cdef enum:
     SPAN_ALIGN = 64         # thread spans start at multiples of this many discs
+    CLAIM_PAD = 8           # span_claim's counters: one per 64-byte line
+    MAXCLAIM = 64           # threads up to which the passes claim blocks (more: fixed spans)
+
+
+cdef extern from "_select.h" nogil:
+    long long pyc_fetch_add(long long *p, long long v)
 
 
 cdef inline int64_t thread_span_start(int64_t n, int t, int nthreads) noexcept nogil:
@@ -156,6 +162,46 @@ cdef inline int64_t thread_span_start(int64_t n, int t, int nthreads) noexcept n
         return n
     b = (n * t) // nthreads
     return b - b % SPAN_ALIGN
+
+
+cdef inline int span_claim(long long *q, int t, int nthreads, int64_t n, int64_t blk,
+                           int *k, int64_t *lo, int64_t *hi) noexcept nogil:
+    """Thread t's next block (lo..hi-1, at most blk discs) of 0..n-1: from the
+    front of its own span (thread_span_start) while it lasts, then from the
+    back of the others' (t+1, t+2, ... mod nthreads).  Returns 0 when every
+    block is taken.  k: the caller's cursor, 0 before the first claim;
+    q: nthreads counters CLAIM_PAD apart, zeroed before the pass.
+
+    Why: with fixed spans a thread that the host deschedules for a while holds
+    the other at the end of the pass (a two-thread step at N = 1e5 lasts 1.7
+    ms; this host takes a core away for 1-4 ms now and then); here the other
+    finishes its span and then takes the stalled one's blocks from the far
+    end, so each thread still works on its own discs unless it has to.  Who
+    computes a disc changes no bit.  The counter of span u holds the blocks
+    taken from its front (low 32 bits) and from its back (high): one atomic
+    add per claim, and a claim is good while the two sum to less than the
+    span's blocks, so each block goes to exactly one thread."""
+    cdef int u
+    cdef int64_t s0, s1, nblk, f, b, idx
+    cdef long long old
+    while k[0] < nthreads:
+        u = t + k[0]
+        if u >= nthreads:
+            u -= nthreads
+        s0 = thread_span_start(n, u, nthreads)
+        s1 = thread_span_start(n, u + 1, nthreads)
+        nblk = (s1 - s0 + blk - 1) // blk
+        if nblk > 0:
+            old = pyc_fetch_add(&q[u * CLAIM_PAD], 1 if k[0] == 0 else (<long long>1) << 32)
+            f = old & <long long>0xffffffff
+            b = old >> 32
+            if f + b < nblk:
+                idx = f if k[0] == 0 else nblk - 1 - b
+                lo[0] = s0 + idx * blk
+                hi[0] = min(lo[0] + blk, s1)
+                return 1
+        k[0] += 1
+    return 0
 
 
 cdef inline uint64_t cell_hash(int64_t cx, int64_t cy, uint64_t mask, int bshift) noexcept nogil:

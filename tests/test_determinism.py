@@ -459,3 +459,24 @@ def test_automatic_skin_takes_the_same_path_on_any_thread_count():
     assert len(skins) >= 2 or paths[1][0][0] != pc.Simulation(scene, threads=1)._engine.skin
     assert paths[1][-1][1] >= 5 * 4          # several windows of 4 builds were rated
     assert np.all(np.isfinite(x))
+
+
+@pytest.mark.parametrize("n,nthreads,blk", [(10_000, 2, 1024), (100_003, 3, 100), (5, 8, 1),
+                                            (0, 2, 4), (70, 4, 64), (4096, 8, 5000)])
+@pytest.mark.parametrize("stall", [0, 20_000])
+def test_span_claims_cover_every_disc_once(n, nthreads, blk, stall):
+    """span_claim, which hands the force gather and the velocity-Verlet pass
+    their blocks: every disc is claimed exactly once, and in each thread's span
+    the owner's blocks come first, those other threads took come last (the
+    owner claims from the front, the others from the back).  stall: thread 0
+    is slow, so the others take blocks of its span."""
+    from pycollide import _forces
+
+    times, who = _forces.claimed_blocks(n, nthreads, blk, stall)
+    assert times.shape == (n,)
+    assert (times == 1).all()
+    starts = [((n * t) // nthreads) // 64 * 64 for t in range(nthreads)] + [n]
+    for u in range(nthreads):
+        mine = who[starts[u]:starts[u + 1]] == u
+        # a prefix of owner's discs, then only others'
+        assert not (np.diff(mine.astype(np.int8)) > 0).any()
