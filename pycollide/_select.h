@@ -14,13 +14,26 @@ static inline double pyc_positive_part(double a) {
 static inline double pyc_positive_part(double a) { return a > 0.0 ? a : 0.0; }
 #endif
 
-/* a when keep, else +0.0, without a branch (a bit mask: exactly a or 0.0). */
+/* a when keep, else +0.0, without a branch (a bit mask: exactly a or 0.0).
+ * With SSE2 the mask is applied by andpd in the floating-point registers: the
+ * integer version sends a through a general register and back, and in the
+ * force pass's row sums (ax = select(ax, same row) + term) that round trip is
+ * on the loop-carried chain -- several cycles a pair on AMD's cores.  The
+ * mask itself comes from the integer compare, off the chain.  The same bits
+ * either way. */
+#if defined(__SSE2__)
+static inline double pyc_select_keep(double a, int keep) {
+    __m128d m = _mm_castsi128_pd(_mm_cvtsi64_si128(-(long long)(keep != 0)));
+    return _mm_cvtsd_f64(_mm_and_pd(_mm_set_sd(a), m));
+}
+#else
 static inline double pyc_select_keep(double a, int keep) {
     union { double d; unsigned long long u; } c;
     c.d = a;
     c.u &= -(unsigned long long)(keep != 0);
     return c.d;
 }
+#endif
 
 /* The next free slot of a shared list (relaxed: only the count matters, and
  * the set of indices written, never their order). */
