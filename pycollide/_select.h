@@ -20,8 +20,9 @@ static inline double pyc_positive_part(double a) { return a > 0.0 ? a : 0.0; }
  * force pass's row sums (ax = select(ax, same row) + term) that round trip is
  * on the loop-carried chain -- several cycles a pair on AMD's cores.  The
  * mask itself comes from the integer compare, off the chain.  The same bits
- * either way. */
-#if defined(__SSE2__)
+ * either way.  (_mm_cvtsi64_si128 moves a 64-bit integer: x86-64 only; a
+ * 32-bit SSE2 build takes the integer version.) */
+#if defined(__SSE2__) && defined(__x86_64__)
 static inline double pyc_select_keep(double a, int keep) {
     __m128d m = _mm_castsi128_pd(_mm_cvtsi64_si128(-(long long)(keep != 0)));
     return _mm_cvtsd_f64(_mm_and_pd(_mm_set_sd(a), m));
