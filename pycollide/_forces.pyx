@@ -21,6 +21,24 @@ cdef extern from "_select.h" nogil:
     void pyc_prefetch(const void *p)
     void pyc_prefetch_w(const void *p)
 
+cdef extern from "_screen.h" nogil:
+    ctypedef struct pyc_screen_geom:
+        int periodic
+        double Lx, Ly
+        int uniform
+        double reach0
+        double H
+    int PYC_SCREEN_SSE2
+    int64_t pyc_screen(int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf,
+                       int64_t npf, const double *x, const double *r, const pyc_screen_geom *g,
+                       int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr)
+    int64_t pyc_screen_paths_differ(int64_t m, const int32_t *ti, const int32_t *idx,
+                                    const double *x, const double *r, const pyc_screen_geom *g,
+                                    int32_t *ci, int32_t *cj, double *sx, double *sy,
+                                    double *s2, double *sr, int32_t *ci2, int32_t *cj2,
+                                    double *sx2, double *sy2, double *s22, double *sr2,
+                                    int64_t *c_out)
+
 from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, may_touch, min_image,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
                        CLAIM_PAD, MAXCLAIM)
@@ -136,15 +154,26 @@ cdef inline double _separation(const double *x, int64_t i, int64_t j, int period
 
 
 cdef void _undamped_terms(double K, double *sx, double *sy, const double *s2,
-                          const double *sr, int64_t c) noexcept nogil:
+                          const double *sr, double reach0, int64_t c) noexcept nogil:
     """_pair_term with C == 0 for c pairs at once: (sx, sy) = x_i - x_j in,
     the force on i out; s2 their squares, sr the reaches.  The same
     operations in the same order as _pair_term, in a loop with no branch and
     no call, which the compiler turns into SIMD (sqrt and division by two
     lanes with SSE2: correctly rounded, so the same bits).  d == 0 gives
-    garbage here; the caller redoes those pairs with _pair_term."""
+    garbage here; the caller redoes those pairs with _pair_term.  sr NULL:
+    every reach is reach0 (a loop of its own, so both are SIMD)."""
     cdef int64_t t
     cdef double d, delta, inv, fn
+    if sr == NULL:
+        for t in range(c):
+            d = sqrt(s2[t])
+            delta = reach0 - d
+            delta = delta if delta > 0.0 else 0.0
+            inv = 1.0 / d
+            fn = K * delta
+            sx[t] = fn * (sx[t] * inv)
+            sy[t] = fn * (sy[t] * inv)
+        return
     for t in range(c):
         d = sqrt(s2[t])
         delta = sr[t] - d
@@ -186,14 +215,15 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef double ay_[GATHER_ROWS]
     cdef const int64_t *start = nl.start
     cdef const int32_t *idx = nl.idx
-    cdef int64_t k0 = start[lo], m = start[hi] - start[lo], t, i, j, prev, c, cur
+    cdef int64_t k0 = start[lo], m = start[hi] - start[lo], t, i, prev, c, npf
     cdef const double *x = s.x
     cdef const double *r = s.r
     cdef const double *v = s.v
     cdef double H = s.H, K = s.K, C = s.C, Lx = s.Lx, Ly = s.Ly
     cdef int periodic = s.periodic, ur = s.uniform_r
     cdef double reach0 = (s.r0 + s.r0) + H     # (r_i + r_j) + H when all radii are r0
-    cdef double dx, dy, d2, reach, tx, ty, ax, ay
+    cdef double ax, ay
+    cdef pyc_screen_geom g
     cdef int bad = 0
     cdef int64_t nn = s.n, k1 = start[hi]
     cdef int pf = nn >= PREFETCH_MIN
@@ -222,35 +252,27 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
         if start[i] - k0 < m:
             ti[start[i] - k0] = <int32_t>i
     # screen: the pairs that may touch (a superset: pair_overlap's pre-test),
-    # with their separations, squares and reaches.  The row is carried
-    # forward here (a pass of its own would put a compare-and-move chain,
-    # two cycles a pair, on the critical path)
-    c = 0
-    cur = -1
-    for t in range(m):
-        if k1 + t < kpf:
-            pyc_prefetch(&x[2 * idx[k1 + t]])
-        cur = ti[t] if ti[t] > cur else cur
-        i = cur
-        j = idx[k0 + t]
-        d2 = _separation(x, i, j, periodic, Lx, Ly, &dx, &dy)
-        reach = reach0 if ur else r[i] + r[j] + H
-        ci[c] = <int32_t>i
-        cj[c] = <int32_t>j
-        sx[c] = dx
-        sy[c] = dy
-        s2[c] = d2
-        sr[c] = reach
-        c += may_touch(d2, reach)
+    # with their separations, squares and reaches (only when the radii
+    # differ: else reach0), in C with SSE2 (_screen.h).  It prefetches the
+    # x of the next block's neighbours: entries k1 .. kpf-1
+    g.periodic = periodic
+    g.Lx = Lx
+    g.Ly = Ly
+    g.uniform = ur
+    g.reach0 = reach0
+    g.H = H
+    npf = min(max(kpf - k1, 0), m)
+    c = pyc_screen(m, &ti[0], &idx[k0], &idx[k1], npf, x, r, &g,
+                   &ci[0], &cj[0], &sx[0], &sy[0], &s2[0], &sr[0])
     # the terms, into sx, sy
     if C == 0.0:
         # (coincident centres, where it divided by zero, are redone below)
-        _undamped_terms(K, sx, sy, s2, sr, c)
+        _undamped_terms(K, sx, sy, s2, NULL if ur else sr, reach0, c)
     else:
         for t in range(c):
             i = ci[t]
-            _pair_term(s, i, cj[t], sx[t], sy[t], s2[t], sr[t], K, C, v[2 * i], v[2 * i + 1],
-                       &sx[t], &sy[t])
+            _pair_term(s, i, cj[t], sx[t], sy[t], s2[t], reach0 if ur else sr[t], K, C,
+                       v[2 * i], v[2 * i + 1], &sx[t], &sy[t])
     # summed into their rows, in row order
     ax = 0.0
     ay = 0.0
@@ -259,7 +281,8 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
         i = ci[t]
         if C == 0.0 and s2[t] == 0.0:
             # coincident centres: _pair_term itself
-            _pair_term(s, i, cj[t], 0.0, 0.0, 0.0, sr[t], K, C, 0.0, 0.0, &sx[t], &sy[t])
+            _pair_term(s, i, cj[t], 0.0, 0.0, 0.0, reach0 if ur else sr[t], K, C, 0.0, 0.0,
+                       &sx[t], &sy[t])
         # a new row starts from 0.0 (a select: the same bits as a fresh sum)
         ax = pyc_select_keep(ax, i == prev) + sx[t]
         ay = pyc_select_keep(ay, i == prev) + sy[t]
@@ -507,3 +530,40 @@ cdef void _claim_all(long long *q, int t, int nthreads, int64_t n, int64_t blk, 
             # (each disc is claimed by one thread only: these are not races)
             times[i] += 1
             who[i] = t
+
+
+def screen_paths_agree(const int32_t[::1] ti, const int32_t[::1] idx, const double[::1] x,
+                       const double[::1] r, int periodic, double Lx, double Ly, int uniform,
+                       double reach0, double H):
+    """For tests of _screen.h: run the force pass's screen with SSE2 (where
+    built with it) and with the scalar loop over one block of m = len(idx)
+    pair entries (ti: int32 (m,), the row starting at each entry or -1; idx:
+    int32 (m,) neighbours; x: float64 (2n,); r: float64 (n,)), prefetching
+    for half of them.  Returns (same, c, sse2): whether both kept the same
+    pairs with the same bits, how many they kept, and whether SSE2 ran."""
+    import numpy as np
+    cdef int64_t m = idx.shape[0], k
+    if ti.shape[0] != m or m < 1:
+        raise ValueError("need len(ti) == len(idx) >= 1")
+    for k in range(m):
+        if not (0 <= idx[k] < r.shape[0] and -1 <= ti[k] < r.shape[0]) or 2 * r.shape[0] != x.shape[0]:
+            raise ValueError("indices out of range")
+    if ti[0] < 0:
+        raise ValueError("ti[0] must name a row")
+    cdef pyc_screen_geom g
+    g.periodic = periodic
+    g.Lx = Lx
+    g.Ly = Ly
+    g.uniform = uniform
+    g.reach0 = reach0
+    g.H = H
+    i32 = [np.zeros(m, dtype=np.int32) for _ in range(4)]
+    f64 = [np.full(m, np.nan) for _ in range(8)]
+    cdef int32_t[::1] ci = i32[0], cj = i32[1], ci2 = i32[2], cj2 = i32[3]
+    cdef double[::1] sx = f64[0], sy = f64[1], s2 = f64[2], sr = f64[3]
+    cdef double[::1] sx2 = f64[4], sy2 = f64[5], s22 = f64[6], sr2 = f64[7]
+    cdef int64_t c = 0, res
+    res = pyc_screen_paths_differ(m, &ti[0], &idx[0], &x[0], &r[0], &g, &ci[0], &cj[0],
+                                  &sx[0], &sy[0], &s2[0], &sr[0], &ci2[0], &cj2[0], &sx2[0],
+                                  &sy2[0], &s22[0], &sr2[0], &c)
+    return res == 0, int(c), bool(PYC_SCREEN_SSE2)

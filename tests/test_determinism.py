@@ -480,3 +480,49 @@ def test_span_claims_cover_every_disc_once(n, nthreads, blk, stall):
         mine = who[starts[u]:starts[u + 1]] == u
         # a prefix of owner's discs, then only others'
         assert not (np.diff(mine.astype(np.int8)) > 0).any()
+
+
+@pytest.mark.parametrize("periodic", [0, 1])
+@pytest.mark.parametrize("uniform", [0, 1])
+def test_screen_sse2_gives_the_scalar_bits(periodic, uniform):
+    """The force pass's screen (_screen.h) with SSE2 keeps the pairs the
+    scalar loop keeps, with the same bits, on a block that has the awkward
+    cases: separations of exactly +-L/2 (kept, as min_image keeps them),
+    across the seam both ways, -0.0 and +0.0 coordinates, coincident
+    centres, a NaN position, pairs just inside and outside the reach."""
+    from pycollide import _forces
+
+    rng = np.random.default_rng(11)
+    Lx, Ly = 20.0, 12.0
+    n = 64
+    x = rng.uniform(0, 1, (n, 2)) * [Lx, Ly]
+    x[1] = [0.0, -0.0]
+    x[2] = [-0.0, 0.0]
+    x[3] = x[4] = [5.0, 6.0]                       # coincident
+    x[5] = [0.0, 0.0]
+    x[6] = [Lx / 2, Ly / 2]                        # exactly half a box from x[5]
+    x[7] = [Lx - 0.3, Ly - 0.2]                    # across the corner from x[5]
+    x[8] = [np.nan, 1.0]
+    x[9] = [5.0 + 1.05, 6.0]                       # just inside reach 1.05 + H of x[3]
+    x[10] = [5.0 + 1.05 * (1 + 1e-12), 6.0]
+    r = rng.uniform(0.4, 0.6, n)
+    if uniform:
+        r[:] = 0.5
+    ti, idx = [], []
+    for i in range(n):
+        js = rng.choice(n, size=6, replace=False)
+        if i in (1, 2, 5, 6, 7):
+            js[:4] = [1, 2, 5, 6] if i != 5 else [6, 7, 1, 2]
+        if i in (3, 9, 10):
+            js[:3] = [4, 9, 10]
+        if i == 8:
+            js[0] = 3
+        for k, j in enumerate(js):
+            ti.append(i if k == 0 else -1)
+            idx.append(j)
+    ti = np.array(ti, dtype=np.int32)
+    idx = np.array(idx, dtype=np.int32)
+    same, c, sse2 = _forces.screen_paths_agree(ti, idx, x.ravel().copy(), r, periodic, Lx, Ly,
+                                               uniform, 1.0 + 0.05, 0.05)
+    assert same
+    assert 0 < c < len(idx)

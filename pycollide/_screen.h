@@ -1,0 +1,192 @@
+/* The force pass's screen (_forces._gather_rows): for a block's m pair
+ * entries, the pairs that may touch (may_touch, a superset of the contacts),
+ * compacted, with their rows, neighbours, separations (minimum image), squares
+ * and reaches.
+ *
+ * Why in C: the screen is most of the force pass at small N, and it is bound
+ * by the number of instructions a pair.  Written in Cython the minimum image
+ * is two compare-and-branch pairs per coordinate and every coordinate is a
+ * scalar of its own; with SSE2 the pair's x and y go through one packed
+ * subtract, one packed minimum image without a branch and one packed square.
+ * Each lane does the scalar code's own operations, so the bits are the same:
+ *   - minimum image: d - (L & [d > L/2]) - (-L & [d < -L/2]).  A mask that is
+ *     off subtracts +0.0, which leaves every d as it is (-0.0 too, and NaN);
+ *     one that is on subtracts L, or -L (d - (-L) == d + L exactly).  At most
+ *     one is on, and both come from the same d, as min_image's two tests do.
+ *   - d^2 = dx*dx + dy*dy: the two lanes' squares, added once.
+ * pyc_screen_scalar is the same loop without SSE2 (builds for other
+ * targets); pyc_screen_paths_differ checks that the two agree bitwise (the
+ * tests call it through _forces.screen_paths_agree).
+ *
+ * Arguments: IN  m, ti[m] (the row starting at each entry, or -1), idx[m]
+ *                (the neighbours), pf[npf] (entries whose x to prefetch),
+ *                x (2n), r (n; unused when uniform), geometry;
+ *            OUT ci, cj, sx, sy, s2 (first c entries), sr (only when not
+ *                uniform: the reach is reach0 for all).
+ * Returns c, the number of pairs kept. */
+#ifndef PYC_SCREEN_H
+#define PYC_SCREEN_H
+#include <stdint.h>
+#include <string.h>
+#include "_select.h"
+
+typedef struct {
+    int periodic;
+    double Lx, Ly;
+    int uniform;         /* every radius r0: reach0 for every pair */
+    double reach0;       /* (r0 + r0) + H */
+    double H;
+} pyc_screen_geom;
+
+/* may_touch(d2, reach) of _system.pxd: d2 <= reach * reach * (1 + 1e-14) */
+#define PYC_TOUCH_MARGIN (1.0 + 1e-14)
+
+static inline double pyc_min_image1(double d, double L) {
+    /* _system.min_image */
+    if (d > 0.5 * L) return d - L;
+    if (d < -0.5 * L) return d + L;
+    return d;
+}
+
+static inline int64_t pyc_screen_scalar(
+        int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
+        const double *x, const double *r, const pyc_screen_geom *g,
+        int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
+    int64_t t, c = 0;
+    int32_t cur = -1, i, j;
+    double dx, dy, d2, reach;
+    for (t = 0; t < m; t++) {
+        if (t < npf) pyc_prefetch(&x[2 * (int64_t)pf[t]]);
+        cur = ti[t] > cur ? ti[t] : cur;
+        i = cur;
+        j = idx[t];
+        dx = x[2 * (int64_t)i] - x[2 * (int64_t)j];
+        dy = x[2 * (int64_t)i + 1] - x[2 * (int64_t)j + 1];
+        if (g->periodic) {
+            dx = pyc_min_image1(dx, g->Lx);
+            dy = pyc_min_image1(dy, g->Ly);
+        }
+        d2 = dx * dx + dy * dy;
+        reach = g->uniform ? g->reach0 : r[i] + r[j] + g->H;
+        ci[c] = i;
+        cj[c] = j;
+        sx[c] = dx;
+        sy[c] = dy;
+        s2[c] = d2;
+        if (!g->uniform) sr[c] = reach;
+        c += d2 <= reach * reach * PYC_TOUCH_MARGIN;
+    }
+    return c;
+}
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#define PYC_SCREEN_SSE2 1
+
+/* one entry: the body of the loop below (periodic and uniform are constants
+ * where it is inlined, so each of the four variants has no test on them) */
+static inline int64_t pyc_screen_one(
+        int32_t i, int32_t j, const double *x, const double *r, int periodic,
+        int uniform, __m128d L, __m128d hL, __m128d nL, __m128d nhL, double reach0,
+        double lim0, double H, int64_t c,
+        int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
+    __m128d d = _mm_sub_pd(_mm_loadu_pd(&x[2 * (int64_t)i]), _mm_loadu_pd(&x[2 * (int64_t)j]));
+    __m128d sq;
+    double d2, reach, lim;
+    if (periodic) {
+        __m128d up = _mm_cmpgt_pd(d, hL);
+        __m128d dn = _mm_cmplt_pd(d, nhL);
+        d = _mm_sub_pd(d, _mm_and_pd(up, L));
+        d = _mm_sub_pd(d, _mm_and_pd(dn, nL));
+    }
+    sq = _mm_mul_pd(d, d);
+    d2 = _mm_cvtsd_f64(_mm_add_sd(sq, _mm_unpackhi_pd(sq, sq)));
+    ci[c] = i;
+    cj[c] = j;
+    _mm_storel_pd(&sx[c], d);
+    _mm_storeh_pd(&sy[c], d);
+    s2[c] = d2;
+    if (uniform) {
+        lim = lim0;
+    } else {
+        reach = r[i] + r[j] + H;
+        sr[c] = reach;
+        lim = reach * reach * PYC_TOUCH_MARGIN;
+    }
+    return c + (d2 <= lim);
+}
+
+#define PYC_SCREEN_LOOP(PERIODIC, UNIFORM)                                        \
+    for (t = 0; t < npf; t++) {                                                   \
+        pyc_prefetch(&x[2 * (int64_t)pf[t]]);                                     \
+        cur = ti[t] > cur ? ti[t] : cur;                                          \
+        c = pyc_screen_one(cur, idx[t], x, r, PERIODIC, UNIFORM, L, hL, nL, nhL,  \
+                           g->reach0, lim0, g->H, c, ci, cj, sx, sy, s2, sr);     \
+    }                                                                             \
+    for (; t < m; t++) {                                                          \
+        cur = ti[t] > cur ? ti[t] : cur;                                          \
+        c = pyc_screen_one(cur, idx[t], x, r, PERIODIC, UNIFORM, L, hL, nL, nhL,  \
+                           g->reach0, lim0, g->H, c, ci, cj, sx, sy, s2, sr);     \
+    }
+
+static inline int64_t pyc_screen_sse2(
+        int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
+        const double *x, const double *r, const pyc_screen_geom *g,
+        int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
+    /* lane 0 is x, lane 1 is y; hL = 0.5 * L and nhL = -(0.5 * L) as
+     * min_image computes them */
+    const __m128d L = _mm_set_pd(g->Ly, g->Lx);
+    const __m128d hL = _mm_set_pd(0.5 * g->Ly, 0.5 * g->Lx);
+    const __m128d nL = _mm_set_pd(-g->Ly, -g->Lx);
+    const __m128d nhL = _mm_set_pd(-0.5 * g->Ly, -0.5 * g->Lx);
+    const double lim0 = g->reach0 * g->reach0 * PYC_TOUCH_MARGIN;
+    int64_t t, c = 0;
+    int32_t cur = -1;
+    if (npf > m) npf = m;
+    if (g->periodic) {
+        if (g->uniform) { PYC_SCREEN_LOOP(1, 1) } else { PYC_SCREEN_LOOP(1, 0) }
+    } else {
+        if (g->uniform) { PYC_SCREEN_LOOP(0, 1) } else { PYC_SCREEN_LOOP(0, 0) }
+    }
+    return c;
+}
+#undef PYC_SCREEN_LOOP
+
+static inline int64_t pyc_screen(
+        int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
+        const double *x, const double *r, const pyc_screen_geom *g,
+        int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
+    return pyc_screen_sse2(m, ti, idx, pf, npf, x, r, g, ci, cj, sx, sy, s2, sr);
+}
+#else
+#define PYC_SCREEN_SSE2 0
+static inline int64_t pyc_screen(
+        int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
+        const double *x, const double *r, const pyc_screen_geom *g,
+        int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
+    return pyc_screen_scalar(m, ti, idx, pf, npf, x, r, g, ci, cj, sx, sy, s2, sr);
+}
+#endif
+
+/* For the tests: 0 when pyc_screen and pyc_screen_scalar give the same c
+ * and the same bits in every output they write; 1 when the counts differ,
+ * else 2 + the first entry that differs.  The caller gives two sets of outputs of m entries each. */
+static inline int64_t pyc_screen_paths_differ(
+        int64_t m, const int32_t *ti, const int32_t *idx, const double *x, const double *r,
+        const pyc_screen_geom *g, int32_t *ci, int32_t *cj, double *sx, double *sy,
+        double *s2, double *sr, int32_t *ci2, int32_t *cj2, double *sx2, double *sy2,
+        double *s22, double *sr2, int64_t *c_out) {
+    int64_t c = pyc_screen(m, ti, idx, idx, m / 2, x, r, g, ci, cj, sx, sy, s2, sr);
+    int64_t c2 = pyc_screen_scalar(m, ti, idx, idx, m / 2, x, r, g, ci2, cj2, sx2, sy2, s22, sr2);
+    int64_t t, n = c < m ? c + 1 : m;   /* the slot after the last kept is written too */
+    c_out[0] = c;
+    if (c != c2) return 1;
+    for (t = 0; t < n; t++) {
+        if (ci[t] != ci2[t] || cj[t] != cj2[t] || memcmp(&sx[t], &sx2[t], 8)
+                || memcmp(&sy[t], &sy2[t], 8) || memcmp(&s2[t], &s22[t], 8)
+                || (!g->uniform && memcmp(&sr[t], &sr2[t], 8)))
+            return 2 + t;
+    }
+    return 0;
+}
+#endif
