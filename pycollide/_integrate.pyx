@@ -94,6 +94,16 @@ ctypedef struct Drift:
     int64_t cap
 
 
+cdef extern from "_drift.h" nogil:
+    ctypedef struct pyc_drift_geom:
+        int periodic
+        double bxmin, bxmax, bymin, bymax, Lx, Ly
+    int PYC_DRIFT_SSE2
+    int64_t pyc_vv_run(int64_t lo, int64_t hi, double *x, double *v, const double *f,
+                       const double *invm, double im0, int kicks, double half, double h,
+                       const pyc_drift_geom *g, const double *xref, double lim2,
+                       int64_t pf_end)
+
 cdef extern from "_select.h" nogil:
     long long pyc_fetch_add(long long *p, long long v)
     void pyc_prefetch(const void *p)
@@ -208,10 +218,13 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
     """Discs lo..hi-1 (all movable: memory index = movable index): `kicks`
     (1 or 2) half kicks, the drift and _finish, as _kick_drift (kicks = 1) or
     _kick_kick_drift (2) do them -- the same operations in the same order, so
-    the same bits (the rebuild check is _finish's own, _moved).  Why a copy:
+    the same bits (the rebuild check is _finish's own, _moved).  The discs
+    that need nothing but their new v and x go through pyc_vv_run (_drift.h:
+    SSE2, the same bits); the one it stops at, and every disc without SSE2,
+    through the scalar code here.  Why a copy of the per-disc functions:
     through the System pointer every store to x or v may alias its double
-    fields (box, 1/m), so the per-disc functions reload them after each
-    store; here they are locals, kept in registers.
+    fields (box, 1/m), so those functions reload them after each store; here
+    they are locals, kept in registers.
     Returns the OR of the bad bits."""
     cdef double *x = s.x
     cdef double *v = s.v
@@ -227,9 +240,22 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
     cdef double im, vx, vy, px, py
     cdef int bad = 0, b
     cdef int64_t i
+    cdef pyc_drift_geom g
+    g.periodic = periodic
+    g.bxmin = bxmin
+    g.bxmax = bxmax
+    g.bymin = bymin
+    g.bymax = bymax
+    g.Lx = Lx
+    g.Ly = Ly
     # prefetch while a disc VV_AHEAD on exists, from PREFETCH_MIN discs up
     cdef int64_t pf_end = s.n - VV_AHEAD if s.n >= PREFETCH_MIN else 0
-    for i in range(lo, hi):
+    i = lo
+    while True:
+        i = pyc_vv_run(i, hi, x, v, f, NULL if uniform_m else invm, im0, kicks, half, h, &g,
+                       xref, drl.lim2, pf_end)
+        if i >= hi:
+            break
         if (i & 3) == 0 and i < pf_end:
             pyc_prefetch_w(&x[2 * (i + VV_AHEAD)])
             pyc_prefetch_w(&v[2 * (i + VV_AHEAD)])
@@ -253,6 +279,7 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
             x[2 * i] = px
             x[2 * i + 1] = py
             bad = bad | BAD_NONFINITE | MOVED
+            i += 1
             continue
         b = 0
         if periodic:
@@ -278,6 +305,7 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
         x[2 * i] = px
         x[2 * i + 1] = py
         bad = bad | b | _moved(x, i, &drl, periodic, Lx, Ly)
+        i += 1
     return bad
 
 

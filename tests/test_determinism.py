@@ -526,3 +526,25 @@ def test_screen_sse2_gives_the_scalar_bits(periodic, uniform):
                                                uniform, 1.0 + 0.05, 0.05)
     assert same
     assert 0 < c < len(idx)
+
+
+def test_block_drift_at_the_box_edges_is_the_general_one():
+    """The SSE2 drift of the block pass (_drift.h) hands a disc to the scalar
+    code whenever _wrap would touch it.  Discs that land exactly on the
+    upper edge (wrapped to the lower one), exactly on the lower edge (kept),
+    just under it (wrapped up) and on the corner: the same bits and images as
+    the general kernels, on 1 and 3 threads."""
+    x = [[9.5, 5.0], [0.5, 5.0], [0.25, 3.0], [9.5, 9.5], [5.0, 9.0], [5.0, 0.75],
+         [2.0, 2.0], [7.0, 7.0]]
+    v = [[0.5, 0.0], [-0.5, 0.0], [-0.375, 0.0], [0.5, 0.5], [0.0, 1.0], [0.0, -0.75],
+         [0.125, -0.25], [-1.5, 2.5]]
+    scene = pc.Scene(positions=x, velocities=v, masses=np.ones(8), radii=np.full(8, 0.1),
+                     dt=1.0, steps=160, integrator="velocity-verlet", periodic=(0, 0, 10, 10))
+    sim = pc.Simulation(scene, threads=1)
+    sim.step(1)
+    assert sim.positions[0, 0] == 0.0 and sim.positions[1, 0] == 0.0
+    assert sim.positions[4, 1] == 0.0 and sim.positions[5, 1] == 0.0
+    general, gsim = _general_digest(scene, 1, True)
+    assert np.abs(gsim._engine.images()).sum() > 8
+    for t in (1, 3):
+        assert _general_digest(scene, t, False)[0] == general
