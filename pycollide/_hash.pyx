@@ -32,6 +32,14 @@ cdef extern from "_select.h" nogil:
     void pyc_prefetch(const void *p)
     void pyc_prefetch_w(const void *p)
 
+cdef extern from "_rowscan.h" nogil:
+    int pyc_entry_size()
+    double pyc_cutoff2(double ri, double rj, double H, double extra)
+    int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1, int64_t i, double xi,
+                           double yi, double ri, double H, double extra, int periodic,
+                           double Lx, double Ly, int uniform, double cut2, int32_t *out,
+                           int64_t cnt)
+
 cdef extern from "_mem.h" nogil:
     # malloc / calloc / realloc / free: big buffers mapped with advice for transparent huge pages
     void *pyc_malloc(size_t nbytes)
@@ -49,6 +57,10 @@ from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, min_image,
                        moved_too_far, rebuild_lim2, PYC_OK, PYC_ENOMEM, PYC_EXTENT,
                        PYC_NONFINITE, PREFETCH_MIN)
+
+# _rowscan.h reads the packed entries through a C struct of its own
+if sizeof(Entry) != pyc_entry_size() or <size_t>&(<Entry*>NULL).j != 24:
+    raise ImportError("pycollide._hash: Entry and _rowscan.h's pyc_entry differ in layout")
 
 # Cells are (1 + CELL_MARGIN) larger than the reach, plus a term that grows with
 # the extent, so that rounding in (x - origin) / side can never put two touching
@@ -823,21 +835,6 @@ cdef inline int64_t _search_row(const Grid *g, const double *x, const double *r,
     return cnt
 
 
-cdef inline int64_t _run_cutoff(const Entry *ent, int64_t k0, int64_t k1, int64_t i,
-                                double xi, double yi, double ri, double H, double extra,
-                                int periodic, double Lx, double Ly, int32_t *out,
-                                int64_t cnt) noexcept nogil:
-    """_accept's MODE_CUTOFF test over entries k0..k1-1 (mode, half and fixed
-    constant: the compiler folds them away), every candidate written and the
-    accepted counted."""
-    cdef int64_t k
-    for k in range(k0, k1):
-        out[cnt] = ent[k].j
-        cnt += _accept(&ent[k], i, xi, yi, ri, H, extra, MODE_CUTOFF, 0, periodic, Lx, Ly,
-                       NULL)
-    return cnt
-
-
 cdef inline int _row_fast_ok(const Grid *g, const unsigned char *fixed) noexcept nogil:
     """_search_row_linear applies: one radius class in a row-major table (no
     aliases, every block 3x3), no fixed discs, and a periodic box at least 3
@@ -849,12 +846,15 @@ cdef inline int _row_fast_ok(const Grid *g, const unsigned char *fixed) noexcept
 
 cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const double *r,
                                        int64_t i, double H, double extra, int periodic,
-                                       double Lx, double Ly, int32_t *out,
-                                       int64_t room, int64_t *visits) noexcept nogil:
+                                       double Lx, double Ly, int uniform, double cut2,
+                                       int32_t *out, int64_t room,
+                                       int64_t *visits) noexcept nogil:
     """_search_row(MODE_CUTOFF, not half, no fixed discs) where _row_fast_ok:
     the same candidates (in another order: rows are sorted afterwards), with
     the 3x3 block read as at most six runs of buckets and nothing else
-    tested.  A run that might not fit in room goes to _search_row, which
+    tested; each run by pyc_run_cutoff (_rowscan.h: SSE2, _accept's bits).
+    uniform: every radius is the same, and cut2 = pyc_cutoff2(r0, r0, H,
+    extra) is every pair's squared cutoff.  A run that might not fit in room goes to _search_row, which
     honours room and returns the full count."""
     cdef const Hash *h = &g.lev[0]
     cdef const int32_t *start = h.start
@@ -896,10 +896,10 @@ cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const dou
                                out, room, visits)
         # (the work as _scan_run counts it: entries examined, plus the cells)
         wrow += (start[b1] - start[b0]) + (start[b3] - start[b2]) + (b1 - b0) + (b3 - b2)
-        cnt = _run_cutoff(h.ent, start[b0], start[b1], i, xi, yi, ri, H, extra, periodic,
-                          Lx, Ly, out, cnt)
-        cnt = _run_cutoff(h.ent, start[b2], start[b3], i, xi, yi, ri, H, extra, periodic,
-                          Lx, Ly, out, cnt)
+        cnt = pyc_run_cutoff(h.ent, start[b0], start[b1], i, xi, yi, ri, H, extra, periodic,
+                             Lx, Ly, uniform, cut2, out, cnt)
+        cnt = pyc_run_cutoff(h.ent, start[b2], start[b3], i, xi, yi, ri, H, extra, periodic,
+                             Lx, Ly, uniform, cut2, out, cnt)
     visits[0] += wrow
     return cnt
 
@@ -1075,6 +1075,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
     # no fixed disc: no test for pairs of them
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
     cdef int fast = _row_fast_ok(g, fixed) and not s.general
+    cdef double cut2 = pyc_cutoff2(s.r0, s.r0, s.H, nl.skin) if s.uniform_r else 0.0
     for i in range(lo, hi):
         if in_region:
             out = reg + used
@@ -1086,7 +1087,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
             room = nl.ccap[c] - over
         if fast:
             cnt = _search_row_linear(g, s.x, s.r, i, s.H, nl.skin, s.periodic, s.Lx, s.Ly,
-                                     out, room, &w)
+                                     s.uniform_r, cut2, out, room, &w)
         else:
             cnt = _search_row(g, s.x, s.r, i, s.H, nl.skin, MODE_CUTOFF, 0, s.periodic,
                               s.Lx, s.Ly, fixed, out, room, &w)

@@ -1,0 +1,87 @@
+/* The row search's inner loop (_hash._run_cutoff, MODE_CUTOFF, not half, no
+ * fixed discs) with SSE2: for the packed hash entries k0..k1-1, write each
+ * candidate's index to out[cnt] and count it when it is within the cutoff,
+ * (d^2 <= cut^2, cut = ((r_i + r_j) + H + extra) * (1 + 1e-12)), and is not
+ * i itself.  The entry's x and y are the two lanes of one register; the
+ * minimum image is the masked one of _screen.h (the same bits as min_image);
+ * when every radius is r0, cut^2 is computed once (the same bits: r_i + r_j
+ * is r0 + r0 for every pair).  Without SSE2, the scalar loop.
+ *
+ * Arguments: IN  ent (the hash's packed entries, _system.Entry: x, y, r as
+ *                doubles, then the int32 index), k0, k1, i, xi, yi, ri, H,
+ *                extra, periodic, Lx, Ly, uniform, cut2 (used when uniform);
+ *            OUT out[cnt ... cnt + k1 - k0 - 1].
+ * Returns the new count. */
+#ifndef PYC_ROWSCAN_H
+#define PYC_ROWSCAN_H
+#include <stdint.h>
+
+typedef struct {
+    double x, y, r;
+    int32_t j, pad;
+} pyc_entry;
+
+/* the layout of _system.Entry (checked at import by _hash: pyc_entry_size) */
+static inline int pyc_entry_size(void) { return (int)sizeof(pyc_entry); }
+
+static inline double pyc_cutoff2(double ri, double rj, double H, double extra) {
+    double cut = (ri + rj + H + extra) * (1.0 + 1e-12);
+    return cut * cut;
+}
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+static inline int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1, int64_t i,
+                                     double xi, double yi, double ri, double H, double extra,
+                                     int periodic, double Lx, double Ly, int uniform,
+                                     double cut2, int32_t *out, int64_t cnt) {
+    const pyc_entry *ent = (const pyc_entry *)entries;
+    const __m128d p = _mm_set_pd(yi, xi);
+    const __m128d L = _mm_set_pd(Ly, Lx);
+    const __m128d hL = _mm_set_pd(0.5 * Ly, 0.5 * Lx);
+    const __m128d nL = _mm_set_pd(-Ly, -Lx);
+    const __m128d nhL = _mm_set_pd(-0.5 * Ly, -0.5 * Lx);
+    int64_t k;
+    for (k = k0; k < k1; k++) {
+        __m128d d = _mm_sub_pd(p, _mm_loadu_pd(&ent[k].x)), sq;
+        double d2, c2;
+        int32_t j = ent[k].j;
+        if (periodic) {
+            __m128d up = _mm_cmpgt_pd(d, hL);
+            __m128d dn = _mm_cmplt_pd(d, nhL);
+            d = _mm_sub_pd(d, _mm_and_pd(up, L));
+            d = _mm_sub_pd(d, _mm_and_pd(dn, nL));
+        }
+        sq = _mm_mul_pd(d, d);
+        d2 = _mm_cvtsd_f64(_mm_add_sd(sq, _mm_unpackhi_pd(sq, sq)));
+        c2 = uniform ? cut2 : pyc_cutoff2(ri, ent[k].r, H, extra);
+        out[cnt] = j;
+        cnt += (d2 <= c2) & (j != i);
+    }
+    return cnt;
+}
+#define PYC_ROWSCAN_SSE2 1
+#else
+static inline int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1, int64_t i,
+                                     double xi, double yi, double ri, double H, double extra,
+                                     int periodic, double Lx, double Ly, int uniform,
+                                     double cut2, int32_t *out, int64_t cnt) {
+    const pyc_entry *ent = (const pyc_entry *)entries;
+    int64_t k;
+    for (k = k0; k < k1; k++) {
+        double dx = xi - ent[k].x, dy = yi - ent[k].y, d2, c2;
+        int32_t j = ent[k].j;
+        if (periodic) {
+            if (dx > 0.5 * Lx) dx = dx - Lx; else if (dx < -0.5 * Lx) dx = dx + Lx;
+            if (dy > 0.5 * Ly) dy = dy - Ly; else if (dy < -0.5 * Ly) dy = dy + Ly;
+        }
+        d2 = dx * dx + dy * dy;
+        c2 = uniform ? cut2 : pyc_cutoff2(ri, ent[k].r, H, extra);
+        out[cnt] = j;
+        cnt += (d2 <= c2) & (j != i);
+    }
+    return cnt;
+}
+#define PYC_ROWSCAN_SSE2 0
+#endif
+#endif
