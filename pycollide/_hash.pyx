@@ -39,6 +39,11 @@ cdef extern from "_rowscan.h" nogil:
                            double yi, double ri, double H, double extra, int periodic,
                            double Lx, double Ly, int uniform, double cut2, int32_t *out,
                            int64_t cnt)
+    int64_t pyc_run_cutoff_scalar(const void *entries, int64_t k0, int64_t k1, int64_t i,
+                                  double xi, double yi, double ri, double H, double extra,
+                                  int periodic, double Lx, double Ly, int uniform, double cut2,
+                                  int32_t *out, int64_t cnt)
+    int PYC_ROWSCAN_SSE2
 
 cdef extern from "_mem.h" nogil:
     # malloc / calloc / realloc / free: big buffers mapped with advice for transparent huge pages
@@ -1537,3 +1542,34 @@ def search_work(const double[:, ::1] positions, const double[::1] radii, double 
     finally:
         grid_free(&g)
     return work_arr
+
+
+def rowscan_paths_agree(const double[::1] ex, const double[::1] ey, const double[::1] er,
+                        const int32_t[::1] ej, int64_t i, double xi, double yi, double ri,
+                        double H, double extra, int periodic, double Lx, double Ly,
+                        int uniform):
+    """For tests of _rowscan.h: the row search's run test over hash entries
+    (x, y, r: float64 (m,); j: int32 (m,)) for disc i at (xi, yi) of radius
+    ri, with SSE2 (where built with it) and with the scalar loop.  Returns
+    (same, count, sse2): whether both wrote the same indices and counted
+    the same, the count, and whether SSE2 ran."""
+    cdef int64_t m = ex.shape[0], k, c1, c2
+    if ey.shape[0] != m or er.shape[0] != m or ej.shape[0] != m or m < 1:
+        raise ValueError("need four arrays of one length >= 1")
+    ent_arr = np.zeros(m * sizeof(Entry), dtype=np.uint8)
+    out_arr = np.full(2 * m, -1, dtype=np.int32)
+    cdef unsigned char[::1] eb = ent_arr
+    cdef int32_t[::1] out = out_arr
+    cdef Entry *ent = <Entry*>&eb[0]
+    for k in range(m):
+        ent[k].x = ex[k]
+        ent[k].y = ey[k]
+        ent[k].r = er[k]
+        ent[k].j = ej[k]
+    cdef double cut2 = pyc_cutoff2(ri, ri, H, extra)
+    c1 = pyc_run_cutoff(ent, 0, m, i, xi, yi, ri, H, extra, periodic, Lx, Ly, uniform, cut2,
+                        &out[0], 0)
+    c2 = pyc_run_cutoff_scalar(ent, 0, m, i, xi, yi, ri, H, extra, periodic, Lx, Ly, uniform,
+                               cut2, &out[m], 0)
+    return (c1 == c2 and bool((out_arr[:m] == out_arr[m:]).all()), int(c1),
+            bool(PYC_ROWSCAN_SSE2))

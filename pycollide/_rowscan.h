@@ -5,7 +5,8 @@
  * i itself.  The entry's x and y are the two lanes of one register; the
  * minimum image is the masked one of _screen.h (the same bits as min_image);
  * when every radius is r0, cut^2 is computed once (the same bits: r_i + r_j
- * is r0 + r0 for every pair).  Without SSE2, the scalar loop.
+ * is r0 + r0 for every pair).  Without SSE2, the scalar loop
+ * (pyc_run_cutoff_scalar).
  *
  * Arguments: IN  ent (the hash's packed entries, _system.Entry: x, y, r as
  *                doubles, then the int32 index), k0, k1, i, xi, yi, ri, H,
@@ -27,6 +28,31 @@ static inline int pyc_entry_size(void) { return (int)sizeof(pyc_entry); }
 static inline double pyc_cutoff2(double ri, double rj, double H, double extra) {
     double cut = (ri + rj + H + extra) * (1.0 + 1e-12);
     return cut * cut;
+}
+
+/* _accept's MODE_CUTOFF test, one entry at a time (builds without SSE2;
+ * and the tests' reference for the SSE2 loop: _hash.rowscan_paths_agree) */
+static inline int64_t pyc_run_cutoff_scalar(const void *entries, int64_t k0, int64_t k1,
+                                            int64_t i, double xi, double yi, double ri,
+                                            double H, double extra, int periodic, double Lx,
+                                            double Ly, int uniform, double cut2, int32_t *out,
+                                            int64_t cnt) {
+    const pyc_entry *ent = (const pyc_entry *)entries;
+    int64_t k;
+    for (k = k0; k < k1; k++) {
+        double dx = xi - ent[k].x, dy = yi - ent[k].y, d2, c2;
+        int32_t j = ent[k].j;
+        if (periodic) {
+            /* _system.min_image */
+            if (dx > 0.5 * Lx) dx = dx - Lx; else if (dx < -0.5 * Lx) dx = dx + Lx;
+            if (dy > 0.5 * Ly) dy = dy - Ly; else if (dy < -0.5 * Ly) dy = dy + Ly;
+        }
+        d2 = dx * dx + dy * dy;
+        c2 = uniform ? cut2 : pyc_cutoff2(ri, ent[k].r, H, extra);
+        out[cnt] = j;
+        cnt += (d2 <= c2) & (j != i);
+    }
+    return cnt;
 }
 
 #if defined(__SSE2__)
@@ -62,26 +88,13 @@ static inline int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1
 }
 #define PYC_ROWSCAN_SSE2 1
 #else
+#define PYC_ROWSCAN_SSE2 0
 static inline int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1, int64_t i,
                                      double xi, double yi, double ri, double H, double extra,
                                      int periodic, double Lx, double Ly, int uniform,
                                      double cut2, int32_t *out, int64_t cnt) {
-    const pyc_entry *ent = (const pyc_entry *)entries;
-    int64_t k;
-    for (k = k0; k < k1; k++) {
-        double dx = xi - ent[k].x, dy = yi - ent[k].y, d2, c2;
-        int32_t j = ent[k].j;
-        if (periodic) {
-            if (dx > 0.5 * Lx) dx = dx - Lx; else if (dx < -0.5 * Lx) dx = dx + Lx;
-            if (dy > 0.5 * Ly) dy = dy - Ly; else if (dy < -0.5 * Ly) dy = dy + Ly;
-        }
-        d2 = dx * dx + dy * dy;
-        c2 = uniform ? cut2 : pyc_cutoff2(ri, ent[k].r, H, extra);
-        out[cnt] = j;
-        cnt += (d2 <= c2) & (j != i);
-    }
-    return cnt;
+    return pyc_run_cutoff_scalar(entries, k0, k1, i, xi, yi, ri, H, extra, periodic, Lx, Ly,
+                                 uniform, cut2, out, cnt);
 }
-#define PYC_ROWSCAN_SSE2 0
 #endif
 #endif

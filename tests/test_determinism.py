@@ -548,3 +548,40 @@ def test_block_drift_at_the_box_edges_is_the_general_one():
     assert np.abs(gsim._engine.images()).sum() > 8
     for t in (1, 3):
         assert _general_digest(scene, t, False)[0] == general
+
+
+@pytest.mark.parametrize("periodic", [0, 1])
+@pytest.mark.parametrize("uniform", [0, 1])
+def test_row_search_sse2_gives_the_scalar_bits(periodic, uniform):
+    """The row search's run test (_rowscan.h) with SSE2 accepts the entries
+    the scalar loop (_accept's arithmetic) accepts: separations of exactly
+    +-L/2, across the seam both ways, -0.0 coordinates, the disc itself, a
+    NaN position and entries a hair inside and outside the cutoff."""
+    from pycollide import _hash
+
+    rng = np.random.default_rng(12)
+    Lx, Ly = 20.0, 12.0
+    m = 200
+    ex = rng.uniform(0, Lx, m)
+    ey = rng.uniform(0, Ly, m)
+    er = np.full(m, 0.5) if uniform else rng.uniform(0.4, 0.6, m)
+    ej = rng.permutation(m).astype(np.int32)
+    H, extra, ri = 0.05, 0.3, 0.5
+    xi, yi = 0.5, 0.0
+    cut = (ri + 0.5 + H + extra) * (1.0 + 1e-12)
+    # near the disc, so that about half are accepted
+    ex[:120] = (xi + rng.uniform(-1.5, 1.5, 120)) % Lx
+    ey[:120] = (yi + rng.uniform(-1.5, 1.5, 120)) % Ly
+    ex[0], ey[0], ej[0] = xi, yi, 7                                 # the disc itself
+    ex[1], ey[1] = xi + Lx / 2, yi                                  # +L/2
+    ex[2], ey[2] = xi, Ly / 2                                       # -L/2 in y
+    ex[3], ey[3] = -0.0, -0.0
+    ex[4], ey[4] = Lx - 0.2, Ly - 0.3                               # across the corner
+    ex[5], ey[5] = np.nan, 0.0
+    ex[6], er[6] = xi + cut * (1 - 1e-15), 0.5                      # a hair inside
+    ex[7], er[7] = xi + cut * (1 + 1e-12), 0.5                      # a hair outside
+    ey[6] = ey[7] = yi
+    same, count, sse2 = _hash.rowscan_paths_agree(ex, ey, er, ej, 7, xi, yi, ri, H, extra,
+                                                  periodic, Lx, Ly, uniform)
+    assert same
+    assert 20 < count < m - 20
