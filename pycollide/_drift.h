@@ -8,8 +8,9 @@
  *   - drift: x + h * v;
  *   - finite: |a| <= DBL_MAX for x and v (isfinite; NaN compares false);
  *   - in the box: xmin <= x < xmax (then _wrap leaves x as it is);
- *   - rebuild test: the minimum image of x - xref as in _screen.h, its
- *     square dx*dx + dy*dy, and d2 <= lim2 (moved_too_far is its negation).
+ *   - rebuild test: the minimum image of x - xref (pyc_min_image2,
+ *     _select.h), its square dx*dx + dy*dy (pyc_norm2), and d2 <= lim2
+ *     (moved_too_far is its negation).
  * pyc_vv_run stops at the first disc that fails one of these, before it
  * writes anything of that disc; the caller does that disc with the scalar
  * code (which computes the same kicks and drift again, bit for bit) and
@@ -42,16 +43,13 @@ static inline int64_t pyc_vv_run(int64_t lo, int64_t hi, double *x, double *v, c
                                  double lim2, int64_t pf_end) {
     const __m128d hb = _mm_set1_pd(half), hh = _mm_set1_pd(h);
     const __m128d bmin = _mm_set_pd(g->bymin, g->bxmin), bmax = _mm_set_pd(g->bymax, g->bxmax);
-    const __m128d L = _mm_set_pd(g->Ly, g->Lx);
-    const __m128d hL = _mm_set_pd(0.5 * g->Ly, 0.5 * g->Lx);
-    const __m128d nL = _mm_set_pd(-g->Ly, -g->Lx);
-    const __m128d nhL = _mm_set_pd(-0.5 * g->Ly, -0.5 * g->Lx);
+    const pyc_box2 box = pyc_box2_make(g->Lx, g->Ly);
     const __m128d big = _mm_set1_pd(DBL_MAX);
     const __m128d nosign = _mm_castsi128_pd(_mm_set1_epi64x(0x7fffffffffffffffLL));
     const int periodic = g->periodic;
     int64_t i;
     for (i = lo; i < hi; i++) {
-        __m128d im, fi, vi, pi, ok, d, sq;
+        __m128d im, fi, vi, pi, ok, d;
         if ((i & 3) == 0 && i < pf_end) {
             pyc_prefetch_w(&x[2 * (i + PYC_VV_AHEAD)]);
             pyc_prefetch_w(&v[2 * (i + PYC_VV_AHEAD)]);
@@ -72,14 +70,9 @@ static inline int64_t pyc_vv_run(int64_t lo, int64_t hi, double *x, double *v, c
             return i;
         if (xref != NULL) {
             d = _mm_sub_pd(pi, _mm_loadu_pd(&xref[2 * i]));
-            if (periodic) {
-                __m128d up = _mm_cmpgt_pd(d, hL);
-                __m128d dn = _mm_cmplt_pd(d, nhL);
-                d = _mm_sub_pd(d, _mm_and_pd(up, L));
-                d = _mm_sub_pd(d, _mm_and_pd(dn, nL));
-            }
-            sq = _mm_mul_pd(d, d);
-            if (!(_mm_cvtsd_f64(_mm_add_sd(sq, _mm_unpackhi_pd(sq, sq))) <= lim2))
+            if (periodic)
+                d = pyc_min_image2(d, box);
+            if (!(pyc_norm2(d) <= lim2))
                 return i;
         }
         _mm_storeu_pd(&v[2 * i], vi);

@@ -29,6 +29,8 @@ cdef extern from "_screen.h" nogil:
         double reach0
         double H
     int PYC_SCREEN_SSE2
+    pyc_screen_geom pyc_screen_geom_make(int periodic, double Lx, double Ly, int uniform,
+                                         double reach0, double H)
     int64_t pyc_screen(int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf,
                        int64_t npf, const double *x, const double *r, const pyc_screen_geom *g,
                        int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr)
@@ -255,12 +257,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     # with their separations, squares and reaches (only when the radii
     # differ: else reach0), in C with SSE2 (_screen.h).  It prefetches the
     # x of the next block's neighbours: entries k1 .. kpf-1
-    g.periodic = periodic
-    g.Lx = Lx
-    g.Ly = Ly
-    g.uniform = ur
-    g.reach0 = reach0
-    g.H = H
+    g = pyc_screen_geom_make(periodic, Lx, Ly, ur, reach0, H)
     npf = min(max(kpf - k1, 0), m)
     c = pyc_screen(m, &ti[0], &idx[k0], &idx[k1], npf, x, r, &g,
                    &ci[0], &cj[0], &sx[0], &sy[0], &s2[0], &sr[0])
@@ -550,13 +547,7 @@ def screen_paths_agree(const int32_t[::1] ti, const int32_t[::1] idx, const doub
             raise ValueError("indices out of range")
     if ti[0] < 0:
         raise ValueError("ti[0] must name a row")
-    cdef pyc_screen_geom g
-    g.periodic = periodic
-    g.Lx = Lx
-    g.Ly = Ly
-    g.uniform = uniform
-    g.reach0 = reach0
-    g.H = H
+    cdef pyc_screen_geom g = pyc_screen_geom_make(periodic, Lx, Ly, uniform, reach0, H)
     i32 = [np.zeros(m, dtype=np.int32) for _ in range(4)]
     f64 = [np.full(m, np.nan) for _ in range(8)]
     cdef int32_t[::1] ci = i32[0], cj = i32[1], ci2 = i32[2], cj2 = i32[3]

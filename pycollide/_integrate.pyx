@@ -250,10 +250,13 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
     g.Ly = Ly
     # prefetch while a disc VV_AHEAD on exists, from PREFETCH_MIN discs up
     cdef int64_t pf_end = s.n - VV_AHEAD if s.n >= PREFETCH_MIN else 0
+    cdef const double *invm_run = invm      # pyc_vv_run's 1/m: NULL when all are im0
+    if uniform_m:
+        invm_run = NULL
     i = lo
     while True:
-        i = pyc_vv_run(i, hi, x, v, f, NULL if uniform_m else invm, im0, kicks, half, h, &g,
-                       xref, drl.lim2, pf_end)
+        i = pyc_vv_run(i, hi, x, v, f, invm_run, im0, kicks, half, h, &g, xref, drl.lim2,
+                       pf_end)
         if i >= hi:
             break
         if (i & 3) == 0 and i < pf_end:

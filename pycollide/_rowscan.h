@@ -3,7 +3,7 @@
  * candidate's index to out[cnt] and count it when it is within the cutoff,
  * (d^2 <= cut^2, cut = ((r_i + r_j) + H + extra) * (1 + 1e-12)), and is not
  * i itself.  The entry's x and y are the two lanes of one register; the
- * minimum image is the masked one of _screen.h (the same bits as min_image);
+ * minimum image is pyc_min_image2 (_select.h: the same bits as min_image);
  * when every radius is r0, cut^2 is computed once (the same bits: r_i + r_j
  * is r0 + r0 for every pair).  Without SSE2, the scalar loop
  * (pyc_run_cutoff_scalar).
@@ -16,6 +16,7 @@
 #ifndef PYC_ROWSCAN_H
 #define PYC_ROWSCAN_H
 #include <stdint.h>
+#include "_select.h"
 
 typedef struct {
     double x, y, r;
@@ -63,23 +64,15 @@ static inline int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1
                                      double cut2, int32_t *out, int64_t cnt) {
     const pyc_entry *ent = (const pyc_entry *)entries;
     const __m128d p = _mm_set_pd(yi, xi);
-    const __m128d L = _mm_set_pd(Ly, Lx);
-    const __m128d hL = _mm_set_pd(0.5 * Ly, 0.5 * Lx);
-    const __m128d nL = _mm_set_pd(-Ly, -Lx);
-    const __m128d nhL = _mm_set_pd(-0.5 * Ly, -0.5 * Lx);
+    const pyc_box2 box = pyc_box2_make(Lx, Ly);
     int64_t k;
     for (k = k0; k < k1; k++) {
-        __m128d d = _mm_sub_pd(p, _mm_loadu_pd(&ent[k].x)), sq;
+        __m128d d = _mm_sub_pd(p, _mm_loadu_pd(&ent[k].x));
         double d2, c2;
         int32_t j = ent[k].j;
-        if (periodic) {
-            __m128d up = _mm_cmpgt_pd(d, hL);
-            __m128d dn = _mm_cmplt_pd(d, nhL);
-            d = _mm_sub_pd(d, _mm_and_pd(up, L));
-            d = _mm_sub_pd(d, _mm_and_pd(dn, nL));
-        }
-        sq = _mm_mul_pd(d, d);
-        d2 = _mm_cvtsd_f64(_mm_add_sd(sq, _mm_unpackhi_pd(sq, sq)));
+        if (periodic)
+            d = pyc_min_image2(d, box);
+        d2 = pyc_norm2(d);
         c2 = uniform ? cut2 : pyc_cutoff2(ri, ent[k].r, H, extra);
         out[cnt] = j;
         cnt += (d2 <= c2) & (j != i);

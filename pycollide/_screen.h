@@ -9,11 +9,8 @@
  * scalar of its own; with SSE2 the pair's x and y go through one packed
  * subtract, one packed minimum image without a branch and one packed square.
  * Each lane does the scalar code's own operations, so the bits are the same:
- *   - minimum image: d - (L & [d > L/2]) - (-L & [d < -L/2]).  A mask that is
- *     off subtracts +0.0, which leaves every d as it is (-0.0 too, and NaN);
- *     one that is on subtracts L, or -L (d - (-L) == d + L exactly).  At most
- *     one is on, and both come from the same d, as min_image's two tests do.
- *   - d^2 = dx*dx + dy*dy: the two lanes' squares, added once.
+ *   - minimum image: pyc_min_image2 (_select.h);
+ *   - d^2 = dx*dx + dy*dy: the two lanes' squares, added once (pyc_norm2).
  * pyc_screen_scalar is the same loop without SSE2 (builds for other
  * targets); pyc_screen_paths_differ checks that the two agree bitwise (the
  * tests call it through _forces.screen_paths_agree).
@@ -37,6 +34,18 @@ typedef struct {
     double reach0;       /* (r0 + r0) + H */
     double H;
 } pyc_screen_geom;
+
+static inline pyc_screen_geom pyc_screen_geom_make(int periodic, double Lx, double Ly,
+                                                   int uniform, double reach0, double H) {
+    pyc_screen_geom g;
+    g.periodic = periodic;
+    g.Lx = Lx;
+    g.Ly = Ly;
+    g.uniform = uniform;
+    g.reach0 = reach0;
+    g.H = H;
+    return g;
+}
 
 /* may_touch(d2, reach) of _system.pxd: d2 <= reach * reach * (1 + 1e-14) */
 #define PYC_TOUCH_MARGIN (1.0 + 1e-14)
@@ -87,20 +96,13 @@ static inline int64_t pyc_screen_scalar(
  * where it is inlined, so each of the four variants has no test on them) */
 static inline int64_t pyc_screen_one(
         int32_t i, int32_t j, const double *x, const double *r, int periodic,
-        int uniform, __m128d L, __m128d hL, __m128d nL, __m128d nhL, double reach0,
-        double lim0, double H, int64_t c,
+        int uniform, pyc_box2 box, double reach0, double lim0, double H, int64_t c,
         int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
     __m128d d = _mm_sub_pd(_mm_loadu_pd(&x[2 * (int64_t)i]), _mm_loadu_pd(&x[2 * (int64_t)j]));
-    __m128d sq;
     double d2, reach, lim;
-    if (periodic) {
-        __m128d up = _mm_cmpgt_pd(d, hL);
-        __m128d dn = _mm_cmplt_pd(d, nhL);
-        d = _mm_sub_pd(d, _mm_and_pd(up, L));
-        d = _mm_sub_pd(d, _mm_and_pd(dn, nL));
-    }
-    sq = _mm_mul_pd(d, d);
-    d2 = _mm_cvtsd_f64(_mm_add_sd(sq, _mm_unpackhi_pd(sq, sq)));
+    if (periodic)
+        d = pyc_min_image2(d, box);
+    d2 = pyc_norm2(d);
     ci[c] = i;
     cj[c] = j;
     _mm_storel_pd(&sx[c], d);
@@ -120,25 +122,20 @@ static inline int64_t pyc_screen_one(
     for (t = 0; t < npf; t++) {                                                   \
         pyc_prefetch(&x[2 * (int64_t)pf[t]]);                                     \
         cur = ti[t] > cur ? ti[t] : cur;                                          \
-        c = pyc_screen_one(cur, idx[t], x, r, PERIODIC, UNIFORM, L, hL, nL, nhL,  \
-                           g->reach0, lim0, g->H, c, ci, cj, sx, sy, s2, sr);     \
+        c = pyc_screen_one(cur, idx[t], x, r, PERIODIC, UNIFORM, box, g->reach0,    \
+                           lim0, g->H, c, ci, cj, sx, sy, s2, sr);                \
     }                                                                             \
     for (; t < m; t++) {                                                          \
         cur = ti[t] > cur ? ti[t] : cur;                                          \
-        c = pyc_screen_one(cur, idx[t], x, r, PERIODIC, UNIFORM, L, hL, nL, nhL,  \
-                           g->reach0, lim0, g->H, c, ci, cj, sx, sy, s2, sr);     \
+        c = pyc_screen_one(cur, idx[t], x, r, PERIODIC, UNIFORM, box, g->reach0,    \
+                           lim0, g->H, c, ci, cj, sx, sy, s2, sr);                \
     }
 
 static inline int64_t pyc_screen_sse2(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
         const double *x, const double *r, const pyc_screen_geom *g,
         int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
-    /* lane 0 is x, lane 1 is y; hL = 0.5 * L and nhL = -(0.5 * L) as
-     * min_image computes them */
-    const __m128d L = _mm_set_pd(g->Ly, g->Lx);
-    const __m128d hL = _mm_set_pd(0.5 * g->Ly, 0.5 * g->Lx);
-    const __m128d nL = _mm_set_pd(-g->Ly, -g->Lx);
-    const __m128d nhL = _mm_set_pd(-0.5 * g->Ly, -0.5 * g->Lx);
+    const pyc_box2 box = pyc_box2_make(g->Lx, g->Ly);
     const double lim0 = g->reach0 * g->reach0 * PYC_TOUCH_MARGIN;
     int64_t t, c = 0;
     int32_t cur = -1;
@@ -152,21 +149,20 @@ static inline int64_t pyc_screen_sse2(
 }
 #undef PYC_SCREEN_LOOP
 
-static inline int64_t pyc_screen(
-        int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
-        const double *x, const double *r, const pyc_screen_geom *g,
-        int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
-    return pyc_screen_sse2(m, ti, idx, pf, npf, x, r, g, ci, cj, sx, sy, s2, sr);
-}
 #else
 #define PYC_SCREEN_SSE2 0
+#endif
+
 static inline int64_t pyc_screen(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
         const double *x, const double *r, const pyc_screen_geom *g,
         int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
+#if PYC_SCREEN_SSE2
+    return pyc_screen_sse2(m, ti, idx, pf, npf, x, r, g, ci, cj, sx, sy, s2, sr);
+#else
     return pyc_screen_scalar(m, ti, idx, pf, npf, x, r, g, ci, cj, sx, sy, s2, sr);
-}
 #endif
+}
 
 /* For the tests: 0 when pyc_screen and pyc_screen_scalar give the same c
  * and the same bits in every output they write; 1 when the counts differ,
