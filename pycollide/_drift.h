@@ -32,7 +32,7 @@ typedef struct {
     double bxmin, bxmax, bymin, bymax, Lx, Ly;
 } pyc_drift_geom;
 
-#if defined(__SSE2__)
+#if PYC_SSE2  /* _select.h */
 #include <emmintrin.h>
 #define PYC_DRIFT_SSE2 1
 #define PYC_VV_AHEAD 64     /* discs ahead that it prefetches (4 per 64-byte line) */

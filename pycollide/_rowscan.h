@@ -56,7 +56,7 @@ static inline int64_t pyc_run_cutoff_scalar(const void *entries, int64_t k0, int
     return cnt;
 }
 
-#if defined(__SSE2__)
+#if PYC_SSE2  /* _select.h */
 #include <emmintrin.h>
 static inline int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1, int64_t i,
                                      double xi, double yi, double ri, double H, double extra,

@@ -88,7 +88,7 @@ static inline int64_t pyc_screen_scalar(
     return c;
 }
 
-#if defined(__SSE2__)
+#if PYC_SSE2  /* _select.h */
 #include <emmintrin.h>
 #define PYC_SCREEN_SSE2 1
 

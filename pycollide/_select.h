@@ -5,7 +5,17 @@
  * the C expression it replaces, so results do not depend on which is used. */
 #ifndef PYC_SELECT_H
 #define PYC_SELECT_H
-#if defined(__SSE2__)
+/* PYC_SSE2: SSE2 intrinsics, and doubles computed in SSE registers.  The
+ * SSE2 loops (here, _screen.h, _rowscan.h, _drift.h) give the bits of the
+ * scalar code only when the scalar code rounds every operation to double as
+ * well: always on x86-64; on 32-bit x86 only with -mfpmath=sse
+ * (__SSE2_MATH__), not with the x87 unit's extended precision. */
+#if defined(__SSE2__) && (defined(__x86_64__) || defined(__SSE2_MATH__))
+#define PYC_SSE2 1
+#else
+#define PYC_SSE2 0
+#endif
+#if PYC_SSE2
 #include <emmintrin.h>
 static inline double pyc_positive_part(double a) {
     return _mm_cvtsd_f64(_mm_max_sd(_mm_set_sd(a), _mm_setzero_pd()));
@@ -22,7 +32,7 @@ static inline double pyc_positive_part(double a) { return a > 0.0 ? a : 0.0; }
  * mask itself comes from the integer compare, off the chain.  The same bits
  * either way.  (_mm_cvtsi64_si128 moves a 64-bit integer: x86-64 only; a
  * 32-bit SSE2 build takes the integer version.) */
-#if defined(__SSE2__) && defined(__x86_64__)
+#if PYC_SSE2 && defined(__x86_64__)
 static inline double pyc_select_keep(double a, int keep) {
     __m128d m = _mm_castsi128_pd(_mm_cvtsi64_si128(-(long long)(keep != 0)));
     return _mm_cvtsd_f64(_mm_and_pd(_mm_set_sd(a), m));
@@ -46,7 +56,7 @@ static inline double pyc_select_keep(double a, int keep) {
  * min_image's two tests do.  (Adding L & [d < -L/2] instead would turn a
  * -0.0 into +0.0.)  hL = 0.5 * L and nhL = -(0.5 * L), as min_image
  * computes them. */
-#if defined(__SSE2__)
+#if PYC_SSE2
 typedef struct { __m128d L, hL, nL, nhL; } pyc_box2;
 
 static inline pyc_box2 pyc_box2_make(double Lx, double Ly) {

@@ -1,6 +1,7 @@
 """SPEC section 6: bitwise identical results for every thread count and run."""
 import dataclasses
 import hashlib
+import platform
 
 import numpy as np
 import pytest
@@ -526,6 +527,8 @@ def test_screen_sse2_gives_the_scalar_bits(periodic, uniform):
                                                uniform, 1.0 + 0.05, 0.05)
     assert same
     assert 0 < c < len(idx)
+    if platform.machine() in ("x86_64", "AMD64"):
+        assert sse2                     # the SSE2 loop is the one that ran
 
 
 def test_block_drift_at_the_box_edges_is_the_general_one():
@@ -533,7 +536,10 @@ def test_block_drift_at_the_box_edges_is_the_general_one():
     code whenever _wrap would touch it.  Discs that land exactly on the
     upper edge (wrapped to the lower one), exactly on the lower edge (kept),
     just under it (wrapped up) and on the corner: the same bits and images as
-    the general kernels, on 1 and 3 threads."""
+    the general kernels.  No contacts, so no list: with one, every disc here
+    would move past half the skin each step and take the scalar code (the
+    fast path's rebuild test is covered by the scene tests above).  Eight
+    discs are below PARALLEL_MIN: one thread however many are asked."""
     x = [[9.5, 5.0], [0.5, 5.0], [0.25, 3.0], [9.5, 9.5], [5.0, 9.0], [5.0, 0.75],
          [2.0, 2.0], [7.0, 7.0]]
     v = [[0.5, 0.0], [-0.5, 0.0], [-0.375, 0.0], [0.5, 0.5], [0.0, 1.0], [0.0, -0.75],
@@ -546,8 +552,7 @@ def test_block_drift_at_the_box_edges_is_the_general_one():
     assert sim.positions[4, 1] == 0.0 and sim.positions[5, 1] == 0.0
     general, gsim = _general_digest(scene, 1, True)
     assert np.abs(gsim._engine.images()).sum() > 8
-    for t in (1, 3):
-        assert _general_digest(scene, t, False)[0] == general
+    assert _general_digest(scene, 1, False)[0] == general
 
 
 @pytest.mark.parametrize("periodic", [0, 1])
@@ -585,3 +590,11 @@ def test_row_search_sse2_gives_the_scalar_bits(periodic, uniform):
                                                   periodic, Lx, Ly, uniform)
     assert same
     assert 20 < count < m - 20
+    if platform.machine() in ("x86_64", "AMD64"):
+        assert sse2
+    if uniform:
+        # the shortcut (one squared cutoff for all) accepts what the
+        # per-entry cutoff accepts when every radius is ri
+        same0, count0, _ = _hash.rowscan_paths_agree(ex, ey, er, ej, 7, xi, yi, ri, H, extra,
+                                                     periodic, Lx, Ly, 0)
+        assert same0 and count0 == count
