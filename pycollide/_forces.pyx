@@ -41,7 +41,7 @@ cdef extern from "_screen.h" nogil:
                                     double *sx2, double *sy2, double *s22, double *sr2,
                                     int64_t *c_out)
 
-from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, may_touch, min_image,
+from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
                        CLAIM_PAD, MAXCLAIM)
 
@@ -142,17 +142,6 @@ cdef enum:
     GATHER_ROWS = 64        # rows per parallel work item
     CLAIM_DISCS = 1024      # rows per block a thread claims (span_claim)
     GATHER_ROOM = 1024      # pair terms per block, on the stack
-
-
-cdef inline double _separation(const double *x, int64_t i, int64_t j, int periodic,
-                               double Lx, double Ly, double *dx, double *dy) noexcept nogil:
-    """(dx, dy) = x_i - x_j (minimum image); returns its square length."""
-    dx[0] = x[2 * i] - x[2 * j]
-    dy[0] = x[2 * i + 1] - x[2 * j + 1]
-    if periodic:
-        dx[0] = min_image(dx[0], Lx)
-        dy[0] = min_image(dy[0], Ly)
-    return dx[0] * dx[0] + dy[0] * dy[0]
 
 
 cdef void _undamped_terms(double K, double *sx, double *sy, const double *s2,

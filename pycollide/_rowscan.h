@@ -44,9 +44,8 @@ static inline int64_t pyc_run_cutoff_scalar(const void *entries, int64_t k0, int
         double dx = xi - ent[k].x, dy = yi - ent[k].y, d2, c2;
         int32_t j = ent[k].j;
         if (periodic) {
-            /* _system.min_image */
-            if (dx > 0.5 * Lx) dx = dx - Lx; else if (dx < -0.5 * Lx) dx = dx + Lx;
-            if (dy > 0.5 * Ly) dy = dy - Ly; else if (dy < -0.5 * Ly) dy = dy + Ly;
+            dx = pyc_min_image1(dx, Lx);
+            dy = pyc_min_image1(dy, Ly);
         }
         d2 = dx * dx + dy * dy;
         c2 = uniform ? cut2 : pyc_cutoff2(ri, ent[k].r, H, extra);

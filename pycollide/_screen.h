@@ -50,13 +50,6 @@ static inline pyc_screen_geom pyc_screen_geom_make(int periodic, double Lx, doub
 /* may_touch(d2, reach) of _system.pxd: d2 <= reach * reach * (1 + 1e-14) */
 #define PYC_TOUCH_MARGIN (1.0 + 1e-14)
 
-static inline double pyc_min_image1(double d, double L) {
-    /* _system.min_image */
-    if (d > 0.5 * L) return d - L;
-    if (d < -0.5 * L) return d + L;
-    return d;
-}
-
 static inline int64_t pyc_screen_scalar(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
         const double *x, const double *r, const pyc_screen_geom *g,

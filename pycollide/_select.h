@@ -46,6 +46,13 @@ static inline double pyc_select_keep(double a, int keep) {
 }
 #endif
 
+/* _system.min_image, for the scalar C loops (_screen.h, _rowscan.h) */
+static inline double pyc_min_image1(double d, double L) {
+    if (d > 0.5 * L) return d - L;
+    if (d < -0.5 * L) return d + L;
+    return d;
+}
+
 /* The minimum image of a separation's x and y at once, for the SSE2 loops
  * (_screen.h, _rowscan.h, _drift.h): lane 0 is x, lane 1 is y.  The same
  * bits as min_image in each lane:
