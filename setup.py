@@ -75,7 +75,7 @@ def extensions():
     from Cython.Build import cythonize
 
     exts = [
-        Extension(f"pycollide.{name}", [f"pycollide/{name}.pyx"], include_dirs=["pycollide"])
+        Extension(f"pycollide.core.{name}", [f"pycollide/core/{name}.pyx"], include_dirs=["pycollide/core"])
         for name in MODULES
     ]
     return cythonize(

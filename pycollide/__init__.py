@@ -12,7 +12,7 @@ The heavy parts (the compiled kernels) are imported on first use, so that
 """
 from ._version import __version__
 from .scene import INTEGRATORS, Box, Contact, Scene, SceneError, Walls
-from .scenefile import load_scene, write_scene
+from .io.scenefile import load_scene, write_scene
 
 __all__ = [
     "__version__", "INTEGRATORS", "Box", "Contact", "Scene", "SceneError", "Walls",
@@ -21,7 +21,7 @@ __all__ = [
 
 _LAZY = {
     "Simulation": ("simulation", "Simulation"),
-    "find_pairs": ("neighbors", "find_pairs"),
+    "find_pairs": ("core.neighbors", "find_pairs"),
     "build_info": ("simulation", "build_info"),
     "InstabilityError": ("simulation", "InstabilityError"),
 }
@@ -37,9 +37,9 @@ def __getattr__(name):
         except ImportError as err:
             import os
 
-            if not any(f.startswith("_integrate.") for f in os.listdir(os.path.dirname(__file__))):
+            if not any(f.startswith("_integrate.") for f in os.listdir(os.path.join(os.path.dirname(__file__), "core"))):
                 raise ImportError(
-                    f"pycollide's compiled kernels are missing in {os.path.dirname(__file__)}: "
+                    f"pycollide's compiled kernels are missing in {os.path.join(os.path.dirname(__file__), 'core')}: "
                     "this looks like the source tree, not an installed pycollide. Install it "
                     "(pip install .) and run from another directory, or build in place "
                     "(python setup.py build_ext --inplace).") from err

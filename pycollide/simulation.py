@@ -9,7 +9,7 @@ import numpy as np
 from ._version import __version__
 from .frames import CellInfo, Frame
 from .scene import Scene, SceneError
-from .threads import default_threads, resolve_threads
+from .core.threads import default_threads, resolve_threads
 
 
 class InstabilityError(FloatingPointError):
@@ -34,7 +34,7 @@ class Energy(NamedTuple):
 
 def build_info() -> dict:
     """Version, whether the kernels were compiled with OpenMP, and the default thread count."""
-    from . import _buildinfo
+    from .core import _buildinfo
 
     return {
         "version": __version__,
@@ -67,7 +67,7 @@ class Simulation:
     conjugate-gradient solve of ``implicit-euler`` (see :meth:`cg_stats`).
 
     One step, in order (``integrator`` as SPEC section 2; see
-    ``pycollide._integrate`` for the exact formulas):
+    ``pycollide.core._integrate`` for the exact formulas):
 
     1. if the forces are stale: check the neighbour list (rebuild from the
        spatial hash when a particle moved more than skin/2), gather forces;
@@ -79,7 +79,7 @@ class Simulation:
 
     def __init__(self, scene: Scene, threads: Optional[int] = None, skin: Optional[float] = None,
                  cg_tol: float = 1e-10, cg_maxiter: int = 1000, reorder_every: int = 8):
-        from . import _integrate
+        from .core import _integrate
 
         if not isinstance(scene, Scene):
             raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
@@ -150,7 +150,7 @@ class Simulation:
         n = int(n)
         if n < 0:
             raise ValueError("n must be >= 0")
-        from ._integrate import NonFiniteState
+        from .core._integrate import NonFiniteState
 
         try:
             done = self._engine.step(n, self.dt, self.integrator)

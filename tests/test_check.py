@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import pycollide as pc
-from pycollide.check import RunGuard, check_scene, stable_dt, stable_step
+from pycollide.analysis.check import RunGuard, check_scene, stable_dt, stable_step
 from pycollide.frames import Frame
 from pycollide.simulation import InstabilityError
-from pycollide.trajectory import read_trajectory
+from pycollide.io.trajectory import read_trajectory
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -84,7 +84,7 @@ def polydisperse(ratio=100.0):
 
 def _single_hash():
     """True when this build hashes every disc with one cell size (sized by the largest)."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     try:
         snaps = _hash.hash_cells(np.zeros((1, 2)), np.ones(1), 0.0, None, 1)
@@ -182,7 +182,7 @@ def test_explicit_euler():
 
 
 def test_stable_steps_match_the_one_step_maps():
-    from pycollide.check import _radius
+    from pycollide.analysis.check import _radius
 
     assert stable_step("symplectic-euler") == 2.0
     assert stable_step("velocity-verlet") == pytest.approx(2.0, abs=1e-9)
@@ -356,8 +356,8 @@ def test_guard_stays_quiet_on_stable_runs():
               stiff_stack(integrator="implicit-euler", steps=100),
               pc.load_scene(os.path.join(ROOT, "examples", "pile.txt")).replace(steps=600)]
     for s in scenes:
-        if s.integrator not in __import__("pycollide._integrate").\
-                _integrate.INTEGRATOR_CODES:
+        if s.integrator not in __import__("pycollide.core._integrate").\
+                core._integrate.INTEGRATOR_CODES:
             continue
         assert check_scene(s).safe, check_scene(s).format()
         g = RunGuard(s)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pycollide as pc
-from pycollide.trajectory import read_trajectory
+from pycollide.io.trajectory import read_trajectory
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -179,7 +179,7 @@ def test_trajectory_flush_interrupted_keeps_frames(tmp_path, monkeypatch):
     """Regression: flush() emptied its queue before writing, so a signal during the
     writes lost the queued frames; now close() writes them again."""
     from _reference import gas_scene, interrupt_on_call
-    from pycollide.trajectory import TrajectoryWriter
+    from pycollide.io.trajectory import TrajectoryWriter
 
     scene = gas_scene(50, overlaps=False)
     sim = pc.Simulation(scene, threads=1)
@@ -226,7 +226,8 @@ def test_signal_while_opening_outputs_writes_nothing(gas_file, tmp_path, monkeyp
     """Regression: a SIGTERM that came while the recording was being opened
     (its static data already on disk, no step run) escaped as a traceback and
     left a partial .rrd behind."""
-    from pycollide import cli, recording
+    from pycollide import cli
+    from pycollide.io import recording
 
     exc = cli.Terminated if signal_name == "Terminated" else KeyboardInterrupt
     real_init = recording.Recorder.__init__

@@ -471,7 +471,7 @@ def test_span_claims_cover_every_disc_once(n, nthreads, blk, stall):
     the owner's blocks come first, those other threads took come last (the
     owner claims from the front, the others from the back).  stall: thread 0
     is slow, so the others take blocks of its span."""
-    from pycollide import _forces
+    from pycollide.core import _forces
 
     times, who = _forces.claimed_blocks(n, nthreads, blk, stall)
     assert times.shape == (n,)
@@ -491,7 +491,7 @@ def test_screen_sse2_gives_the_scalar_bits(periodic, uniform):
     cases: separations of exactly +-L/2 (kept, as min_image keeps them),
     across the seam both ways, -0.0 and +0.0 coordinates, coincident
     centres, a NaN position, pairs just inside and outside the reach."""
-    from pycollide import _forces
+    from pycollide.core import _forces
 
     rng = np.random.default_rng(11)
     Lx, Ly = 20.0, 12.0
@@ -562,7 +562,7 @@ def test_row_search_sse2_gives_the_scalar_bits(periodic, uniform):
     the scalar loop (_accept's arithmetic) accepts: separations of exactly
     +-L/2, across the seam both ways, -0.0 coordinates, the disc itself, a
     NaN position and entries a hair inside and outside the cutoff."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     rng = np.random.default_rng(12)
     Lx, Ly = 20.0, 12.0

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import pycollide as pc
-from pycollide import _hash
+from pycollide.core import _hash
 from _reference import brute_force_pairs
 
 
@@ -107,7 +107,7 @@ def test_far_offset_coordinates(offset):
     assert np.isfinite(sim.positions).all()
     np.testing.assert_array_equal(sim.contacts(), brute_force_pairs(sim.positions, scene.radii))
     # and check tells the user what float64 can and cannot resolve there
-    from pycollide.check import check_scene
+    from pycollide.analysis.check import check_scene
 
     codes = {p.code for p in check_scene(scene).problems}
     assert ("precision" in codes) == (offset == 1e12)

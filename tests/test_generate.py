@@ -1,4 +1,4 @@
-"""Scene generators (pycollide.generate) and analytic solutions (pycollide.analytic).
+"""Scene generators (pycollide.generate) and analytic solutions (pycollide.analysis.analytic).
 
 The analytic solutions are checked against the SPEC section 2 force law itself:
 finite differences of x(t) give v(t), of v(t) give F/m, energy is conserved
@@ -15,8 +15,10 @@ from scipy.integrate import solve_ivp
 from scipy.spatial import cKDTree
 
 import pycollide as pc
-from pycollide import analytic, generate
-from pycollide.scenefile import format_scene
+from pycollide.analysis import analytic
+from pycollide import generate
+from pycollide.cli import generate as generate_command
+from pycollide.io.scenefile import format_scene
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -345,8 +347,8 @@ def test_rest_rejects_lift_off():
 
 def cli(argv):
     parser = argparse.ArgumentParser(prog="pycollide generate")
-    generate.add_arguments(parser)
-    return generate.run(parser.parse_args(argv))
+    generate_command.add_arguments(parser)
+    return generate_command.run(parser.parse_args(argv))
 
 
 def test_cli_writes_file_and_refuses_overwrite(tmp_path, capsys):
@@ -402,7 +404,7 @@ def test_examples_are_reproducible(name):
     prefix = "# made by: pycollide generate "
     assert first.startswith(prefix)
     parser = argparse.ArgumentParser()
-    generate.add_arguments(parser)
+    generate_command.add_arguments(parser)
     args = parser.parse_args(shlex.split(first[len(prefix):]))
     kwargs = {k: v for k, v in vars(args).items()
               if v is not None and k not in ("kind", "out", "overwrite")}

@@ -35,7 +35,7 @@ def test_uniform_thickness():
 def test_both_bucket_maps(side, linear, periodic):
     """Cells that fit the table get the row-major (perfect) bucket map; a sparse
     scene gets Teschner's hash with its aliases.  Both give the exact pairs."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     rng = np.random.default_rng(12)
     n = 4000
@@ -158,7 +158,7 @@ def test_simulation_contacts_equal_find_pairs():
 
 
 def test_cells_overlay_matches_hash():
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     rng = np.random.default_rng(11)
     n = 2000
@@ -184,7 +184,7 @@ def test_cells_overlay_matches_hash():
 
 def test_radius_classes_hash_separately():
     """1:100 radii: the big discs get their own cells; small ones keep small cells."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     rng = np.random.default_rng(12)
     n = 3000
@@ -229,7 +229,7 @@ def test_rectangular_periodic_box_with_radius_classes():
 
 def test_nan_positions_are_reported_by_the_hash():
     """Regression: the bounding box let a finite value overwrite a NaN bound."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     with pytest.raises(FloatingPointError, match="NaN"):
         _hash.hash_cells(np.array([[0.0, 0.0], [np.nan, 0.0], [1.0, 1.0]]), 0.5, 0.0, None, 1)
@@ -239,7 +239,7 @@ def test_more_than_int32_particles_is_refused():
     """Indices, bucket offsets and list partners are int32: 2**31 discs must be
     refused with a message, never wrapped round (the check runs before any
     array of that size would be needed)."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     _hash.check_particle_count(2 ** 31 - 1)
     with pytest.raises(ValueError, match="at most 2147483647"):
@@ -255,7 +255,7 @@ def test_buffer_growth_keeps_contents(sizes):
     """The buffers' realloc (_mem.h) moves blocks without copying when they
     stay one kind (malloc: realloc; mapped: mremap) and copies across kinds;
     every way must keep what the block held."""
-    from pycollide import _hash
+    from pycollide.core import _hash
     assert _hash._realloc_keeps_contents(sizes) == -1
 
 
@@ -266,7 +266,8 @@ def test_hash_renumbered_by_a_reorder_is_the_fresh_hash(threads):
     grid_renumbered).  The first list build always reorders: the hash it
     leaves (every disc's cell and bucket, as the recording's overlay reads
     it) must be the one hashing the positions afresh gives."""
-    from pycollide import _hash, generate
+    from pycollide.core import _hash
+    from pycollide import generate
 
     scene = generate.gas(3000, seed=5, overlaps=True)
     sim = pc.Simulation(scene, threads=threads, skin=0.3)
@@ -295,7 +296,7 @@ def test_hash_counting_sort_windows_any_thread_count(sort):
     the last one in their buckets, noted while hashing) up to 32 threads and
     every point beyond; stored by cell (sort) or at random, the hash and the
     pairs are those of one thread for 2, 3, 7, 32 and 40 threads."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     rng = np.random.default_rng(21)
     n = 5000
@@ -332,7 +333,7 @@ def test_hash_layout_is_a_stable_sort_for_any_thread_count(storage):
     edges), stored by cell with some wrapped to the far side of the box (the
     case the lists were made for), and two radius classes (hashed through a
     member list)."""
-    from pycollide import _hash
+    from pycollide.core import _hash
 
     rng = np.random.default_rng(21)
     n, side = 20000, 180.0

@@ -1,4 +1,4 @@
-"""Rerun recording (pycollide.recording), viewer launcher and the PNG renderer.
+"""Rerun recording (pycollide.io.recording), viewer launcher and the PNG renderer.
 
 Recordings are read back with Rerun's own reader (``rerun.chunk.RrdReader``)
 and checked with the wheel's ``rerun rrd verify``.  Frames are synthetic
@@ -35,9 +35,9 @@ from rerun.chunk import RrdReader  # noqa: E402
 
 import pycollide as pc  # noqa: E402
 from pycollide.frames import CellInfo, Frame  # noqa: E402
-from pycollide.recording import (  # noqa: E402
+from pycollide.io.recording import (  # noqa: E402
     OVERLAYS, Recorder, ViewerNotListening, parse_overlays, reference_speed, speed_lut)
-from pycollide.viewer import EXIT_NO_DISPLAY, EXIT_NO_FILE, find_rerun, view  # noqa: E402
+from pycollide.io.viewer import EXIT_NO_DISPLAY, EXIT_NO_FILE, find_rerun, view  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 # where the pycollide under test lives (installed or this checkout), for child processes
@@ -348,7 +348,7 @@ _CHILD = textwrap.dedent("""
     import signal, sys, time
     sys.path[:0] = [{root!r}, {tests!r}]
     from test_recording import make_scene, frames
-    from pycollide.recording import Recorder
+    from pycollide.io.recording import Recorder
 
     class Terminated(Exception):
         pass

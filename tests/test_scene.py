@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import pycollide as pc
-from pycollide import scenefile
+from pycollide.io import scenefile
 from pycollide.scene import SceneError
 
 # --------------------------------------------------------------------------- bad files

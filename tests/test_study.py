@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import pycollide as pc
-from pycollide import analytic, generate, study
-from pycollide._integrate import INTEGRATOR_CODES
+from pycollide.analysis import analytic, study
+from pycollide import generate
+from pycollide.core._integrate import INTEGRATOR_CODES
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HAS_IMPLICIT = "implicit-euler" in INTEGRATOR_CODES

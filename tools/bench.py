@@ -172,7 +172,7 @@ def _load_impl(name):
     mod_name = IMPLS[name]
     if mod_name is None:
         import pycollide  # noqa: F401
-        from pycollide import _integrate  # noqa: F401  (the built kernels)
+        from pycollide.core import _integrate  # noqa: F401  (the built kernels)
 
         return run_pycollide, None
     mod = importlib.import_module(f"peers.{mod_name}")

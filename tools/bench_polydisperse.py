@@ -22,7 +22,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.append(os.path.join(os.path.dirname(__file__), ".."))  # run from a source tree built in place
 
 import pycollide as pc  # noqa: E402
-from pycollide import _hash  # noqa: E402
+from pycollide.core import _hash  # noqa: E402
 from test_extreme import bidisperse  # noqa: E402
 
 

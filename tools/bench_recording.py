@@ -42,8 +42,8 @@ sys.path.append(str(ROOT))  # last: an installed pycollide wins over an unbuilt 
 
 import pycollide as pc  # noqa: E402
 from pycollide.frames import CellInfo, Frame  # noqa: E402
-from pycollide.recording import Recorder  # noqa: E402
-from pycollide.viewer import find_rerun  # noqa: E402
+from pycollide.io.recording import Recorder  # noqa: E402
+from pycollide.io.viewer import find_rerun  # noqa: E402
 
 
 def gas_scene(n: int, seed: int = 1) -> pc.Scene:

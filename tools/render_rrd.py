@@ -85,7 +85,7 @@ def _find_rerun() -> str:
     here = Path(__file__).resolve().parent.parent
     sys.path.insert(0, str(here))
     try:
-        from pycollide.viewer import find_rerun
+        from pycollide.io.viewer import find_rerun
     finally:
         sys.path.pop(0)
     exe = find_rerun()

@@ -217,7 +217,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="K = 1e2, 1e6, 1e10 only")
     args = ap.parse_args(argv)
-    from pycollide._integrate import INTEGRATOR_CODES
+    from pycollide.core._integrate import INTEGRATOR_CODES
 
     Ks = [1e2, 1e6, 1e10] if args.quick else [10.0 ** p for p in range(2, 11)]
     explicit = ["explicit-euler", "symplectic-euler", "velocity-verlet"]

@@ -28,7 +28,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .scene import Scene
+from ..scene import Scene
 
 __all__ = [
     "effective_mass", "natural_frequency", "damping_ratio", "contact_duration", "restitution",

@@ -71,8 +71,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import analytic
-from ._version import __version__
-from .scene import INTEGRATORS, Scene, SceneError
+from .._version import __version__
+from ..scene import INTEGRATORS, Scene, SceneError
 
 STUDY_VERSION = 1
 REF_FACTOR = 8            # dt_ref = finest dt / REF_FACTOR (then halved for the check)
@@ -94,7 +94,7 @@ class StudyError(Exception):
 
 def available_integrators() -> list[str]:
     """The integrators of this build, in SPEC order (implicit-euler once it is compiled in)."""
-    from ._integrate import INTEGRATOR_CODES
+    from ..core._integrate import INTEGRATOR_CODES
 
     return [name for name in INTEGRATORS if name in INTEGRATOR_CODES]
 
@@ -144,7 +144,7 @@ def _kinetic(scene: Scene, v) -> float:
 def _state_energy(scene: Scene, x, v) -> float:
     """SPEC energy of an arbitrary state, computed by the engine itself (so that run and
     reference use one definition)."""
-    from .simulation import Simulation
+    from ..simulation import Simulation
 
     s = scene.replace(positions=np.array(x), velocities=np.array(v), steps=0)
     return Simulation(s, threads=1).energy().total
@@ -268,7 +268,7 @@ def run_one(job: dict) -> dict:
     Module level and fed only picklable values, so that it runs in a spawned
     process.  Returns a JSON-able dict (see the CSV columns).
     """
-    from .simulation import InstabilityError, Simulation
+    from ..simulation import InstabilityError, Simulation
 
     base = job["scene"]
     scene = base.replace(dt=job["dt"], integrator=job["integrator"], steps=job["steps"])
@@ -446,7 +446,7 @@ def _scan(scene: Scene, plan: Plan, integrators, threads: int, threshold: float,
     reference pair alone goes on to that time (same sample spacing) to see whether and
     how fast it separates itself: the chaos diagnosis.
     """
-    from .simulation import InstabilityError, Simulation
+    from ..simulation import InstabilityError, Simulation
 
     M = plan.samples
     m_ref = REF_FACTOR * max(plan.every)
@@ -640,7 +640,7 @@ class StudyResult:
     ref_meta: dict = field(default_factory=dict)
 
 
-def _parse_dts(text: str) -> list[float]:
+def parse_dts(text: str) -> list[float]:
     out = []
     for tok in text.split(","):
         tok = tok.strip()
@@ -669,8 +669,8 @@ def study(scene_path: str, integrators: Optional[Sequence[str]] = None,
     default: the scene's duration (steps x dt); ``out``: directory for the
     CSV, PNG, report and cache (default ``<scene name>.study``).
     """
-    from .scenefile import load_scene
-    from .threads import default_threads, resolve_threads
+    from ..io.scenefile import load_scene
+    from ..core.threads import default_threads, resolve_threads
 
     log = log or (lambda msg: None)
     try:
@@ -1116,7 +1116,7 @@ def _report(res: StudyResult, det_notes, threshold, n_workers, per_run, png_note
 
 def _zero_initial_force(scene: Scene) -> bool:
     """No gravity and no overlap with a disc or a wall at t = 0: every force vanishes."""
-    from .simulation import Simulation
+    from ..simulation import Simulation
 
     if scene.gravity is not None and any(scene.gravity):
         return False
@@ -1193,75 +1193,3 @@ def _plot(res: StudyResult, path: str) -> None:
     fig.savefig(tmp, format="png")
     plt.close(fig)
     os.replace(tmp, path)
-
-
-# --------------------------------------------------------------------------- command line
-
-def add_arguments(parser) -> None:
-    """``pycollide study`` arguments."""
-    parser.description = ("Work-precision study: runs the scene with each integrator at each dt, "
-                          "measures the error against a reference solution and the run time, "
-                          "writes a table (printed and CSV) and a log-log plot.")
-    parser.add_argument("scene", help="scene file (pycollide 1 format)")
-    parser.add_argument("--integrators", metavar="A,B,...",
-                        help="integrators to compare (default: all in this build)")
-    g = parser.add_mutually_exclusive_group()
-    g.add_argument("--dts", metavar="LIST", help="time steps, comma separated")
-    g.add_argument("--dt-range", nargs=3, metavar=("MIN", "MAX", "N"),
-                   help="N log-spaced time steps from MIN to MAX "
-                        f"(default: {DEFAULT_DTS} from scene dt / 10 to scene dt)")
-    parser.add_argument("--horizon", type=float, metavar="T",
-                        help="simulated seconds per run (default: the scene's steps x dt)")
-    parser.add_argument("--out", metavar="DIR",
-                        help="output and cache directory (default: SCENE-NAME.study)")
-    parser.add_argument("--threads", type=int, metavar="T",
-                        help="threads in all (default: OMP_NUM_THREADS, else all cores); each "
-                             "of the W parallel runs gets max(1, T // W)")
-    parser.add_argument("--workers", type=int, metavar="W",
-                        help="parallel runs (processes; default: min(T, cores, runs))")
-    parser.add_argument("--repeat", type=int, default=3, metavar="N",
-                        help="timed repetitions of each run, at least (default %(default)s)")
-    parser.add_argument("--min-time", type=float, default=0.2, metavar="S",
-                        help="repeat each timed run until S seconds in all (default %(default)s)")
-    parser.add_argument("--diverge-at", type=float, default=0.01, metavar="F",
-                        help="separation, as a fraction of the smallest radius, at which runs "
-                             "count as diverged (numerical reference; default %(default)s)")
-    parser.add_argument("--no-plot", action="store_true", help="do not write the PNG")
-    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-
-
-def run(args) -> int:
-    """Run ``pycollide study``: 0 done, 2 bad arguments or scene."""
-    try:
-        dts = None
-        if args.dts:
-            dts = _parse_dts(args.dts)
-        elif args.dt_range:
-            try:
-                lo, hi, n = float(args.dt_range[0]), float(args.dt_range[1]), int(args.dt_range[2])
-            except ValueError:
-                raise StudyError("--dt-range: expected MIN MAX N (two numbers and an integer)") \
-                    from None
-            if not (0 < lo < hi and math.isfinite(hi)) or n < 2:
-                raise StudyError("--dt-range: need 0 < MIN < MAX and N >= 2")
-            dts = list(np.geomspace(hi, lo, n))
-        integrators = None
-        if args.integrators:
-            integrators = [s.strip() for s in args.integrators.split(",") if s.strip()]
-        if args.threads is not None and args.threads < 1:
-            raise StudyError("--threads must be >= 1")
-        if args.workers is not None and args.workers < 1:
-            raise StudyError("--workers must be >= 1")
-        if args.repeat < 1 or not (args.min_time >= 0):
-            raise StudyError("--repeat must be >= 1 and --min-time >= 0")
-        log = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr,
-                                                                       flush=True))
-        res = study(args.scene, integrators=integrators, dts=dts, horizon=args.horizon,
-                    out=args.out, threads=args.threads, workers=args.workers,
-                    repeat=args.repeat, min_time=args.min_time, diverge_at=args.diverge_at,
-                    plot=not args.no_plot, log=log)
-    except StudyError as e:
-        print(f"pycollide: error: {e}", file=sys.stderr)
-        return 2
-    print(res.report, end="")
-    return 0

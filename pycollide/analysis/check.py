@@ -52,7 +52,7 @@ from typing import Optional
 
 import numpy as np
 
-from .scene import INTEGRATORS, Scene, SceneError
+from ..scene import INTEGRATORS, Scene, SceneError
 
 __all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", "RunGuard",
            "add_arguments", "run", "CODES"]
@@ -268,7 +268,7 @@ def _floor_sig(x: float, digits: int = 2) -> float:
 
 def _implicit_available() -> bool:
     try:
-        from . import _integrate
+        from ..core import _integrate
     except ImportError:
         return False
     return "implicit-euler" in getattr(_integrate, "INTEGRATOR_CODES", {})
@@ -361,8 +361,8 @@ def _hash_levels(scene: Scene, nthreads: int, notes: dict) -> list:
     Works with both hash layouts: one hash whose cell is the largest reach plus the
     engine's default skin (``hash_cells(x, cell, box, threads)``), or one hash per radius
     class (``hash_cells(x, radii, thickness, box, threads)`` -> list)."""
-    from . import _hash
-    from ._integrate import DEFAULT_SKIN     # the engine's starting Verlet skin
+    from ..core import _hash
+    from ..core._integrate import DEFAULT_SKIN     # the engine's starting Verlet skin
 
     x = np.ascontiguousarray(scene.positions)
     H = scene.contact.thickness
@@ -412,7 +412,7 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
-    from .threads import resolve_threads
+    from ..core.threads import resolve_threads
 
     nthreads = resolve_threads(threads)
     rep = CheckReport(scene=scene.source, integrator=scene.integrator, dt=scene.dt)
@@ -592,7 +592,7 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
     n_pairs = n_wall = n_deep = 0
     deepest = None   # (delta, rel, description)
     if has_contact:
-        from .neighbors import find_pairs
+        from ..core.neighbors import find_pairs
 
         H = scene.contact.thickness
         box = tuple(scene.periodic) if scene.periodic is not None else None
@@ -947,7 +947,7 @@ class RunGuard:
         return int(np.argmax(sp)) if len(sp) else -1
 
     def check_frame(self, frame) -> None:
-        from .simulation import InstabilityError
+        from ..simulation import InstabilityError
 
         x, v = frame.positions, frame.velocities
         bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
@@ -996,35 +996,3 @@ class RunGuard:
                 f"than {_g(allowed)} = {self.tol:g} x the run's energy scale {_g(self.scale)}: a "
                 f"stable {self.integrator} run cannot gain that much (omega dt = "
                 f"{_g(self.omega_dt)})")
-
-
-# ----------------------------------------------------------------------------- command line
-
-def add_arguments(parser) -> None:
-    from .cli import _nonneg_int, _positive_float
-
-    parser.description = ("Stability and extreme-case report for a scene: stiffness and stable dt "
-                          "per integrator, steps per contact, tunnelling, initial overlaps, hash "
-                          "crowding, float64 precision.  Exit 0 when safe, 1 when unsafe, 2 on a "
-                          "bad scene.")
-    parser.add_argument("scene", help="scene file (pycollide 1 format)")
-    parser.add_argument("--integrator", choices=INTEGRATORS, help="override the scene's integrator")
-    parser.add_argument("--dt", type=_positive_float, metavar="H", help="override the scene's dt")
-    parser.add_argument("--steps", type=_nonneg_int, metavar="N", help="override the scene's steps")
-    parser.add_argument("--json", action="store_true", help="print the report as JSON")
-
-
-def run(args) -> int:
-    from .cli import CliError, scene_from_args
-
-    try:
-        scene = scene_from_args(args)
-    except CliError as e:
-        print(f"pycollide: error: {e}", file=sys.stderr)
-        return 2
-    rep = check_scene(scene)
-    if getattr(args, "json", False):
-        print(json.dumps(rep.to_dict(), indent=1))
-    else:
-        print(rep.format())
-    return 0 if rep.safe else 1

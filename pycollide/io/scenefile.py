@@ -60,7 +60,7 @@ from typing import Optional, TextIO, Union
 
 import numpy as np
 
-from .scene import DEFAULT_INTEGRATOR, Box, Contact, Scene, SceneError, Walls, validate
+from ..scene import DEFAULT_INTEGRATOR, Box, Contact, Scene, SceneError, Walls, validate
 
 FORMAT_VERSION = 1
 

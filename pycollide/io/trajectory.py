@@ -31,9 +31,9 @@ from typing import Optional
 import h5py
 import numpy as np
 
-from ._version import __version__
-from .frames import Frame
-from .scene import Scene
+from .._version import __version__
+from ..frames import Frame
+from ..scene import Scene
 
 OBSERVABLES = ("kinetic_energy", "potential_energy", "total_energy", "contacts")
 

@@ -1,0 +1,101 @@
+"""``pycollide generate KIND``: write a generated scene (:mod:`pycollide.generate`) as a file."""
+from __future__ import annotations
+
+import inspect
+import os
+import sys
+
+from ..generate import KINDS
+from ..io.scenefile import write_scene
+from ..scene import INTEGRATORS, SceneError
+from .errors import print_error
+
+HELP = "write a scene file (gas, pile, two-body, rest)"
+
+
+#: option dest -> (flag, type, help); only options a kind's function accepts apply to it.
+_OPTIONS = {
+    "n": ("--n", int, "number of discs (gas, pile)"),
+    "seed": ("--seed", int, "random seed (gas, pile)"),
+    "area_fraction": ("--area-fraction", float, "disc area / box area (gas)"),
+    "radius": ("--radius", float, "disc radius [m]"),
+    "mass": ("--mass", float, "disc mass [kg]"),
+    "stiffness": ("--stiffness", float, "contact stiffness K [N/m] (gas, pile, two-body)"),
+    "wall_stiffness": ("--wall-stiffness", float, "wall stiffness [N/m] (pile, rest)"),
+    "damping": ("--damping", float, "contact damping C [N s/m]"),
+    "restitution": ("--restitution", float, "restitution setting the damping (pile)"),
+    "v": ("--v", float, "approach speed of each disc [m/s] (two-body)"),
+    "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
+    "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
+                                       "of the equilibrium overlap, |a| < 1 (rest)"),
+    "dt": ("--dt", float, "time step [s]"),
+    "steps": ("--steps", int, "number of steps"),
+}
+
+
+def add_arguments(parser) -> None:
+    """Add ``pycollide generate`` arguments to an argparse (sub)parser."""
+    parser.add_argument("kind", choices=list(KINDS), help="which scene to generate")
+    for dest, (flag, typ, text) in _OPTIONS.items():
+        parser.add_argument(flag, dest=dest, type=typ, default=None, help=text)
+    parser.add_argument("--integrator", choices=INTEGRATORS, default=None,
+                        help="time integrator (default: velocity-verlet)")
+    parser.add_argument("--overlaps", action="store_true", default=None,
+                        help="gas: uniform random positions, overlaps allowed")
+    parser.add_argument("--closed-top", dest="closed_top", action="store_true", default=None,
+                        help="pile: close the box above the discs")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="scene file to write (default: standard output)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace FILE if it exists")
+
+
+def _command(kind: str, kwargs: dict) -> str:
+    """The canonical command line that makes this scene (for the file's comment header)."""
+    parts = ["pycollide", "generate", kind]
+    for dest, value in kwargs.items():
+        flag = _OPTIONS[dest][0] if dest in _OPTIONS else "--" + dest.replace("_", "-")
+        parts.append(flag if value is True else f"{flag} {value}")
+    return " ".join(parts)
+
+
+def run(args) -> int:
+    """Run ``pycollide generate``; returns the exit status (0 ok, 1 output refused or
+    failed, 2 bad parameters).  Messages go to stderr as ``pycollide: error: ...``."""
+    func = KINDS[args.kind]
+    accepted = inspect.signature(func).parameters
+    names = list(_OPTIONS) + ["integrator", "overlaps", "closed_top"]
+    kwargs = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
+    unknown = [k for k in kwargs if k not in accepted]
+    if unknown:
+        flags = ", ".join(_OPTIONS[k][0] if k in _OPTIONS else "--" + k.replace("_", "-")
+                          for k in unknown)
+        return _error(f"{flags} does not apply to '{args.kind}'", 2)
+    try:
+        scene = func(**kwargs)
+    except (ValueError, SceneError) as e:
+        return _error(f"generate {args.kind}: {e}", 2)
+    comment = f"made by: {_command(args.kind, kwargs)}"
+    if args.out is None:
+        try:
+            write_scene(scene, sys.stdout, comment=comment)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            # The reader went away (`| head`): silence the exit-time flush, as Python's
+            # documentation recommends, and report failure quietly.
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return 1
+        return 0
+    if os.path.exists(args.out) and not args.overwrite:
+        return _error(f"{args.out} exists; pass --overwrite to replace it", 1)
+    try:
+        write_scene(scene, args.out, comment=comment)
+    except OSError as e:
+        return _error(f"cannot write {args.out}: {e.strerror or e}", 1)
+    return 0
+
+
+def _error(message: str, code: int) -> int:
+    print_error(message)
+    return code
