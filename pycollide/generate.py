@@ -7,9 +7,9 @@ N s/m) by convention.
 
 * :func:`gas`      -- periodic square box at a given area fraction, Maxwellian velocities.
 * :func:`pile`     -- slightly polydisperse discs dropped into a walled box under gravity.
-* :func:`two_body` -- two discs in a head-on collision (see :func:`pycollide.analytic.two_body`).
+* :func:`two_body` -- two discs in a head-on collision (see :func:`pycollide.analysis.analytic.two_body`).
 * :func:`rest`     -- one disc oscillating in contact with the floor (see
-  :func:`pycollide.analytic.rest`).
+  :func:`pycollide.analysis.analytic.rest`).
 
 ``pycollide generate`` (:mod:`pycollide.cli.generate`) writes them as scene files.
 """
@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from .analysis import analytic
+from .core import laws
 from .scene import INTEGRATORS, Box, Contact, Scene, SceneError, Walls
 
 __all__ = ["gas", "pile", "two_body", "rest", "KINDS"]
@@ -121,7 +121,7 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
     y = (k // cols + 1.5) * a + rng.uniform(-1.0, 1.0, size=n) * jitter
     top = (rows + 1.5) * a if closed_top else math.inf
     if damping is None:
-        damping = analytic.damping_for_restitution(restitution, mass / 2.0, stiffness)
+        damping = laws.LinearSpringDashpot.damping_for_restitution(restitution, mass / 2.0, stiffness)
     walls = Walls(0.0, 0.0, box_w, top, stiffness if wall_stiffness is None else wall_stiffness)
     return Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)), masses=masses,
                  radii=radii, dt=dt, steps=steps, integrator=integrator, gravity=(0.0, -gravity),
@@ -138,7 +138,7 @@ def two_body(v: float = 1.0, radius: float = 0.5, mass: float = 1.0,
     Disc 0 starts at x < 0 with velocity (+v, 0), disc 1 at x > 0 with (-v, 0);
     their surfaces are ``gap`` apart (default ``radius``; plus the contact
     thickness), so they start apart, touch at t0 = gap / (2 v), stay in contact
-    for :func:`pycollide.analytic.contact_duration` and separate.  ``dt``
+    for the law's :meth:`~pycollide.core.laws.LinearSpringDashpot.contact_duration` and separate.  ``dt``
     defaults to 1/100 of the contact duration; ``steps`` to cover 2 t0 + the
     contact duration, so the run ends with the discs apart again (for any
     restitution > 0).  ``mass2``/``radius2`` (default: equal) make disc 1
@@ -151,8 +151,8 @@ def two_body(v: float = 1.0, radius: float = 0.5, mass: float = 1.0,
     gap = radius if gap is None else gap
     if not gap > 0:
         raise ValueError(f"gap must be > 0 so that the discs start apart, got {gap!r}")
-    m_eff = analytic.effective_mass(mass, m2)
-    duration = analytic.contact_duration(m_eff, stiffness, damping)  # rejects z >= 1
+    m_eff = laws.effective_mass(mass, m2)
+    duration = laws.LinearSpringDashpot(stiffness, damping).contact_duration(m_eff)  # rejects z >= 1
     if dt is None:
         dt = duration / 100.0
     if steps is None:
@@ -184,7 +184,7 @@ def rest(radius: float = 0.5, mass: float = 1.0, wall_stiffness: float = 1e4,
                          f"disc stays on the floor, got {amplitude!r}")
     depth = mass * gravity / wall_stiffness
     y_eq = radius - depth
-    period = analytic.rest_period(mass, wall_stiffness)
+    period = laws.LinearSpringDashpot(wall_stiffness).period(mass)
     if dt is None:
         dt = period / 200.0
     if steps is None:

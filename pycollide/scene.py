@@ -14,8 +14,10 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-INTEGRATORS = ("explicit-euler", "symplectic-euler", "velocity-verlet", "implicit-euler")
-DEFAULT_INTEGRATOR = "symplectic-euler"
+from .core import integrators
+
+INTEGRATORS = integrators.NAMES
+DEFAULT_INTEGRATOR = integrators.DEFAULT
 
 
 class SceneError(ValueError):

@@ -28,6 +28,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..core import laws
 from ..scene import Scene
 
 __all__ = [
@@ -39,53 +40,33 @@ __all__ = [
 
 # --------------------------------------------------------------------------- scalars
 
-def effective_mass(m1: float, m2: float) -> float:
-    """Reduced mass m1 m2 / (m1 + m2) [kg]; an infinite mass (fixed disc) gives the other."""
-    if math.isinf(m1):
-        return float(m2)
-    if math.isinf(m2):
-        return float(m1)
-    return m1 * m2 / (m1 + m2)
+# The facts of one contact are the contact law's (pycollide.core.laws); these
+# take the law's parameters as arguments.
+effective_mass = laws.effective_mass
 
 
 def natural_frequency(m_eff: float, stiffness: float) -> float:
     """Undamped angular frequency omega0 = sqrt(K / m_eff) [rad/s]."""
-    return math.sqrt(stiffness / m_eff)
+    return laws.LinearSpringDashpot(stiffness).natural_frequency(m_eff)
 
 
 def damping_ratio(m_eff: float, stiffness: float, damping: float) -> float:
     """z = C / (2 sqrt(K m_eff)) (dimensionless; < 1 underdamped)."""
-    return damping / (2.0 * math.sqrt(stiffness * m_eff))
-
-
-def _omega_d(m_eff: float, stiffness: float, damping: float) -> float:
-    z = damping_ratio(m_eff, stiffness, damping)
-    if z >= 1.0:
-        raise ValueError(f"damping ratio z = {z:g} >= 1: overdamped contact (never separates "
-                         "in this model); only z < 1 is supported")
-    return natural_frequency(m_eff, stiffness) * math.sqrt(1.0 - z * z)
+    return laws.LinearSpringDashpot(stiffness, damping).damping_ratio(m_eff)
 
 
 def contact_duration(m_eff: float, stiffness: float, damping: float = 0.0) -> float:
     """Duration pi / omega_d [s] of a contact that starts at zero overlap
     (pi sqrt(m_eff / K) undamped)."""
-    return math.pi / _omega_d(m_eff, stiffness, damping)
+    return laws.LinearSpringDashpot(stiffness, damping).contact_duration(m_eff)
 
 
 def restitution(m_eff: float, stiffness: float, damping: float) -> float:
     """Normal coefficient of restitution exp(-pi z / sqrt(1 - z^2)) of one contact."""
-    z = damping_ratio(m_eff, stiffness, damping)
-    _omega_d(m_eff, stiffness, damping)  # rejects z >= 1
-    return math.exp(-math.pi * z / math.sqrt(1.0 - z * z))
+    return laws.LinearSpringDashpot(stiffness, damping).restitution(m_eff)
 
 
-def damping_for_restitution(e: float, m_eff: float, stiffness: float) -> float:
-    """Damping C [N s/m] that gives restitution ``e`` (0 < e <= 1) for this pair."""
-    if not 0.0 < e <= 1.0:
-        raise ValueError(f"restitution must be in (0, 1], got {e!r}")
-    ln = math.log(e)
-    z = -ln / math.sqrt(math.pi ** 2 + ln * ln)
-    return 2.0 * z * math.sqrt(stiffness * m_eff)
+damping_for_restitution = laws.LinearSpringDashpot.damping_for_restitution
 
 
 def oscillator(u0, v0, omega0, zeta, t):
@@ -198,7 +179,7 @@ def two_body(scene: Optional[Scene] = None, t=0.0, *, positions=None, velocities
         if tc is not None:
             omega0 = natural_frequency(m_eff, k)
             z = damping_ratio(m_eff, k, damp)
-            wd = _omega_d(m_eff, k, damp)
+            wd = laws.LinearSpringDashpot(k, damp).damped_frequency(m_eff)
             a = z * omega0
             # delta = A exp(-a tau) sin(wd tau + phi) returns to 0 at wd tau + phi = pi.
             phi = math.atan2(d0, (dd0 + a * d0) / wd)
@@ -271,7 +252,7 @@ def rest_equilibrium(scene: Scene) -> np.ndarray:
 
 def rest_period(mass: float, wall_stiffness: float) -> float:
     """Undamped period 2 pi sqrt(m / K_w) [s] of a disc bouncing in contact with a wall."""
-    return 2.0 * math.pi * math.sqrt(mass / wall_stiffness)
+    return laws.LinearSpringDashpot(wall_stiffness).period(mass)
 
 
 def rest(scene: Scene, t=0.0):
@@ -293,8 +274,9 @@ def rest(scene: Scene, t=0.0):
     depth = w.ymin + r + h - y_eq                      # equilibrium overlap m g / K_w
     u0 = scene.positions[:, 1] - y_eq
     vy0 = scene.velocities[:, 1]
-    omega0 = np.sqrt(w.stiffness / m)
-    zeta = c / (2.0 * np.sqrt(w.stiffness * m))
+    wall_law = laws.LinearSpringDashpot(w.stiffness, c)
+    omega0 = wall_law.natural_frequency(m)
+    zeta = wall_law.damping_ratio(m)
     if np.any(zeta >= 1.0):
         raise ValueError("rest: overdamped wall contact (z >= 1) is not supported")
     a = zeta * omega0

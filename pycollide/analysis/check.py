@@ -52,6 +52,8 @@ from typing import Optional
 
 import numpy as np
 
+from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
+from ..core.laws import law_of
 from ..scene import INTEGRATORS, Scene, SceneError
 
 __all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", "RunGuard",
@@ -69,40 +71,14 @@ PRECISION_LIMIT = 1e-3         # ulp/2 against the smallest motion per step / ov
 CROWDED_BUCKET = 64            # discs in the fullest hash bucket
 RADIUS_RATIO = 10.0
 
-EXPLICIT = ("explicit-euler", "symplectic-euler", "velocity-verlet")
+EXPLICIT = tuple(i.name for i in INTEGRATOR_RECORDS.values() if i.explicit)
 
 
 # ----------------------------------------------------------------------------- stable steps
 
-def _one_step_matrix(integrator: str, s: float, zeta: float) -> np.ndarray:
-    """The map (x, v) -> (x', v') of one step h = s for x'' = -x - 2 zeta x' (omega = 1),
-    in the engine's order (velocity-verlet re-evaluates the damping force at v*)."""
-    c = 2.0 * zeta
-
-    def acc(x, v):  # rows of the linear map: a = -x - c v
-        return -x - c * v
-
-    # propagate the two basis vectors
-    out = np.empty((2, 2))
-    for k, (x, v) in enumerate(((1.0, 0.0), (0.0, 1.0))):
-        if integrator == "explicit-euler":
-            x1 = x + s * v
-            v1 = v + s * acc(x, v)
-        elif integrator == "symplectic-euler":
-            v1 = v + s * acc(x, v)
-            x1 = x + s * v1
-        elif integrator == "velocity-verlet":
-            vh = v + 0.5 * s * acc(x, v)
-            x1 = x + s * vh
-            v1 = vh + 0.5 * s * acc(x1, vh)
-        else:
-            raise ValueError(f"no one-step map for {integrator!r}")
-        out[:, k] = (x1, v1)
-    return out
-
-
 def _radius(integrator: str, s: float, zeta: float) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(_one_step_matrix(integrator, s, zeta)))))
+    return float(np.max(np.abs(np.linalg.eigvals(
+        INTEGRATOR_RECORDS[integrator].one_step_matrix(s, zeta)))))
 
 
 _STEP_CACHE: dict = {}
@@ -117,20 +93,12 @@ def stable_step(integrator: str, zeta: float = 0.0) -> float:
     >>> stable_step("explicit-euler")
     0.0
     """
-    if integrator == "implicit-euler":
-        return math.inf
     zeta = float(zeta)
     if zeta < 0:
         raise ValueError(f"zeta must be >= 0, got {zeta}")
-    # Jury conditions on the 2x2 one-step map (docs/check.md)
-    if integrator == "explicit-euler":
-        # det = 1 - 2 zeta s + s^2 < 1  and  4 - 4 zeta s + s^2 > 0
-        if zeta <= 1.0:
-            return 2.0 * zeta
-        return 2.0 / (zeta + math.sqrt(zeta * zeta - 1.0))
-    if integrator == "symplectic-euler":
-        # det = 1 - 2 zeta s, trace = 2 - s^2 - 2 zeta s: s^2 + 4 zeta s - 4 < 0
-        return 2.0 / (math.sqrt(1.0 + zeta * zeta) + zeta)
+    closed = INTEGRATOR_RECORDS[integrator].stable
+    if closed is not None:
+        return closed(zeta)
     key = (integrator, zeta)
     if key in _STEP_CACHE:
         return _STEP_CACHE[key]
@@ -267,11 +235,9 @@ def _floor_sig(x: float, digits: int = 2) -> float:
 
 
 def _implicit_available() -> bool:
-    try:
-        from ..core import _integrate
-    except ImportError:
-        return False
-    return "implicit-euler" in getattr(_integrate, "INTEGRATOR_CODES", {})
+    from ..core import _integrate
+
+    return "implicit-euler" in _integrate.INTEGRATOR_CODES
 
 
 def _two(values: np.ndarray, largest: bool):
@@ -319,11 +285,12 @@ class _Spring:
     contact_time: float
 
     @classmethod
-    def make(cls, name, K, m_eff, C):
-        omega = math.sqrt(K / m_eff)
-        zeta = C / (2.0 * math.sqrt(K * m_eff))
-        wd = omega * math.sqrt(1.0 - zeta * zeta) if zeta < 1.0 else omega
-        return cls(name, K, m_eff, omega, zeta, math.pi / wd)
+    def make(cls, name, law, m_eff):
+        zeta = law.damping_ratio(m_eff)
+        omega = law.natural_frequency(m_eff)
+        # an overdamped contact (zeta >= 1) gets the undamped time as its scale
+        wd = law.damped_frequency(m_eff) if zeta < 1.0 else omega
+        return cls(name, law.stiffness_k, m_eff, omega, zeta, math.pi / wd)
 
 
 def _springs(scene: Scene):
@@ -332,12 +299,10 @@ def _springs(scene: Scene):
     m = scene.masses[movable]
     nm = len(m)
     has_fixed = bool(scene.fixed.any())
-    C = scene.contact.damping if scene.contact is not None else 0.0
     pair_light = pair_heavy = wall_light = wall_heavy = None
     if nm == 0:
         return None, None, None, None
     if scene.contact is not None and (nm >= 2 or has_fixed):
-        K = scene.contact.stiffness
         a, b = _two(m, largest=False)
         A, B = _two(m, largest=True)
         light = [a * b / (a + b)] if nm >= 2 else []
@@ -345,12 +310,14 @@ def _springs(scene: Scene):
         if has_fixed:
             light.append(a)
             heavy.append(A)
-        pair_light = _Spring.make("pair", K, min(light), C)
-        pair_heavy = _Spring.make("pair", K, max(heavy), C)
+        law = law_of(scene.contact)
+        pair_light = _Spring.make("pair", law, min(light))
+        pair_heavy = _Spring.make("pair", law, max(heavy))
     if scene.walls is not None and any(math.isfinite(b) for b in scene.walls[:4]):
         Kw = scene.walls.stiffness
-        wall_light = _Spring.make("wall", Kw, float(m.min()), C)
-        wall_heavy = _Spring.make("wall", Kw, float(m.max()), C)
+        law = law_of(scene.contact, stiffness=Kw)
+        wall_light = _Spring.make("wall", law, float(m.min()))
+        wall_heavy = _Spring.make("wall", law, float(m.max()))
     return pair_light, pair_heavy, wall_light, wall_heavy
 
 
@@ -927,13 +894,7 @@ class RunGuard:
     @staticmethod
     def tolerance(integrator: str, omega_dt: float) -> float:
         """The relative energy growth (of the scale S) a stable run may show."""
-        if integrator == "explicit-euler":
-            return 1.0
-        if integrator == "implicit-euler" or omega_dt >= 2.0:
-            return 0.25
-        s = min(omega_dt, 1.9)
-        G = 1.0 / (1.0 - s / 2.0) if integrator == "symplectic-euler" else 1.0 / (1.0 - s * s / 4.0)
-        return max(0.25, 2.0 * (G - 1.0))
+        return INTEGRATOR_RECORDS[integrator].guard_tol(omega_dt)
 
     def _gravity_pe(self, positions: np.ndarray) -> float:
         if self.gn == 0:

@@ -15,7 +15,7 @@ Reference solution
       equilibrium overlap, that no other wall is in reach and that the discs
       do not interact);
     * ``two-body``: two discs with ``contact``, no gravity, walls or box,
-      moving head-on (:func:`pycollide.analytic.two_body` accepts them);
+      moving head-on (:func:`pycollide.analysis.analytic.two_body` accepts them);
     * ``ballistic``: no periodic box, and no wall or other disc comes within
       contact reach of any disc along its free-flight parabola up to T.
 
@@ -72,6 +72,7 @@ import numpy as np
 
 from . import analytic
 from .._version import __version__
+from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..scene import INTEGRATORS, Scene, SceneError
 
 STUDY_VERSION = 1
@@ -80,8 +81,6 @@ MAX_SAMPLES = 512         # sample times per run with an analytic reference
 MAX_GRID = 256            # common sample times with a numerical reference
 GRID_TOLERANCE = 0.05     # largest relative change of a requested dt to fit the common grid
 SATURATION = 0.3          # error / range of motion beyond which a run is not fitted
-NOMINAL_ORDER = {"explicit-euler": 1, "symplectic-euler": 1, "velocity-verlet": 2,
-                 "implicit-euler": 1}
 DEFAULT_DTS = 10          # dts in the default range scene.dt / 10 .. scene.dt
 EPS = np.finfo(np.float64).eps
 
@@ -1053,8 +1052,8 @@ def _report(res: StudyResult, det_notes, threshold, n_workers, per_run, png_note
         n_sat = sum(1 for r in runs if r.get("saturated"))
         if f:
             row += f"  {f['points']:3d}  {_regime_text(f)}"
-            nominal = NOMINAL_ORDER.get(name)
-            if nominal is not None and abs(f["order"] - nominal) > 0.3:
+            nominal = INTEGRATOR_RECORDS[name].order
+            if abs(f["order"] - nominal) > 0.3:
                 row += f"; differs from the method's nominal order {nominal}"
             if n_sat:
                 row += (f"; {n_sat} saturated run(s) (error > {100 * SATURATION:.0f} % of the "
@@ -1141,16 +1140,12 @@ def _plot(res: StudyResult, path: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.3), dpi=100)
-    colors = {"explicit-euler": "tab:red", "symplectic-euler": "tab:blue",
-              "velocity-verlet": "tab:green", "implicit-euler": "tab:purple"}
-    styles = {"symplectic-euler": dict(marker="s", ms=7, mfc="none"),
-              "velocity-verlet": dict(marker="o", ms=4)}
     for name, fm in res.fits.items():
         runs = [r for r in res.runs if r["integrator"] == name and r["status"] == "ok"]
         if not runs:
             continue
-        c = colors.get(name)
-        st = styles.get(name, dict(marker="o", ms=4))
+        st = dict(INTEGRATOR_RECORDS[name].plot)
+        c = st.pop("color")
         e = np.array([max(r["pos_max"], 1e-300) for r in runs])
         a1.loglog([r["wall"] for r in runs], e, "-", color=c, label=name, **st)
         label = name

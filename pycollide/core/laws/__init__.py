@@ -1,0 +1,127 @@
+"""Contact laws: the normal force between two discs (or a disc and a wall) as a
+function of the overlap delta [m] and the normal approach speed v_n [m/s].
+
+A law is two pieces with one definition each:
+
+* a C header ``pycollide/core/laws/<name>.h`` with ``static inline`` force,
+  energy and stiffness functions that every kernel calls (the force pass,
+  the energy, the implicit Jacobian);
+* a Python class here with the same formulas for arrays (for tests and
+  ``check``) and the facts derived from them: natural frequency, damping
+  ratio, contact duration, restitution.
+
+``LAWS`` maps a law's name to its class; :func:`law_of` gives the law of a
+scene's ``contact`` statement.  ARCHITECTURE.md lists the steps to add one.
+
+>>> law = LinearSpringDashpot(stiffness=1e4, damping=0.0)
+>>> round(law.contact_duration(m_eff=0.5), 6)
+0.022214
+>>> float(law.force(0.01, 0.0)), float(law.energy(0.01))
+(100.0, 0.5)
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["LinearSpringDashpot", "LAWS", "law_of", "effective_mass"]
+
+
+def effective_mass(m1: float, m2: float) -> float:
+    """Reduced mass m1 m2 / (m1 + m2) [kg]; an infinite mass (a fixed disc, a wall) gives the other."""
+    if math.isinf(m1):
+        return float(m2)
+    if math.isinf(m2):
+        return float(m1)
+    return m1 * m2 / (m1 + m2)
+
+
+class LinearSpringDashpot:
+    """F_n = K delta - C v_n while delta > 0 (``laws/linear.h``); U = K delta^2 / 2.
+
+    stiffness K [N/m] > 0, damping C [N s/m] >= 0.  The overlap obeys
+    m_eff delta'' + C delta' + K delta = 0 during a contact, a damped linear
+    oscillator: omega0 = sqrt(K / m_eff), zeta = C / (2 sqrt(K m_eff)).
+    """
+
+    name = "linear-spring-dashpot"
+    code = 0        # PYC_LAW_LINEAR in laws/linear.h
+
+    def __init__(self, stiffness: float, damping: float = 0.0):
+        self.stiffness_k = float(stiffness)
+        self.damping_c = float(damping)
+
+    # -- the law (arrays broadcast; delta <= 0 means no contact) ----------
+    def force(self, delta, vn):
+        """Normal force on the disc [N], float64 like delta; vn = (v_i - v_j) . n."""
+        delta = np.asarray(delta, dtype=np.float64)
+        return np.where(delta > 0, self.stiffness_k * delta - self.damping_c * np.asarray(vn), 0.0)
+
+    def energy(self, delta):
+        """Stored energy K delta^2 / 2 [J] of one contact, 0 out of contact."""
+        delta = np.asarray(delta, dtype=np.float64)
+        return np.where(delta > 0, 0.5 * self.stiffness_k * delta * delta, 0.0)
+
+    def stiffness(self, delta):
+        """dF/d delta [N/m]: K in contact, 0 out of it (the implicit Jacobian, check's bound)."""
+        return np.where(np.asarray(delta) > 0, self.stiffness_k, 0.0)
+
+    # -- facts of one contact of effective mass m_eff [kg] ----------------
+    # (m_eff a float or a float64 array; the result has its shape)
+    def natural_frequency(self, m_eff):
+        """Undamped angular frequency omega0 = sqrt(K / m_eff) [rad/s]."""
+        return np.sqrt(self.stiffness_k / m_eff)
+
+    def period(self, m_eff):
+        """Undamped period 2 pi sqrt(m_eff / K) [s] of a contact that never opens."""
+        return 2.0 * math.pi * np.sqrt(m_eff / self.stiffness_k)
+
+    def damping_ratio(self, m_eff):
+        """z = C / (2 sqrt(K m_eff)) (dimensionless; < 1 underdamped)."""
+        return self.damping_c / (2.0 * np.sqrt(self.stiffness_k * m_eff))
+
+    def damped_frequency(self, m_eff):
+        """omega_d = omega0 sqrt(1 - z^2) [rad/s]; ValueError when z >= 1 (overdamped:
+        the contact never separates in this model)."""
+        z = self.damping_ratio(m_eff)
+        if np.any(z >= 1.0):
+            raise ValueError(f"damping ratio z = {np.max(z):g} >= 1: overdamped contact (never "
+                             "separates in this model); only z < 1 is supported")
+        return self.natural_frequency(m_eff) * np.sqrt(1.0 - z * z)
+
+    def contact_duration(self, m_eff: float) -> float:
+        """pi / omega_d [s]: a contact that starts at zero overlap (pi sqrt(m_eff / K) undamped)."""
+        return math.pi / self.damped_frequency(m_eff)
+
+    def restitution(self, m_eff: float) -> float:
+        """Normal coefficient of restitution exp(-pi z / sqrt(1 - z^2)) of one contact."""
+        self.damped_frequency(m_eff)   # rejects z >= 1
+        z = self.damping_ratio(m_eff)
+        return math.exp(-math.pi * z / math.sqrt(1.0 - z * z))
+
+    @staticmethod
+    def damping_for_restitution(e: float, m_eff: float, stiffness: float) -> float:
+        """The damping C [N s/m] that gives restitution e (0 < e <= 1) for this contact."""
+        if not 0.0 < e <= 1.0:
+            raise ValueError(f"restitution must be in (0, 1], got {e!r}")
+        ln = math.log(e)
+        z = -ln / math.sqrt(math.pi ** 2 + ln * ln)
+        return 2.0 * z * math.sqrt(stiffness * m_eff)
+
+
+#: name -> law class; one line per law
+LAWS = {LinearSpringDashpot.name: LinearSpringDashpot}
+
+
+def law_of(contact, stiffness: Optional[float] = None):
+    """The law of a scene's ``contact`` statement (a :class:`pycollide.Contact`), with its
+    stiffness replaced by ``stiffness`` (a wall's K) when given; None without contact and
+    without a stiffness."""
+    damping = contact.damping if contact is not None else 0.0
+    if stiffness is None:
+        if contact is None:
+            return None
+        stiffness = contact.stiffness
+    return LinearSpringDashpot(stiffness, damping)
