@@ -3,6 +3,8 @@
 OpenMP is detected at build time by compiling and linking a tiny program with
 ``-fopenmp``.  Without OpenMP the extensions still build (``prange`` then runs
 serially) and the build says so; ``pycollide info`` reports which one you got.
+``PYCOLLIDE_DISABLE_OPENMP=1`` forces the serial build; ``PYCOLLIDE_NO_SIMD=1``
+builds every hand-written SSE2 loop from its scalar twin (the same bits).
 
 Floating-point flags: ``-ffp-contract=off`` stops the compiler from fusing
 multiply-adds, which could otherwise differ between a vectorised loop body and
@@ -54,6 +56,9 @@ def _compiler_supports_openmp(compiler) -> bool:
 class BuildExt(build_ext):
     def build_extensions(self):
         openmp = _compiler_supports_openmp(self.compiler)
+        no_simd = os.environ.get("PYCOLLIDE_NO_SIMD", "") in ("1", "yes", "true")
+        if no_simd:
+            print("pycollide: PYCOLLIDE_NO_SIMD: building the scalar loops only (no SSE2 intrinsics)")
         if openmp:
             print("pycollide: OpenMP found, building parallel kernels (-fopenmp)")
         else:
@@ -64,6 +69,7 @@ class BuildExt(build_ext):
             ext.extra_compile_args = ["-O3", "-ffp-contract=off", "-fno-fast-math",
                                       "-fno-math-errno", "-std=c11"]
             ext.define_macros = [("PYCOLLIDE_OPENMP", "1" if openmp else "0"),
+                                 ("PYCOLLIDE_NO_SIMD", "1" if no_simd else "0"),
                                  ("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")]
             if openmp:
                 ext.extra_compile_args.append("-fopenmp")

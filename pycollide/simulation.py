@@ -9,6 +9,7 @@ import numpy as np
 from ._version import __version__
 from .frames import CellInfo, Frame
 from .scene import Scene, SceneError
+from .core import laws
 from .core.threads import default_threads, resolve_threads
 
 
@@ -33,12 +34,14 @@ class Energy(NamedTuple):
 
 
 def build_info() -> dict:
-    """Version, whether the kernels were compiled with OpenMP, and the default thread count."""
+    """Version, whether the kernels were compiled with OpenMP and with the SSE2 loops,
+    the default thread count and the cores."""
     from .core import _buildinfo
 
     return {
         "version": __version__,
         "openmp": _buildinfo.openmp_enabled(),
+        "simd": _buildinfo.simd_enabled(),
         "threads": default_threads(),
         "cores": _buildinfo.num_procs(),
     }
@@ -92,7 +95,7 @@ class Simulation:
             scene.positions, scene.velocities, scene.masses, scene.radii, scene.fixed,
             contact=scene.contact, walls=scene.walls, periodic=scene.periodic,
             gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin,
-            reorder_every=reorder_every)
+            reorder_every=reorder_every, law=laws.law_of(scene.contact).code if scene.contact else 0)
         self._engine.set_cg(cg_tol, cg_maxiter)
         self.timestep = 0
 

@@ -1,6 +1,7 @@
 """SPEC section 6: bitwise identical results for every thread count and run."""
 import dataclasses
 import hashlib
+import os
 import platform
 
 import numpy as np
@@ -527,8 +528,21 @@ def test_screen_sse2_gives_the_scalar_bits(periodic, uniform):
                                                uniform, 1.0 + 0.05, 0.05)
     assert same
     assert 0 < c < len(idx)
-    if platform.machine() in ("x86_64", "AMD64"):
-        assert sse2                     # the SSE2 loop is the one that ran
+    assert sse2 == _sse2_expected()     # the SSE2 loop is the one that ran, where built
+
+
+def _sse2_expected() -> bool:
+    """The SSE2 loops are built on x86-64 unless the build asked for none
+    (PYCOLLIDE_NO_SIMD=1, which .ci/run also sets when it tests that build)."""
+    return (platform.machine() in ("x86_64", "AMD64")
+            and os.environ.get("PYCOLLIDE_NO_SIMD", "") not in ("1", "yes", "true"))
+
+
+def test_the_build_has_the_simd_loops_it_should():
+    from pycollide.core import _buildinfo
+
+    assert _buildinfo.simd_enabled() == _sse2_expected()
+    assert pc.build_info()["simd"] == _sse2_expected()
 
 
 def test_block_drift_at_the_box_edges_is_the_general_one():
@@ -590,8 +604,7 @@ def test_row_search_sse2_gives_the_scalar_bits(periodic, uniform):
                                                   periodic, Lx, Ly, uniform)
     assert same
     assert 20 < count < m - 20
-    if platform.machine() in ("x86_64", "AMD64"):
-        assert sse2
+    assert sse2 == _sse2_expected()
     if uniform:
         # the shortcut (one squared cutoff for all) accepts what the
         # per-entry cutoff accepts when every radius is ri

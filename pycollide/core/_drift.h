@@ -9,7 +9,7 @@
  *   - finite: |a| <= DBL_MAX for x and v (isfinite; NaN compares false);
  *   - in the box: xmin <= x < xmax (then _wrap leaves x as it is);
  *   - rebuild test: the minimum image of x - xref (pyc_min_image2,
- *     _select.h), its square dx*dx + dy*dy (pyc_norm2), and d2 <= lim2
+ *     _geometry.h), its square dx*dx + dy*dy (pyc_norm2), and d2 <= lim2
  *     (moved_too_far is its negation).
  * pyc_vv_run stops at the first disc that fails one of these, before it
  * writes anything of that disc; the caller does that disc with the scalar
@@ -25,7 +25,7 @@
 #define PYC_DRIFT_H
 #include <stdint.h>
 #include <float.h>
-#include "_select.h"
+#include "_geometry.h"
 
 typedef struct {
     int periodic;

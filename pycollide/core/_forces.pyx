@@ -21,6 +21,11 @@ cdef extern from "_select.h" nogil:
     void pyc_prefetch(const void *p)
     void pyc_prefetch_w(const void *p)
 
+cdef extern from "laws/laws.h" nogil:
+    double pyc_law_spring(int law, double K, double delta)
+    double pyc_law_dashpot(int law, double fs, double C, double vn)
+    double pyc_law_energy(int law, double K, double delta)
+
 cdef extern from "_screen.h" nogil:
     ctypedef struct pyc_screen_geom:
         int periodic
@@ -65,10 +70,10 @@ cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, do
     else:
         nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
         ny = 0.0
-    fn = K * delta
+    fn = pyc_law_spring(s.law, K, delta)
     if C != 0.0:
         vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
-        fn = (fn - C * vn) * <double>(delta > 0.0)
+        fn = pyc_law_dashpot(s.law, fn, C, vn) * <double>(delta > 0.0)
     tx[0] = fn * nx
     ty[0] = fn * ny
 
@@ -115,7 +120,7 @@ cdef inline void _wall_force(const System *s, int64_t i, double *fx, double *fy)
         if d[k] > 0.0:
             sign = 1.0 if k % 2 == 0 else -1.0
             vn = sign * s.v[2 * i + k // 2]
-            fn = s.wK * d[k] - s.C * vn
+            fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
             f = fx if k < 2 else fy
             f[0] = f[0] + sign * fn
 
@@ -144,7 +149,7 @@ cdef enum:
     GATHER_ROOM = 1024      # pair terms per block, on the stack
 
 
-cdef void _undamped_terms(double K, double *sx, double *sy, const double *s2,
+cdef void _undamped_terms(int law, double K, double *sx, double *sy, const double *s2,
                           const double *sr, double reach0, int64_t c) noexcept nogil:
     """_pair_term with C == 0 for c pairs at once: (sx, sy) = x_i - x_j in,
     the force on i out; s2 their squares, sr the reaches.  The same
@@ -161,7 +166,7 @@ cdef void _undamped_terms(double K, double *sx, double *sy, const double *s2,
             delta = reach0 - d
             delta = delta if delta > 0.0 else 0.0
             inv = 1.0 / d
-            fn = K * delta
+            fn = pyc_law_spring(law, K, delta)
             sx[t] = fn * (sx[t] * inv)
             sy[t] = fn * (sy[t] * inv)
         return
@@ -172,7 +177,7 @@ cdef void _undamped_terms(double K, double *sx, double *sy, const double *s2,
         # as a select the vectoriser knows
         delta = delta if delta > 0.0 else 0.0
         inv = 1.0 / d
-        fn = K * delta
+        fn = pyc_law_spring(law, K, delta)
         sx[t] = fn * (sx[t] * inv)
         sy[t] = fn * (sy[t] * inv)
 
@@ -253,7 +258,7 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     # the terms, into sx, sy
     if C == 0.0:
         # (coincident centres, where it divided by zero, are redone below)
-        _undamped_terms(K, sx, sy, s2, NULL if ur else sr, reach0, c)
+        _undamped_terms(s.law, K, sx, sy, s2, NULL if ur else sr, reach0, c)
     else:
         for t in range(c):
             i = ci[t]
@@ -380,7 +385,7 @@ cdef inline double _wall_energy(const System *s, int64_t i, double *maxov) noexc
     wall_overlaps(s, i, d)
     for k in range(4):
         if d[k] > 0.0:
-            e = e + 0.5 * s.wK * d[k] * d[k]
+            e = e + pyc_law_energy(s.law, s.wK, d[k])
             if d[k] > maxov[0]:
                 maxov[0] = d[k]
     return e
@@ -398,7 +403,7 @@ cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, d
             delta = pair_overlap(s, i, j, &nx, &ny)
             if delta > 0.0:
                 # each side carries half of the pair's K delta^2 / 2
-                e = e + 0.25 * s.K * delta * delta
+                e = e + 0.5 * pyc_law_energy(s.law, s.K, delta)
                 if s.ids[j] > s.ids[i]:
                     cnt += 1
                 if delta > mo:

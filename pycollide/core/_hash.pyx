@@ -33,8 +33,6 @@ cdef extern from "_select.h" nogil:
     void pyc_prefetch_w(const void *p)
 
 cdef extern from "_rowscan.h" nogil:
-    int pyc_entry_size()
-    double pyc_cutoff2(double ri, double rj, double H, double extra)
     int64_t pyc_run_cutoff(const void *entries, int64_t k0, int64_t k1, int64_t i, double xi,
                            double yi, double ri, double H, double extra, int periodic,
                            double Lx, double Ly, int uniform, double cut2, int32_t *out,
@@ -59,13 +57,9 @@ cdef enum:
 import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
-from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, min_image,
+from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, cutoff2, min_image,
                        moved_too_far, rebuild_lim2, PYC_OK, PYC_ENOMEM, PYC_EXTENT,
                        PYC_NONFINITE, PREFETCH_MIN)
-
-# _rowscan.h reads the packed entries through a C struct of its own
-if sizeof(Entry) != pyc_entry_size() or <size_t>&(<Entry*>NULL).j != 24:
-    raise ImportError("pycollide._hash: Entry and _rowscan.h's pyc_entry differ in layout")
 
 # Cells are (1 + CELL_MARGIN) larger than the reach, plus a term that grows with
 # the extent, so that rounding in (x - origin) / side can never put two touching
@@ -689,7 +683,7 @@ cdef inline int _accept(const Entry *e, int64_t i, double xi, double yi, double 
     without early exits, as comparisons turned into integers, so that it
     compiles without a branch (accepting is a coin toss to the predictor)."""
     cdef int64_t j = e.j
-    cdef double dx, dy, d2, reach, cut
+    cdef double dx, dy, d2, reach
     cdef int ok
     dx = xi - e.x
     dy = yi - e.y
@@ -701,8 +695,7 @@ cdef inline int _accept(const Entry *e, int64_t i, double xi, double yi, double 
     if mode == MODE_EXACT:
         ok = sqrt(d2) < reach
     else:
-        cut = (reach + extra) * (1.0 + 1e-12)
-        ok = d2 <= cut * cut
+        ok = d2 <= cutoff2(ri, e.r, H, extra)
     ok = ok & (j != i)
     if half:
         ok = ok & (j > i)
@@ -858,7 +851,7 @@ cdef inline int64_t _search_row_linear(const Grid *g, const double *x, const dou
     the same candidates (in another order: rows are sorted afterwards), with
     the 3x3 block read as at most six runs of buckets and nothing else
     tested; each run by pyc_run_cutoff (_rowscan.h: SSE2, _accept's bits).
-    uniform: every radius is the same, and cut2 = pyc_cutoff2(r0, r0, H,
+    uniform: every radius is the same, and cut2 = cutoff2(r0, r0, H,
     extra) is every pair's squared cutoff.  A run that might not fit in room goes to _search_row, which
     honours room and returns the full count."""
     cdef const Hash *h = &g.lev[0]
@@ -1080,7 +1073,7 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
     # no fixed disc: no test for pairs of them
     cdef const unsigned char *fixed = s.fixed if s.nmovable < s.n else NULL
     cdef int fast = _row_fast_ok(g, fixed) and not s.general
-    cdef double cut2 = pyc_cutoff2(s.r0, s.r0, s.H, nl.skin) if s.uniform_r else 0.0
+    cdef double cut2 = cutoff2(s.r0, s.r0, s.H, nl.skin) if s.uniform_r else 0.0
     for i in range(lo, hi):
         if in_region:
             out = reg + used
@@ -1566,7 +1559,7 @@ def rowscan_paths_agree(const double[::1] ex, const double[::1] ey, const double
         ent[k].y = ey[k]
         ent[k].r = er[k]
         ent[k].j = ej[k]
-    cdef double cut2 = pyc_cutoff2(ri, ri, H, extra)
+    cdef double cut2 = cutoff2(ri, ri, H, extra)
     c1 = pyc_run_cutoff(ent, 0, m, i, xi, yi, ri, H, extra, periodic, Lx, Ly, uniform, cut2,
                         &out[0], 0)
     c2 = pyc_run_cutoff_scalar(ent, 0, m, i, xi, yi, ri, H, extra, periodic, Lx, Ly, uniform,

@@ -24,6 +24,9 @@ from libc.math cimport sqrt
 from libc.stdint cimport int32_t, int64_t
 from libc.string cimport memset
 
+cdef extern from "laws/laws.h" nogil:
+    double pyc_law_stiffness(int law, double K, double delta)
+
 cdef extern from "_mem.h" nogil:
     # malloc / realloc / free: big buffers mapped with advice for transparent huge pages
     void *pyc_malloc(size_t nbytes)
@@ -224,10 +227,12 @@ cdef int implicit_euler_step(System *s, NList *nl, ImplicitWork *w, double h,
     else:
         # no contacts: an empty neighbour structure (rows all empty)
         pass
-    ck = h * s.C + h * h * s.K
-    cw = h * s.C + h * h * s.wK
-    kk = s.K
-    kw = s.wK
+    # the law's stiffness dF/d delta, the same for every contact of the linear
+    # law (a law whose stiffness depends on delta needs it per contact here)
+    kk = pyc_law_stiffness(s.law, s.K, 0.0)
+    kw = pyc_law_stiffness(s.law, s.wK, 0.0)
+    ck = h * s.C + h * h * kk
+    cw = h * s.C + h * h * kw
     for i in prange(n, nogil=True, num_threads=nt, schedule='static'):
         _normals(s, nl, w, i)
     for i in prange(n, nogil=True, num_threads=nt, schedule='static'):

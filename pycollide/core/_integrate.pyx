@@ -438,7 +438,8 @@ cdef class Engine:
             implicit_free(&self.iw)
 
     def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
-                 periodic=None, gravity=None, int nthreads=1, skin=None, int reorder_every=8):
+                 periodic=None, gravity=None, int nthreads=1, skin=None, int reorder_every=8,
+                 int law=0):
         cdef int64_t n = len(positions)
         check_particle_count(n)
         self.x = np.array(positions, dtype=np.float64, order="C").reshape(n, 2)
@@ -511,6 +512,7 @@ cdef class Engine:
         s.uniform_m = n > 0 and bool(np.all(self._invm == self._invm[0])) and self._invm[0] > 0
         s.invm0 = float(self._invm[0]) if s.uniform_m else 0.0
         s.has_contact = contact is not None
+        s.law = law      # the contact law's code (core.laws; laws/laws.h)
         s.K, s.C, s.H = (float(contact[0]), float(contact[1]), float(contact[2])) if contact else (0.0, 0.0, 0.0)
         s.has_walls = walls is not None
         if walls is not None:

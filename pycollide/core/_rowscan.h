@@ -1,9 +1,9 @@
 /* The row search's inner loop (_hash._run_cutoff, MODE_CUTOFF, not half, no
  * fixed discs) with SSE2: for the packed hash entries k0..k1-1, write each
  * candidate's index to out[cnt] and count it when it is within the cutoff,
- * (d^2 <= cut^2, cut = ((r_i + r_j) + H + extra) * (1 + 1e-12)), and is not
+ * (d^2 <= pyc_cutoff2, _geometry.h), and is not
  * i itself.  The entry's x and y are the two lanes of one register; the
- * minimum image is pyc_min_image2 (_select.h: the same bits as min_image);
+ * minimum image is pyc_min_image2 (_geometry.h: the same bits as min_image);
  * when every radius is r0, cut^2 is computed once (the same bits: r_i + r_j
  * is r0 + r0 for every pair).  Without SSE2, the scalar loop
  * (pyc_run_cutoff_scalar).
@@ -16,20 +16,7 @@
 #ifndef PYC_ROWSCAN_H
 #define PYC_ROWSCAN_H
 #include <stdint.h>
-#include "_select.h"
-
-typedef struct {
-    double x, y, r;
-    int32_t j, pad;
-} pyc_entry;
-
-/* the layout of _system.Entry (checked at import by _hash: pyc_entry_size) */
-static inline int pyc_entry_size(void) { return (int)sizeof(pyc_entry); }
-
-static inline double pyc_cutoff2(double ri, double rj, double H, double extra) {
-    double cut = (ri + rj + H + extra) * (1.0 + 1e-12);
-    return cut * cut;
-}
+#include "_geometry.h"
 
 /* _accept's MODE_CUTOFF test, one entry at a time (builds without SSE2;
  * and the tests' reference for the SSE2 loop: _hash.rowscan_paths_agree) */

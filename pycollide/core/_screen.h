@@ -9,7 +9,7 @@
  * scalar of its own; with SSE2 the pair's x and y go through one packed
  * subtract, one packed minimum image without a branch and one packed square.
  * Each lane does the scalar code's own operations, so the bits are the same:
- *   - minimum image: pyc_min_image2 (_select.h);
+ *   - minimum image: pyc_min_image2 (_geometry.h);
  *   - d^2 = dx*dx + dy*dy: the two lanes' squares, added once (pyc_norm2).
  * pyc_screen_scalar is the same loop without SSE2 (builds for other
  * targets); pyc_screen_paths_differ checks that the two agree bitwise (the
@@ -25,7 +25,7 @@
 #define PYC_SCREEN_H
 #include <stdint.h>
 #include <string.h>
-#include "_select.h"
+#include "_geometry.h"
 
 typedef struct {
     int periodic;
@@ -46,9 +46,6 @@ static inline pyc_screen_geom pyc_screen_geom_make(int periodic, double Lx, doub
     g.H = H;
     return g;
 }
-
-/* may_touch(d2, reach) of _system.pxd: d2 <= reach * reach * (1 + 1e-14) */
-#define PYC_TOUCH_MARGIN (1.0 + 1e-14)
 
 static inline int64_t pyc_screen_scalar(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
@@ -76,7 +73,7 @@ static inline int64_t pyc_screen_scalar(
         sy[c] = dy;
         s2[c] = d2;
         if (!g->uniform) sr[c] = reach;
-        c += d2 <= reach * reach * PYC_TOUCH_MARGIN;
+        c += pyc_may_touch(d2, reach);
     }
     return c;
 }

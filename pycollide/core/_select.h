@@ -6,11 +6,17 @@
 #ifndef PYC_SELECT_H
 #define PYC_SELECT_H
 /* PYC_SSE2: SSE2 intrinsics, and doubles computed in SSE registers.  The
- * SSE2 loops (here, _screen.h, _rowscan.h, _drift.h) give the bits of the
+ * SSE2 loops (here, _geometry.h, _screen.h, _rowscan.h, _drift.h) give the bits of the
  * scalar code only when the scalar code rounds every operation to double as
  * well: always on x86-64; on 32-bit x86 only with -mfpmath=sse
  * (__SSE2_MATH__), not with the x87 unit's extended precision. */
-#if defined(__SSE2__) && (defined(__x86_64__) || defined(__SSE2_MATH__))
+/* PYCOLLIDE_NO_SIMD=1 (setup.py, from the environment variable of that name)
+ * builds every loop from its scalar twin: CI runs the kernel tests on that
+ * build too, so each scalar path runs. */
+#ifndef PYCOLLIDE_NO_SIMD
+#define PYCOLLIDE_NO_SIMD 0
+#endif
+#if defined(__SSE2__) && (defined(__x86_64__) || defined(__SSE2_MATH__)) && !PYCOLLIDE_NO_SIMD
 #define PYC_SSE2 1
 #else
 #define PYC_SSE2 0
@@ -43,49 +49,6 @@ static inline double pyc_select_keep(double a, int keep) {
     c.d = a;
     c.u &= -(unsigned long long)(keep != 0);
     return c.d;
-}
-#endif
-
-/* _system.min_image, for the scalar C loops (_screen.h, _rowscan.h) */
-static inline double pyc_min_image1(double d, double L) {
-    if (d > 0.5 * L) return d - L;
-    if (d < -0.5 * L) return d + L;
-    return d;
-}
-
-/* The minimum image of a separation's x and y at once, for the SSE2 loops
- * (_screen.h, _rowscan.h, _drift.h): lane 0 is x, lane 1 is y.  The same
- * bits as min_image in each lane:
- *   d - (L & [d > L/2]) - (-L & [d < -L/2]).
- * A mask that is off subtracts +0.0, which leaves every d as it is (-0.0
- * too, and NaN); one that is on subtracts L, or -L (d - (-L) == d + L
- * exactly).  At most one is on, and both come from the same d, as
- * min_image's two tests do.  (Adding L & [d < -L/2] instead would turn a
- * -0.0 into +0.0.)  hL = 0.5 * L and nhL = -(0.5 * L), as min_image
- * computes them. */
-#if PYC_SSE2
-typedef struct { __m128d L, hL, nL, nhL; } pyc_box2;
-
-static inline pyc_box2 pyc_box2_make(double Lx, double Ly) {
-    pyc_box2 b;
-    b.L = _mm_set_pd(Ly, Lx);
-    b.hL = _mm_set_pd(0.5 * Ly, 0.5 * Lx);
-    b.nL = _mm_set_pd(-Ly, -Lx);
-    b.nhL = _mm_set_pd(-0.5 * Ly, -0.5 * Lx);
-    return b;
-}
-
-static inline __m128d pyc_min_image2(__m128d d, pyc_box2 b) {
-    __m128d up = _mm_cmpgt_pd(d, b.hL);
-    __m128d dn = _mm_cmplt_pd(d, b.nhL);
-    d = _mm_sub_pd(d, _mm_and_pd(up, b.L));
-    return _mm_sub_pd(d, _mm_and_pd(dn, b.nL));
-}
-
-/* dx * dx + dy * dy of the two lanes */
-static inline double pyc_norm2(__m128d d) {
-    __m128d sq = _mm_mul_pd(d, d);
-    return _mm_cvtsd_f64(_mm_add_sd(sq, _mm_unpackhi_pd(sq, sq)));
 }
 #endif
 

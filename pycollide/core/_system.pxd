@@ -1,5 +1,6 @@
 # Plain C structs shared by the kernel modules, and the small inline helpers
-# (minimum image, cell hash) that every inner loop needs.  Arrays are raw
+# (cell hash, kicks, overlaps) that every inner loop needs; the geometry
+# (minimum image, margins, list cutoff, entry layout) is _geometry.h's.  Arrays are raw
 # pointers into buffers owned by Python objects (numpy arrays) or allocated
 # (pyc_malloc, _mem.h) by the owning cdef class; the kernels never allocate
 # per step.
@@ -36,8 +37,10 @@ ctypedef struct System:
     int64_t *img            # (n, 2) periodic images crossed (unwrapped x = x + img * L)
     int nlev                # number of levels (1: one hash for everyone)
     int nthreads
-    # contact (particle-particle)
+    # contact (particle-particle): the law (laws/laws.h: PYC_LAW_*), its K and C
+    # (walls: wK and C), the thickness H
     int has_contact
+    int law
     double K, C, H
     # walls; a side at +-inf has no wall
     int has_walls
@@ -57,14 +60,17 @@ ctypedef struct System:
     int general             # 1: none of the specialised paths (tests compare the two)
 
 
-ctypedef struct Entry:
-    # one hashed disc, packed so that a candidate costs half a cache line, not
-    # four lines of x, r and the index.  Its cell is not stored: the alias test
-    # of a Teschner table recomputes it from x, y with the formula that hashed
-    # it (the same bits), and a row-major table has no aliases.
-    double x, y, r
-    int32_t j               # global (memory) index of the disc
-    int32_t pad
+cdef extern from "_geometry.h" nogil:
+    # one hashed disc (_geometry.h's pyc_entry: the C loops read the same struct)
+    ctypedef struct Entry "pyc_entry":
+        double x, y, r
+        int32_t j               # global (memory) index of the disc
+        int32_t pad
+    # the minimum image, the contact pre-test and the list cutoff: one
+    # definition each, in _geometry.h, for the Cython and the C loops
+    double min_image "pyc_min_image1"(double d, double L)
+    int may_touch "pyc_may_touch"(double d2, double reach)
+    double cutoff2 "pyc_cutoff2"(double ri, double rj, double H, double extra)
 
 
 ctypedef struct Hash:
@@ -218,19 +224,6 @@ cdef inline uint64_t cell_hash(int64_t cx, int64_t cy, uint64_t mask, int bshift
     return (slot << (2 * bshift)) | <uint64_t>((cx & bm) | ((cy & bm) << bshift))
 
 
-cdef inline double min_image(double d, double L) noexcept nogil:
-    # Minimum image of a separation |d| < 1.5 L (positions are wrapped into the
-    # box, so every difference is < L).  Comparisons, not d - L*rint(d/L): no
-    # division in the innermost loops.  Antisymmetric bitwise (-(d - L) ==
-    # -d + L), so F_ij = -F_ji holds across the seam; at |d| == L/2 exactly the
-    # separation is kept, as rint's round-half-even would.
-    if d > 0.5 * L:
-        return d - L
-    if d < -0.5 * L:
-        return d + L
-    return d
-
-
 cdef inline void kick_velocity(const System *s, int64_t i, double dt, double vx0, double vy0,
                                double *vx, double *vy) noexcept nogil:
     """(vx0, vy0) + dt * f_i / m_i, as every integrator and check computes a
@@ -258,12 +251,6 @@ cdef inline int moved_too_far(const double *x, const double *xref, int64_t i, do
         dy = min_image(dy, Ly)
     # "not <=" so that a NaN position also forces a rebuild (which reports it)
     return not (dx * dx + dy * dy <= lim2)
-
-
-cdef inline int may_touch(double d2, double reach) noexcept nogil:
-    """The cheap pre-test of contact: d^2 within reach^2 and a margin, a
-    superset of d < reach (the exact test) that needs no sqrt.  NaN: 0."""
-    return d2 <= reach * reach * (1.0 + 1e-14)
 
 
 cdef inline double pair_overlap(const System *s, int64_t i, int64_t j,
