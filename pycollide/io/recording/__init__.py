@@ -121,7 +121,7 @@ from typing import Iterable, Optional, Union
 
 import numpy as np
 
-from ..frames import Frame
+from ...frames import Frame
 
 OVERLAYS = ("cells", "contacts", "velocities")
 
