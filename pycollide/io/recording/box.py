@@ -1,0 +1,62 @@
+"""The scene's box as the 2-D view shows it: its extent and its outline (world units)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def scene_extent(scene):
+    """``((x0, y0), (x1, y1))``, world units: the corners of what the 2-D view shows.
+
+    The periodic box; else the bounding box of the initial discs, each side
+    replaced by the wall where that side has one.
+    """
+    if scene.n:
+        r = scene.radii[:, None]
+        plo = (scene.positions - r).min(axis=0)
+        phi = (scene.positions + r).max(axis=0)
+    else:
+        plo, phi = np.zeros(2), np.ones(2)
+    if scene.periodic is not None:
+        b = scene.periodic
+        return (b.xmin, b.ymin), (b.xmax, b.ymax)
+    lo = [float(plo[0]), float(plo[1])]
+    hi = [float(phi[0]), float(phi[1])]
+    if scene.walls is not None:
+        w = scene.walls
+        for k, v in enumerate((w.xmin, w.ymin)):
+            if np.isfinite(v):
+                lo[k] = float(v)
+        for k, v in enumerate((w.xmax, w.ymax)):
+            if np.isfinite(v):
+                hi[k] = float(v)
+    return (lo[0], lo[1]), (hi[0], hi[1])
+
+
+def box_outline(scene):
+    """The box's line strips, world units, and whether the box is periodic; None in open space.
+
+    A periodic box is one closed strip.  Walls are one 2-point strip per side
+    that has one (an ``inf`` side has none); each spans the extent plus 5 %
+    beyond an open side, so it reaches past the discs where nothing closes the box.
+    """
+    if scene.periodic is not None:
+        b = scene.periodic
+        return [[(b.xmin, b.ymin), (b.xmax, b.ymin), (b.xmax, b.ymax), (b.xmin, b.ymax),
+                 (b.xmin, b.ymin)]], True
+    if scene.walls is None:
+        return None
+    w = scene.walls
+    (x0, y0), (x1, y1) = scene_extent(scene)
+    m = 0.05 * max(x1 - x0, y1 - y0, 1e-12)
+    xs = (w.xmin if np.isfinite(w.xmin) else x0 - m, w.xmax if np.isfinite(w.xmax) else x1 + m)
+    ys = (w.ymin if np.isfinite(w.ymin) else y0 - m, w.ymax if np.isfinite(w.ymax) else y1 + m)
+    strips = []
+    if np.isfinite(w.xmin):
+        strips.append([(w.xmin, ys[0]), (w.xmin, ys[1])])
+    if np.isfinite(w.xmax):
+        strips.append([(w.xmax, ys[0]), (w.xmax, ys[1])])
+    if np.isfinite(w.ymin):
+        strips.append([(xs[0], w.ymin), (xs[1], w.ymin)])
+    if np.isfinite(w.ymax):
+        strips.append([(xs[0], w.ymax), (xs[1], w.ymax)])
+    return strips, False

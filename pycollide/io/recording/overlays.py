@@ -1,0 +1,121 @@
+"""The optional overlays: hash cells, contacts and velocity arrows.
+
+Each turns a :class:`~pycollide.frames.Frame`'s data into the arrays of one
+Rerun archetype (``world/cells``: Boxes2D, ``world/contacts``: LineStrips2D,
+``world/velocities``: Arrows2D); the components that never change (colours,
+line widths, draw order) are logged once, by :func:`log_overlay_styles`.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Optional, Union
+
+import numpy as np
+
+from .colours import ARROW_COLOR, CELL_RGBA, CONTACT_COLOR, ui_points
+
+OVERLAYS = ("cells", "contacts", "velocities")
+
+
+def parse_overlays(text: Union[str, Iterable[str], None]) -> frozenset:
+    """``"cells,contacts"`` -> ``frozenset({"cells", "contacts"})``.
+
+    Accepts ``None`` or ``""`` (no overlay), ``"all"``, a comma-separated list
+    (spaces ignored) or an iterable of names.  An unknown name raises
+    :class:`ValueError` naming it and the valid ones.
+    """
+    if text is None:
+        return frozenset()
+    items = text.split(",") if isinstance(text, str) else list(text)
+    names = [str(s).strip() for s in items]
+    names = [s for s in names if s]
+    if names == ["all"]:
+        return frozenset(OVERLAYS)
+    bad = [s for s in names if s not in OVERLAYS]
+    if bad:
+        raise ValueError(f"unknown overlay {bad[0]!r}; expected a comma-separated list of "
+                         f"{', '.join(OVERLAYS)} (or 'all')")
+    return frozenset(names)
+
+
+def arrow_tau(moving_radii: np.ndarray, v_ref: float) -> float:
+    """Seconds: ``2 * median(radius) / v_ref``, so a disc at ``v_ref`` gets an arrow one
+    (median) diameter long; 0 with no moving disc.  ``moving_radii`` float64 (n,), world units."""
+    return (2.0 * float(np.median(moving_radii)) / v_ref) if moving_radii.size else 0.0
+
+
+def velocity_arrows(v: np.ndarray, tau: float) -> np.ndarray:
+    """float32 (n, 2): the arrows ``v * tau`` (world units) of float64 (n, 2) velocities."""
+    return (v * tau).astype(np.float32)
+
+
+def contact_segments(pos: np.ndarray, pairs: Optional[np.ndarray],
+                     period: Optional[np.ndarray]) -> np.ndarray:
+    """float32 (P, 2, 2): segment end points ``x_i -> x_i + d_ij`` of the touching pairs.
+
+    pos     float64 (N, 2) positions, world units
+    pairs   int (P, 2) touching pairs ``i < j``, or None (no segment)
+    period  float64 (2,) periodic box lengths, or None: ``d_ij`` is then the plain
+            difference, else its minimum image (a pair across the boundary sticks out)
+    """
+    if pairs is None or len(pairs) == 0:
+        return np.zeros((0, 2, 2), np.float32)
+    pairs = np.asarray(pairs).reshape(-1, 2)
+    a = pos.take(pairs[:, 0], axis=0)
+    d = pos.take(pairs[:, 1], axis=0)
+    d -= a
+    if period is not None:
+        d -= period * np.rint(d / period)
+    seg = np.empty((len(pairs), 2, 2), np.float32)
+    seg[:, 0] = a
+    d += a
+    seg[:, 1] = d
+    return seg
+
+
+def cell_boxes(info):
+    """``(centers, half_sizes, colours)`` of the occupied cells of a :class:`~pycollide.frames.CellInfo`.
+
+    centers, half_sizes  float32 (C, 2), world units
+    colours              uint32 (C,) packed RGBA: slate, red for an aliased cell
+    ``info`` None gives C = 0.
+    """
+    if info is None:
+        z = np.zeros((0, 2), np.float32)
+        return z, z, np.zeros(0, np.uint32)
+    cells = np.asarray(info.cells, np.int64).reshape(-1, 2)
+    if hasattr(info, "sizes"):        # per-cell sides (cells of several radius classes)
+        sizes = np.asarray(info.sizes(), np.float64).reshape(-1, 2)
+        corners = np.asarray(info.corners(), np.float64).reshape(-1, 2)
+    else:
+        sizes = np.broadcast_to(np.asarray(info.size, np.float64), cells.shape)
+        corners = np.asarray(info.origin, np.float64) + cells * sizes
+    half = 0.5 * sizes
+    centers = (corners + half).astype(np.float32)
+    colors = CELL_RGBA[np.asarray(info.aliased, bool).astype(np.intp)]
+    # Boxes2D draws as many boxes as it has half sizes: one per cell, not one splatted
+    return centers, np.ascontiguousarray(half, np.float32), colors
+
+
+def log_overlay_styles(rr, stream, overlays) -> None:
+    """Log (static) the unchanging components of each overlay in ``overlays``."""
+    if "cells" in overlays:
+        stream.log("world/cells", rr.Boxes2D.from_fields(radii=ui_points(0.5), draw_order=40.0),
+                   static=True)
+    if "contacts" in overlays:
+        stream.log("world/contacts", rr.LineStrips2D.from_fields(
+            colors=[CONTACT_COLOR], radii=ui_points(1.0), draw_order=50.0), static=True)
+    if "velocities" in overlays:
+        stream.log("world/velocities", rr.Arrows2D.from_fields(colors=[ARROW_COLOR], draw_order=45.0),
+                   static=True)
+
+
+def legend_lines(overlays, tau: float) -> list:
+    """The legend's sentences (markdown) for the overlays in ``overlays``; ``tau`` in seconds."""
+    lines = []
+    if "cells" in overlays:
+        lines.append("cells: slate outlines; aliased (shared hash bucket): red.")
+    if "contacts" in overlays:
+        lines.append("contacts: white segments between touching discs.")
+    if "velocities" in overlays:
+        lines.append(f"arrows (pink): v * {tau:.4g} s (a disc at v_ref gets one diameter).")
+    return lines
