@@ -10,10 +10,10 @@ import numpy as np
 from ...frames import Frame
 from .arrow import ArrowComponents
 from .batching import SERIES, ColumnBatcher, FrameLogger, FrameRecord
+from .blueprint import default_blueprint
 from .box import box_outline
 from .colours import (FIXED_COLOR, PERIODIC_COLOR, SERIES_COLORS, WALL_COLOR, SpeedColours,
                       reference_speed, ui_points)
-from .blueprint import default_blueprint
 from .connect import check_listening, connect_url
 from .overlays import (arrow_tau, cell_boxes, contact_segments, legend_lines,
                        log_overlay_styles, parse_overlays, velocity_arrows)
