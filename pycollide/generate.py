@@ -98,7 +98,7 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
     spacing above the top row); ``width`` defaults to ceil(sqrt(n)) columns.
 
     Contact damping C defaults to the value giving ``restitution`` for two discs
-    of mass ``mass`` (the walls use the same C, SPEC section 2); the wall
+    of mass ``mass`` (the walls use the same C, docs/format.md section 2); the wall
     stiffness defaults to ``stiffness``.
     """
     n = _count(n)

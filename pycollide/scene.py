@@ -1,4 +1,4 @@
-"""Scene data model (SPEC section 1 and 2).
+"""Scene data model (docs/format.md sections 1 and 2).
 
 A :class:`Scene` is everything a run needs: the particles and the forces the
 scene names.  Anything the scene does not name is ``None`` and none of its code
@@ -155,7 +155,7 @@ class Scene:
 
 
 def validate(scene: Scene, where=None) -> None:
-    """Check a scene against SPEC section 1; raise :class:`SceneError`.
+    """Check a scene against docs/format.md section 1; raise :class:`SceneError`.
 
     ``where(topic, index=None)`` maps a failing item to ``(path, line)`` so the
     file reader can point at the offending line; topics are ``"dt"``,

@@ -66,7 +66,7 @@ class Simulation:
     ``cg_tol`` / ``cg_maxiter``: relative residual and iteration cap of the
     conjugate-gradient solve of ``implicit-euler`` (see :meth:`cg_stats`).
 
-    One step, in order (``integrator`` as SPEC section 2; see
+    One step, in order (``integrator`` as docs/format.md section 2; see
     ``pycollide.core._integrate`` for the exact formulas):
 
     1. if the forces are stale: check the neighbour list (rebuild from the
@@ -170,7 +170,7 @@ class Simulation:
 
     # -- observables -----------------------------------------------------
     def energy(self) -> Energy:
-        """Energies of the current state (SPEC section 2), summed in a fixed order."""
+        """Energies of the current state (docs/format.md section 2), summed in a fixed order."""
         ek, ep, nc, mo = self._engine.energy()
         return Energy(ek, ep, ek + ep, nc, mo)
 

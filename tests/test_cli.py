@@ -1,4 +1,4 @@
-"""The command line as a user runs it (SPEC sections 3 and 4)."""
+"""The command line as a user runs it (docs/format.md sections 3 and 4)."""
 import os
 import signal
 import subprocess

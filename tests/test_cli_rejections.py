@@ -1,6 +1,6 @@
 """``pycollide simulate BAD --out OUT.h5`` refuses every bad scene of test_scene.BAD_SCENES.
 
-SPEC section 1: rejected before any simulation or output starts, with one message naming
+docs/format.md section 1: rejected before any simulation or output starts, with one message naming
 the file, the line and what was expected, a non-zero exit status, and nothing written.
 The CLI prints ``pycollide: error: PATH:LINE: message`` on stderr and exits 2.
 """

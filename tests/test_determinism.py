@@ -1,4 +1,4 @@
-"""SPEC section 6: bitwise identical results for every thread count and run."""
+"""docs/format.md section 6: bitwise identical results for every thread count and run."""
 import dataclasses
 import hashlib
 import platform

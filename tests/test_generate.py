@@ -1,6 +1,6 @@
 """Scene generators (pycollide.generate) and analytic solutions (pycollide.analysis.analytic).
 
-The analytic solutions are checked against the SPEC section 2 force law itself:
+The analytic solutions are checked against the docs/format.md section 2 force law itself:
 finite differences of x(t) give v(t), of v(t) give F/m, energy is conserved
 without damping, and an independent ODE integration (scipy) agrees.
 """
@@ -166,7 +166,7 @@ def test_two_body_analytic_obeys_force_law(kw):
     # momentum is conserved always
     p = (m[:, None] * vel).sum(axis=1)
     np.testing.assert_allclose(p - p[0], 0.0, atol=1e-12)
-    # v = dx/dt and m a = F (SPEC section 2), by central differences
+    # v = dx/dt and m a = F (docs/format.md section 2), by central differences
     dt = t[1] - t[0]
     x1, v1 = pos[1:-1], vel[1:-1]
     n = x1[:, 0] - x1[:, 1]
@@ -316,7 +316,7 @@ def test_rest_stays_in_contact_and_oscillates(kw):
     assert overlap[0] > 0 and overlap.min() > 0                 # never leaves the floor
     assert np.all(pos[:, 0, 0] == 0.0) and not vel[:, 0, 0].any()
     c = s.contact.damping if s.contact else 0.0
-    # m y'' = -m g + K delta - C v (SPEC section 2, floor normal +y)
+    # m y'' = -m g + K delta - C v (docs/format.md section 2, floor normal +y)
     dt = t[1] - t[0]
     acc = (vel[2:, 0, 1] - vel[:-2, 0, 1]) / (2 * dt)
     force = -m * g + k * overlap[1:-1] - c * vel[1:-1, 0, 1]

@@ -1,4 +1,4 @@
-"""Physics against analytic solutions (SPEC section 2)."""
+"""Physics against analytic solutions (docs/format.md section 2)."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""Scene file format (SPEC section 1): every rejection, with its line number, and exact round trips.
+"""Scene file format (docs/format.md §1): every rejection, with its line number, and exact round trips.
 
 Run: PYTHONPATH=. python -m pytest tests/test_scene.py -q
 ``BAD_SCENES`` is also used by test_cli_rejections.py.

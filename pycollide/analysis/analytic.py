@@ -1,4 +1,4 @@
-"""Closed-form solutions of the SPEC section 2 model, for tests and convergence studies.
+"""Closed-form solutions of the docs/format.md section 2 model, for tests and convergence studies.
 
 All quantities in the scene's units (SI in the examples: m, s, kg, N/m, N s/m).
 

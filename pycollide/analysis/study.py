@@ -32,7 +32,7 @@ Error measures (position differences use the minimum image in a periodic box)
     ``pos_rms_T``  RMS over particles of |x_i - x_ref,i| at T.
     ``pos_max_T``  max over particles at T.
     ``energy``     max over the sample times of |E - E_ref| / max_t KE_ref
-                   (E as SPEC section 2; |E| is no scale: the gravity potential
+                   (E as docs/format.md section 2; |E| is no scale: the gravity potential
                    depends on the origin).
     ``contact_duration``, ``exit_velocity`` (two-body only): relative errors
                    of the contact duration (overlap zero crossings interpolated
@@ -93,7 +93,7 @@ class StudyError(Exception):
 # --------------------------------------------------------------------------- helpers
 
 def available_integrators() -> list[str]:
-    """The integrators of this build, in SPEC order (implicit-euler once it is compiled in)."""
+    """The integrators of this build, in format.md order (implicit-euler once it is compiled in)."""
     from ..core._integrate import INTEGRATOR_CODES
 
     return [name for name in INTEGRATORS if name in INTEGRATOR_CODES]
@@ -142,7 +142,7 @@ def _kinetic(scene: Scene, v) -> float:
 
 
 def _state_energy(scene: Scene, x, v) -> float:
-    """SPEC energy of an arbitrary state, computed by the engine itself (so that run and
+    """Energy (docs/format.md §2) of an arbitrary state, computed by the engine itself (so that run and
     reference use one definition)."""
     from ..simulation import Simulation
 

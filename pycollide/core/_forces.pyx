@@ -1,5 +1,5 @@
 # cython: language_level=3
-"""Forces and energies (SPEC section 2), gathered per particle.
+"""Forces and energies (docs/format.md section 2), gathered per particle.
 
 Each particle sums the forces on itself, over its neighbour row in ascending j,
 then walls (left, right, bottom, top), then gravity.  Nothing is scattered, so

@@ -2,7 +2,7 @@
 """Spatial hash (cells -> buckets), candidate search over the 3x3 block, and
 the Verlet neighbour list built from it.
 
-Design (see README "How contacts are found"):
+Design (see ARCHITECTURE.md "How contacts are found"):
 
 * every disc is hashed by its integer grid cell (cell side >= the largest
   contact reach, plus a rounding margin) into a table of ~n buckets with the

@@ -1,4 +1,4 @@
-"""Rerun recording of a run (SPEC section 4, "Recording").
+"""Rerun recording of a run (docs/format.md section 4, "Recording").
 
 A :class:`Recorder` turns the :class:`~pycollide.frames.Frame` objects the
 stepping loop writes into a Rerun recording: an ``.rrd`` file, a live stream to

@@ -1,4 +1,4 @@
-"""Scene text format, version 1 (SPEC section 1): :func:`load_scene`, :func:`write_scene`.
+"""Scene text format, version 1 (docs/format.md section 1): :func:`load_scene`, :func:`write_scene`.
 
 Example file::
 
@@ -14,7 +14,7 @@ Example file::
     0.0 0.5 1.0 0.0 1.0 0.5
     2.0 0.5 0.0 0.0 1.0 0.5 1
 
-Rules, beyond the SPEC table:
+Rules, beyond the statement table (docs/format.md section 1):
 
 * ``#`` starts a comment anywhere on a line; blank lines are ignored; one
   statement per line; keywords are lower case; tokens are separated by

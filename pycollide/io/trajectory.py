@@ -1,4 +1,4 @@
-"""Trajectory files: HDF5 following H5MD 1.1 (SPEC section 4).
+"""Trajectory files: HDF5 following H5MD 1.1 (docs/format.md section 4).
 
 Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)::
 

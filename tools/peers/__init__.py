@@ -5,7 +5,7 @@ Every module here has
     run(x0, v0, L, steps, threads) -> (final_x, final_v, total_energy, seconds)
 
 for the periodic gas of ``tools/bench.py``: discs of radius ``RADIUS`` and mass
-``MASS`` in the periodic box [0, L)^2, penalty contact F = K delta n (SPEC
+``MASS`` in the periodic box [0, L)^2, penalty contact F = K delta n (docs/format.md
 section 2 with C = H = 0), velocity Verlet with time step ``DT``.  ``x0``,
 ``v0`` are float64 (N, 2) and are not modified; ``final_x`` is wrapped into
 [0, L); ``total_energy`` is the peer's own sum(m v^2 / 2) + sum(K delta^2 / 2)
