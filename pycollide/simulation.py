@@ -62,9 +62,11 @@ class Simulation:
     Threads (``threads=``) only change the speed, never the result: every
     kernel writes per particle and sums in a fixed order.
     ``skin`` is the Verlet-list buffer; None (default) chooses it
-    automatically, starting at 0.3 x the reach of the smallest radius class and
-    tuned on the measured cost per step.  It changes only the speed: results
-    are bitwise the same for any skin.  ``reorder_every``: sort particles in memory by cell every
+    automatically, starting at 0.45 x the reach of the smallest radius class
+    (``core._integrate.DEFAULT_SKIN``) and tuned by a hill climb on a model of
+    the cost per step made of counts (list entries, search work, builds per
+    step), so the skins are the same on any thread count.  It changes only
+    the speed: results are bitwise the same for any skin.  ``reorder_every``: sort particles in memory by cell every
     that many list rebuilds (0: never); invisible in every output.
     ``cg_tol`` / ``cg_maxiter``: relative residual and iteration cap of the
     conjugate-gradient solve of ``implicit-euler`` (see :meth:`cg_stats`).

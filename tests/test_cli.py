@@ -245,3 +245,13 @@ def test_signal_while_opening_outputs_writes_nothing(gas_file, tmp_path, monkeyp
     assert not rrd.exists() and not h5.exists()
     # the handlers are the caller's again
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+
+
+def test_one_table_of_exit_codes():
+    """Every exit status a command returns is in cli.errors.EXIT_CODES, the viewer's too."""
+    from pycollide.cli import errors
+    from pycollide.io import viewer
+
+    assert viewer.EXIT_NO_FILE == errors.EXIT_USAGE
+    assert viewer.EXIT_NO_DISPLAY == errors.EXIT_NO_DISPLAY
+    assert set(errors.EXIT_CODES) == {0, 1, 2, 3, 130, 143}

@@ -14,7 +14,7 @@ import signal
 import sys
 
 from ..analysis.check import RunGuard, check_scene
-from ..io.recording import Recorder, ViewerNotListening, parse_overlays
+from ..io.recording import DEFAULT_CONNECT_URL, Recorder, ViewerNotListening, parse_overlays
 from ..io.trajectory import TrajectoryWriter
 from ..scene import INTEGRATORS, SceneError
 from ..simulation import InstabilityError, Simulation
@@ -28,7 +28,7 @@ HELP = "run a scene, write a trajectory and/or a recording"
 def add_arguments(s) -> None:
     s.add_argument("scene", help="scene file (pycollide 1 format)")
     s.add_argument("--rrd", metavar="OUT.rrd", help="rerun recording to write")
-    s.add_argument("--connect", nargs="?", const="rerun+http://127.0.0.1:9876/proxy", metavar="URL",
+    s.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, metavar="URL",
                    help="stream live to a running rerun viewer (default %(const)s)")
     s.add_argument("--out", metavar="TRAJ.h5", help="H5MD trajectory to write")
     s.add_argument("--every", type=positive_int, default=1, metavar="K",
