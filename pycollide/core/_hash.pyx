@@ -5,15 +5,17 @@ the Verlet neighbour list built from it.
 Design (see ARCHITECTURE.md "How contacts are found"):
 
 * every disc is hashed by its integer grid cell (cell side >= the largest
-  contact reach, plus a rounding margin) into a table of ~n buckets with the
-  Teschner hash; no dense grid, so empty space costs nothing;
+  contact reach, plus a rounding margin) into a table of ~n buckets: the
+  row-major cell index when the cells spanned fit the table (a perfect hash,
+  no aliases: any reasonably dense scene), else Teschner's hash of the cell's
+  block of up to 32x32 cells; no dense grid, so empty space costs nothing;
 * buckets are built by a stable counting sort without atomics (each thread
   owns a range of buckets), so every bucket holds its particles in index
   order and the layout is identical for every thread count;
 * candidates of particle i come from the buckets of the 3x3 block of cells
-  around i's cell; entries whose cell differs from the searched cell are hash
-  aliases and are skipped, which also removes duplicates when two searched
-  cells share a bucket;
+  around i's cell; in a Teschner table, entries whose cell differs from the
+  searched cell are hash aliases and are skipped, which also removes
+  duplicates when two searched cells share a bucket;
 * discs are split into radius classes (factor 4 apart), one hash each, with
   cells sized for that class: a disc searches the 3x3 block of its own class
   and of larger ones, and a block as wide as its reach in smaller ones -- so a
