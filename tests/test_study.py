@@ -34,7 +34,8 @@ def rest_study(tmp_path_factory):
     """One oscillation period of a disc resting on the floor, dts T/100 .. T/1000."""
     tmp = tmp_path_factory.mktemp("rest")
     path = write(tmp, "rest.txt", generate.rest(dt=REST_T / 100, steps=100))
-    return study.study(path, dts=REST_DTS, horizon=REST_T, out=str(tmp / "out"), **FAST)
+    return study.study(pc.load_scene(path), dts=REST_DTS, horizon=REST_T, out=str(tmp / "out"),
+                       **FAST)
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,8 @@ def two_body_study(tmp_path_factory):
     scene = generate.two_body(gap=0.05)
     dur = analytic.contact_duration(0.5, 1e4)
     dts = list(np.geomspace(dur / 100, dur / 1000, 10))
-    return study.study(write(tmp, "two.txt", scene), dts=dts, out=str(tmp / "out"), **FAST)
+    return study.study(pc.load_scene(write(tmp, "two.txt", scene)), dts=dts, out=str(tmp / "out"),
+                       **FAST)
 
 
 def test_detects_analytic_cases():
@@ -98,7 +100,7 @@ def test_rest_report(rest_study):
 def test_rest_long_horizon_is_flagged(tmp_path):
     path = write(tmp_path, "rest.txt", generate.rest())
     dts = list(np.geomspace(REST_T / 20, REST_T / 100, 6))
-    res = study.study(path, dts=dts, horizon=20 * REST_T, out=str(tmp_path / "out"),
+    res = study.study(pc.load_scene(path), dts=dts, horizon=20 * REST_T, out=str(tmp_path / "out"),
                       integrators=["explicit-euler", "symplectic-euler"], **FAST)
     for name in ("explicit-euler", "symplectic-euler"):
         f = res.fits[name].get("pos_max")
@@ -113,8 +115,8 @@ def test_velocity_verlet_exact_on_ballistic_flight(tmp_path):
     scene = pc.Scene(positions=[[0.0, 1.0], [3.0, 2.0], [-2.0, 0.5]],
                      velocities=[[1.0, 2.0], [-0.5, 3.0], [0.25, 0.0]], masses=[1, 2, 3],
                      radii=[0.1, 0.2, 0.3], dt=1e-2, steps=100, gravity=(0.3, -9.81))
-    res = study.study(write(tmp_path, "fly.txt", scene), dts=[1e-2, 5e-3, 2.5e-3, 1.25e-3],
-                      out=str(tmp_path / "out"),
+    res = study.study(pc.load_scene(write(tmp_path, "fly.txt", scene)),
+                      dts=[1e-2, 5e-3, 2.5e-3, 1.25e-3], out=str(tmp_path / "out"),
                       integrators=["explicit-euler", "velocity-verlet"], **FAST)
     assert res.reference == "ballistic"
     vv = [r for r in res.runs if r["integrator"] == "velocity-verlet"]
@@ -160,7 +162,8 @@ def test_two_body_implicit_euler_first_order(two_body_study):
 
 def test_chaotic_gas_limits_horizon(tmp_path):
     scene = generate.gas(n=12, seed=3, area_fraction=0.4, dt=1e-3, steps=3000)
-    res = study.study(write(tmp_path, "gas.txt", scene), dts=[1e-3, 7e-4, 5e-4, 3.5e-4],
+    res = study.study(pc.load_scene(write(tmp_path, "gas.txt", scene)),
+                      dts=[1e-3, 7e-4, 5e-4, 3.5e-4],
                       integrators=["explicit-euler", "velocity-verlet"],
                       out=str(tmp_path / "out"), **FAST)
     assert res.reference == "numerical"
@@ -218,11 +221,13 @@ def test_resume_after_partial_study(tmp_path):
     path = write(tmp_path, "rest.txt", generate.rest(dt=REST_T / 50, steps=50))
     out = str(tmp_path / "out")
     dts = [REST_T / 50, REST_T / 100, REST_T / 200]
-    first = study.study(path, dts=dts, out=out, integrators=["symplectic-euler"], **FAST)
+    first = study.study(pc.load_scene(path), dts=dts, out=out, integrators=["symplectic-euler"],
+                        **FAST)
     os.remove(os.path.join(out, "runs", first.runs[1]["key"] + ".json"))   # as if interrupted
-    again = study.study(path, dts=dts, out=out, integrators=["symplectic-euler"], **FAST)
+    again = study.study(pc.load_scene(path), dts=dts, out=out, integrators=["symplectic-euler"],
+                        **FAST)
     assert again.reused == 2 and [r["cached"] for r in again.runs] == [True, False, True]
-    longer = study.study(path, dts=dts, out=out, horizon=2 * REST_T,
+    longer = study.study(pc.load_scene(path), dts=dts, out=out, horizon=2 * REST_T,
                          integrators=["symplectic-euler"], **FAST)
     assert longer.reused == 0
 
@@ -230,7 +235,8 @@ def test_resume_after_partial_study(tmp_path):
 def test_plot_skipped_without_matplotlib(tmp_path, monkeypatch):
     path = write(tmp_path, "rest.txt", generate.rest(dt=REST_T / 50, steps=50))
     monkeypatch.setitem(sys.modules, "matplotlib", None)
-    res = study.study(path, dts=[REST_T / 50, REST_T / 100], out=str(tmp_path / "out"),
+    res = study.study(pc.load_scene(path), dts=[REST_T / 50, REST_T / 100],
+                      out=str(tmp_path / "out"),
                       integrators=["velocity-verlet"], workers=1, repeat=1, min_time=0.0)
     assert res.png_path is None and "plot skipped" in res.report
     assert os.path.exists(res.csv_path)
@@ -239,9 +245,9 @@ def test_plot_skipped_without_matplotlib(tmp_path, monkeypatch):
 def test_bad_arguments(tmp_path):
     path = write(tmp_path, "rest.txt", generate.rest())
     with pytest.raises(study.StudyError, match="unknown integrator"):
-        study.study(path, integrators=["leapfrog"], out=str(tmp_path / "o"), **FAST)
+        study.study(pc.load_scene(path), integrators=["leapfrog"], out=str(tmp_path / "o"), **FAST)
     with pytest.raises(study.StudyError, match="two"):
-        study.study(path, dts=[1e-3], out=str(tmp_path / "o"), **FAST)
+        study.study(pc.load_scene(path), dts=[1e-3], out=str(tmp_path / "o"), **FAST)
     r = subprocess.run([sys.executable, "-m", "pycollide", "study", str(tmp_path / "nope.txt")],
                        capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert r.returncode == 2 and "nope.txt" in r.stderr

@@ -50,10 +50,10 @@ Chaos
 
 Runs are independent: they go to a spawn-safe process pool, threads per run =
 max(1, threads // workers).  Every finished run is cached as JSON in
-``OUT/runs/`` keyed by a hash of the scene file bytes, integrator, dt, steps,
-horizon, sampling, timing settings, threads and code version (pycollide
-version + hashes of the compiled kernels): starting the same study again only
-runs what is missing.
+``OUT/runs/`` keyed by a digest of the scene's content (:func:`scene_digest`),
+integrator, dt, steps, horizon, sampling, timing settings, threads and code
+version (pycollide version + hashes of the compiled kernels): starting the
+same study of an unchanged scene again only runs what is missing.
 """
 from __future__ import annotations
 
@@ -73,7 +73,7 @@ import numpy as np
 from . import analytic
 from .._version import __version__
 from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
-from ..scene import INTEGRATORS, Scene, SceneError
+from ..scene import INTEGRATORS, Scene
 
 STUDY_VERSION = 1
 REF_FACTOR = 8            # dt_ref = finest dt / REF_FACTOR (then halved for the check)
@@ -118,6 +118,26 @@ def code_version() -> str:
 
 def _key(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def scene_digest(scene: Scene) -> str:
+    """sha256 (hex) of a scene's content: each array's dtype, shape and bytes and each
+    parameter's repr, field by field (``source`` is left out: the same scene read from
+    another path has the same digest)."""
+    h = hashlib.sha256()
+    for name in scene.__dataclass_fields__:
+        if name == "source":
+            continue
+        value = getattr(scene, name)
+        h.update(name.encode() + b"=")
+        if isinstance(value, np.ndarray):
+            a = np.ascontiguousarray(value)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+        else:
+            h.update(repr(value).encode())
+        h.update(b";")
+    return h.hexdigest()
 
 
 def _write_json(path: str, obj) -> None:
@@ -625,7 +645,7 @@ MEASURES = [("pos_max", "max|dx|"), ("pos_rms_T", "rms(T)"), ("pos_max_T", "max(
 
 @dataclass
 class StudyResult:
-    scene_path: str
+    name: str                         # the scene's name in the report and the plot
     scene: Scene
     reference: str                    # "rest", "two-body", "ballistic", "numerical"
     plan: Plan
@@ -657,31 +677,29 @@ def parse_dts(text: str) -> list[float]:
     return out
 
 
-def study(scene_path: str, integrators: Optional[Sequence[str]] = None,
+def study(scene: Scene, name: Optional[str] = None,
+          integrators: Optional[Sequence[str]] = None,
           dts: Optional[Sequence[float]] = None, horizon: Optional[float] = None,
           out: Optional[str] = None, threads: Optional[int] = None,
           workers: Optional[int] = None, repeat: int = 3, min_time: float = 0.2,
           diverge_at: float = 0.01, plot: bool = True, log=None) -> StudyResult:
-    """Run the work-precision study of the scene file ``scene_path`` (see the module doc).
+    """Run the work-precision study of ``scene`` (see the module doc).
 
-    ``dts`` default: 10 log-spaced from scene.dt / 10 to scene.dt; ``horizon``
-    default: the scene's duration (steps x dt); ``out``: directory for the
-    CSV, PNG, report and cache (default ``<scene name>.study``).
+    ``name`` heads the report and the plot and gives the default output
+    directory (default: ``scene.source``, the file it was read from, else
+    ``"scene"``).  ``dts`` default: 10 log-spaced from scene.dt / 10 to
+    scene.dt [s]; ``horizon`` default: the scene's duration (steps x dt) [s];
+    ``out``: directory for the CSV, PNG, report and cache (default
+    ``<name without directory and extension>.study``).
     """
-    from ..io.scenefile import load_scene
     from ..core.threads import default_threads, resolve_threads
 
     log = log or (lambda msg: None)
-    try:
-        with open(scene_path, "rb") as f:
-            scene_bytes = f.read()
-        scene = load_scene(scene_path)
-    except SceneError as e:
-        raise StudyError(str(e)) from None
-    except OSError as e:
-        raise StudyError(f"{scene_path}: {e.strerror or e}") from None
+    if not isinstance(scene, Scene):
+        raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
+    name = name or scene.source or "scene"
     if scene.n == 0:
-        raise StudyError(f"{scene_path}: the scene has no particles")
+        raise StudyError(f"{name}: the scene has no particles")
     avail = available_integrators()
     if integrators is None:
         integrators = avail
@@ -698,7 +716,7 @@ def study(scene_path: str, integrators: Optional[Sequence[str]] = None,
     if horizon is None:
         horizon = scene.steps * scene.dt
         if horizon <= 0:
-            raise StudyError(f"{scene_path}: the scene has 0 steps; give --horizon")
+            raise StudyError(f"{name}: the scene has 0 steps; give --horizon")
     if not (horizon > 0 and math.isfinite(horizon)):
         raise StudyError(f"--horizon must be finite and > 0, got {horizon!r}")
     if dts is None:
@@ -712,17 +730,17 @@ def study(scene_path: str, integrators: Optional[Sequence[str]] = None,
     if not (diverge_at > 0):
         raise StudyError(f"--diverge-at must be > 0, got {diverge_at!r}")
 
-    out = out or (os.path.splitext(os.path.basename(scene_path))[0] + ".study")
+    out = out or (os.path.splitext(os.path.basename(name))[0] + ".study")
     os.makedirs(os.path.join(out, "runs"), exist_ok=True)
     version = code_version()
-    scene_hash = hashlib.sha256(scene_bytes).hexdigest()
+    scene_hash = scene_digest(scene)
     kind, det_notes = detect_analytic(scene, horizon)
     ref_kind = kind or "numerical"
     plan = _plan_analytic(horizon, dts) if kind else None
     radii_free = scene.radii[~scene.fixed] if (~scene.fixed).any() else scene.radii
     threshold = diverge_at * float(radii_free.min())
     ref_meta, ref_path = {}, None
-    log(f"study of {scene_path}: {scene.n} particles, reference: {ref_kind}")
+    log(f"study of {name}: {scene.n} particles, reference: {ref_kind}")
 
     if ref_kind == "numerical":
         rkey = _key({"scene": scene_hash, "version": version, "horizon": repr(horizon),
@@ -829,7 +847,7 @@ def study(scene_path: str, integrators: Optional[Sequence[str]] = None,
 
     csv_path = os.path.join(out, "study.csv")
     _write_csv(csv_path, runs, plan)
-    res = StudyResult(scene_path, scene, ref_kind, plan, runs, fits, "", out, csv_path, None,
+    res = StudyResult(name, scene, ref_kind, plan, runs, fits, "", out, csv_path, None,
                       reused, ref_meta)
     png_note = None
     if plot:
@@ -913,7 +931,7 @@ def _winners(res: StudyResult):
 def _report(res: StudyResult, det_notes, threshold, n_workers, per_run, png_note,
             version) -> str:
     sc, plan = res.scene, res.plan
-    lines = [f"pycollide study: {res.scene_path}  (pycollide {version})"]
+    lines = [f"pycollide study: {res.name}  (pycollide {version})"]
     parts = [f"{sc.n} disc{'s' if sc.n != 1 else ''}"]
     for name in ("contact", "walls", "periodic", "gravity"):
         if getattr(sc, name) is not None:
@@ -1180,7 +1198,7 @@ def _plot(res: StudyResult, path: str) -> None:
         a.xaxis.set_minor_formatter(NullFormatter())
         a.grid(True, which="major", alpha=0.3)
         a.legend(fontsize=8)
-    name = os.path.basename(res.scene_path)
+    name = os.path.basename(res.name)
     ref = res.reference if res.reference == "numerical" else f"analytic {res.reference}"
     fig.suptitle(f"{name}: T = {res.plan.horizon:.4g} s, reference {ref}", fontsize=10)
     fig.tight_layout()

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 
 from ..analysis.study import DEFAULT_DTS, StudyError, parse_dts, study
+from .args import scene_from_args
 from .errors import EXIT_OK, CliError
 
 HELP = "error against run time (work-precision) report"
@@ -71,7 +72,8 @@ def run(args) -> int:
             raise StudyError("--repeat must be >= 1 and --min-time >= 0")
         log = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr,
                                                                        flush=True))
-        res = study(args.scene, integrators=integrators, dts=dts, horizon=args.horizon,
+        scene = scene_from_args(args)          # after the arguments: their errors come first
+        res = study(scene, args.scene, integrators=integrators, dts=dts, horizon=args.horizon,
                     out=args.out, threads=args.threads, workers=args.workers,
                     repeat=args.repeat, min_time=args.min_time, diverge_at=args.diverge_at,
                     plot=not args.no_plot, log=log)
