@@ -22,7 +22,9 @@ damping, and none at all for explicit-euler without damping (C / K in the
 underdamped case with damping).
 
 Problem codes (severity ``error`` makes the scene unsafe, exit 1;
-``warning`` is reported but the scene stays safe, exit 0):
+``warning`` is reported but the scene stays safe, exit 0); :data:`CHECKS`
+maps each to its function ``(scene, context) -> list[Problem]``, which reads
+the measurements taken once per scene (``_measure``):
 
 =====================  ========  =============================================
 code                   severity  condition
@@ -44,9 +46,7 @@ code                   severity  condition
 """
 from __future__ import annotations
 
-import json
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -54,10 +54,10 @@ import numpy as np
 
 from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..core.laws import law_of
-from ..scene import INTEGRATORS, Scene, SceneError
+from ..scene import INTEGRATORS, Scene
 
 __all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", "RunGuard",
-           "add_arguments", "run", "CODES"]
+           "CODES", "CHECKS"]
 
 CODES = ("stiffness", "steps-per-contact", "tunnelling", "overlap", "precision", "crowding",
          "radius-ratio")
@@ -323,32 +323,19 @@ def _springs(scene: Scene):
 
 def _hash_levels(scene: Scene, nthreads: int, notes: dict) -> list:
     """Occupancy of the spatial hash the kernels build for these positions: one dict per
-    radius class (cell, occupied_cells, mean/max_per_cell, worst_bucket, buckets).
-
-    Works with both hash layouts: one hash whose cell is the largest reach plus the
-    engine's default skin (``hash_cells(x, cell, box, threads)``), or one hash per radius
-    class (``hash_cells(x, radii, thickness, box, threads)`` -> list)."""
+    radius class (cell [length], discs, occupied_cells, mean/max_per_cell, worst_bucket,
+    buckets).  A hash that cannot be built puts its error in ``notes["hash_error"]`` and
+    gives []."""
     from ..core import _hash
-    from ..core._integrate import DEFAULT_SKIN     # the engine's starting Verlet skin
 
     x = np.ascontiguousarray(scene.positions)
-    H = scene.contact.thickness
     box = tuple(scene.periodic) if scene.periodic is not None else None
-    reach = 2.0 * float(scene.radii.max()) + H
-    skin = DEFAULT_SKIN * reach
-    if box is not None:
-        lx, ly = scene.periodic.lengths
-        skin = min(skin, max(0.0, 0.5 * min(lx, ly) - reach))
     try:
-        try:
-            snaps = _hash.hash_cells(x, np.ascontiguousarray(scene.radii), H, box, nthreads)
-        except TypeError:
-            snaps = _hash.hash_cells(x, reach + skin, box, nthreads)
+        snaps = _hash.hash_cells(x, np.ascontiguousarray(scene.radii), scene.contact.thickness,
+                                 box, nthreads)
     except (FloatingPointError, MemoryError) as e:
         notes["hash_error"] = str(e)
         return []
-    if isinstance(snaps, dict):
-        snaps = [snaps]
     out = []
     for snap in snaps:
         cx, cy = np.asarray(snap["cx"]), np.asarray(snap["cy"])
@@ -368,156 +355,123 @@ def _hash_levels(scene: Scene, nthreads: int, notes: dict) -> list:
     return out
 
 
-# ----------------------------------------------------------------------------- the check
+# ----------------------------------------------------------------------------- the measurements
 
-def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
-    """Check ``scene`` for its integrator and dt; see the module docstring for the codes.
+@dataclass
+class _Context:
+    """The quantities the checks share, measured once per scene by :func:`_measure`.
 
-    Nothing is simulated: the numbers come from the masses, stiffnesses, radii,
-    speeds and positions, with one vectorised pair search (``find_pairs``) and one
-    hash of the positions (``_hash.hash_cells``).
+    Every number a report shows is also written to ``notes`` (in the order the JSON
+    report lists them); the fields hold what the checks need besides.  Lengths in the
+    scene's length unit, speeds in length / s, masses in its mass unit.
     """
-    if not isinstance(scene, Scene):
-        raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
-    from ..core.threads import resolve_threads
 
-    nthreads = resolve_threads(threads)
-    rep = CheckReport(scene=scene.source, integrator=scene.integrator, dt=scene.dt)
-    notes = rep.notes
-    dt, integ = scene.dt, scene.integrator
-    T = scene.steps * dt
+    scene: Scene
+    notes: dict
+    nthreads: int
+    movable: np.ndarray                 # bool (N,)
+    speed: np.ndarray                   # float64 (N,), 0 for fixed discs
+    r_min: float                        # smallest radius (all discs)
+    r_min_mov: float                    # smallest radius of a movable disc
+    implicit_fix: str = ""              # " or implicit-euler" when it is in this build
+    # springs: the stiffest (lightest) and softest (heaviest) of each kind, None if absent
+    pair_light: Optional[_Spring] = None
+    pair_heavy: Optional[_Spring] = None
+    wall_light: Optional[_Spring] = None
+    wall_heavy: Optional[_Spring] = None
+    springs: list = field(default_factory=list)      # [pair_light, wall_light], those present
+    # speeds: the two largest, and what gravity adds (to every speed, to relative speeds)
+    v1: float = 0.0
+    v2: float = 0.0
+    dv_g: float = 0.0
+    dv_rel: float = 0.0
+    # tunnelling: one sentence and one fix per way a disc gets through
+    tunnel: list = field(default_factory=list)       # [(message, fix)]
+    # initial overlaps
+    n_deep: int = 0
+    deep_launch: float = 0.0            # speed the deepest overlap releases
+    # the hash, one dict per radius class (see _hash_levels)
+    levels: list = field(default_factory=list)
+    # which spring a problem is about: id(problem) -> index in springs
+    spring_of: dict = field(default_factory=dict)
+
+
+def _measure(scene: Scene, nthreads: int, notes: dict) -> Optional[_Context]:
+    """Every measurement of the scene, into ``notes`` and the context; None when no disc
+    moves (nothing to check)."""
+    dt = scene.dt
     n = scene.n
     movable = ~scene.fixed
     nm = int(movable.sum())
-    notes.update(particles=n, movable=nm, fixed=n - nm, integrator=integ, dt=dt,
-                 steps=scene.steps, duration=T,
+    notes.update(particles=n, movable=nm, fixed=n - nm, integrator=scene.integrator, dt=dt,
+                 steps=scene.steps, duration=scene.steps * dt,
                  implicit_available=_implicit_available())
     if nm == 0:
         notes["nothing_moves"] = True
-        return rep
-
-    x = scene.positions
-    v = scene.velocities
-    r = scene.radii
-    m = scene.masses
+        return None
+    v, r = scene.velocities, scene.radii
     speed = np.hypot(v[:, 0], v[:, 1])
     speed[~movable] = 0.0          # fixed discs never move, whatever the file says
     r_min, r_max = float(r.min()), float(r.max())
-    r_min_mov = float(r[movable].min())
     notes.update(r_min=r_min, r_max=r_max, radius_ratio=r_max / r_min)
-    has_contact = scene.contact is not None
+    ctx = _Context(scene, notes, nthreads, movable, speed, r_min, float(r[movable].min()),
+                   " or implicit-euler" if notes["implicit_available"] else "")
+    _measure_springs(ctx)
+    _measure_speeds(ctx)
+    _measure_overlaps(ctx)
+    _measure_hash(ctx)
+    _measure_precision(ctx)
+    return ctx
 
-    # ---- stiffness: the stiffest springs and each integrator's bound
-    pair_light, pair_heavy, wall_light, wall_heavy = _springs(scene)
-    springs = [s for s in (pair_light, wall_light) if s is not None]
-    for key, s in (("pair", pair_light), ("pair_heaviest", pair_heavy),
-                   ("wall", wall_light), ("wall_heaviest", wall_heavy)):
+
+def _measure_springs(ctx: _Context) -> None:
+    """The stiffest springs and each integrator's stable dt against them."""
+    scene, notes = ctx.scene, ctx.notes
+    ctx.pair_light, ctx.pair_heavy, ctx.wall_light, ctx.wall_heavy = _springs(scene)
+    ctx.springs = [s for s in (ctx.pair_light, ctx.wall_light) if s is not None]
+    for key, s in (("pair", ctx.pair_light), ("pair_heaviest", ctx.pair_heavy),
+                   ("wall", ctx.wall_light), ("wall_heaviest", ctx.wall_heavy)):
         if s is not None:
             notes[key] = {"K": s.K, "m_eff": s.m_eff, "omega": s.omega, "zeta": s.zeta,
                           "contact_time": s.contact_time,
-                          "steps_per_contact": s.contact_time / dt}
-    bounds = {}
-    for name in INTEGRATORS:
-        bounds[name] = min((stable_dt(name, s.omega, s.zeta) for s in springs), default=math.inf)
-    notes["stable_dt"] = bounds
-    implicit_fix = " or implicit-euler" if notes["implicit_available"] else ""
-    for s in springs:
-        what = ("contact (lightest pair, m_eff = %s)" % _g(s.m_eff) if s.name == "pair"
-                else "wall (lightest disc, m = %s)" % _g(s.m_eff))
-        kname = "K" if s.name == "pair" else "wall K"
-        spc = s.contact_time / dt
-        floor_dt = s.contact_time / MIN_STEPS_HARD      # explicit methods need this many
-        fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
-        bound = stable_dt(integ, s.omega, s.zeta)
-        if integ in EXPLICIT and dt >= bound:
-            sp = stable_dt("symplectic-euler", s.omega, s.zeta)
-            vv = stable_dt("velocity-verlet", s.omega, s.zeta)
-            if bound == 0.0:
-                msg = (f"explicit-euler is unconditionally unstable for an undamped spring: the "
-                       f"{what} (omega = {_g(s.omega)} rad/s) gains energy in every contact, "
-                       f"by a factor 1 + (omega dt)^2 = {_g(1 + (s.omega * dt) ** 2)} per step")
-                ok_here = dt < min(sp, vv) and dt <= floor_dt
-                fix = (f"use symplectic-euler or velocity-verlet (stable here for dt < "
-                       f"{_g(min(sp, vv))}; "
-                       + ("this dt is fine for them" if ok_here else
-                          f"with dt <= {_floor_sig(min(min(sp, vv) * (1 - 1e-9), floor_dt))}")
-                       + f"){implicit_fix}")
-            else:
-                good = _floor_sig(min(bound * (1 - 1e-9), floor_dt))
-                msg = (f"{integ} is unstable at dt = {_g(dt)} for the {what}: {kname} = "
-                       f"{_g(s.K)}, omega = sqrt(K/m_eff) = {_g(s.omega)} rad/s, "
-                       f"damping ratio {_g(s.zeta, 2)}, stable only for dt < {_g(bound)} "
-                       f"(omega dt = {_g(s.omega * dt)}; a contact lasts {_g(spc)} steps)")
-                # the stiffness that gives MIN_STEPS_HARD steps per contact at this dt
-                w_ok = min(math.pi / (MIN_STEPS_HARD * dt), stable_step(integ, s.zeta) / dt)
-                k_ok = _floor_sig(w_ok ** 2 * s.m_eff)
-                fix = (f"use dt <= {good}{implicit_fix} (the stability limit is dt < "
-                       f"{_floor_sig(bound * (1 - 1e-9))}, and a collision needs >= "
-                       f"{MIN_STEPS_HARD:g} steps to keep its energy; {MIN_STEPS_PER_CONTACT:g} "
-                       f"steps per contact: dt <= {fine_dt}), or a softer {kname} <= {_g(k_ok)}")
-            rep.problems.append(Problem("stiffness", msg, fix))
-            continue
-        if spc >= MIN_STEPS_PER_CONTACT:
-            continue
-        who = ("a pair contact (lightest pair)" if s.name == "pair"
-               else "a wall contact (lightest disc)")
-        if integ == "implicit-euler":
-            rep.problems.append(Problem(
-                "steps-per-contact",
-                f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} (under "
-                f"{MIN_STEPS_PER_CONTACT:g}): implicit-euler stays stable but damps such a contact "
-                "numerically (the bounce loses energy)",
-                f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
-                severity="warning"))
-            continue
-        packed = stable_dt(integ, s.omega * math.sqrt(3), s.zeta)
-        if spc < MIN_STEPS_HARD:
-            rep.problems.append(Problem(
-                "steps-per-contact",
-                f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)}: stable "
-                f"for an isolated spring (dt < {_g(bound)}), but with fewer than "
-                f"{MIN_STEPS_HARD:g} steps per contact every collision changes the energy by a "
-                f"large, random amount (measured, docs/check.md: over 200 collisions up to 1.5x "
-                f"at 5 steps per contact, 2x below about 4), and packed discs are stable only "
-                f"for dt < {_g(packed)}",
-                f"use dt <= {_floor_sig(floor_dt)}{implicit_fix} (dt <= {fine_dt} for "
-                f"{MIN_STEPS_PER_CONTACT:g} steps per contact)"))
-            continue
-        rep.problems.append(Problem(
-            "steps-per-contact",
-            f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} (under "
-            f"{MIN_STEPS_PER_CONTACT:g}): stable, but each collision's energy error grows like "
-            f"(omega dt)^2 (here omega dt = {_g(s.omega * dt)})",
-            f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
-            severity="warning"))
+                          "steps_per_contact": s.contact_time / scene.dt}
+    notes["stable_dt"] = {name: min((stable_dt(name, s.omega, s.zeta) for s in ctx.springs),
+                                    default=math.inf)
+                          for name in INTEGRATORS}
 
-    # ---- speeds, gravity, tunnelling
+
+def _measure_speeds(ctx: _Context) -> None:
+    """The largest speeds, gravity's share, and the travel and impact overlaps they give."""
+    scene, notes, movable, speed = ctx.scene, ctx.notes, ctx.movable, ctx.speed
+    T = scene.steps * scene.dt
     v1, v2 = _two(speed[movable], largest=True)
     v2 = 0.0 if math.isnan(v2) else v2
     dv_g = 0.0
-    drop = None
     if scene.gravity is not None:
         gn = math.hypot(*scene.gravity)
         if gn > 0:
-            drop = _drop_along_gravity(scene, x)
+            drop = _drop_along_gravity(scene, scene.positions)
             dmax = float(drop[movable].max())
             dv_g = min(gn * T, math.sqrt(2.0 * gn * dmax)) if math.isfinite(dmax) else gn * T
     # gravity changes relative speeds only where something holds discs back
     dv_rel = dv_g if (scene.walls is not None or scene.fixed.any()) else 0.0
+    ctx.v1, ctx.v2, ctx.dv_g, ctx.dv_rel = v1, v2, dv_g, dv_rel
     notes.update(max_speed=v1, gravity_speedup=dv_g)
-    tunnel_msgs, tunnel_fixes = [], []
+    has_contact = scene.contact is not None
+    r_min = ctx.r_min
     lim = TUNNEL_FRACTION * r_min
-    if has_contact or wall_light is not None:
+    if has_contact or ctx.wall_light is not None:
         v_app = (v1 + v2 + dv_rel) if has_contact else (v1 + dv_g)
-        travel = v_app * dt
+        travel = v_app * scene.dt
         notes.update(approach_speed=v_app, travel_per_step=travel)
         if travel > lim:
-            tunnel_msgs.append(
+            ctx.tunnel.append((
                 f"the fastest approach ({_g(v_app)} m/s{', gravity included' if dv_rel else ''}) "
                 f"covers {_g(travel)} per step, {_g(travel / r_min)} x the smallest radius "
-                f"{_g(r_min)}: a disc can jump into or past another in one step")
-            tunnel_fixes.append(f"use dt <= {_floor_sig(lim / v_app)}")
-    if has_contact and pair_light is not None:
+                f"{_g(r_min)}: a disc can jump into or past another in one step",
+                f"use dt <= {_floor_sig(lim / v_app)}"))
+    m = scene.masses
+    if has_contact and ctx.pair_light is not None:
         K = scene.contact.stiffness
         # per disc: approach speed against the fastest other disc, partner the heaviest
         # movable disc (or a fixed one: infinite mass), undamped overlap v sqrt(m_eff / K)
@@ -531,30 +485,32 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
         notes["impact_overlap_pair"] = float(ov[k])
         if ov[k] > lim:
             need = K * (float(ov[k]) / lim) ** 2
-            tunnel_msgs.append(
+            ctx.tunnel.append((
                 f"contacts are too soft for the speeds: the fastest impact "
                 f"({_g(float(sp[k] + other[k] + dv_rel))} m/s, m_eff = {_g(float(m_eff[k]))}) "
                 f"overlaps by {_g(float(ov[k]))} = {_g(float(ov[k]) / r_min)} x the smallest "
-                f"radius at K = {_g(K)}: a disc can squeeze through others")
-            tunnel_fixes.append(f"raise the contact K to >= {_g(need)} "
-                                f"(impact overlap <= {TUNNEL_FRACTION:g} r_min)")
-    if wall_light is not None:
+                f"radius at K = {_g(K)}: a disc can squeeze through others",
+                f"raise the contact K to >= {_g(need)} "
+                f"(impact overlap <= {TUNNEL_FRACTION:g} r_min)"))
+    if ctx.wall_light is not None:
         Kw = scene.walls.stiffness
         ovw = (speed[movable] + dv_g) * np.sqrt(m[movable] / Kw)
         k = int(np.argmax(ovw))
         notes["impact_overlap_wall"] = float(ovw[k])
-        if ovw[k] > TUNNEL_FRACTION * r_min_mov:
-            tunnel_msgs.append(
+        if ovw[k] > TUNNEL_FRACTION * ctx.r_min_mov:
+            ctx.tunnel.append((
                 f"the walls are too soft for the speeds: the fastest disc hits a wall "
-                f"{_g(float(ovw[k]))} deep = {_g(float(ovw[k]) / r_min_mov)} x the smallest "
-                f"radius at wall K = {_g(Kw)}")
-            tunnel_fixes.append(f"raise the wall K to >= "
-                                f"{_g(Kw * (float(ovw[k]) / (TUNNEL_FRACTION * r_min_mov)) ** 2)}")
-    if tunnel_msgs:
-        rep.problems.append(Problem("tunnelling", "; ".join(tunnel_msgs),
-                                    "; and ".join(tunnel_fixes)))
+                f"{_g(float(ovw[k]))} deep = {_g(float(ovw[k]) / ctx.r_min_mov)} x the smallest "
+                f"radius at wall K = {_g(Kw)}",
+                f"raise the wall K to >= "
+                f"{_g(Kw * (float(ovw[k]) / (TUNNEL_FRACTION * ctx.r_min_mov)) ** 2)}"))
 
-    # ---- initial overlaps
+
+def _measure_overlaps(ctx: _Context) -> None:
+    """Initial overlaps of pairs (one vectorised pair search) and of discs with walls."""
+    scene, notes, movable = ctx.scene, ctx.notes, ctx.movable
+    x, r = scene.positions, scene.radii
+    has_contact = scene.contact is not None
     deep_launch = 0.0
     n_pairs = n_wall = n_deep = 0
     deepest = None   # (delta, rel, description)
@@ -563,7 +519,7 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
 
         H = scene.contact.thickness
         box = tuple(scene.periodic) if scene.periodic is not None else None
-        pairs = find_pairs(x, r, H, box=box, threads=nthreads)
+        pairs = find_pairs(x, r, H, box=box, threads=ctx.nthreads)
         if len(pairs):
             pairs = pairs[~(scene.fixed[pairs[:, 0]] & scene.fixed[pairs[:, 1]])]
         if len(pairs):
@@ -578,9 +534,9 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
             n_deep += int(np.count_nonzero(rel > DEEP_OVERLAP))
             k = int(np.argmax(rel))
             deepest = (float(delta[k]), float(rel[k]), f"discs {int(i[k])} and {int(j[k])}")
-            if pair_light is not None:
-                deep_launch = float(delta.max()) * pair_light.omega
-    if wall_light is not None:
+            if ctx.pair_light is not None:
+                deep_launch = float(delta.max()) * ctx.pair_light.omega
+    if ctx.wall_light is not None:
         w = scene.walls
         reach = r + (scene.contact.thickness if has_contact else 0.0)
         dw = np.stack([reach - (x[:, 0] - w.xmin), reach - (w.xmax - x[:, 0]),
@@ -596,75 +552,48 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
             if deepest is None or relw[k] > deepest[1]:
                 side = ("left", "right", "bottom", "top")[int(np.argmax(dw[k]))]
                 deepest = (float(dmax_w[k]), float(relw[k]), f"disc {k} and the {side} wall")
-            deep_launch = max(deep_launch, float(dmax_w.max()) * wall_light.omega)
+            deep_launch = max(deep_launch, float(dmax_w.max()) * ctx.wall_light.omega)
+    ctx.n_deep, ctx.deep_launch = n_deep, deep_launch
     notes.update(overlapping_pairs=n_pairs, wall_overlaps=n_wall, deep_overlaps=n_deep)
     if deepest is not None:
         notes.update(deepest_overlap=deepest[0], deepest_overlap_relative=deepest[1],
                      deepest_between=deepest[2])
-    if n_deep:
-        rep.problems.append(Problem(
-            "overlap",
-            f"{n_deep} initial overlap{'s' if n_deep != 1 else ''} deeper than "
-            f"{DEEP_OVERLAP:.0%} of the smaller radius ({n_pairs} pair and {n_wall} wall "
-            f"overlaps in all); the deepest, {deepest[2]}, is {_g(deepest[0])} = "
-            f"{deepest[1]:.0%} of the radius: the stored energy K delta^2/2 is released "
-            "in the first steps",
-            f"separate the discs before the run (move {deepest[2]} apart by {_g(deepest[0])}), "
-            "or start from a packing without overlaps (pycollide generate places discs "
-            "without overlap)"))
 
-    # ---- crowding: the hash as the kernels build it
-    if has_contact:
-        levels = _hash_levels(scene, nthreads, notes)
-        if levels:
-            worst_level = max(levels, key=lambda lv: lv["worst_bucket"])
-            notes.update(hash_levels=len(levels), cell_size=worst_level["cell"],
-                         occupied_cells=sum(lv["occupied_cells"] for lv in levels),
-                         mean_per_cell=float(sum(lv["mean_per_cell"] * lv["occupied_cells"]
-                                                 for lv in levels)
-                                             / max(1, sum(lv["occupied_cells"] for lv in levels))),
-                         max_per_cell=max(lv["max_per_cell"] for lv in levels),
-                         worst_bucket=worst_level["worst_bucket"],
-                         buckets=worst_level["buckets"], levels=levels)
-            if worst_level["worst_bucket"] > CROWDED_BUCKET:
-                how = ("sized by the largest reach 2 r_max + H plus skin" if len(levels) == 1
-                       else f"radius class {levels.index(worst_level)} of {len(levels)}")
-                rep.problems.append(Problem(
-                    "crowding",
-                    f"the spatial hash (cell {_g(worst_level['cell'])}, {how}) puts up to "
-                    f"{worst_level['max_per_cell']} discs in one cell and "
-                    f"{worst_level['worst_bucket']} in one bucket: every disc there tests "
-                    f"~{9 * worst_level['worst_bucket']} candidates per neighbour-list build",
-                    f"spread the crowded discs out or narrow the size range "
-                    f"(r_max / r_min = {_g(r_max / r_min)}); the run is correct but slow",
-                    severity="warning"))
-        if r_max / r_min > RADIUS_RATIO:
-            touching = math.pi * (r_max / r_min + 1.0)
-            if notes.get("hash_levels", 1) == 1:
-                why = (f"the hash cells are sized by the largest disc "
-                       f"({_g(notes.get('cell_size'))}), "
-                       f"~{_g((notes.get('cell_size', 2 * r_max) / r_min) ** 2)} x the area of the "
-                       "smallest, so small discs crowd the cells; ")
-            else:
-                why = f"(the hash splits the discs into {notes['hash_levels']} radius classes) "
-            rep.problems.append(Problem(
-                "radius-ratio",
-                f"radius ratio r_max / r_min = {_g(r_max / r_min)} (over {RADIUS_RATIO:g}): {why}"
-                f"a largest disc touches up to ~{touching:.0f} of the smallest at once (long "
-                "neighbour rows), and the smallest set the time step, tunnelling and "
-                "precision limits above",
-                f"keep r_max / r_min <= {RADIUS_RATIO:g} where the physics allows (e.g. model "
-                f"the {_g(r_max)} discs as fixed obstacles or walls); the run is correct",
-                severity="warning"))
 
-    # ---- float64 precision at the largest coordinate
+def _measure_hash(ctx: _Context) -> None:
+    """The hash as the kernels build it (only a scene with 'contact' hashes)."""
+    if ctx.scene.contact is None:
+        return
+    notes = ctx.notes
+    levels = _hash_levels(ctx.scene, ctx.nthreads, notes)
+    ctx.levels = levels
+    if not levels:
+        return
+    worst_level = max(levels, key=lambda lv: lv["worst_bucket"])
+    occupied = sum(lv["occupied_cells"] for lv in levels)
+    notes.update(hash_levels=len(levels), cell_size=worst_level["cell"],
+                 occupied_cells=occupied,
+                 mean_per_cell=float(sum(lv["mean_per_cell"] * lv["occupied_cells"]
+                                         for lv in levels) / max(1, occupied)),
+                 max_per_cell=max(lv["max_per_cell"] for lv in levels),
+                 worst_bucket=worst_level["worst_bucket"],
+                 buckets=worst_level["buckets"], levels=levels)
+
+
+def _measure_precision(ctx: _Context) -> None:
+    """float64 spacing at the largest coordinate the run can reach, against the smallest
+    length that changes every step (motion per step, resting or impact overlap)."""
+    scene, notes, movable = ctx.scene, ctx.notes, ctx.movable
+    x, m = scene.positions, scene.masses
+    T = scene.steps * scene.dt
     lo = x.min(axis=0)
     hi = x.max(axis=0)
     if scene.periodic is not None:
         b = scene.periodic
         lo, hi = np.array([b.xmin, b.ymin]), np.array([b.xmax, b.ymax])
     else:
-        reach_run = v1 * T + (0.5 * math.hypot(*scene.gravity) * T * T if scene.gravity else 0.0)
+        reach_run = ctx.v1 * T + (0.5 * math.hypot(*scene.gravity) * T * T
+                                  if scene.gravity else 0.0)
         lo = lo - reach_run
         hi = hi + reach_run
         if scene.walls is not None:
@@ -673,19 +602,19 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
             hi = np.minimum(hi, [w.xmax, w.ymax])
     max_abs = float(max(np.abs(lo).max(), np.abs(hi).max()))
     ulp = float(np.spacing(max_abs)) if max_abs > 0 else 5e-324
-    v_typ = float(np.sqrt(np.mean(speed[movable] ** 2)))
+    v_typ = float(np.sqrt(np.mean(ctx.speed[movable] ** 2)))
     v_source = "rms speed"
-    if v_typ == 0.0 and dv_g > 0:
-        v_typ = math.sqrt(2.0 * math.hypot(*scene.gravity) * r_min_mov)
+    if v_typ == 0.0 and ctx.dv_g > 0:
+        v_typ = math.sqrt(2.0 * math.hypot(*scene.gravity) * ctx.r_min_mov)
         v_source = "speed after falling one radius"
-    if v_typ == 0.0 and deep_launch > 0:
-        v_typ = deep_launch
+    if v_typ == 0.0 and ctx.deep_launch > 0:
+        v_typ = ctx.deep_launch
         v_source = "speed released by the deepest overlap"
     scales = {}
     if v_typ > 0:
-        scales["motion per step"] = v_typ * dt
+        scales["motion per step"] = v_typ * scene.dt
     gn = math.hypot(*scene.gravity) if scene.gravity is not None else 0.0
-    for s in (pair_light, wall_light):
+    for s in (ctx.pair_light, ctx.wall_light):
         if s is None:
             continue
         label = "contact" if s.name == "pair" else "wall"
@@ -697,19 +626,243 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
                  typical_speed_source=v_source, length_scales=scales)
     if scales:
         label, smallest = min(scales.items(), key=lambda kv: kv[1])
-        rounding = 0.5 * ulp / smallest
-        notes.update(smallest_scale=smallest, smallest_scale_kind=label, rounding=rounding)
-        if rounding > PRECISION_LIMIT:
-            # how near the origin the scene must sit: spacing(X)/2 <= limit * smallest
-            x_ok = PRECISION_LIMIT * smallest * 2.0 / np.finfo(float).eps
-            rep.problems.append(Problem(
-                "precision",
-                f"float64 at the largest coordinate |x| = {_g(max_abs)} is spaced {_g(ulp)}: "
-                f"rounding changes the smallest {label} ({_g(smallest)}) by up to "
-                f"{_g(rounding * 100)} % every step (limit {PRECISION_LIMIT * 100:g} %)",
-                f"shift the scene so that it lies near the origin (all |x| <= {_g(x_ok, 2)}); "
-                "pycollide works in absolute coordinates",
-            ))
+        notes.update(smallest_scale=smallest, smallest_scale_kind=label,
+                     rounding=0.5 * ulp / smallest)
+
+
+# ----------------------------------------------------------------------------- the checks
+#
+# One function per problem code: (scene, context) -> list[Problem].  Each reads the
+# measurements and says what is wrong and how to fix it.
+
+def _unstable(scene: Scene, s: _Spring) -> bool:
+    """dt at or past the stable bound of an explicit integrator for spring s."""
+    return (scene.integrator in EXPLICIT
+            and scene.dt >= stable_dt(scene.integrator, s.omega, s.zeta))
+
+
+def _spring_what(s: _Spring) -> tuple:
+    """(what the spring is, the name of its stiffness) for the messages."""
+    if s.name == "pair":
+        return "contact (lightest pair, m_eff = %s)" % _g(s.m_eff), "K"
+    return "wall (lightest disc, m = %s)" % _g(s.m_eff), "wall K"
+
+
+def _check_stiffness(scene: Scene, ctx: _Context) -> list:
+    """dt at or past an explicit integrator's stable bound for the stiffest springs."""
+    out = []
+    dt, integ = scene.dt, scene.integrator
+    for k, s in enumerate(ctx.springs):
+        if not _unstable(scene, s):
+            continue
+        what, kname = _spring_what(s)
+        spc = s.contact_time / dt
+        floor_dt = s.contact_time / MIN_STEPS_HARD      # explicit methods need this many
+        fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
+        bound = stable_dt(integ, s.omega, s.zeta)
+        if bound == 0.0:
+            sp = stable_dt("symplectic-euler", s.omega, s.zeta)
+            vv = stable_dt("velocity-verlet", s.omega, s.zeta)
+            msg = (f"explicit-euler is unconditionally unstable for an undamped spring: the "
+                   f"{what} (omega = {_g(s.omega)} rad/s) gains energy in every contact, "
+                   f"by a factor 1 + (omega dt)^2 = {_g(1 + (s.omega * dt) ** 2)} per step")
+            ok_here = dt < min(sp, vv) and dt <= floor_dt
+            fix = (f"use symplectic-euler or velocity-verlet (stable here for dt < "
+                   f"{_g(min(sp, vv))}; "
+                   + ("this dt is fine for them" if ok_here else
+                      f"with dt <= {_floor_sig(min(min(sp, vv) * (1 - 1e-9), floor_dt))}")
+                   + f"){ctx.implicit_fix}")
+        else:
+            good = _floor_sig(min(bound * (1 - 1e-9), floor_dt))
+            msg = (f"{integ} is unstable at dt = {_g(dt)} for the {what}: {kname} = "
+                   f"{_g(s.K)}, omega = sqrt(K/m_eff) = {_g(s.omega)} rad/s, "
+                   f"damping ratio {_g(s.zeta, 2)}, stable only for dt < {_g(bound)} "
+                   f"(omega dt = {_g(s.omega * dt)}; a contact lasts {_g(spc)} steps)")
+            # the stiffness that gives MIN_STEPS_HARD steps per contact at this dt
+            w_ok = min(math.pi / (MIN_STEPS_HARD * dt), stable_step(integ, s.zeta) / dt)
+            k_ok = _floor_sig(w_ok ** 2 * s.m_eff)
+            fix = (f"use dt <= {good}{ctx.implicit_fix} (the stability limit is dt < "
+                   f"{_floor_sig(bound * (1 - 1e-9))}, and a collision needs >= "
+                   f"{MIN_STEPS_HARD:g} steps to keep its energy; {MIN_STEPS_PER_CONTACT:g} "
+                   f"steps per contact: dt <= {fine_dt}), or a softer {kname} <= {_g(k_ok)}")
+        p = Problem("stiffness", msg, fix)
+        ctx.spring_of[id(p)] = k
+        out.append(p)
+    return out
+
+
+def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
+    """Fewer than MIN_STEPS_PER_CONTACT steps per contact of a stable spring (an error
+    below MIN_STEPS_HARD for the explicit integrators)."""
+    out = []
+    dt, integ = scene.dt, scene.integrator
+    for k, s in enumerate(ctx.springs):
+        spc = s.contact_time / dt
+        if _unstable(scene, s) or spc >= MIN_STEPS_PER_CONTACT:
+            continue
+        floor_dt = s.contact_time / MIN_STEPS_HARD
+        fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
+        who = ("a pair contact (lightest pair)" if s.name == "pair"
+               else "a wall contact (lightest disc)")
+        if integ == "implicit-euler":
+            p = Problem(
+                "steps-per-contact",
+                f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} (under "
+                f"{MIN_STEPS_PER_CONTACT:g}): implicit-euler stays stable but damps such a contact "
+                "numerically (the bounce loses energy)",
+                f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
+                severity="warning")
+        elif spc < MIN_STEPS_HARD:
+            bound = stable_dt(integ, s.omega, s.zeta)
+            packed = stable_dt(integ, s.omega * math.sqrt(3), s.zeta)
+            p = Problem(
+                "steps-per-contact",
+                f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)}: stable "
+                f"for an isolated spring (dt < {_g(bound)}), but with fewer than "
+                f"{MIN_STEPS_HARD:g} steps per contact every collision changes the energy by a "
+                f"large, random amount (measured, docs/check.md: over 200 collisions up to 1.5x "
+                f"at 5 steps per contact, 2x below about 4), and packed discs are stable only "
+                f"for dt < {_g(packed)}",
+                f"use dt <= {_floor_sig(floor_dt)}{ctx.implicit_fix} (dt <= {fine_dt} for "
+                f"{MIN_STEPS_PER_CONTACT:g} steps per contact)")
+        else:
+            p = Problem(
+                "steps-per-contact",
+                f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} (under "
+                f"{MIN_STEPS_PER_CONTACT:g}): stable, but each collision's energy error grows like "
+                f"(omega dt)^2 (here omega dt = {_g(s.omega * dt)})",
+                f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
+                severity="warning")
+        ctx.spring_of[id(p)] = k
+        out.append(p)
+    return out
+
+
+def _check_tunnelling(scene: Scene, ctx: _Context) -> list:
+    """A disc that moves past r_min / 2 in a step, or an impact deeper than that."""
+    if not ctx.tunnel:
+        return []
+    return [Problem("tunnelling", "; ".join(m for m, _ in ctx.tunnel),
+                    "; and ".join(f for _, f in ctx.tunnel))]
+
+
+def _check_overlap(scene: Scene, ctx: _Context) -> list:
+    """Initial overlaps deeper than DEEP_OVERLAP of the smaller radius."""
+    n_deep, notes = ctx.n_deep, ctx.notes
+    if not n_deep:
+        return []
+    where, depth = notes["deepest_between"], notes["deepest_overlap"]
+    return [Problem(
+        "overlap",
+        f"{n_deep} initial overlap{'s' if n_deep != 1 else ''} deeper than "
+        f"{DEEP_OVERLAP:.0%} of the smaller radius ({notes['overlapping_pairs']} pair and "
+        f"{notes['wall_overlaps']} wall overlaps in all); the deepest, {where}, is "
+        f"{_g(depth)} = {notes['deepest_overlap_relative']:.0%} of the radius: the stored "
+        "energy K delta^2/2 is released in the first steps",
+        f"separate the discs before the run (move {where} apart by {_g(depth)}), "
+        "or start from a packing without overlaps (pycollide generate places discs "
+        "without overlap)")]
+
+
+def _check_crowding(scene: Scene, ctx: _Context) -> list:
+    """A hash bucket fuller than CROWDED_BUCKET discs."""
+    levels = ctx.levels
+    if not levels:
+        return []
+    worst_level = max(levels, key=lambda lv: lv["worst_bucket"])
+    if worst_level["worst_bucket"] <= CROWDED_BUCKET:
+        return []
+    how = ("sized by the largest reach 2 r_max + H plus skin" if len(levels) == 1
+           else f"radius class {levels.index(worst_level)} of {len(levels)}")
+    return [Problem(
+        "crowding",
+        f"the spatial hash (cell {_g(worst_level['cell'])}, {how}) puts up to "
+        f"{worst_level['max_per_cell']} discs in one cell and "
+        f"{worst_level['worst_bucket']} in one bucket: every disc there tests "
+        f"~{9 * worst_level['worst_bucket']} candidates per neighbour-list build",
+        f"spread the crowded discs out or narrow the size range "
+        f"(r_max / r_min = {_g(ctx.notes['radius_ratio'])}); the run is correct but slow",
+        severity="warning")]
+
+
+def _check_radius_ratio(scene: Scene, ctx: _Context) -> list:
+    """r_max / r_min over RADIUS_RATIO in a scene with contacts."""
+    notes = ctx.notes
+    ratio, r_max, r_min = notes["radius_ratio"], notes["r_max"], notes["r_min"]
+    if scene.contact is None or ratio <= RADIUS_RATIO:
+        return []
+    touching = math.pi * (ratio + 1.0)
+    if notes.get("hash_levels", 1) == 1:
+        why = (f"the hash cells are sized by the largest disc "
+               f"({_g(notes.get('cell_size'))}), "
+               f"~{_g((notes.get('cell_size', 2 * r_max) / r_min) ** 2)} x the area of the "
+               "smallest, so small discs crowd the cells; ")
+    else:
+        why = f"(the hash splits the discs into {notes['hash_levels']} radius classes) "
+    return [Problem(
+        "radius-ratio",
+        f"radius ratio r_max / r_min = {_g(ratio)} (over {RADIUS_RATIO:g}): {why}"
+        f"a largest disc touches up to ~{touching:.0f} of the smallest at once (long "
+        "neighbour rows), and the smallest set the time step, tunnelling and "
+        "precision limits above",
+        f"keep r_max / r_min <= {RADIUS_RATIO:g} where the physics allows (e.g. model "
+        f"the {_g(r_max)} discs as fixed obstacles or walls); the run is correct",
+        severity="warning")]
+
+
+def _check_precision(scene: Scene, ctx: _Context) -> list:
+    """float64 rounding at the largest coordinate over PRECISION_LIMIT of the smallest
+    length that changes every step."""
+    notes = ctx.notes
+    if "rounding" not in notes or notes["rounding"] <= PRECISION_LIMIT:
+        return []
+    max_abs, ulp = notes["max_coordinate"], notes["ulp"]
+    label, smallest = notes["smallest_scale_kind"], notes["smallest_scale"]
+    # how near the origin the scene must sit: spacing(X)/2 <= limit * smallest
+    x_ok = PRECISION_LIMIT * smallest * 2.0 / np.finfo(float).eps
+    return [Problem(
+        "precision",
+        f"float64 at the largest coordinate |x| = {_g(max_abs)} is spaced {_g(ulp)}: "
+        f"rounding changes the smallest {label} ({_g(smallest)}) by up to "
+        f"{_g(notes['rounding'] * 100)} % every step (limit {PRECISION_LIMIT * 100:g} %)",
+        f"shift the scene so that it lies near the origin (all |x| <= {_g(x_ok, 2)}); "
+        "pycollide works in absolute coordinates")]
+
+
+#: code -> check, in the order the report lists the problems
+CHECKS = {
+    "stiffness": _check_stiffness,
+    "steps-per-contact": _check_steps_per_contact,
+    "tunnelling": _check_tunnelling,
+    "overlap": _check_overlap,
+    "crowding": _check_crowding,
+    "radius-ratio": _check_radius_ratio,
+    "precision": _check_precision,
+}
+assert set(CHECKS) == set(CODES)
+
+
+def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
+    """Check ``scene`` for its integrator and dt; see the module docstring for the codes.
+
+    Nothing is simulated: the numbers come from the masses, stiffnesses, radii,
+    speeds and positions, with one vectorised pair search (``find_pairs``) and one
+    hash of the positions (``_hash.hash_cells``).  Each code's check (:data:`CHECKS`)
+    then reads them; the problems about the springs come first, one per spring
+    (lightest pair, then lightest disc at a wall), then the others in table order.
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
+    from ..core.threads import resolve_threads
+
+    rep = CheckReport(scene=scene.source, integrator=scene.integrator, dt=scene.dt)
+    ctx = _measure(scene, resolve_threads(threads), rep.notes)
+    if ctx is None:
+        return rep
+    problems = [p for check in CHECKS.values() for p in check(scene, ctx)]
+    # stable: a spring's problem by its spring, the rest after them in table order
+    problems.sort(key=lambda p: ctx.spring_of.get(id(p), len(ctx.springs)))
+    rep.problems = problems
     return rep
 
 
@@ -717,19 +870,22 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
 
 def _format(rep: CheckReport) -> str:
     n = rep.notes
-    out = []
-    name = rep.scene or "<scene>"
-    out.append(f"pycollide check: {name}")
-    out.append(f"  {n['particles']} discs ({n['fixed']} fixed), {rep.integrator}, "
-               f"dt = {_g(rep.dt)}, "
-               f"{n['steps']} steps ({_g(n['duration'])} s)")
+    out = [f"pycollide check: {rep.scene or '<scene>'}",
+           f"  {n['particles']} discs ({n['fixed']} fixed), {rep.integrator}, "
+           f"dt = {_g(rep.dt)}, {n['steps']} steps ({_g(n['duration'])} s)"]
     if n.get("nothing_moves"):
         out.append("  no discs: nothing to run" if n["particles"] == 0
                    else "  every disc is fixed: nothing moves")
         out.append("result: SAFE")
         return "\n".join(out)
+    for section in (_format_springs, _format_speeds, _format_overlaps, _format_hash,
+                    _format_precision, _format_result):
+        out += section(rep, n)
+    return "\n".join(out)
 
-    out.append("stiffness (omega = sqrt(K / m_eff), contact time pi / omega_damped):")
+
+def _format_springs(rep: CheckReport, n: dict) -> list:
+    out = ["stiffness (omega = sqrt(K / m_eff), contact time pi / omega_damped):"]
     any_spring = False
     for key, label in (("pair", "lightest pair"), ("pair_heaviest", "heaviest pair"),
                        ("wall", "wall, lightest disc"), ("wall_heaviest", "wall, heaviest disc")):
@@ -745,22 +901,26 @@ def _format(rep: CheckReport) -> str:
                    f"contact {_g(s['contact_time'])} s = {_g(s['steps_per_contact'])} steps")
     if not any_spring:
         out.append("  no contact springs (no 'contact', no walls): nothing to be unstable")
-    else:
-        parts = []
-        for name_, b in n["stable_dt"].items():
-            if math.isinf(b):
-                parts.append(f"{name_} any dt")
-            elif b == 0:
-                parts.append(f"{name_} none (unconditionally unstable)")
-            else:
-                parts.append(f"{name_} dt < {_g(b)}")
-        out.append("  stable dt: " + "; ".join(parts))
-        if not n["implicit_available"]:
-            out.append("  (implicit-euler is not in this build)")
-    out.append("speeds:")
-    out.append(f"  largest speed {_g(n['max_speed'])}"
-               + (f", + up to {_g(n['gravity_speedup'])} from gravity over the run"
-                  if n.get("gravity_speedup") else ""))
+        return out
+    parts = []
+    for name, b in n["stable_dt"].items():
+        if math.isinf(b):
+            parts.append(f"{name} any dt")
+        elif b == 0:
+            parts.append(f"{name} none (unconditionally unstable)")
+        else:
+            parts.append(f"{name} dt < {_g(b)}")
+    out.append("  stable dt: " + "; ".join(parts))
+    if not n["implicit_available"]:
+        out.append("  (implicit-euler is not in this build)")
+    return out
+
+
+def _format_speeds(rep: CheckReport, n: dict) -> list:
+    out = ["speeds:",
+           f"  largest speed {_g(n['max_speed'])}"
+           + (f", + up to {_g(n['gravity_speedup'])} from gravity over the run"
+              if n.get("gravity_speedup") else "")]
     if "travel_per_step" in n:
         out.append(f"  fastest approach {_g(n['approach_speed'])} -> "
                    f"{_g(n['travel_per_step'])} per "
@@ -770,51 +930,61 @@ def _format(rep: CheckReport) -> str:
         if key in n:
             out.append(f"  fastest {label} impact overlaps {_g(n[key])} = "
                        f"{_g(n[key] / n['r_min'])} x r_min (limit {TUNNEL_FRACTION:g})")
-    out.append("initial overlaps:")
-    if n.get("overlapping_pairs", 0) or n.get("wall_overlaps", 0):
-        out.append(f"  {n['overlapping_pairs']} pairs, {n['wall_overlaps']} wall contacts; "
-                   f"{n['deep_overlaps']} deeper than {DEEP_OVERLAP:.0%} of the radius; deepest "
-                   f"{_g(n['deepest_overlap'])} ({n['deepest_overlap_relative']:.1%}) between "
-                   f"{n['deepest_between']}")
-    else:
-        out.append("  none")
-    if "cell_size" in n:
-        out.append("spatial hash (as find_pairs builds it; the simulator adds its skin to the cells):")
-        for k, lv in enumerate(n["levels"]):
-            label = f"  class {k}: " if len(n["levels"]) > 1 else "  "
-            out.append(f"{label}cell {_g(lv['cell'])}, {lv['discs']} discs in "
-                       f"{lv['occupied_cells']} "
-                       f"cells, per cell mean {_g(lv['mean_per_cell'])} max {lv['max_per_cell']}; "
-                       f"fullest bucket {lv['worst_bucket']} of {lv['buckets']} "
-                       f"(limit {CROWDED_BUCKET})")
-        out.append(f"  radius ratio {_g(n['radius_ratio'])} (limit {RADIUS_RATIO:g})")
-    elif "hash_error" in n:
-        out.append(f"spatial hash: {n['hash_error']}")
-    out.append("float64 precision:")
-    if "rounding" in n:
-        out.append(f"  largest coordinate {_g(n['max_coordinate'])}, spacing (ulp) {_g(n['ulp'])}; "
-                   f"smallest scale: {n['smallest_scale_kind']} {_g(n['smallest_scale'])} "
-                   f"({n['typical_speed_source']} {_g(n['typical_speed'])}); rounding "
-                   f"{_g(n['rounding'])} of it per step (limit {PRECISION_LIMIT:g})")
-    else:
-        out.append(f"  largest coordinate {_g(n['max_coordinate'])}; nothing moves at the start")
-    if rep.problems:
-        errs, warns = rep.errors, rep.warnings
-        head = "UNSAFE" if errs else "SAFE"
-        counts = []
-        if errs:
-            counts.append(f"{len(errs)} problem{'s' if len(errs) != 1 else ''}")
-        if warns:
-            counts.append(f"{len(warns)} warning{'s' if len(warns) != 1 else ''}")
-        out.append(f"result: {head} for {rep.integrator} at dt = {_g(rep.dt)} "
-                   f"({', '.join(counts)})")
-        for p in errs + warns:
-            tag = "problem" if p.severity == "error" else "warning"
-            out.append(f"  {tag} [{p.code}]: {p.message}")
-            out.append(f"      fix: {p.fix}")
-    else:
-        out.append(f"result: SAFE for {rep.integrator} at dt = {_g(rep.dt)}")
-    return "\n".join(out)
+    return out
+
+
+def _format_overlaps(rep: CheckReport, n: dict) -> list:
+    if not (n.get("overlapping_pairs", 0) or n.get("wall_overlaps", 0)):
+        return ["initial overlaps:", "  none"]
+    return ["initial overlaps:",
+            f"  {n['overlapping_pairs']} pairs, {n['wall_overlaps']} wall contacts; "
+            f"{n['deep_overlaps']} deeper than {DEEP_OVERLAP:.0%} of the radius; deepest "
+            f"{_g(n['deepest_overlap'])} ({n['deepest_overlap_relative']:.1%}) between "
+            f"{n['deepest_between']}"]
+
+
+def _format_hash(rep: CheckReport, n: dict) -> list:
+    if "cell_size" not in n:
+        return [f"spatial hash: {n['hash_error']}"] if "hash_error" in n else []
+    out = ["spatial hash (as find_pairs builds it; the simulator adds its skin to the cells):"]
+    for k, lv in enumerate(n["levels"]):
+        label = f"  class {k}: " if len(n["levels"]) > 1 else "  "
+        out.append(f"{label}cell {_g(lv['cell'])}, {lv['discs']} discs in "
+                   f"{lv['occupied_cells']} "
+                   f"cells, per cell mean {_g(lv['mean_per_cell'])} max {lv['max_per_cell']}; "
+                   f"fullest bucket {lv['worst_bucket']} of {lv['buckets']} "
+                   f"(limit {CROWDED_BUCKET})")
+    out.append(f"  radius ratio {_g(n['radius_ratio'])} (limit {RADIUS_RATIO:g})")
+    return out
+
+
+def _format_precision(rep: CheckReport, n: dict) -> list:
+    if "rounding" not in n:
+        return ["float64 precision:",
+                f"  largest coordinate {_g(n['max_coordinate'])}; nothing moves at the start"]
+    return ["float64 precision:",
+            f"  largest coordinate {_g(n['max_coordinate'])}, spacing (ulp) {_g(n['ulp'])}; "
+            f"smallest scale: {n['smallest_scale_kind']} {_g(n['smallest_scale'])} "
+            f"({n['typical_speed_source']} {_g(n['typical_speed'])}); rounding "
+            f"{_g(n['rounding'])} of it per step (limit {PRECISION_LIMIT:g})"]
+
+
+def _format_result(rep: CheckReport, n: dict) -> list:
+    if not rep.problems:
+        return [f"result: SAFE for {rep.integrator} at dt = {_g(rep.dt)}"]
+    errs, warns = rep.errors, rep.warnings
+    counts = []
+    if errs:
+        counts.append(f"{len(errs)} problem{'s' if len(errs) != 1 else ''}")
+    if warns:
+        counts.append(f"{len(warns)} warning{'s' if len(warns) != 1 else ''}")
+    out = [f"result: {'UNSAFE' if errs else 'SAFE'} for {rep.integrator} at dt = {_g(rep.dt)} "
+           f"({', '.join(counts)})"]
+    for p in errs + warns:
+        tag = "problem" if p.severity == "error" else "warning"
+        out.append(f"  {tag} [{p.code}]: {p.message}")
+        out.append(f"      fix: {p.fix}")
+    return out
 
 
 # ----------------------------------------------------------------------------- run-time guard
