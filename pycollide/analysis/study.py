@@ -704,12 +704,12 @@ def study(scene: Scene, name: Optional[str] = None,
     if integrators is None:
         integrators = avail
     integrators = list(dict.fromkeys(integrators))
-    for name in integrators:
-        if name not in INTEGRATORS:
-            raise StudyError(f"unknown integrator {name!r}; expected some of "
+    for integ in integrators:
+        if integ not in INTEGRATORS:
+            raise StudyError(f"unknown integrator {integ!r}; expected some of "
                              f"{', '.join(INTEGRATORS)}")
-        if name not in avail:
-            raise StudyError(f"integrator {name!r} is not available in this build "
+        if integ not in avail:
+            raise StudyError(f"integrator {integ!r} is not available in this build "
                              f"(available: {', '.join(avail)})")
     if not integrators:
         raise StudyError("no integrators to study")
@@ -767,9 +767,9 @@ def study(scene: Scene, name: Optional[str] = None,
         contact = _two_body_contact(scene)
 
     jobs = []
-    for name in integrators:
+    for integ in integrators:
         for h, n, s in zip(plan.dts, plan.steps, plan.every):
-            job = {"scene": scene, "integrator": name, "dt": h, "steps": n, "every": s,
+            job = {"scene": scene, "integrator": integ, "dt": h, "steps": n, "every": s,
                    "ref_kind": ref_kind, "reference": ref_path, "contact": contact,
                    "repeat": int(repeat), "min_time": float(min_time)}
             jobs.append(job)
@@ -833,9 +833,9 @@ def study(scene: Scene, name: Optional[str] = None,
             # an error beyond 30 % of how far the reference moves is no perturbation any more
             r["saturated"] = bool(r.get("motion")) and r["pos_max"] > SATURATION * r["motion"]
     fits = {}
-    for name in integrators:
-        mine = [r for r in runs if r["integrator"] == name and r["status"] == "ok"]
-        fits[name] = {}
+    for integ in integrators:
+        mine = [r for r in runs if r["integrator"] == integ and r["status"] == "ok"]
+        fits[integ] = {}
         use = [r for r in mine if not r.get("rounding") and not r.get("saturated")]
         for m, _ in MEASURES:
             scale = min((r.get("motion") or 0.0 for r in use), default=0.0) \
@@ -843,7 +843,7 @@ def study(scene: Scene, name: Optional[str] = None,
             f = fit_order([r["dt"] for r in use], [r.get(m) for r in use], scale)
             if f is not None:
                 f["saturated_left_out"] = sum(1 for r in mine if r.get("saturated"))
-                fits[name][m] = f
+                fits[integ][m] = f
 
     csv_path = os.path.join(out, "study.csv")
     _write_csv(csv_path, runs, plan)
