@@ -289,8 +289,8 @@ class _Spring:
         zeta = law.damping_ratio(m_eff)
         omega = law.natural_frequency(m_eff)
         # an overdamped contact (zeta >= 1) gets the undamped time as its scale
-        wd = law.damped_frequency(m_eff) if zeta < 1.0 else omega
-        return cls(name, law.stiffness_k, m_eff, omega, zeta, math.pi / wd)
+        time = law.contact_duration(m_eff) if zeta < 1.0 else math.pi / omega
+        return cls(name, law.stiffness_k, m_eff, omega, zeta, time)
 
 
 def _springs(scene: Scene):
@@ -661,16 +661,20 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
         bound = stable_dt(integ, s.omega, s.zeta)
         if bound == 0.0:
-            sp = stable_dt("symplectic-euler", s.omega, s.zeta)
-            vv = stable_dt("velocity-verlet", s.omega, s.zeta)
-            msg = (f"explicit-euler is unconditionally unstable for an undamped spring: the "
+            # the explicit methods that are stable at some step on this spring
+            others = [i.name for i in INTEGRATOR_RECORDS.values()
+                      if i.explicit and stable_step(i.name, s.zeta) > 0.0]
+            best = min(stable_dt(name, s.omega, s.zeta) for name in others)
+            growth = _radius(integ, s.omega * dt, s.zeta) ** 2
+            msg = (f"{integ} is unconditionally unstable for an undamped spring: the "
                    f"{what} (omega = {_g(s.omega)} rad/s) gains energy in every contact, "
-                   f"by a factor 1 + (omega dt)^2 = {_g(1 + (s.omega * dt) ** 2)} per step")
-            ok_here = dt < min(sp, vv) and dt <= floor_dt
-            fix = (f"use symplectic-euler or velocity-verlet (stable here for dt < "
-                   f"{_g(min(sp, vv))}; "
+                   f"by a factor {INTEGRATOR_RECORDS[integ].energy_growth} = {_g(growth)} "
+                   "per step")
+            ok_here = dt < best and dt <= floor_dt
+            fix = (f"use {' or '.join(others)} (stable here for dt < "
+                   f"{_g(best)}; "
                    + ("this dt is fine for them" if ok_here else
-                      f"with dt <= {_floor_sig(min(min(sp, vv) * (1 - 1e-9), floor_dt))}")
+                      f"with dt <= {_floor_sig(min(best * (1 - 1e-9), floor_dt))}")
                    + f"){ctx.implicit_fix}")
         else:
             good = _floor_sig(min(bound * (1 - 1e-9), floor_dt))
@@ -704,11 +708,11 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
         who = ("a pair contact (lightest pair)" if s.name == "pair"
                else "a wall contact (lightest disc)")
-        if integ == "implicit-euler":
+        if not INTEGRATOR_RECORDS[integ].explicit:
             p = Problem(
                 "steps-per-contact",
                 f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)} (under "
-                f"{MIN_STEPS_PER_CONTACT:g}): implicit-euler stays stable but damps such a contact "
+                f"{MIN_STEPS_PER_CONTACT:g}): {integ} stays stable but damps such a contact "
                 "numerically (the bounce loses energy)",
                 f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
                 severity="warning")
@@ -1106,8 +1110,9 @@ class RunGuard:
             return
         t = frame.time - self.t0
         allowed = self.tol * self.scale + self.floor
-        if self.integrator == "explicit-euler" and self.gn > 0:
-            allowed += 0.5 * self.mass_total * self.dt * self.gn ** 2 * t
+        gain = INTEGRATOR_RECORDS[self.integrator].gravity_gain
+        if gain and self.gn > 0:
+            allowed += gain * self.mass_total * self.dt * self.gn ** 2 * t
         if self.periodic_gravity:
             ref = (math.sqrt(max(self.em0, 0.0))
                    + self.gn * t * math.sqrt(self.mass_total / 2)) ** 2

@@ -79,6 +79,11 @@ class Integrator:
                 None to find it from step_map (``analysis.check.stable_step``)
     guard_tol   omega dt of the stiffest spring -> the relative energy growth a
                 stable run may show (``analysis.check.RunGuard``)
+    gravity_gain  energy a stable run gains under gravity, per M dt |g|^2 t
+                (M the movable mass, t the time run [s]; ``RunGuard`` adds it)
+    energy_growth  the factor by which one step multiplies the energy of an
+                undamped spring, as text in omega dt, for a method that is
+                stable at no step there (``check``'s message); "" otherwise
     plot        matplotlib keywords of its line in ``study``'s plot
     """
 
@@ -89,6 +94,8 @@ class Integrator:
     step_map: Optional[Callable] = None
     stable: Optional[Callable[[float], float]] = None
     guard_tol: Callable[[float], float] = field(default=lambda omega_dt: 0.25)
+    gravity_gain: float = 0.0
+    energy_growth: str = ""
     plot: dict = field(default_factory=dict)
 
     def one_step_matrix(self, s: float, zeta: float) -> np.ndarray:
@@ -107,7 +114,9 @@ INTEGRATORS = {i.name: i for i in (
     # explicit Euler gains energy in every contact, even when damping makes it
     # stable, so its guard is looser (the energy may double the scale)
     Integrator("explicit-euler", 0, 1, True, _explicit_euler, _ee_stable,
-               guard_tol=lambda omega_dt: 1.0, plot=dict(color="tab:red", marker="o", ms=4)),
+               guard_tol=lambda omega_dt: 1.0, gravity_gain=0.5,
+               energy_growth="1 + (omega dt)^2",
+               plot=dict(color="tab:red", marker="o", ms=4)),
     Integrator("symplectic-euler", 1, 1, True, _symplectic_euler, _se_stable,
                guard_tol=_growth_tol(lambda s: 1.0 / (1.0 - s / 2.0)),
                plot=dict(color="tab:blue", marker="s", ms=7, mfc="none")),

@@ -13,6 +13,7 @@ import time as _time
 import numpy as np
 
 from ..._version import __version__
+from ...core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ...scene import INTEGRATORS, Scene
 from .plan import GRID_TOLERANCE, MAX_GRID, Plan
 from .reference import REF_FACTOR, AnalyticRef, TableRef, min_image_distance, numerical_reference
@@ -264,7 +265,8 @@ def run_jobs(jobs, out: str, n_workers: int, per_run: int, log):
 
         ctx = multiprocessing.get_context("spawn")
         # longest first, so that the pool ends together
-        todo.sort(key=lambda j: -j["steps"] * (2 if j["integrator"] == "implicit-euler" else 1))
+        todo.sort(key=lambda j: -j["steps"] * (1 if INTEGRATOR_RECORDS[j["integrator"]].explicit
+                                                else 2))
         with ProcessPoolExecutor(max_workers=min(n_workers, len(todo)), mp_context=ctx) as pool:
             for fut in [pool.submit(run_one, job) for job in todo]:
                 finished(fut.result())
