@@ -21,7 +21,7 @@ from typing import Optional
 import numpy as np
 
 from .core import laws
-from .scene import INTEGRATORS, Box, Contact, Scene, SceneError, Walls
+from .scene import Box, Contact, Scene, Walls
 
 __all__ = ["gas", "pile", "two_body", "rest", "KINDS"]
 

@@ -2,11 +2,11 @@
 
 :func:`check_scene` looks at a scene without running it and returns a
 :class:`CheckReport`: the numbers (``notes``) and the ``problems`` found, each
-with a stable short code and a concrete fix.  :class:`RunGuard` watches a run
-frame by frame and stops it (``InstabilityError``) at the first non-finite
-value or at an energy growth that a stable run of the integrator cannot
-produce.  ``pycollide simulate`` uses both: it refuses an unsafe scene unless
-``--force`` is given, and runs every written frame through the guard.
+with a stable short code and a concrete fix.  ``pycollide simulate`` runs it
+first and refuses an unsafe scene unless ``--force`` is given; the run-time
+guard (:mod:`pycollide.analysis.guard`, re-exported here as
+:class:`RunGuard`) then watches the written frames.  The stable steps come
+from :mod:`pycollide.analysis.stability`.
 
 The bounds, and why, are in ``docs/check.md``.  In short, for a contact of
 stiffness K between discs of masses m_i, m_j the relative motion is a spring
@@ -53,8 +53,11 @@ from typing import Optional
 import numpy as np
 
 from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
-from ..core.laws import law_of
 from ..scene import INTEGRATORS, Scene
+from ._text import _floor_sig, _g
+from .guard import RunGuard, _drop_along_gravity
+from .stability import Spring as _Spring, _radius, _two, stable_dt, stable_step
+from .stability import springs as _springs
 
 __all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", "RunGuard",
            "CODES", "CHECKS"]
@@ -72,71 +75,6 @@ CROWDED_BUCKET = 64            # discs in the fullest hash bucket
 RADIUS_RATIO = 10.0
 
 EXPLICIT = tuple(i.name for i in INTEGRATOR_RECORDS.values() if i.explicit)
-
-
-# ----------------------------------------------------------------------------- stable steps
-
-def _radius(integrator: str, s: float, zeta: float) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(
-        INTEGRATOR_RECORDS[integrator].one_step_matrix(s, zeta)))))
-
-
-_STEP_CACHE: dict = {}
-
-
-def stable_step(integrator: str, zeta: float = 0.0) -> float:
-    """Largest omega * dt for which ``integrator`` is stable on a linear spring of damping
-    ratio zeta: 0.0 when it is stable at no step, inf when at every step (implicit-euler).
-
-    >>> round(stable_step("velocity-verlet"), 9), round(stable_step("symplectic-euler"), 9)
-    (2.0, 2.0)
-    >>> stable_step("explicit-euler")
-    0.0
-    """
-    zeta = float(zeta)
-    if zeta < 0:
-        raise ValueError(f"zeta must be >= 0, got {zeta}")
-    closed = INTEGRATOR_RECORDS[integrator].stable
-    if closed is not None:
-        return closed(zeta)
-    key = (integrator, zeta)
-    if key in _STEP_CACHE:
-        return _STEP_CACHE[key]
-
-    def ok(s):
-        return _radius(integrator, s, zeta) <= 1.0 + 1e-12
-
-    # the first instability going up from s = 0 (with damping the map has stable
-    # islands again at large s, which are of no use: scan, then bisect)
-    lo = 1e-6
-    if not ok(lo):
-        res = 0.0
-    else:
-        hi = math.inf
-        for s in np.arange(0.01, 8.0, 0.01):
-            if not ok(s):
-                hi = s
-                break
-            lo = s
-        if hi == math.inf:
-            _STEP_CACHE[key] = math.inf
-            return math.inf
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if ok(mid):
-                lo = mid
-            else:
-                hi = mid
-        res = float(lo)
-    _STEP_CACHE[key] = res
-    return res
-
-
-def stable_dt(integrator: str, omega: float, zeta: float = 0.0) -> float:
-    """The stable time-step bound stable_step(integrator, zeta) / omega (inf when omega is 0)."""
-    if omega <= 0:
-        return math.inf
-    return stable_step(integrator, zeta) / omega
 
 
 # ----------------------------------------------------------------------------- report types
@@ -210,115 +148,10 @@ def _jsonable(obj):
 
 # ----------------------------------------------------------------------------- helpers
 
-def _g(x: float, digits: int = 3) -> str:
-    """A number for a person: 3 significant digits, inf as 'inf'."""
-    if x is None:
-        return "-"
-    x = float(x)
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    if x == 0:
-        return "0"
-    return f"{x:.{digits}g}"
-
-
-def _floor_sig(x: float, digits: int = 2) -> float:
-    """x rounded down to ``digits`` significant digits (so a suggested bound stays inside)."""
-    if not (x > 0 and math.isfinite(x)):
-        return x
-    e = math.floor(math.log10(x)) - (digits - 1)
-    q = 10.0 ** e
-    v = math.floor(x / q * (1 + 1e-12)) * q
-    if v > x:  # the 1e-12 nudge must not push it over
-        v -= q
-    return float(f"{v:.{digits}g}")
-
-
 def _implicit_available() -> bool:
     from ..core import _integrate
 
     return "implicit-euler" in _integrate.INTEGRATOR_CODES
-
-
-def _two(values: np.ndarray, largest: bool):
-    """The two smallest (or largest) values of a 1-D array without a full sort: (a, b),
-    b = nan when there is only one."""
-    if len(values) == 0:
-        return math.nan, math.nan
-    if len(values) == 1:
-        return float(values[0]), math.nan
-    if largest:
-        part = np.partition(values, len(values) - 2)[-2:]
-        return float(part[1]), float(part[0])
-    part = np.partition(values, 1)[:2]
-    return float(part[0]), float(part[1])
-
-
-def _drop_along_gravity(scene: Scene, x: np.ndarray) -> np.ndarray:
-    """Per disc, the largest distance it can fall along g before a wall stops it
-    (inf without walls on that side, in a periodic box, in open space)."""
-    gx, gy = scene.gravity
-    gn = math.hypot(gx, gy)
-    drop = np.zeros(len(x))
-    if scene.walls is None:
-        return np.full(len(x), math.inf)
-    w = scene.walls
-    for comp, lo, hi, col in ((gx / gn, w.xmin, w.xmax, 0), (gy / gn, w.ymin, w.ymax, 1)):
-        if comp == 0.0:
-            continue
-        bound = lo if comp < 0 else hi
-        if not math.isfinite(bound):
-            return np.full(len(x), math.inf)
-        drop = drop + comp * (bound - x[:, col])
-    return np.maximum(drop, 0.0)
-
-
-@dataclass
-class _Spring:
-    """One kind of contact spring at its stiffest: omega, damping ratio, contact time."""
-
-    name: str          # "pair" or "wall"
-    K: float
-    m_eff: float
-    omega: float
-    zeta: float
-    contact_time: float
-
-    @classmethod
-    def make(cls, name, law, m_eff):
-        zeta = law.damping_ratio(m_eff)
-        omega = law.natural_frequency(m_eff)
-        # an overdamped contact (zeta >= 1) gets the undamped time as its scale
-        time = law.contact_duration(m_eff) if zeta < 1.0 else math.pi / omega
-        return cls(name, law.stiffness_k, m_eff, omega, zeta, time)
-
-
-def _springs(scene: Scene):
-    """(lightest pair, heaviest pair, lightest wall, heaviest wall); None where absent."""
-    movable = ~scene.fixed
-    m = scene.masses[movable]
-    nm = len(m)
-    has_fixed = bool(scene.fixed.any())
-    pair_light = pair_heavy = wall_light = wall_heavy = None
-    if nm == 0:
-        return None, None, None, None
-    if scene.contact is not None and (nm >= 2 or has_fixed):
-        a, b = _two(m, largest=False)
-        A, B = _two(m, largest=True)
-        light = [a * b / (a + b)] if nm >= 2 else []
-        heavy = [A * B / (A + B)] if nm >= 2 else []
-        if has_fixed:
-            light.append(a)
-            heavy.append(A)
-        law = law_of(scene.contact)
-        pair_light = _Spring.make("pair", law, min(light))
-        pair_heavy = _Spring.make("pair", law, max(heavy))
-    if scene.walls is not None and any(math.isfinite(b) for b in scene.walls[:4]):
-        Kw = scene.walls.stiffness
-        law = law_of(scene.contact, stiffness=Kw)
-        wall_light = _Spring.make("wall", law, float(m.min()))
-        wall_heavy = _Spring.make("wall", law, float(m.max()))
-    return pair_light, pair_heavy, wall_light, wall_heavy
 
 
 def _hash_levels(scene: Scene, nthreads: int, notes: dict) -> list:
@@ -989,146 +822,3 @@ def _format_result(rep: CheckReport, n: dict) -> list:
         out.append(f"  {tag} [{p.code}]: {p.message}")
         out.append(f"      fix: {p.fix}")
     return out
-
-
-# ----------------------------------------------------------------------------- run-time guard
-
-class RunGuard:
-    """Watches a run: ``check_frame(frame)`` for every written frame raises
-    :class:`pycollide.simulation.InstabilityError` (step, particle, reason) when
-
-    * a position, velocity or energy is NaN or infinite (the particle named is the
-      first with a non-finite position or velocity, else the fastest one);
-    * the energy grew by more than a stable run of the integrator can produce (the
-      particle named is the fastest one).
-
-    The energy test.  With C >= 0 the exact dynamics never gain energy: the
-    total (kinetic + contact + wall + gravity potential) is conserved or falls.
-    The first frame seen gives the reference E0, and the scale S of the run is
-    its kinetic + contact + wall energy plus the work gravity can do over the
-    run (each disc's mass x |g| x the drop to the wall below it, or its
-    free-fall distance over the run when no wall stops it).  The quantity
-    tested is the kinetic + gravity part E_kg = E - (contact + wall energy) <= E:
-    a frame can land inside a contact that an under-resolved step entered deeply
-    (implicit-euler at large dt, any method at few steps per contact), which
-    shows as a transient spike of the overlap energy although nothing is
-    unstable; the exact dynamics has E_kg <= E <= E0 at every instant.  The
-    guard stops the run when E_kg - E0 > tol x S, with
-
-    * symplectic-euler, velocity-verlet: the energy of a stable linear spring
-      oscillates up to a factor G = 1/(1 - omega dt/2) (symplectic Euler) or
-      1/(1 - (omega dt)^2/4) (velocity Verlet) above its value at contact
-      start; tol = max(0.25, 2 (G - 1)) with omega dt of the stiffest spring
-      (capped at 1.9); a scene past the stability limit gets tol = 0.25, since
-      its growth is exponential;
-    * implicit-euler: tol = 0.25 (it only dissipates);
-    * explicit-euler: looser, tol = 1.0 (the energy may double the scale): it gains
-      energy in every contact even when it is stable with damping, and under
-      gravity it gains M h |g|^2 t / 2 more, which is added to the bound.
-
-    In a periodic box with gravity the wrapped positions make the gravity
-    potential jump, so the guard tests the kinetic energy against the bound of
-    the exact dynamics on E_m = kinetic + contact + wall energy,
-    sqrt(E_m) <= sqrt(E_m0) + |g| t sqrt(M/2) (dE_m/dt <= |g| sum m|v| <=
-    |g| sqrt(2 M E_m); M is the movable mass), plus the same tolerance.
-    """
-
-    def __init__(self, scene: Scene):
-        self.scene = scene
-        self.integrator = scene.integrator
-        self.dt = scene.dt
-        movable = ~scene.fixed
-        self._movable = movable
-        self._mass = scene.masses
-        self.g = np.array(scene.gravity if scene.gravity is not None else (0.0, 0.0))
-        self.gn = float(np.hypot(*self.g))
-        self.mass_total = float(scene.masses[movable].sum())
-        self.periodic_gravity = scene.periodic is not None and self.gn > 0
-        pl, _, wl, _ = _springs(scene)
-        s_max = max((s.omega for s in (pl, wl) if s is not None), default=0.0) * scene.dt
-        self.omega_dt = s_max
-        self.tol = self.tolerance(scene.integrator, s_max)
-        # work gravity can do over the run
-        T = scene.steps * scene.dt
-        self.work_gravity = 0.0
-        if self.gn > 0 and movable.any():
-            x = scene.positions[movable]
-            sp = np.hypot(scene.velocities[movable, 0], scene.velocities[movable, 1])
-            free = sp * T + 0.5 * self.gn * T * T
-            drop = (_drop_along_gravity(scene, x) if scene.periodic is None
-                    else np.full(len(x), np.inf))
-            self.work_gravity = float(np.sum(scene.masses[movable] * self.gn
-                                             * np.minimum(drop, free)))
-        self.e0 = None
-        self.em0 = None
-        self.t0 = None
-        self.scale = None
-        self.allowed = None
-
-    @staticmethod
-    def tolerance(integrator: str, omega_dt: float) -> float:
-        """The relative energy growth (of the scale S) a stable run may show."""
-        return INTEGRATOR_RECORDS[integrator].guard_tol(omega_dt)
-
-    def _gravity_pe(self, positions: np.ndarray) -> float:
-        if self.gn == 0:
-            return 0.0
-        x = positions[self._movable]
-        return -float(np.dot(self._mass[self._movable], x @ self.g))
-
-    def _fastest(self, velocities: np.ndarray) -> int:
-        sp = np.einsum("ij,ij->i", velocities, velocities)
-        sp = np.where(np.isnan(sp), np.inf, sp)
-        return int(np.argmax(sp)) if len(sp) else -1
-
-    def check_frame(self, frame) -> None:
-        from ..simulation import InstabilityError
-
-        x, v = frame.positions, frame.velocities
-        bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            what = "position" if not np.isfinite(x[i]).all() else "velocity"
-            value = x[i] if what == "position" else v[i]
-            raise InstabilityError(frame.step, i, f"non-finite {what} {value.tolist()}")
-        if not (math.isfinite(frame.kinetic) and math.isfinite(frame.potential)
-                and math.isfinite(frame.total)):
-            raise InstabilityError(frame.step, self._fastest(v),
-                                   f"non-finite energy (kinetic {frame.kinetic}, potential "
-                                   f"{frame.potential})")
-        pe_g = self._gravity_pe(x)
-        em = frame.total - pe_g                       # kinetic + contact + wall
-        if self.e0 is None:
-            self.e0, self.em0, self.t0 = frame.total, em, frame.time
-            self.scale = max(em, 0.0) + self.work_gravity
-            if self.periodic_gravity:
-                T = self.scene.steps * self.dt
-                self.scale = max(self.scale, (math.sqrt(max(em, 0.0))
-                                              + self.gn * T * math.sqrt(self.mass_total / 2)) ** 2)
-            # rounding of the summed energies (the gravity term can be large)
-            self.floor = 1e-9 * (self.scale + abs(frame.total) + abs(pe_g)) + 1e-300
-            return
-        t = frame.time - self.t0
-        allowed = self.tol * self.scale + self.floor
-        gain = INTEGRATOR_RECORDS[self.integrator].gravity_gain
-        if gain and self.gn > 0:
-            allowed += gain * self.mass_total * self.dt * self.gn ** 2 * t
-        if self.periodic_gravity:
-            ref = (math.sqrt(max(self.em0, 0.0))
-                   + self.gn * t * math.sqrt(self.mass_total / 2)) ** 2
-            measured = frame.kinetic
-            label = "kinetic energy"
-            against = "the bound (sqrt(E0) + |g| t sqrt(M/2))^2"
-        else:
-            ref = self.e0
-            measured = frame.kinetic + pe_g
-            label = "kinetic + gravity energy"
-            against = "the initial total energy"
-        grown = measured - ref
-        if grown > allowed:
-            raise InstabilityError(
-                frame.step, self._fastest(v),
-                f"{label} {_g(measured, 6)} exceeds {against} {_g(ref, 6)} by {_g(grown)}, more "
-                f"than {_g(allowed)} = {self.tol:g} x the run's energy scale {_g(self.scale)}: a "
-                f"stable {self.integrator} run cannot gain that much (omega dt = "
-                f"{_g(self.omega_dt)})")

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Optional
 
 import h5py
 import numpy as np

@@ -201,7 +201,7 @@ def _reference_lines(res: StudyResult, threshold: float):
     lines, warn = [], []
     if res.reference != "numerical":
         return lines, warn
-    sc, m = res.scene, res.ref_meta
+    m = res.ref_meta
     change = max(m["change"][:m["samples_kept"] + 1])
     if m.get("divergence"):
         lines += _divergence_lines(res, threshold)
