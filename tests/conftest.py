@@ -17,3 +17,32 @@ _site = os.path.dirname(os.path.dirname(os.path.abspath(pycollide.__file__)))
 os.environ["PYTHONSAFEPATH"] = "1"
 os.environ["PYTHONPATH"] = os.pathsep.join(
     p for p in (_site, os.environ.get("PYTHONPATH", "")) if p)
+
+import pytest  # noqa: E402
+
+from _variants import ENGINE_VARIANTS, REPRESENTATIVE  # noqa: E402
+
+
+def pytest_generate_tests(metafunc):
+    if "engine_variant" not in metafunc.fixturenames:
+        return
+    subset = metafunc.definition.get_closest_marker("variant_subset") is not None
+    params = [pytest.param(v, id=v.id,
+                           marks=[pytest.mark.slow] if subset and v not in REPRESENTATIVE else [])
+              for v in ENGINE_VARIANTS]
+    metafunc.parametrize("engine_variant", params, indirect=True)
+
+
+@pytest.fixture
+def engine_variant(request):
+    """One of the engine's eight implementations (tests/_variants.py):
+    {fast paths, general paths} x {1, 3 threads} x {reordering (every 8
+    steps, the default), none (reorder_every=0)}.  Build the test's
+    simulations with ``engine_variant.simulation(scene, **kw)``; the test
+    then runs once per variant.
+
+    A test marked ``variant_subset`` (one too slow to run eight times in the
+    default suite) runs on the representative pair _variants.REPRESENTATIVE
+    -- fast paths, 1 thread, reordering, and general paths, 3 threads, no
+    reordering -- and on the other six only under ``-m slow``."""
+    return request.param
