@@ -5,6 +5,11 @@ import pytest
 import pycollide as pc
 from _reference import brute_force_pairs
 
+# the tests that run a Simulation run it on each engine variant (the
+# engine_variant fixture, conftest.py), find_pairs and the hash on the
+# variant's thread count (1 or 3)
+pytestmark = pytest.mark.kernels
+
 THREADS = [1, 2, 3]
 
 
@@ -143,21 +148,24 @@ def test_bad_input():
         pc.find_pairs([[0, 0]], [1.0], box=(0, 0, 3, 3))  # box narrower than 2 * reach
 
 
-def test_simulation_contacts_equal_find_pairs():
+def test_simulation_contacts_equal_find_pairs(engine_variant):
     from _reference import mixed_scene
 
     scene = mixed_scene(1500)
-    sim = pc.Simulation(scene, threads=2)
+    sim = engine_variant.simulation(scene)
     for _ in range(3):
         sim.step(40)
         x = sim.positions
         ref = brute_force_pairs(x, scene.radii, scene.contact.thickness)
+        np.testing.assert_array_equal(
+            pc.find_pairs(x, scene.radii, scene.contact.thickness, threads=engine_variant.threads),
+            ref)
         # pairs of two fixed discs never interact, so the simulator does not report them
         both_fixed = scene.fixed[ref[:, 0]] & scene.fixed[ref[:, 1]]
         np.testing.assert_array_equal(sim.contacts(), ref[~both_fixed])
 
 
-def test_cells_overlay_matches_hash():
+def test_cells_overlay_matches_hash(engine_variant):
     from pycollide.core import _hash
 
     rng = np.random.default_rng(11)
@@ -165,9 +173,9 @@ def test_cells_overlay_matches_hash():
     x = rng.uniform(0, 50, (n, 2))
     scene = pc.Scene(positions=x, velocities=np.zeros((n, 2)), masses=np.ones(n),
                      radii=np.full(n, 0.5), dt=1e-3, steps=1, contact=pc.Contact(1e3))
-    sim = pc.Simulation(scene, threads=1, skin=0.0)
+    sim = engine_variant.simulation(scene, skin=0.0)
     info = sim.cells()
-    (snap,) = _hash.hash_cells(np.ascontiguousarray(x), 0.5, 0.0, None, 1)
+    (snap,) = _hash.hash_cells(np.ascontiguousarray(x), 0.5, 0.0, None, engine_variant.threads)
     cells = np.unique(np.stack([snap["cx"], snap["cy"]], 1), axis=0)
     np.testing.assert_array_equal(info.cells, cells)
     assert info.size == snap["size"] and info.origin == snap["origin"]
@@ -182,7 +190,7 @@ def test_cells_overlay_matches_hash():
     assert info.aliased.any()  # with ~n buckets some cells always collide
 
 
-def test_radius_classes_hash_separately():
+def test_radius_classes_hash_separately(engine_variant):
     """1:100 radii: the big discs get their own cells; small ones keep small cells."""
     from pycollide.core import _hash
 
@@ -191,7 +199,7 @@ def test_radius_classes_hash_separately():
     r = np.full(n, 0.05)
     r[:5] = 5.0
     x = rng.uniform(0, 60, (n, 2))
-    levels = _hash.hash_cells(np.ascontiguousarray(x), r, 0.0, None, 1)
+    levels = _hash.hash_cells(np.ascontiguousarray(x), r, 0.0, None, engine_variant.threads)
     assert len(levels) == 2
     small, big = levels
     assert len(small["members"]) == n - 5 and sorted(big["members"]) == [0, 1, 2, 3, 4]
@@ -200,14 +208,14 @@ def test_radius_classes_hash_separately():
     # the cells overlay shows both classes with their own sizes
     scene = pc.Scene(positions=x, velocities=np.zeros((n, 2)), masses=np.ones(n), radii=r,
                      dt=1e-3, steps=1, contact=pc.Contact(1e3))
-    info = pc.Simulation(scene, threads=1, skin=0.0).cells()
+    info = engine_variant.simulation(scene, skin=0.0).cells()
     assert set(info.level.tolist()) == {0, 1}
     np.testing.assert_allclose(info.level_sizes[:, 0], [small["size"][0], big["size"][0]])
     corners = info.corners()
     assert corners.shape == (len(info.cells), 2)
 
 
-def test_rectangular_periodic_box_with_radius_classes():
+def test_rectangular_periodic_box_with_radius_classes(engine_variant):
     """Regression: a large disc's search half-width was computed from the
     larger cell side only, missing contacts along the shorter axis of a
     non-square periodic box (pairs lost, F_i != -F_j)."""
@@ -220,7 +228,7 @@ def test_rectangular_periodic_box_with_radius_classes():
     scene = pc.Scene(positions=x, velocities=np.zeros((n, 2)), masses=np.ones(n), radii=r,
                      dt=1e-4, steps=1, integrator="symplectic-euler", contact=pc.Contact(1e3),
                      periodic=pc.Box(*box))
-    sim = pc.Simulation(scene, threads=2)
+    sim = engine_variant.simulation(scene)
     np.testing.assert_array_equal(sim.contacts(), brute_force_pairs(x, r, box=box))
     sim.step(1)
     p = sim.velocities.sum(axis=0)  # unit masses: total momentum stays 0
@@ -259,8 +267,7 @@ def test_buffer_growth_keeps_contents(sizes):
     assert _hash._realloc_keeps_contents(sizes) == -1
 
 
-@pytest.mark.parametrize("threads", [1, 3])
-def test_hash_renumbered_by_a_reorder_is_the_fresh_hash(threads):
+def test_hash_renumbered_by_a_reorder_is_the_fresh_hash(engine_variant):
     """A reorder sorts the discs by the contact hash's own buckets and then
     renumbers that hash instead of hashing again (Engine._reorder,
     grid_renumbered).  The first list build always reorders: the hash it
@@ -269,8 +276,11 @@ def test_hash_renumbered_by_a_reorder_is_the_fresh_hash(threads):
     from pycollide.core import _hash
     from pycollide import generate
 
+    if not engine_variant.reorder:
+        pytest.skip("a test of the reorder")
+    threads = engine_variant.threads
     scene = generate.gas(3000, seed=5, overlaps=True)
-    sim = pc.Simulation(scene, threads=threads, skin=0.3)
+    sim = engine_variant.simulation(scene, skin=0.3)
     levels = sim._engine.cells()
     assert sim.timers()["reorders"] == 1
     box = (scene.periodic.xmin, scene.periodic.ymin, scene.periodic.xmax, scene.periodic.ymax)
