@@ -8,6 +8,9 @@ import pytest
 
 import pycollide as pc
 from _reference import gas_scene, mixed_scene
+from _variants import ENGINE_VARIANTS, EngineVariant
+
+pytestmark = pytest.mark.kernels
 
 THREADS = [1, 2, 3, 4, 8]
 
@@ -288,13 +291,11 @@ def test_many_movers_rebuild_instead():
     assert t["builds"] > 5 and t["kept"] == 0
 
 
-def _general_digest(scene, threads, general):
-    sim = pc.Simulation(scene, threads=threads)
-    if general:
-        sim._engine.use_general_paths()
+def _general_digest(scene, threads, general, reorder=True, per_block=40):
+    sim = EngineVariant(general, threads, reorder).simulation(scene)
     h = hashlib.sha256()
     for _ in range(4):
-        sim.step(40)
+        sim.step(per_block)
         e = sim.energy()
         for a in (sim.positions, sim.velocities, sim._engine.images(),
                   np.array([e.kinetic, e.potential, e.contacts, e.max_overlap])):
@@ -350,6 +351,40 @@ def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
     assert sim.energy().contacts > 50
     for t in (1, 3):
         assert _general_digest(scene, t, False)[0] == general
+
+
+def _polydisperse_pile():
+    # radii and masses differ, no fixed disc (the block kernel), walls,
+    # gravity and damping
+    rng = np.random.default_rng(8)
+    n = 1500
+    r = rng.uniform(0.3, 0.6, n)
+    x = np.stack([rng.uniform(1, 39, n), rng.uniform(1, 60, n)], axis=1)
+    return pc.Scene(positions=x, velocities=rng.normal(size=(n, 2)), masses=np.pi * r ** 2,
+                    radii=r, dt=1e-3, steps=160, integrator="velocity-verlet",
+                    contact=pc.Contact(1e3, 1.0, 0.02), walls=pc.Walls(0, 0, 40, 80, 1e3),
+                    gravity=(0, -9.81))
+
+
+@pytest.mark.parametrize("scene_fn,per_block", [
+    (lambda: gas_scene(2000, seed=4), 40), (_polydisperse_pile, 40),
+    (lambda: mixed_scene(2000, integrator="implicit-euler", dt=1e-3), 10)],
+    ids=["periodic-gas", "polydisperse-pile", "implicit-mixed"])
+def test_every_engine_variant_gives_the_same_bits(scene_fn, per_block):
+    """The eight engine variants the physics, pair and implicit tests run on
+    (tests/_variants.py: fast or general paths x 1 or 3 threads x reordering
+    or none) give the same trajectory bits -- positions, velocities, images,
+    energy -- on a periodic gas, a walled polydisperse pile with damping and
+    gravity, and an implicit-euler scene (the tests above check the paths
+    and the reordering one at a time, not together, and implicit-euler only
+    on the fast paths)."""
+    scene = scene_fn()
+    digests = {}
+    for v in ENGINE_VARIANTS:
+        digests[v.id], sim = _general_digest(scene, v.threads, v.general, v.reorder, per_block)
+        assert (sim.timers()["reorders"] > 0) == v.reorder   # the first build reorders
+    assert sim.energy().contacts > 50
+    assert len(set(digests.values())) == 1, digests
 
 
 @pytest.mark.parametrize("scene_fn", [
