@@ -567,17 +567,14 @@ def test_screen_sse2_gives_the_scalar_bits(periodic, uniform):
 
 
 def _sse2_expected() -> bool:
-    """The SSE2 loops are built on x86-64 unless the build asked for none
-    (PYCOLLIDE_NO_SIMD=1, which .ci/run also sets when it tests that build)."""
-    return (platform.machine() in ("x86_64", "AMD64")
-            and os.environ.get("PYCOLLIDE_NO_SIMD", "") not in ("1", "yes", "true"))
-
-
-def test_the_build_has_the_simd_loops_it_should():
-    from pycollide.core import _buildinfo
-
-    assert _buildinfo.simd_enabled() == _sse2_expected()
-    assert pc.build_info()["simd"] == _sse2_expected()
+    """Whether the SSE2 loops should have run: what .ci/run says it built
+    (PYCOLLIDE_EXPECT_SIMD, checked against the build by tests/test_build.py),
+    else on x86-64 unless this build reports that it has none (a local
+    PYCOLLIDE_NO_SIMD=1 build)."""
+    expected = os.environ.get("PYCOLLIDE_EXPECT_SIMD")
+    if expected is not None:
+        return expected == "1"
+    return platform.machine() in ("x86_64", "AMD64") and pc.build_info()["simd"]
 
 
 def test_block_drift_at_the_box_edges_is_the_general_one():
