@@ -18,7 +18,7 @@ Before every force evaluation the neighbour list is checked (max displacement
 bitwise the same for any thread count.
 """
 from cython.parallel cimport prange
-from libc.math cimport isfinite, pow, sqrt as csqrt
+from libc.math cimport isfinite, sqrt as csqrt
 from libc.stdint cimport int32_t, int64_t
 from libc.string cimport memcpy
 
@@ -35,6 +35,9 @@ from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, 
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        contact_fill)
+from ._skin cimport (SkinClimb, AUTO_WINDOW, AUTO_RUNGS, AUTO_FORGET, COST_ENTRY,
+                     COST_VISIT, COST_BUILD, climb_init, climb_rung_skin, climb_add_build, climb_due,
+                     climb_window)
 from ._hash import _check, check_particle_count, radius_levels
 
 cdef enum:
@@ -47,26 +50,10 @@ cdef enum:
 # the automatic skin's starting point, x the contact reach of the smallest class
 DEFAULT_SKIN = 0.45
 
-# The automatic skin's cost model (Engine._tune_skin), ns per disc on this
-# machine: the force pass per list entry and step; the search per unit of its
-# work (a bucket entry examined or a cell looked up: NList.work); a build's
-# other work per disc (the hash).  Fitted to fixed-skin runs of the benchmark
-# gas on one thread (skins 0.29-0.88 reach): at N = 1e5 and 1e6 the force pass
-# grew 3.2 ns per entry, the search took 6.1 ns per unit of work (its fixed
-# part, 9 cells a disc, cost a little less: the intercept is about 0), the
-# hash 12-17 ns.  With these the 1:100 polydisperse scene of
-# tools/bench_polydisperse.py settles on the skin the timed climb found.
-cdef double COST_ENTRY = 3.2
-cdef double COST_VISIT = 6.1
-cdef double COST_BUILD = 15.0
-
 # below this many particles every kernel runs on one thread
 PARALLEL_MIN = 1000
 
 cdef enum:
-    AUTO_WINDOW = 4     # list builds per measurement window of the automatic skin
-    AUTO_RUNGS = 16     # its ladder: start x 1.25^k, |k| <= AUTO_RUNGS
-    AUTO_FORGET = 32    # windows after which the other rungs' costs are forgotten
     ENERGY_CHUNKS = 256 # fixed chunks of user ids the energy is summed in
 
 INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
@@ -414,11 +401,9 @@ cdef class Engine:
     cdef int nt_eff
     cdef readonly double skin
     cdef readonly int auto_skin
-    cdef double skin_min, skin_max, skin_limit, win_entries, win_work, skin0
-    cdef int skin_dir, rung
-    cdef int64_t windows
-    cdef double rung_cost[2 * AUTO_RUNGS + 1]     # modelled cost per step (-1: none yet)
-    cdef int64_t win_steps0, win_builds0, steps_run
+    cdef double skin_limit
+    cdef SkinClimb climb    # the automatic skin (_skin.pxd)
+    cdef int64_t steps_run
     cdef readonly double t_list, t_force, t_integrate, t_reorder
     cdef readonly int64_t force_evals
 
@@ -548,14 +533,8 @@ cdef class Engine:
         self.skin_limit = limit     # (inf in open space)
         # automatic skin: a hill climb on the modelled cost per step between
         # 0.05 and 1 reach (results do not depend on the skin: only speed does)
-        self.skin_min = min(0.05 * reach_small, self.skin)
-        self.skin_max = min(1.0 * reach_small, limit)
-        self.skin_dir = 1
-        self.skin0 = self.skin
-        self.rung = 0
-        self.windows = 0
-        for k in range(2 * AUTO_RUNGS + 1):
-            self.rung_cost[k] = -1.0
+        climb_init(&self.climb, self.skin, min(0.05 * reach_small, self.skin),
+                   min(1.0 * reach_small, limit))
         if nlist_init(&self.nl, n) != PYC_OK:
             raise MemoryError("neighbour list")
         self.nl.skin = self.skin
@@ -638,8 +617,10 @@ cdef class Engine:
         else:
             rebuild = nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff)
         if rebuild:
-            if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
-                self._tune_skin()
+            if self.auto_skin and climb_due(&self.climb, self.nl.builds):
+                if climb_window(&self.climb, self.steps_run, self.nl.builds, self.s.n):
+                    self.skin = climb_rung_skin(&self.climb, self.climb.rung)
+                    self.nl.skin = self.skin
             hashed = 0
             if self.reorder_every > 0 and self.nl.builds % self.reorder_every == 0:
                 t1 = omp_get_wtime()
@@ -650,86 +631,12 @@ cdef class Engine:
                     return err
             err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff, hashed)
             if err == PYC_OK:
-                self.win_entries += <double>self.nl.start[self.s.n]
-                self.win_work += <double>self.nl.work
+                climb_add_build(&self.climb, self.nl.start[self.s.n], self.nl.work)
             # x == xref now; a later drift pass says again
             self.moved = 0
             self.moved_known = err == PYC_OK
         self.t_list += omp_get_wtime() - t0
         return err
-
-    cdef void _tune_skin(self) noexcept nogil:
-        """Every AUTO_WINDOW list builds: the cost per step of the window just
-        ended is put on its rung of a ladder of skins (start x 1.25^k, within
-        skin_min..skin_max).  A hill climb on those costs: back if this rung
-        is dearer than the one it was reached from, else onwards to an
-        untried rung, else to the cheapest of this rung and its two
-        neighbours -- at a minimum the skin stays.  Every AUTO_FORGET windows
-        the other rungs are forgotten (the best skin moves as a run heats or
-        cools).
-
-        The cost is a model of the work, not a clock: per disc and step,
-        COST_ENTRY * E + (COST_VISIT * W + COST_BUILD) * builds / steps, E
-        the list entries and W the search work (entries examined + cells
-        looked up) per disc of the window's builds.  Its inputs are
-        counts that follow from the trajectory alone, so the skins, the
-        builds and the lists are the same on any number of threads and
-        however busy the machine (a timed cost put the two-thread runs of
-        the benchmark on other skins than the one-thread runs, by noise:
-        at N = 1e5 once 0.88 against 0.45, 10 % slower).  The weights are
-        this machine's costs on the benchmark gas (see COST_ENTRY); the
-        optimum is flat (the gas at N = 1e5: within 5 % from 0.36 to 0.70
-        reach), so a machine with other costs loses little.
-
-        The skin only changes speed -- rows are sorted and tested against the
-        exact contact condition, so results are bitwise the same."""
-        cdef double cost, e, w
-        cdef int64_t steps = self.steps_run - self.win_steps0
-        cdef int64_t builds = self.nl.builds - self.win_builds0
-        cdef int k = self.rung, nxt, d, j
-        if steps > 0 and builds > 0 and self.win_builds0 > 0 and self.skin0 > 0.0 and self.s.n > 0:
-            e = self.win_entries / (<double>builds * <double>self.s.n)
-            w = self.win_work / (<double>builds * <double>self.s.n)
-            cost = COST_ENTRY * e + (COST_VISIT * w + COST_BUILD) * (<double>builds / steps)
-            self.windows += 1
-            if self.windows % AUTO_FORGET == 0:
-                for j in range(2 * AUTO_RUNGS + 1):
-                    self.rung_cost[j] = -1.0
-            self.rung_cost[k + AUTO_RUNGS] = cost
-            # (this rung was reached from k - d)
-            d = self.skin_dir
-            nxt = k
-            if (self._rung_ok(k - d) and self.rung_cost[k - d + AUTO_RUNGS] >= 0.0
-                    and self.rung_cost[k + AUTO_RUNGS] > self.rung_cost[k - d + AUTO_RUNGS]):
-                nxt = k - d             # dearer than where it came from: back
-            elif self._rung_ok(k + d) and self.rung_cost[k + d + AUTO_RUNGS] < 0.0:
-                nxt = k + d             # cheaper (or no comparison yet): onwards
-            elif self._rung_ok(k - d) and self.rung_cost[k - d + AUTO_RUNGS] < 0.0:
-                nxt = k - d
-            else:
-                for j in range(-1, 2, 2):
-                    if (self._rung_ok(k + j) and self.rung_cost[k + j + AUTO_RUNGS]
-                            < self.rung_cost[nxt + AUTO_RUNGS]):
-                        nxt = k + j
-            if nxt != k:
-                self.skin_dir = 1 if nxt > k else -1
-                self.rung = nxt
-                self.skin = self._rung_skin(nxt)
-                self.nl.skin = self.skin
-        self.win_entries = 0.0
-        self.win_work = 0.0
-        self.win_steps0 = self.steps_run
-        self.win_builds0 = self.nl.builds
-
-    cdef inline double _rung_skin(self, int k) noexcept nogil:
-        return self.skin0 * pow(1.25, k)
-
-    cdef inline int _rung_ok(self, int k) noexcept nogil:
-        cdef double sk
-        if k < -AUTO_RUNGS or k > AUTO_RUNGS:
-            return 0
-        sk = self._rung_skin(k)
-        return sk >= self.skin_min * (1.0 - 1e-12) and sk <= self.skin_max * (1.0 + 1e-12)
 
     cdef int _reorder(self, int *hashed) noexcept nogil:
         """Sort the particles in memory by cell (row-major), so that
@@ -1096,3 +1003,63 @@ cdef class Engine:
                 "list_capacity": self.nl.capacity,
                 # the last build's search work: bucket entries examined + cells looked up
                 "search_work": self.nl.work}
+
+
+# the automatic skin's constants (_skin.pxd), for tests and diagnostics
+SKIN_CLIMB = {"window": AUTO_WINDOW, "rungs": AUTO_RUNGS, "forget": AUTO_FORGET,
+              "cost_entry": COST_ENTRY, "cost_visit": COST_VISIT, "cost_build": COST_BUILD}
+
+
+cdef class SkinTuner:
+    """The engine's automatic skin (_skin.pxd) driven by counts given from
+    Python, to test the hill climb on made-up windows.
+
+    SkinTuner(skin0, skin_min, skin_max, n): the ladder skin0 x 1.25^k
+    (length units) within skin_min..skin_max, for n discs.  The first window
+    is not rated, as in the engine (there it holds the list's first build).
+    """
+    cdef SkinClimb c
+    cdef int64_t n, steps, builds
+
+    def __init__(self, double skin0, double skin_min, double skin_max, int64_t n=1):
+        climb_init(&self.c, skin0, skin_min, skin_max)
+        self.n = n
+        self.steps = 0
+        self.builds = 0
+
+    def window(self, int64_t entries, int64_t work, int64_t builds, int64_t steps):
+        """Close one window: `builds` list builds over `steps` steps, with
+        `entries` list entries and `work` search work summed over its builds.
+        Returns the skin (float) chosen for the next window."""
+        if entries < 0 or work < 0 or builds < 0 or steps < 0:
+            raise ValueError("window counts must be >= 0")
+        climb_add_build(&self.c, entries, work)
+        self.steps += steps
+        self.builds += builds
+        climb_window(&self.c, self.steps, self.builds, self.n)
+        return self.skin
+
+    def skins(self, windows):
+        """window() over a sequence of (entries, work, builds, steps): the list of skins chosen."""
+        return [self.window(*w) for w in windows]
+
+    @property
+    def skin(self):
+        """The skin of the rung now (length units)."""
+        return climb_rung_skin(&self.c, self.c.rung)
+
+    @property
+    def rung(self):
+        """The rung now: skin = skin0 x 1.25^rung."""
+        return self.c.rung
+
+    @property
+    def windows(self):
+        """How many windows were rated."""
+        return self.c.windows
+
+    def cost(self, int k):
+        """The modelled cost of rung k (ns per disc and step), None if unrated."""
+        if k < -AUTO_RUNGS or k > AUTO_RUNGS or self.c.cost[k + AUTO_RUNGS] < 0.0:
+            return None
+        return self.c.cost[k + AUTO_RUNGS]
