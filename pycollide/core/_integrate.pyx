@@ -18,30 +18,29 @@ Before every force evaluation the neighbour list is checked (max displacement
 bitwise the same for any thread count.
 """
 from cython.parallel cimport prange
-from libc.math cimport isfinite, sqrt as csqrt
+from libc.math cimport isfinite
 from libc.stdint cimport int32_t, int64_t
-from libc.string cimport memcpy
 
 import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
-from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
+from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFINITE,
                        PREFETCH_MIN,
                        kick_velocity, moved_too_far, rebuild_lim2, thread_span_start,
                        span_claim, CLAIM_PAD, MAXCLAIM)
-from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
+from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
                      grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        contact_fill)
+from ._reorder cimport cell_order, apply_order
 from ._skin cimport (SkinClimb, AUTO_WINDOW, AUTO_RUNGS, AUTO_FORGET, COST_ENTRY,
                      COST_VISIT, COST_BUILD, climb_init, climb_rung_skin, climb_add_build, climb_due,
                      climb_window)
 from ._hash import _check, check_particle_count, radius_levels
 
 cdef enum:
-    PERMUTE_CHUNKS = 64     # chunks of _permute's copy back
     EXPLICIT_EULER = 0
     SYMPLECTIC_EULER = 1
     VELOCITY_VERLET = 2
@@ -339,28 +338,6 @@ class NonFiniteState(FloatingPointError):
         super().__init__(reason)
 
 
-ctypedef fused elem_t:
-    double
-    int64_t
-    int32_t
-
-
-cdef void _permute(elem_t *a, const int32_t *p, elem_t *tmp, int64_t n, int width,
-                   int nt) noexcept nogil:
-    """a[k] = a[p[k]] for rows of `width` elements, through tmp (n * width).
-    The copy back is by chunks in parallel too: a serial memcpy of 16 MB
-    was most of a reorder's time on two threads at N = 1e6."""
-    cdef int64_t k, c, chunk = (n + PERMUTE_CHUNKS - 1) // PERMUTE_CHUNKS
-    cdef int w
-    for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-        for w in range(width):
-            tmp[width * k + w] = a[width * p[k] + w]
-    for c in prange(PERMUTE_CHUNKS, nogil=True, num_threads=nt, schedule='static'):
-        if c * chunk < n:
-            memcpy(a + width * c * chunk, tmp + width * c * chunk,
-                   width * (min((c + 1) * chunk, n) - c * chunk) * sizeof(elem_t))
-
-
 cdef class Engine:
     """Particle state plus the contact machinery.  Internal; use pycollide.Simulation.
 
@@ -372,7 +349,6 @@ cdef class Engine:
     cdef NList nl
     cdef readonly object ids_arr, inv_arr, img_arr
     cdef object _lvl, _scratch_i
-    cdef int32_t *inv
     cdef int32_t *scratch_i
     cdef readonly int reorder_every
     cdef int uniform_mass   # every m the same
@@ -470,7 +446,6 @@ cdef class Engine:
         cdef int32_t[::1] siv = self._scratch_i
         self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, siv, imgv)
         self.s.img = &imgv[0, 0]
-        self.inv = &invv[0]
         self.s.inv = &invv[0]
         self.scratch_i = &siv[0]
         self.reorder_every = max(0, reorder_every)
@@ -639,82 +614,23 @@ cdef class Engine:
         return err
 
     cdef int _reorder(self, int *hashed) noexcept nogil:
-        """Sort the particles in memory by cell (row-major), so that
-        neighbours are near in memory: one counting sort by cell (the contact
-        hash's own when its buckets are the row-major cells, else a coarse
-        one), then every per-particle array is permuted.  Invisible from outside: ids / inv map
-        between memory order and the user's numbering, and every
-        order-sensitive choice (row order, tie-breaks, sums) uses the user's.
-        hashed[0] = 1 when self.g is left the hash of the new order at the
-        list's skin (the contact hash sorted them: see grid_renumbered), so
-        the list build that follows need not hash again."""
-        cdef System *s = &self.s
-        cdef int64_t n = s.n, k, q, nm
+        """Sort the particles in memory by cell (_reorder.pxd: cell_order,
+        apply_order).  hashed[0] = 1 when self.g is left the hash of the new
+        order at the list's skin (the contact hash sorted them: see
+        grid_renumbered), so the list build that follows need not hash again."""
+        cdef int32_t *p = NULL
         cdef int err
-        cdef int nt = self.nt_eff
-        cdef double ox = 0.0, oy = 0.0, side
-        cdef double ext[3]
-        cdef int32_t *p
-        if n < 2:
+        if self.s.n < 2:
             return PYC_OK
-        p = NULL
-        if s.nlev == 1:
-            # the contact hash itself, when its buckets are the row-major cells
-            # (any dense scene): no second hash to keep
-            err = grid_build(&self.g, s.x, s.r, s.lvl, s.nlev, n, s.H, self.nl.skin, s.periodic,
-                             s.bxmin, s.bymin, s.Lx, s.Ly, nt, s.r0 if s.uniform_r else 0.0)
-            if err != PYC_OK:
-                return err
-            if self.g.lev[0].linear:
-                p = self.g.lev[0].order
-        if p == NULL:
-            err = bounding_box(s.x, n, &ox, &oy, ext, nt)
-            if err != PYC_OK:
-                return err
-            if s.periodic:
-                ext[0] = s.Lx if s.Lx > s.Ly else s.Ly
-            # about two particles per coarse cell of the larger side's square
-            # (at most n/2 cells whatever the shape)
-            side = ext[0] * csqrt(2.0 / n)
-            if not (side > 0.0):
-                return PYC_OK           # all particles at one point: nothing to sort
-            err = hash_build(&self.hsort, s.x, s.r, NULL, n, side, 1, ox, oy, ext, s.periodic,
-                             s.bxmin, s.bymin, s.Lx, s.Ly, nt)
-            if err != PYC_OK:
-                return err
-            p = self.hsort.order
-        # the force buffer is the scratch space (2n doubles): forces are
-        # computed again before they are next used (F(x, v) of the same state
-        # gives the same bits), so there is no buffer of its own to keep
-        _permute(s.x, p, s.f, n, 2, nt)
-        _permute(s.v, p, s.f, n, 2, nt)
-        # (arrays of one value need no permuting)
-        if not self.uniform_mass:
-            _permute(s.m, p, s.f, n, 1, nt)
-        if not s.uniform_m:
-            _permute(s.invm, p, s.f, n, 1, nt)
-        if not s.uniform_r:
-            _permute(s.r, p, s.f, n, 1, nt)
-        _permute(s.img, p, <int64_t*>s.f, n, 2, nt)
+        err = cell_order(&self.s, &self.g, &self.hsort, self.nl.skin, self.nt_eff, &p)
+        if err != PYC_OK or p == NULL:
+            return err
+        apply_order(&self.s, p, self.scratch_i, not self.uniform_mass, self.nt_eff)
         self.forces_fresh = 0
-        _permute(s.ids, p, self.scratch_i, n, 1, nt)
-        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-            self.scratch_i[k] = s.fixed[p[k]] | (s.lvl[p[k]] << 1)
-        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-            s.fixed[k] = <unsigned char>(self.scratch_i[k] & 1)
-            s.lvl[k] = <unsigned char>(self.scratch_i[k] >> 1)
-            self.inv[s.ids[k]] = <int32_t>k
-        if s.nmovable < n:
-            # (every disc movable: the list is 0..n-1 before and after)
-            nm = 0
-            for k in range(n):
-                if not s.fixed[k]:
-                    s.movable[nm] = <int32_t>k
-                    nm += 1
         self.nl.valid = 0
         if p == self.g.lev[0].order:
             # the contact hash sorted them: renumber it rather than hash again
-            grid_renumbered(&self.g, self.scratch_i, nt)
+            grid_renumbered(&self.g, self.scratch_i, self.nt_eff)
             hashed[0] = 1
         self.reorders += 1
         return PYC_OK
