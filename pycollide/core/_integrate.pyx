@@ -341,7 +341,11 @@ class NonFiniteState(FloatingPointError):
 cdef class Engine:
     """Particle state plus the contact machinery.  Internal; use pycollide.Simulation.
 
-    All arrays are float64 C-contiguous: x, v, f (n, 2); m, r (n,).
+    The arrays are C-contiguous and in memory order (sorted by cell every
+    reorder_every list builds): x, v, f float64 (n, 2); m, r float64 (n,);
+    img_arr int64 (n, 2); ids_arr int32 (n,), the user index of each memory
+    slot, and inv_arr its inverse.  The observables below return copies in
+    the user's order.
     """
     cdef System s
     cdef Grid g
@@ -522,19 +526,14 @@ cdef class Engine:
         # (Results are the same either way.)
         self.nt_eff = self.nthreads if self.s.n >= PARALLEL_MIN else 1
 
+    # -- settings ----------------------------------------------------------
+
     def set_cg(self, double tol, int64_t maxiter):
         """Conjugate-gradient settings of implicit-euler: relative residual, iteration cap."""
         if not (tol > 0.0) or maxiter < 1:
             raise ValueError("cg tolerance must be > 0 and the iteration cap >= 1")
         self.cg_tol = tol
         self.cg_maxiter = maxiter
-
-    def cg_stats(self):
-        """Iterations of implicit-euler's CG: last step, total, worst, steps that hit the cap."""
-        if not self.iw_ready:
-            return {"last": 0, "total": 0, "max": 0, "unconverged": 0, "residual": 0.0}
-        return {"last": self.iw.last_iters, "total": self.iw.total_iters, "max": self.iw.max_iters,
-                "unconverged": self.iw.unconverged, "residual": self.iw.last_residual}
 
     property threads:
         def __get__(self):
@@ -544,11 +543,6 @@ cdef class Engine:
             self.nthreads = max(1, value)
             self.s.nthreads = self.nthreads
             self._set_nt_eff()
-
-    property builds:
-        """How many times the neighbour list was rebuilt from the hash."""
-        def __get__(self):
-            return self.nl.builds
 
     def invalidate(self):
         """Call after changing x or v from Python: forces and the neighbour list are stale."""
@@ -575,6 +569,8 @@ cdef class Engine:
         self.skin = min(skin, self.skin_limit)
         self.nl.skin = self.skin
         self.nl.valid = 0
+
+    # -- the neighbour list: rebuild check, automatic skin, reorder --------
 
     cdef int _ensure_list(self) noexcept nogil:
         cdef double t0, t1
@@ -634,6 +630,8 @@ cdef class Engine:
             hashed[0] = 1
         self.reorders += 1
         return PYC_OK
+
+    # -- stepping ----------------------------------------------------------
 
     cdef int _forces(self, double half=0.0) noexcept nogil:
         """f = F(x, v).  half != 0: also find out whether every half kick with
@@ -823,6 +821,20 @@ cdef class Engine:
         _check(err)
         return done
 
+    # -- observables (user order where per particle) -----------------------
+
+    def positions(self):
+        """float64 (n, 2) copy of the positions in the user's particle order."""
+        return self.x[self.inv_arr[:self.s.n]]
+
+    def velocities(self):
+        """float64 (n, 2) copy of the velocities in the user's particle order."""
+        return self.v[self.inv_arr[:self.s.n]]
+
+    def images(self):
+        """int64 (n, 2): periodic box lengths crossed, in the user's particle order."""
+        return self.img_arr[self.inv_arr[:self.s.n]]
+
     def energy(self):
         """(kinetic, potential, contacts, max_overlap) of the current state.
 
@@ -875,7 +887,8 @@ cdef class Engine:
         return out[np.lexsort((out[:, 1], out[:, 0]))]
 
     def cells(self):
-        """The hash behind the current neighbour list (see pycollide.frames.CellInfo)."""
+        """The hash behind the current neighbour list (see pycollide.frames.CellInfo),
+        member and order ids in the user's numbering; None without contacts."""
         cdef int err
         if not self.s.has_contact or self.s.n == 0:
             return None
@@ -889,25 +902,23 @@ cdef class Engine:
             lev["order"] = self.ids_arr[lev["order"]].astype(np.int64)
         return levels
 
-    def positions(self):
-        """float64 (n, 2) copy of the positions in the user's particle order."""
-        return self.x[self.inv_arr[:self.s.n]]
+    property builds:
+        """How many times the neighbour list was rebuilt from the hash."""
+        def __get__(self):
+            return self.nl.builds
 
-    def images(self):
-        """int64 (n, 2): periodic box lengths crossed, in the user's particle order."""
-        return self.img_arr[self.inv_arr[:self.s.n]]
-
-    def velocities(self):
-        """float64 (n, 2) copy of the velocities in the user's particle order."""
-        return self.v[self.inv_arr[:self.s.n]]
-
-    def internal_index(self, user_index):
-        return int(self.inv_arr[user_index])
-
-    def user_index(self, internal_index):
-        return int(self.ids_arr[internal_index])
+    def cg_stats(self):
+        """Iterations of implicit-euler's CG: last step, total, worst, steps that hit the cap."""
+        if not self.iw_ready:
+            return {"last": 0, "total": 0, "max": 0, "unconverged": 0, "residual": 0.0}
+        return {"last": self.iw.last_iters, "total": self.iw.total_iters, "max": self.iw.max_iters,
+                "unconverged": self.iw.unconverged, "residual": self.iw.last_residual}
 
     def timers(self):
+        """Seconds spent so far (list: list checks and builds, reorders included;
+        force; integrate; hash, search and check: the list's parts; reorder),
+        counts (builds, force_evals, kept: Verlet triggers answered without a
+        rebuild, reorders) and the list now (skin, length units)."""
         return {"list": self.t_list, "force": self.t_force, "integrate": self.t_integrate,
                 "hash": self.nl.t_hash, "search": self.nl.t_search, "check": self.nl.t_check,
                 "reorder": self.t_reorder,
