@@ -573,6 +573,11 @@ cdef class Engine:
     # -- the neighbour list: rebuild check, automatic skin, reorder --------
 
     cdef int _ensure_list(self) noexcept nogil:
+        """Make the neighbour list valid for the current x: keep it when the
+        last drift's check (or a check here) finds no disc past skin/2, or
+        only movers that met no one new; else close the skin's window when
+        due, reorder every reorder_every builds, and rebuild.  Returns PYC_OK
+        or the kernels' error code."""
         cdef double t0, t1
         if not self.s.has_contact:
             return PYC_OK
