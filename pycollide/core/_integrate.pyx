@@ -18,27 +18,29 @@ Before every force evaluation the neighbour list is checked (max displacement
 bitwise the same for any thread count.
 """
 from cython.parallel cimport prange
-from libc.math cimport isfinite, pow, sqrt as csqrt
+from libc.math cimport isfinite
 from libc.stdint cimport int32_t, int64_t
-from libc.string cimport memcpy
 
 import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
-from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_ENOMEM, PYC_TUNNEL, PYC_NONFINITE,
+from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFINITE,
                        PREFETCH_MIN,
                        kick_velocity, moved_too_far, rebuild_lim2, thread_span_start,
                        span_claim, CLAIM_PAD, MAXCLAIM)
-from ._hash cimport (hash_init, hash_free, hash_build, bounding_box, grid_init, grid_free, grid_build,
+from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
                      grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        contact_fill)
+from ._reorder cimport cell_order, apply_order
+from ._skin cimport (SkinClimb, AUTO_WINDOW, AUTO_RUNGS, AUTO_FORGET, COST_ENTRY,
+                     COST_VISIT, COST_BUILD, climb_init, climb_rung_skin, climb_add_build, climb_due,
+                     climb_window)
 from ._hash import _check, check_particle_count, radius_levels
 
 cdef enum:
-    PERMUTE_CHUNKS = 64     # chunks of _permute's copy back
     EXPLICIT_EULER = 0
     SYMPLECTIC_EULER = 1
     VELOCITY_VERLET = 2
@@ -47,26 +49,10 @@ cdef enum:
 # the automatic skin's starting point, x the contact reach of the smallest class
 DEFAULT_SKIN = 0.45
 
-# The automatic skin's cost model (Engine._tune_skin), ns per disc on this
-# machine: the force pass per list entry and step; the search per unit of its
-# work (a bucket entry examined or a cell looked up: NList.work); a build's
-# other work per disc (the hash).  Fitted to fixed-skin runs of the benchmark
-# gas on one thread (skins 0.29-0.88 reach): at N = 1e5 and 1e6 the force pass
-# grew 3.2 ns per entry, the search took 6.1 ns per unit of work (its fixed
-# part, 9 cells a disc, cost a little less: the intercept is about 0), the
-# hash 12-17 ns.  With these the 1:100 polydisperse scene of
-# tools/bench_polydisperse.py settles on the skin the timed climb found.
-cdef double COST_ENTRY = 3.2
-cdef double COST_VISIT = 6.1
-cdef double COST_BUILD = 15.0
-
 # below this many particles every kernel runs on one thread
 PARALLEL_MIN = 1000
 
 cdef enum:
-    AUTO_WINDOW = 4     # list builds per measurement window of the automatic skin
-    AUTO_RUNGS = 16     # its ladder: start x 1.25^k, |k| <= AUTO_RUNGS
-    AUTO_FORGET = 32    # windows after which the other rungs' costs are forgotten
     ENERGY_CHUNKS = 256 # fixed chunks of user ids the energy is summed in
 
 INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
@@ -352,32 +338,14 @@ class NonFiniteState(FloatingPointError):
         super().__init__(reason)
 
 
-ctypedef fused elem_t:
-    double
-    int64_t
-    int32_t
-
-
-cdef void _permute(elem_t *a, const int32_t *p, elem_t *tmp, int64_t n, int width,
-                   int nt) noexcept nogil:
-    """a[k] = a[p[k]] for rows of `width` elements, through tmp (n * width).
-    The copy back is by chunks in parallel too: a serial memcpy of 16 MB
-    was most of a reorder's time on two threads at N = 1e6."""
-    cdef int64_t k, c, chunk = (n + PERMUTE_CHUNKS - 1) // PERMUTE_CHUNKS
-    cdef int w
-    for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-        for w in range(width):
-            tmp[width * k + w] = a[width * p[k] + w]
-    for c in prange(PERMUTE_CHUNKS, nogil=True, num_threads=nt, schedule='static'):
-        if c * chunk < n:
-            memcpy(a + width * c * chunk, tmp + width * c * chunk,
-                   width * (min((c + 1) * chunk, n) - c * chunk) * sizeof(elem_t))
-
-
 cdef class Engine:
     """Particle state plus the contact machinery.  Internal; use pycollide.Simulation.
 
-    All arrays are float64 C-contiguous: x, v, f (n, 2); m, r (n,).
+    The arrays are C-contiguous and in memory order (sorted by cell every
+    reorder_every list builds): x, v, f float64 (n, 2); m, r float64 (n,);
+    img_arr int64 (n, 2); ids_arr int32 (n,), the user index of each memory
+    slot, and inv_arr its inverse.  The observables below return copies in
+    the user's order.
     """
     cdef System s
     cdef Grid g
@@ -385,7 +353,6 @@ cdef class Engine:
     cdef NList nl
     cdef readonly object ids_arr, inv_arr, img_arr
     cdef object _lvl, _scratch_i
-    cdef int32_t *inv
     cdef int32_t *scratch_i
     cdef readonly int reorder_every
     cdef int uniform_mass   # every m the same
@@ -414,11 +381,9 @@ cdef class Engine:
     cdef int nt_eff
     cdef readonly double skin
     cdef readonly int auto_skin
-    cdef double skin_min, skin_max, skin_limit, win_entries, win_work, skin0
-    cdef int skin_dir, rung
-    cdef int64_t windows
-    cdef double rung_cost[2 * AUTO_RUNGS + 1]     # modelled cost per step (-1: none yet)
-    cdef int64_t win_steps0, win_builds0, steps_run
+    cdef double skin_limit
+    cdef SkinClimb climb    # the automatic skin (_skin.pxd)
+    cdef int64_t steps_run
     cdef readonly double t_list, t_force, t_integrate, t_reorder
     cdef readonly int64_t force_evals
 
@@ -486,7 +451,6 @@ cdef class Engine:
         cdef int32_t[::1] siv = self._scratch_i
         self._keep = (mv, rv, iv, fv, movv, idv, invv, lvv, siv, imgv)
         self.s.img = &imgv[0, 0]
-        self.inv = &invv[0]
         self.s.inv = &invv[0]
         self.scratch_i = &siv[0]
         self.reorder_every = max(0, reorder_every)
@@ -550,14 +514,8 @@ cdef class Engine:
         self.skin_limit = limit     # (inf in open space)
         # automatic skin: a hill climb on the modelled cost per step between
         # 0.05 and 1 reach (results do not depend on the skin: only speed does)
-        self.skin_min = min(0.05 * reach_small, self.skin)
-        self.skin_max = min(1.0 * reach_small, limit)
-        self.skin_dir = 1
-        self.skin0 = self.skin
-        self.rung = 0
-        self.windows = 0
-        for k in range(2 * AUTO_RUNGS + 1):
-            self.rung_cost[k] = -1.0
+        climb_init(&self.climb, self.skin, min(0.05 * reach_small, self.skin),
+                   min(1.0 * reach_small, limit))
         if nlist_init(&self.nl, n) != PYC_OK:
             raise MemoryError("neighbour list")
         self.nl.skin = self.skin
@@ -570,19 +528,14 @@ cdef class Engine:
         # (Results are the same either way.)
         self.nt_eff = self.nthreads if self.s.n >= PARALLEL_MIN else 1
 
+    # -- settings ----------------------------------------------------------
+
     def set_cg(self, double tol, int64_t maxiter):
         """Conjugate-gradient settings of implicit-euler: relative residual, iteration cap."""
         if not (tol > 0.0) or maxiter < 1:
             raise ValueError("cg tolerance must be > 0 and the iteration cap >= 1")
         self.cg_tol = tol
         self.cg_maxiter = maxiter
-
-    def cg_stats(self):
-        """Iterations of implicit-euler's CG: last step, total, worst, steps that hit the cap."""
-        if not self.iw_ready:
-            return {"last": 0, "total": 0, "max": 0, "unconverged": 0, "residual": 0.0}
-        return {"last": self.iw.last_iters, "total": self.iw.total_iters, "max": self.iw.max_iters,
-                "unconverged": self.iw.unconverged, "residual": self.iw.last_residual}
 
     property threads:
         def __get__(self):
@@ -592,11 +545,6 @@ cdef class Engine:
             self.nthreads = max(1, value)
             self.s.nthreads = self.nthreads
             self._set_nt_eff()
-
-    property builds:
-        """How many times the neighbour list was rebuilt from the hash."""
-        def __get__(self):
-            return self.nl.builds
 
     def invalidate(self):
         """Call after changing x or v from Python: forces and the neighbour list are stale."""
@@ -624,7 +572,14 @@ cdef class Engine:
         self.nl.skin = self.skin
         self.nl.valid = 0
 
+    # -- the neighbour list: rebuild check, automatic skin, reorder --------
+
     cdef int _ensure_list(self) noexcept nogil:
+        """Make the neighbour list valid for the current x: keep it when the
+        last drift's check (or a check here) finds no disc past skin/2, or
+        only movers that met no one new; else close the skin's window when
+        due, reorder every reorder_every builds, and rebuild.  Returns PYC_OK
+        or the kernels' error code."""
         cdef double t0, t1
         if not self.s.has_contact:
             return PYC_OK
@@ -640,8 +595,10 @@ cdef class Engine:
         else:
             rebuild = nlist_needs_rebuild(&self.nl, &self.s, self.nt_eff)
         if rebuild:
-            if self.auto_skin and self.nl.builds >= self.win_builds0 + AUTO_WINDOW:
-                self._tune_skin()
+            if self.auto_skin and climb_due(&self.climb, self.nl.builds):
+                if climb_window(&self.climb, self.steps_run, self.nl.builds, self.s.n):
+                    self.skin = climb_rung_skin(&self.climb, self.climb.rung)
+                    self.nl.skin = self.skin
             hashed = 0
             if self.reorder_every > 0 and self.nl.builds % self.reorder_every == 0:
                 t1 = omp_get_wtime()
@@ -652,167 +609,36 @@ cdef class Engine:
                     return err
             err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff, hashed)
             if err == PYC_OK:
-                self.win_entries += <double>self.nl.start[self.s.n]
-                self.win_work += <double>self.nl.work
+                climb_add_build(&self.climb, self.nl.start[self.s.n], self.nl.work)
             # x == xref now; a later drift pass says again
             self.moved = 0
             self.moved_known = err == PYC_OK
         self.t_list += omp_get_wtime() - t0
         return err
 
-    cdef void _tune_skin(self) noexcept nogil:
-        """Every AUTO_WINDOW list builds: the cost per step of the window just
-        ended is put on its rung of a ladder of skins (start x 1.25^k, within
-        skin_min..skin_max).  A hill climb on those costs: back if this rung
-        is dearer than the one it was reached from, else onwards to an
-        untried rung, else to the cheapest of this rung and its two
-        neighbours -- at a minimum the skin stays.  Every AUTO_FORGET windows
-        the other rungs are forgotten (the best skin moves as a run heats or
-        cools).
-
-        The cost is a model of the work, not a clock: per disc and step,
-        COST_ENTRY * E + (COST_VISIT * W + COST_BUILD) * builds / steps, E
-        the list entries and W the search work (entries examined + cells
-        looked up) per disc of the window's builds.  Its inputs are
-        counts that follow from the trajectory alone, so the skins, the
-        builds and the lists are the same on any number of threads and
-        however busy the machine (a timed cost put the two-thread runs of
-        the benchmark on other skins than the one-thread runs, by noise:
-        at N = 1e5 once 0.88 against 0.45, 10 % slower).  The weights are
-        this machine's costs on the benchmark gas (see COST_ENTRY); the
-        optimum is flat (the gas at N = 1e5: within 5 % from 0.36 to 0.70
-        reach), so a machine with other costs loses little.
-
-        The skin only changes speed -- rows are sorted and tested against the
-        exact contact condition, so results are bitwise the same."""
-        cdef double cost, e, w
-        cdef int64_t steps = self.steps_run - self.win_steps0
-        cdef int64_t builds = self.nl.builds - self.win_builds0
-        cdef int k = self.rung, nxt, d, j
-        if steps > 0 and builds > 0 and self.win_builds0 > 0 and self.skin0 > 0.0 and self.s.n > 0:
-            e = self.win_entries / (<double>builds * <double>self.s.n)
-            w = self.win_work / (<double>builds * <double>self.s.n)
-            cost = COST_ENTRY * e + (COST_VISIT * w + COST_BUILD) * (<double>builds / steps)
-            self.windows += 1
-            if self.windows % AUTO_FORGET == 0:
-                for j in range(2 * AUTO_RUNGS + 1):
-                    self.rung_cost[j] = -1.0
-            self.rung_cost[k + AUTO_RUNGS] = cost
-            # (this rung was reached from k - d)
-            d = self.skin_dir
-            nxt = k
-            if (self._rung_ok(k - d) and self.rung_cost[k - d + AUTO_RUNGS] >= 0.0
-                    and self.rung_cost[k + AUTO_RUNGS] > self.rung_cost[k - d + AUTO_RUNGS]):
-                nxt = k - d             # dearer than where it came from: back
-            elif self._rung_ok(k + d) and self.rung_cost[k + d + AUTO_RUNGS] < 0.0:
-                nxt = k + d             # cheaper (or no comparison yet): onwards
-            elif self._rung_ok(k - d) and self.rung_cost[k - d + AUTO_RUNGS] < 0.0:
-                nxt = k - d
-            else:
-                for j in range(-1, 2, 2):
-                    if (self._rung_ok(k + j) and self.rung_cost[k + j + AUTO_RUNGS]
-                            < self.rung_cost[nxt + AUTO_RUNGS]):
-                        nxt = k + j
-            if nxt != k:
-                self.skin_dir = 1 if nxt > k else -1
-                self.rung = nxt
-                self.skin = self._rung_skin(nxt)
-                self.nl.skin = self.skin
-        self.win_entries = 0.0
-        self.win_work = 0.0
-        self.win_steps0 = self.steps_run
-        self.win_builds0 = self.nl.builds
-
-    cdef inline double _rung_skin(self, int k) noexcept nogil:
-        return self.skin0 * pow(1.25, k)
-
-    cdef inline int _rung_ok(self, int k) noexcept nogil:
-        cdef double sk
-        if k < -AUTO_RUNGS or k > AUTO_RUNGS:
-            return 0
-        sk = self._rung_skin(k)
-        return sk >= self.skin_min * (1.0 - 1e-12) and sk <= self.skin_max * (1.0 + 1e-12)
-
     cdef int _reorder(self, int *hashed) noexcept nogil:
-        """Sort the particles in memory by cell (row-major), so that
-        neighbours are near in memory: one counting sort by cell (the contact
-        hash's own when its buckets are the row-major cells, else a coarse
-        one), then every per-particle array is permuted.  Invisible from outside: ids / inv map
-        between memory order and the user's numbering, and every
-        order-sensitive choice (row order, tie-breaks, sums) uses the user's.
-        hashed[0] = 1 when self.g is left the hash of the new order at the
-        list's skin (the contact hash sorted them: see grid_renumbered), so
-        the list build that follows need not hash again."""
-        cdef System *s = &self.s
-        cdef int64_t n = s.n, k, q, nm
+        """Sort the particles in memory by cell (_reorder.pxd: cell_order,
+        apply_order).  hashed[0] = 1 when self.g is left the hash of the new
+        order at the list's skin (the contact hash sorted them: see
+        grid_renumbered), so the list build that follows need not hash again."""
+        cdef int32_t *p = NULL
         cdef int err
-        cdef int nt = self.nt_eff
-        cdef double ox = 0.0, oy = 0.0, side
-        cdef double ext[3]
-        cdef int32_t *p
-        if n < 2:
+        if self.s.n < 2:
             return PYC_OK
-        p = NULL
-        if s.nlev == 1:
-            # the contact hash itself, when its buckets are the row-major cells
-            # (any dense scene): no second hash to keep
-            err = grid_build(&self.g, s.x, s.r, s.lvl, s.nlev, n, s.H, self.nl.skin, s.periodic,
-                             s.bxmin, s.bymin, s.Lx, s.Ly, nt, s.r0 if s.uniform_r else 0.0)
-            if err != PYC_OK:
-                return err
-            if self.g.lev[0].linear:
-                p = self.g.lev[0].order
-        if p == NULL:
-            err = bounding_box(s.x, n, &ox, &oy, ext, nt)
-            if err != PYC_OK:
-                return err
-            if s.periodic:
-                ext[0] = s.Lx if s.Lx > s.Ly else s.Ly
-            # about two particles per coarse cell of the larger side's square
-            # (at most n/2 cells whatever the shape)
-            side = ext[0] * csqrt(2.0 / n)
-            if not (side > 0.0):
-                return PYC_OK           # all particles at one point: nothing to sort
-            err = hash_build(&self.hsort, s.x, s.r, NULL, n, side, 1, ox, oy, ext, s.periodic,
-                             s.bxmin, s.bymin, s.Lx, s.Ly, nt)
-            if err != PYC_OK:
-                return err
-            p = self.hsort.order
-        # the force buffer is the scratch space (2n doubles): forces are
-        # computed again before they are next used (F(x, v) of the same state
-        # gives the same bits), so there is no buffer of its own to keep
-        _permute(s.x, p, s.f, n, 2, nt)
-        _permute(s.v, p, s.f, n, 2, nt)
-        # (arrays of one value need no permuting)
-        if not self.uniform_mass:
-            _permute(s.m, p, s.f, n, 1, nt)
-        if not s.uniform_m:
-            _permute(s.invm, p, s.f, n, 1, nt)
-        if not s.uniform_r:
-            _permute(s.r, p, s.f, n, 1, nt)
-        _permute(s.img, p, <int64_t*>s.f, n, 2, nt)
+        err = cell_order(&self.s, &self.g, &self.hsort, self.nl.skin, self.nt_eff, &p)
+        if err != PYC_OK or p == NULL:
+            return err
+        apply_order(&self.s, p, self.scratch_i, not self.uniform_mass, self.nt_eff)
         self.forces_fresh = 0
-        _permute(s.ids, p, self.scratch_i, n, 1, nt)
-        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-            self.scratch_i[k] = s.fixed[p[k]] | (s.lvl[p[k]] << 1)
-        for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
-            s.fixed[k] = <unsigned char>(self.scratch_i[k] & 1)
-            s.lvl[k] = <unsigned char>(self.scratch_i[k] >> 1)
-            self.inv[s.ids[k]] = <int32_t>k
-        if s.nmovable < n:
-            # (every disc movable: the list is 0..n-1 before and after)
-            nm = 0
-            for k in range(n):
-                if not s.fixed[k]:
-                    s.movable[nm] = <int32_t>k
-                    nm += 1
         self.nl.valid = 0
         if p == self.g.lev[0].order:
             # the contact hash sorted them: renumber it rather than hash again
-            grid_renumbered(&self.g, self.scratch_i, nt)
+            grid_renumbered(&self.g, self.scratch_i, self.nt_eff)
             hashed[0] = 1
         self.reorders += 1
         return PYC_OK
+
+    # -- stepping ----------------------------------------------------------
 
     cdef int _forces(self, double half=0.0) noexcept nogil:
         """f = F(x, v).  half != 0: also find out whether every half kick with
@@ -1002,6 +828,20 @@ cdef class Engine:
         _check(err)
         return done
 
+    # -- observables (user order where per particle) -----------------------
+
+    def positions(self):
+        """float64 (n, 2) copy of the positions in the user's particle order."""
+        return self.x[self.inv_arr[:self.s.n]]
+
+    def velocities(self):
+        """float64 (n, 2) copy of the velocities in the user's particle order."""
+        return self.v[self.inv_arr[:self.s.n]]
+
+    def images(self):
+        """int64 (n, 2): periodic box lengths crossed, in the user's particle order."""
+        return self.img_arr[self.inv_arr[:self.s.n]]
+
     def energy(self):
         """(kinetic, potential, contacts, max_overlap) of the current state.
 
@@ -1054,7 +894,8 @@ cdef class Engine:
         return out[np.lexsort((out[:, 1], out[:, 0]))]
 
     def cells(self):
-        """The hash behind the current neighbour list (see pycollide.frames.CellInfo)."""
+        """The hash behind the current neighbour list (see pycollide.frames.CellInfo),
+        member and order ids in the user's numbering; None without contacts."""
         cdef int err
         if not self.s.has_contact or self.s.n == 0:
             return None
@@ -1068,25 +909,23 @@ cdef class Engine:
             lev["order"] = self.ids_arr[lev["order"]].astype(np.int64)
         return levels
 
-    def positions(self):
-        """float64 (n, 2) copy of the positions in the user's particle order."""
-        return self.x[self.inv_arr[:self.s.n]]
+    property builds:
+        """How many times the neighbour list was rebuilt from the hash."""
+        def __get__(self):
+            return self.nl.builds
 
-    def images(self):
-        """int64 (n, 2): periodic box lengths crossed, in the user's particle order."""
-        return self.img_arr[self.inv_arr[:self.s.n]]
-
-    def velocities(self):
-        """float64 (n, 2) copy of the velocities in the user's particle order."""
-        return self.v[self.inv_arr[:self.s.n]]
-
-    def internal_index(self, user_index):
-        return int(self.inv_arr[user_index])
-
-    def user_index(self, internal_index):
-        return int(self.ids_arr[internal_index])
+    def cg_stats(self):
+        """Iterations of implicit-euler's CG: last step, total, worst, steps that hit the cap."""
+        if not self.iw_ready:
+            return {"last": 0, "total": 0, "max": 0, "unconverged": 0, "residual": 0.0}
+        return {"last": self.iw.last_iters, "total": self.iw.total_iters, "max": self.iw.max_iters,
+                "unconverged": self.iw.unconverged, "residual": self.iw.last_residual}
 
     def timers(self):
+        """Seconds spent so far (list: list checks and builds, reorders included;
+        force; integrate; hash, search and check: the list's parts; reorder),
+        counts (builds, force_evals, kept: Verlet triggers answered without a
+        rebuild, reorders) and the list now (skin, length units)."""
         return {"list": self.t_list, "force": self.t_force, "integrate": self.t_integrate,
                 "hash": self.nl.t_hash, "search": self.nl.t_search, "check": self.nl.t_check,
                 "reorder": self.t_reorder,
@@ -1098,3 +937,63 @@ cdef class Engine:
                 "list_capacity": self.nl.capacity,
                 # the last build's search work: bucket entries examined + cells looked up
                 "search_work": self.nl.work}
+
+
+# the automatic skin's constants (_skin.pxd), for tests and diagnostics
+SKIN_CLIMB = {"window": AUTO_WINDOW, "rungs": AUTO_RUNGS, "forget": AUTO_FORGET,
+              "cost_entry": COST_ENTRY, "cost_visit": COST_VISIT, "cost_build": COST_BUILD}
+
+
+cdef class SkinTuner:
+    """The engine's automatic skin (_skin.pxd) driven by counts given from
+    Python, to test the hill climb on made-up windows.
+
+    SkinTuner(skin0, skin_min, skin_max, n): the ladder skin0 x 1.25^k
+    (length units) within skin_min..skin_max, for n discs.  The first window
+    is not rated, as in the engine (there it holds the list's first build).
+    """
+    cdef SkinClimb c
+    cdef int64_t n, steps, builds
+
+    def __init__(self, double skin0, double skin_min, double skin_max, int64_t n=1):
+        climb_init(&self.c, skin0, skin_min, skin_max)
+        self.n = n
+        self.steps = 0
+        self.builds = 0
+
+    def window(self, int64_t entries, int64_t work, int64_t builds, int64_t steps):
+        """Close one window: `builds` list builds over `steps` steps, with
+        `entries` list entries and `work` search work summed over its builds.
+        Returns the skin (float) chosen for the next window."""
+        if entries < 0 or work < 0 or builds < 0 or steps < 0:
+            raise ValueError("window counts must be >= 0")
+        climb_add_build(&self.c, entries, work)
+        self.steps += steps
+        self.builds += builds
+        climb_window(&self.c, self.steps, self.builds, self.n)
+        return self.skin
+
+    def skins(self, windows):
+        """window() over a sequence of (entries, work, builds, steps): the list of skins chosen."""
+        return [self.window(*w) for w in windows]
+
+    @property
+    def skin(self):
+        """The skin of the rung now (length units)."""
+        return climb_rung_skin(&self.c, self.c.rung)
+
+    @property
+    def rung(self):
+        """The rung now: skin = skin0 x 1.25^rung."""
+        return self.c.rung
+
+    @property
+    def windows(self):
+        """How many windows were rated."""
+        return self.c.windows
+
+    def cost(self, int k):
+        """The modelled cost of rung k (ns per disc and step), None if unrated."""
+        if k < -AUTO_RUNGS or k > AUTO_RUNGS or self.c.cost[k + AUTO_RUNGS] < 0.0:
+            return None
+        return self.c.cost[k + AUTO_RUNGS]
