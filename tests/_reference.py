@@ -74,6 +74,22 @@ def two_body_scene(v=1.0, m=1.0, radius=0.5, stiffness=1e4, damping=0.0, dt=None
                     contact=pc.Contact(stiffness, damping))
 
 
+def collision(sim, max_steps=200000):
+    """Step sim until its discs have touched and separated: (contact time [s], the
+    velocities after, float64 (N, 2))."""
+    t_in = t_out = None
+    for _ in range(max_steps):
+        sim.step(1)
+        touching = sim.energy().contacts > 0
+        if touching and t_in is None:
+            t_in = sim.time
+        if t_in is not None and not touching:
+            t_out = sim.time
+            break
+    assert t_out is not None, "no separation"
+    return t_out - t_in, sim.velocities.copy()
+
+
 def interrupt_on_call(real, n):
     """A stand-in for the callable real that raises KeyboardInterrupt on its
     n-th call (as a signal handler would there) and calls real otherwise."""

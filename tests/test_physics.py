@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import pycollide as pc
-from _reference import gas_scene, two_body_scene
+from _reference import collision, gas_scene, two_body_scene
 
 # every test runs on each engine variant (the engine_variant fixture, conftest.py)
 pytestmark = pytest.mark.kernels
@@ -13,18 +13,7 @@ EXPLICIT = ["explicit-euler", "symplectic-euler", "velocity-verlet"]
 
 def collide(scene, variant, max_steps=200000):
     """Step until the two discs have touched and separated; return (contact time, exit v0)."""
-    sim = variant.simulation(scene)
-    t_in = t_out = None
-    for _ in range(max_steps):
-        sim.step(1)
-        touching = sim.energy().contacts > 0
-        if touching and t_in is None:
-            t_in = sim.time
-        if t_in is not None and not touching:
-            t_out = sim.time
-            break
-    assert t_out is not None, "no separation"
-    return t_out - t_in, sim.velocities.copy()
+    return collision(variant.simulation(scene), max_steps)
 
 
 @pytest.mark.parametrize("integrator", EXPLICIT)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import pycollide as pc
+from _reference import collision
 from pycollide.analysis import analytic
 from pycollide.analysis.check import _radius, stable_step
 from pycollide.core import _integrate, integrators, laws
@@ -79,18 +80,9 @@ def test_law_facts_match_a_simulated_collision(name, z):
     scene = pc.Scene(positions=[[-0.51, 0], [0.51, 0]], velocities=[[v, 0], [-v, 0]],
                      masses=[m, m], radii=[0.5, 0.5], dt=tc / 2000, steps=0,
                      integrator="velocity-verlet", contact=pc.Contact(K, C))
-    sim = pc.Simulation(scene, threads=1)
-    t_in = t_out = None
-    while t_out is None and sim.timestep < 100000:
-        sim.step(1)
-        touching = sim.energy().contacts > 0
-        if touching and t_in is None:
-            t_in = sim.time
-        if t_in is not None and not touching:
-            t_out = sim.time
-    assert t_out is not None
-    assert (t_out - t_in) == pytest.approx(tc, rel=5e-3)
-    e = (sim.velocities[1, 0] - sim.velocities[0, 0]) / (2 * v)
+    duration, vel = collision(pc.Simulation(scene, threads=1))
+    assert duration == pytest.approx(tc, rel=5e-3)
+    e = (vel[1, 0] - vel[0, 0]) / (2 * v)
     assert e == pytest.approx(law.restitution(m_eff), rel=5e-3)
 
 
