@@ -30,7 +30,8 @@ def add_arguments(s) -> None:
     s.add_argument("--rrd", metavar="OUT.rrd", help="rerun recording to write")
     s.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, metavar="URL",
                    help="stream live to a running rerun viewer (default %(const)s)")
-    s.add_argument("--out", metavar="TRAJ.h5", help="H5MD trajectory to write")
+    s.add_argument("--out", metavar="TRAJ",
+                   help="trajectory to write, by extension: .h5/.hdf5/.h5md (H5MD) or .gsd (GSD)")
     s.add_argument("--every", type=positive_int, default=1, metavar="K",
                    help="write every K-th step (step 0 and the last step are always written)")
     s.add_argument("--threads", type=positive_int, metavar="T",
@@ -63,6 +64,23 @@ def check_output_path(path: str, overwrite: bool, what: str) -> None:
         raise CliError(f"{what} {path!r} is not writable")
 
 
+TRAJECTORY_FORMATS = {".h5": "h5md", ".hdf5": "h5md", ".h5md": "h5md", ".gsd": "gsd"}
+
+
+def trajectory_writer(path: str):
+    """The writer class for --out PATH, by its extension (CliError for any other)."""
+    ext = os.path.splitext(path)[1].lower()
+    fmt = TRAJECTORY_FORMATS.get(ext)
+    if fmt is None:
+        raise CliError(f"--out {path!r}: unknown trajectory extension {ext or '(none)'!r}; "
+                       f"use {', '.join(TRAJECTORY_FORMATS)}")
+    if fmt == "gsd":
+        from ..io.gsd import GSDWriter
+
+        return GSDWriter
+    return TrajectoryWriter
+
+
 def _outputs_and_overlays(args) -> frozenset:
     """Refuse bad output paths and overlays (CliError); the overlays asked for."""
     if args.out and args.rrd and os.path.abspath(args.out) == os.path.abspath(args.rrd):
@@ -70,6 +88,8 @@ def _outputs_and_overlays(args) -> frozenset:
     for path, what in ((args.out, "trajectory"), (args.rrd, "recording")):
         if path:
             check_output_path(path, args.overwrite, what)
+    if args.out:
+        trajectory_writer(args.out)          # an unknown extension: refused before the run
     if not args.overlay:
         return frozenset()
     try:
@@ -130,7 +150,7 @@ def open_writers(args, scene, overlays) -> list:
             existed = os.path.exists(args.out)
             if not existed:
                 created.append(args.out)
-            writers.append(TrajectoryWriter(args.out, scene, overwrite=args.overwrite))
+            writers.append(trajectory_writer(args.out)(args.out, scene, overwrite=args.overwrite))
             if existed:
                 created.append(args.out)     # overwritten: ours now (never before it was)
         return writers
