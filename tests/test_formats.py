@@ -163,3 +163,97 @@ def test_ovito_reads_gsd(tmp_path):
         cell = np.asarray(data.cell)
         assert cell[0, 0] == pytest.approx(scene.periodic.lengths[0])
     print(f"ovito read {len(h['step'])} frames in {time.perf_counter() - t0:.2f} s")
+
+
+# ---------------------------------------------------------------- H5MD 1.1
+def _h5md_file(tmp_path, periodic=True, author=None):
+    from _reference import gas_scene
+
+    scene = gas_scene(60, seed=2, overlaps=False, steps=40) if periodic else _mixed(n=120)
+    path = tmp_path / "t.h5"
+    with TrajectoryWriter(str(path), scene, author=author) as w:
+        pc.Simulation(scene, threads=1).run(40, every=10, writers=[w])
+    return scene, str(path)
+
+
+def _fixed_ascii_or_utf8(attr_id):
+    t = attr_id.get_type()
+    assert isinstance(t, h5py.h5t.TypeStringID), "not a string"
+    assert not t.is_variable_str(), "variable-length string"
+    assert t.get_cset() in (h5py.h5t.CSET_ASCII, h5py.h5t.CSET_UTF8)
+
+
+def test_h5md_conforms_to_1_1(tmp_path, monkeypatch):
+    """Checked against the H5MD 1.1 text with h5py: fixed-length strings, the required
+    groups, species, time series with step/time, no unit attributes (scene units)."""
+    monkeypatch.setenv("PYCOLLIDE_AUTHOR", "Ada Lovelace")
+    scene, path = _h5md_file(tmp_path)
+    with h5py.File(path, "r") as f:
+        assert list(f["h5md"].attrs["version"]) == [1, 1]
+        for grp, names in (("h5md/author", ("name",)), ("h5md/creator", ("name", "version"))):
+            for name in names:
+                _fixed_ascii_or_utf8(h5py.h5a.open(f[grp].id, name.encode()))
+        assert f["h5md/author"].attrs["name"] == b"Ada Lovelace"
+        assert f["h5md/creator"].attrs["name"] == b"pycollide"
+        assert f["h5md/creator"].attrs["version"].decode() == pc.__version__
+        box = f["particles/all/box"]
+        assert box.attrs["dimension"] == 2
+        _fixed_ascii_or_utf8(h5py.h5a.open(box.id, b"boundary"))
+        assert [b.decode() for b in box.attrs["boundary"]] == ["periodic", "periodic"]
+        np.testing.assert_array_equal(box["edges"][()], scene.periodic.lengths)
+        np.testing.assert_array_equal(box.attrs["pycollide_origin"], scene.periodic[:2])
+        sp = f["particles/all/species"]
+        assert sp.dtype.kind == "i" and sp.shape == (scene.n,)
+        np.testing.assert_array_equal(sp[()], scene.fixed.astype(int))
+        for name in ("position", "velocity", "image"):
+            g = f[f"particles/all/{name}"]
+            assert g["value"].shape[:2] == (5, scene.n) and g["step"].shape == g["time"].shape == (5,)
+        for name in ("kinetic_energy", "potential_energy", "total_energy", "contacts"):
+            assert f[f"observables/{name}/value"].shape == (5,)
+        # units: the scene's own, said once; no element carries a unit attribute
+        assert f["parameters/pycollide"].attrs["units"] == "scene"
+        units = []
+        f.visititems(lambda n, o: units.append(n) if "unit" in o.attrs else None)
+        assert units == []
+    assert read_trajectory(path)["species"].tolist() == scene.fixed.astype(int).tolist()
+
+
+def test_h5md_author_default_and_override(tmp_path, monkeypatch):
+    import getpass
+
+    monkeypatch.delenv("PYCOLLIDE_AUTHOR", raising=False)
+    _, path = _h5md_file(tmp_path)
+    with h5py.File(path, "r") as f:
+        assert f["h5md/author"].attrs["name"].decode() == getpass.getuser()
+    (tmp_path / "t.h5").unlink()
+    _, path = _h5md_file(tmp_path, author="Émilie du Châtelet")
+    with h5py.File(path, "r") as f:
+        a = h5py.h5a.open(f["h5md/author"].id, b"name")
+        _fixed_ascii_or_utf8(a)
+        assert a.get_type().get_cset() == h5py.h5t.CSET_UTF8
+        assert f["h5md/author"].attrs["name"].decode("utf-8") == "Émilie du Châtelet"
+
+
+def test_pyh5md_reads_the_trajectory(tmp_path):
+    pyh5md = pytest.importorskip("pyh5md", reason="pyh5md is not installed (pip install pyh5md)")
+    for periodic in (True, False):
+        scene, path = _h5md_file(tmp_path / ("p" if periodic else "w"), periodic) if (
+            (tmp_path / ("p" if periodic else "w")).mkdir() is None) else None
+        h = read_trajectory(path)
+        with pyh5md.File(path, "r") as f:
+            part = f.particles_group("all")
+            pos = pyh5md.element(part, "position")
+            assert pos.element_type == "TimeElement"
+            np.testing.assert_array_equal(pos.value[()], h["position"])
+            np.testing.assert_array_equal(pos.step[()], h["step"])
+            np.testing.assert_array_equal(pos.time[()], h["time"])
+            vel = pyh5md.element(part, "velocity")
+            np.testing.assert_array_equal(vel.value[()], h["velocity"])
+            species = pyh5md.element(part, "species")
+            assert species.element_type == "FixedElement"
+            np.testing.assert_array_equal(species.value[()], scene.fixed.astype(int))
+            e = pyh5md.element(f.require_group("observables"), "total_energy")
+            np.testing.assert_array_equal(e.value[()], h["total_energy"])
+            if periodic:
+                edges = pyh5md.element(part["box"], "edges")
+                np.testing.assert_array_equal(edges.value[()], scene.periodic.lengths)

@@ -2,17 +2,25 @@
 
 Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)::
 
-    /h5md                      version = [1, 1]; author, creator groups
-    /particles/all/box         dimension = 2, boundary = periodic|none; edges (periodic)
+    /h5md                      version = [1, 1]; author (name), creator (name, version):
+                               fixed-length strings (ASCII, UTF-8 where needed)
+    /particles/all/box         dimension = 2, boundary = periodic|none; edges (periodic);
+                               pycollide_origin (periodic): the lower-left corner
     /particles/all/position/   value [frames, N, 2], step [frames], time [frames]
     /particles/all/velocity/   value [frames, N, 2], step, time (hard links to position's)
     /particles/all/image/      value [frames, N, 2] int64 (periodic box only): box lengths
                                crossed, unwrapped position = position + image * edges
     /particles/all/mass        [N]      (time-independent)
+    /particles/all/species     [N] int32: 0 mobile, 1 fixed (time-independent)
     /particles/all/radius      [N]      (pycollide extension)
     /particles/all/fixed       [N] int8 (pycollide extension)
     /observables/{kinetic_energy, potential_energy, total_energy, contacts}/{value, step, time}
-    /parameters/pycollide      attributes: dt, integrator, contact, walls, periodic, gravity
+    /parameters/pycollide      attributes: dt, integrator, steps, contact, walls, periodic,
+                               gravity, units = "scene" (no element has a unit attribute: the
+                               numbers are in the scene's own consistent units)
+
+The author is ``author=`` if given, else the environment variable
+``PYCOLLIDE_AUTHOR``, else the login name (``getpass.getuser()``).
 
 The file is opened in HDF5's single-writer/multiple-reader (SWMR) mode.
 Frames are written in blocks (at most ~1 s or 8 MiB apart) and the file is
@@ -24,6 +32,7 @@ second of frames.
 """
 from __future__ import annotations
 
+import getpass
 import os
 import time
 
@@ -35,6 +44,27 @@ from ..frames import Frame
 from ..scene import Scene
 
 OBSERVABLES = ("kinetic_energy", "potential_energy", "total_energy", "contacts")
+
+
+def default_author() -> str:
+    """``PYCOLLIDE_AUTHOR``, else the login name, else ``"pycollide user"``."""
+    name = os.environ.get("PYCOLLIDE_AUTHOR", "").strip()
+    if name:
+        return name
+    try:
+        return getpass.getuser() or "pycollide user"
+    except Exception:  # noqa: BLE001 - no login name (a container without passwd entry)
+        return "pycollide user"
+
+
+def fixed_string(text: str) -> np.ndarray:
+    """A scalar fixed-length HDF5 string (H5MD 1.1): ASCII when it is, else UTF-8."""
+    raw = str(text).encode("utf-8")
+    try:
+        raw.decode("ascii")
+        return np.array(raw, dtype=f"S{max(1, len(raw))}")
+    except UnicodeDecodeError:
+        return np.array(raw, dtype=h5py.string_dtype("utf-8", max(1, len(raw))))
 
 
 class TrajectoryWriter:
@@ -51,7 +81,9 @@ class TrajectoryWriter:
     (4, 1, 2)
     """
 
-    def __init__(self, path: str, scene: Scene, overwrite: bool = False):
+    def __init__(self, path: str, scene: Scene, overwrite: bool = False,
+                 author: "str | None" = None):
+        self.author = default_author() if author is None else str(author)
         self.path = os.fspath(path)
         self.n = scene.n
         self.frames = 0
@@ -77,10 +109,10 @@ class TrajectoryWriter:
         n = self.n
         h5md = f.create_group("h5md")
         h5md.attrs["version"] = np.array([1, 1], dtype=np.int32)
-        h5md.create_group("author").attrs["name"] = os.environ.get("USER", "pycollide user")
+        h5md.create_group("author").attrs["name"] = fixed_string(self.author)
         creator = h5md.create_group("creator")
-        creator.attrs["name"] = "pycollide"
-        creator.attrs["version"] = __version__
+        creator.attrs["name"] = fixed_string("pycollide")
+        creator.attrs["version"] = fixed_string(__version__)
 
         part = f.create_group("particles/all")
         box = part.create_group("box")
@@ -92,6 +124,8 @@ class TrajectoryWriter:
         else:
             box.attrs["boundary"] = np.array([b"none", b"none"])
         part.create_dataset("mass", data=scene.masses)
+        # H5MD's species (znh5md, ASE): 0 mobile, 1 fixed
+        part.create_dataset("species", data=scene.fixed.astype(np.int32))
         part.create_dataset("radius", data=scene.radii)
         part.create_dataset("fixed", data=scene.fixed.astype(np.int8))
 
@@ -114,6 +148,8 @@ class TrajectoryWriter:
         par = f.create_group("parameters/pycollide")
         par.attrs["dt"] = scene.dt
         par.attrs["integrator"] = scene.integrator
+        # units: the scene's own (consistent) units; no element carries a unit attribute
+        par.attrs["units"] = "scene"
         par.attrs["steps"] = scene.steps
         for name in ("contact", "walls", "periodic", "gravity"):
             value = getattr(scene, name)
@@ -196,7 +232,8 @@ def read_trajectory(path: str) -> dict:
     """Read a pycollide H5MD file into numpy arrays.
 
     Returns dict with position, velocity ([frames, N, 2]), step, time ([frames]),
-    mass, radius, fixed ([N]) and the observables ([frames]).  Frames are
+    mass, radius, fixed, species ([N]; species only in files that have it), the
+    observables ([frames]) and image ([frames, N, 2], periodic box only).  Frames are
     counted by the step dataset, which is written last for each frame.
     """
     with h5py.File(path, "r", libver="latest", swmr=True) as f:
@@ -211,6 +248,8 @@ def read_trajectory(path: str) -> dict:
             "radius": f["particles/all/radius"][()],
             "fixed": f["particles/all/fixed"][()].astype(bool),
         }
+        if "species" in f["particles/all"]:
+            out["species"] = f["particles/all/species"][()]
         for name in OBSERVABLES:
             out[name] = f[f"observables/{name}/value"][:nframes]
         if "image" in f["particles/all"]:
