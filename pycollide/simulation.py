@@ -185,38 +185,39 @@ class Simulation:
         return self._engine.contact_pairs()
 
     def cells(self) -> Optional[CellInfo]:
-        """The spatial hash the kernel uses now: occupied cells of every radius
-        class and which share a hash bucket with another cell of their class."""
-        levels = self._engine.cells()
-        if levels is None:
+        """The spatial hash the kernel uses now: the cells of the positions at the
+        last neighbour-list rebuild (discs have moved up to skin/2 since), of every
+        radius class, and which share a hash bucket with another cell of their
+        class.  :meth:`frame_cells` is the hash of the current positions."""
+        return _cell_info(self._engine.cells())
+
+    def frame_cells(self) -> Optional[CellInfo]:
+        """The spatial hash of the current positions, built as the kernel builds it at
+        a list rebuild (``core._hash.hash_cells``: the same radius classes, cells of
+        side 2 r_max + thickness + skin with the engine's current skin, the same
+        buckets): every disc centre lies in one of its cells.  None without contacts
+        or discs.  What ``frame(cells=True)`` and the recording's cells overlay show."""
+        if self.scene.contact is None or self.n == 0:
             return None
-        cells, aliased, buckets, level = [], [], [], []
-        for l, snap in enumerate(levels):
-            if len(snap["cx"]) == 0:
-                continue
-            keys = np.stack([snap["cx"], snap["cy"]], axis=1)
-            c, first = np.unique(keys, axis=0, return_index=True)
-            b = snap["bucket"][first]
-            _, binv, bcount = np.unique(b, return_inverse=True, return_counts=True)
-            cells.append(c)
-            aliased.append(bcount[binv.reshape(-1)] > 1)
-            buckets.append(b)
-            level.append(np.full(len(c), l, dtype=np.int64))
-        sizes = np.array([snap["size"] for snap in levels], dtype=np.float64).reshape(-1, 2)
-        return CellInfo(cells=np.concatenate(cells), aliased=np.concatenate(aliased),
-                        buckets=np.concatenate(buckets), origin=tuple(levels[0]["origin"]),
-                        size=tuple(levels[0]["size"]), level=np.concatenate(level),
-                        level_sizes=sizes)
+        from .core import _hash
+
+        box = tuple(self.scene.periodic) if self.scene.periodic is not None else None
+        x = np.ascontiguousarray(self._engine.positions())
+        levels = _hash.hash_cells(x, np.ascontiguousarray(self.scene.radii),
+                                  float(self.scene.contact.thickness) + float(self._engine.skin),
+                                  box, self._engine.threads)
+        return _cell_info(levels)
 
     def frame(self, pairs: bool = False, cells: bool = False, wall_per_step: float = 0.0) -> Frame:
-        """A snapshot of the current state for the writers (copies)."""
+        """A snapshot of the current state for the writers (copies); ``cells``: the
+        hash of the current positions (:meth:`frame_cells`)."""
         e = self.energy()
         return Frame(step=self.timestep, time=self.time,
                      positions=self._engine.positions(), velocities=self._engine.velocities(),
                      kinetic=e.kinetic, potential=e.potential, total=e.total,
                      contacts=e.contacts, max_overlap=e.max_overlap, wall_per_step=wall_per_step,
                      pairs=self.contacts() if pairs else None,
-                     cells=self.cells() if cells else None,
+                     cells=self.frame_cells() if cells else None,
                      images=self._engine.images() if self.scene.periodic is not None else None)
 
     def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
@@ -285,6 +286,29 @@ class Simulation:
         wall = _time.perf_counter() - t_start
         return RunStats(steps=self.timestep - start_step, particles=self.n, wall=wall,
                         e0=e0, e1=last_frame.total)
+
+
+def _cell_info(levels) -> Optional[CellInfo]:
+    """A :class:`CellInfo` of hash snapshots (one dict per radius class), None for None."""
+    if levels is None:
+        return None
+    cells, aliased, buckets, level = [], [], [], []
+    for l, snap in enumerate(levels):
+        if len(snap["cx"]) == 0:
+            continue
+        keys = np.stack([snap["cx"], snap["cy"]], axis=1)
+        c, first = np.unique(keys, axis=0, return_index=True)
+        b = snap["bucket"][first]
+        _, binv, bcount = np.unique(b, return_inverse=True, return_counts=True)
+        cells.append(c)
+        aliased.append(bcount[binv.reshape(-1)] > 1)
+        buckets.append(b)
+        level.append(np.full(len(c), l, dtype=np.int64))
+    sizes = np.array([snap["size"] for snap in levels], dtype=np.float64).reshape(-1, 2)
+    return CellInfo(cells=np.concatenate(cells), aliased=np.concatenate(aliased),
+                    buckets=np.concatenate(buckets), origin=tuple(levels[0]["origin"]),
+                    size=tuple(levels[0]["size"]), level=np.concatenate(level),
+                    level_sizes=sizes)
 
 
 class RunStats(NamedTuple):

@@ -154,6 +154,56 @@ def read_rrd(path):
     return temporal, static
 
 
+def check_contact_segments(pts, pos, pairs, box):
+    """The contacts overlay of one frame (float32 (S, 2, 2)): row k < P is pair k's
+    segment x_i -> x_i + d_ij (d_ij the minimum image) where that stays in the box;
+    a pair that crosses the seam has row k from x_i along d_ij to the box edge, and
+    its other pieces (after the P rows, in pair order) continue it, shifted by box
+    lengths, to end at x_j.  Every end point lies in the box."""
+    P = len(pairs)
+    if P == 0:
+        assert len(pts) == 0
+        return 0
+    assert len(pts) >= P
+    a = pos[pairs[:, 0]]
+    d = min_image(pos[pairs[:, 1]] - a, None if box is None else box.lengths)
+    want = np.stack([a, a + d], 1).astype(np.float32)
+    if box is None:
+        assert len(pts) == P
+        np.testing.assert_array_equal(pts, want)
+        return
+    lo, hi = np.array(box[:2]), np.array(box[2:])
+    L = hi - lo
+    tol = 1e-5 * L.max()
+    assert np.all(pts >= lo - tol) and np.all(pts <= hi + tol), "a contact segment leaves the box"
+    end = a + d
+    seam = ((end < lo) | (end > hi)).any(axis=1)
+    np.testing.assert_array_equal(pts[:P][~seam], want[~seam])
+    rest = list(pts[P:])
+    for k in np.flatnonzero(seam):
+        first = pts[k]
+        np.testing.assert_array_equal(first[0], a[k].astype(np.float32))
+        # along d, ending on an edge of the box
+        u = (first[1] - first[0]).astype(np.float64)
+        assert abs(u[0] * d[k, 1] - u[1] * d[k, 0]) <= tol * np.abs(d[k]).sum()
+        assert np.dot(u, d[k]) >= 0
+        on_edge = np.isclose(first[1], lo, atol=tol) | np.isclose(first[1], hi, atol=tol)
+        assert on_edge.any()
+        length, last = np.hypot(*u), first
+        while length < np.hypot(*d[k]) - tol:
+            piece = rest.pop(0)
+            # continues from the previous piece's end, less whole box lengths
+            shift = (piece[0] - last[1]) / L
+            np.testing.assert_allclose(shift, np.rint(shift), atol=1e-5)
+            assert np.abs(np.rint(shift)).sum() >= 1
+            length += np.hypot(*(piece[1] - piece[0]).astype(np.float64))
+            last = piece
+        assert length == pytest.approx(np.hypot(*d[k]), abs=4 * tol)
+        np.testing.assert_allclose(last[1], pos[pairs[k, 1]], atol=tol)
+    assert rest == []
+    return int(seam.sum())
+
+
 def rrd_verify(path, footers=True):
     cmd = [RERUN, "rrd", "verify", str(path)]
     if not footers:
@@ -247,19 +297,42 @@ def test_overlays_equal_logged_data(tmp_path):
         assert len(set(colors[f.cells.aliased])) == 1 and len(set(colors[~f.cells.aliased])) == 1
         assert f.cells.aliased.any() and (~f.cells.aliased).any()
         assert colors[f.cells.aliased][0] != colors[~f.cells.aliased][0]
-        # contacts: one segment per pair, x_i -> x_i + minimum image
+        # contacts: one segment per pair, x_i -> x_i + minimum image; a pair across
+        # the seam is cut at the box edge, the rest drawn from the partner's side
         strips = row = temporal["/world/contacts"][f.step]["LineStrips2D:strips"]
         pts = np.stack([_np(s) for s in strips.values]) if len(f.pairs) else np.zeros((0, 2, 2))
-        a = f.positions[f.pairs[:, 0]]
-        d = min_image(f.positions[f.pairs[:, 1]] - a, scene.periodic.lengths)
-        want = np.stack([a, a + d], 1).astype(np.float32)
-        assert len(pts) == len(f.pairs) > 0
-        np.testing.assert_array_equal(pts, want)
+        check_contact_segments(pts, f.positions, f.pairs, scene.periodic)
         # velocities
         row = temporal["/world/velocities"][f.step]
         np.testing.assert_array_equal(_np(row["Arrows2D:origins"]), f.positions[mov].astype(np.float32))
         np.testing.assert_array_equal(_np(row["Arrows2D:vectors"]),
                                       (f.velocities[mov] * rec.arrow_tau).astype(np.float32))
+    # every frame's contacts, and some of them across the seam
+    seam = 0
+    for f in fl:
+        strips = temporal["/world/contacts"][f.step]["LineStrips2D:strips"]
+        pts = np.stack([_np(s) for s in strips.values]) if len(f.pairs) else np.zeros((0, 2, 2))
+        seam += check_contact_segments(pts, f.positions, f.pairs, scene.periodic)
+    assert seam > 0
+
+
+def test_contacts_across_the_seam_stay_in_the_box(tmp_path):
+    """A pair across one edge: two pieces; across a corner: three; all inside the box."""
+    from pycollide.io.recording.overlays import contact_segments
+
+    box = pc.Box(0.0, 0.0, 10.0, 8.0)
+    pos = np.array([[9.8, 4.0], [0.3, 4.1],       # across x = 10
+                    [9.9, 7.9], [0.2, 0.15],      # across the corner (10, 8)
+                    [5.0, 5.0], [5.6, 5.0]])      # inside
+    pairs = np.array([[0, 1], [2, 3], [4, 5]])
+    seg = contact_segments(pos, pairs, np.array(box.lengths), np.array(box[:2]))
+    assert seg.shape == (3 + 1 + 2, 2, 2)
+    assert check_contact_segments(seg, pos, pairs, box) == 2
+    np.testing.assert_allclose(seg[0], [[9.8, 4.0], [10.0, 4.04]], atol=1e-6)
+    np.testing.assert_allclose(seg[3], [[0.0, 4.04], [0.3, 4.1]], atol=1e-6)
+    # without the box corner: the old segments, one per pair, sticking out
+    old = contact_segments(pos, pairs, np.array(box.lengths))
+    assert old.shape == (3, 2, 2) and old[0, 1, 0] > 10
 
 
 @pytest.mark.skipif("level_sizes" not in {f.name for f in dataclasses.fields(CellInfo)},
@@ -523,7 +596,8 @@ def test_with_the_simulator(tmp_path):
     row = temporal["/world/cells"][40]
     assert len(_np(row["Boxes2D:centers"])) == len(last.cells.cells)
     strips = temporal["/world/contacts"][40]["LineStrips2D:strips"]
-    assert len(strips.values) == len(last.pairs)
+    pts = np.stack([_np(s) for s in strips.values]) if len(strips.values) else np.zeros((0, 2, 2))
+    check_contact_segments(pts, last.positions, last.pairs, scene.periodic)
     e = _np(temporal["/plots/energy/total"][40]["Scalars:scalars"])[0]
     assert e == last.total
 
@@ -578,3 +652,42 @@ def test_cli_sigterm_keeps_a_verified_recording(tmp_path):
     temporal, _ = read_rrd(out)
     steps = sorted(temporal["/world/particles"])
     assert len(steps) >= 2 and steps == list(range(0, 100 * len(steps), 100))
+
+
+@pytest.mark.skipif(not _simulation_available() or not GAS.exists(),
+                    reason="pycollide.Simulation (compiled kernels) or examples/gas.txt not available")
+def test_cells_overlay_holds_every_disc_at_every_frame(tmp_path):
+    """The cells drawn at a frame are the hash of that frame's positions: every disc
+    centre lies inside a drawn cell (not only at the list rebuilds)."""
+    scene = pc.load_scene(GAS)
+    sim = pc.Simulation(scene, threads=1)
+    path = tmp_path / "cells.rrd"
+    stale = []
+
+    class LastRebuild:            # what the overlay drew before: the hash of the last rebuild
+        def log_frame(self, frame):
+            info = sim.cells()
+            lo, hi = info.corners(), info.corners() + info.sizes()
+            x = frame.positions[:, None, :]
+            inside = ((x >= lo) & (x < hi)).all(-1).any(-1)
+            stale.append(int((~inside).sum()))
+
+        def close(self):
+            pass
+
+    with Recorder(scene, path, overlays={"cells"}) as rec:
+        sim.run(600, every=20, writers=[rec, LastRebuild()], cells=True)
+    temporal, _ = read_rrd(path)
+    steps = sorted(temporal["/world/cells"])
+    assert steps == list(range(0, 601, 20))
+    for step in steps:
+        row = temporal["/world/cells"][step]
+        centers = _np(row["Boxes2D:centers"]).astype(np.float64)
+        half = _np(row["Boxes2D:half_sizes"]).astype(np.float64)
+        x = _np(temporal["/world/particles"][step]["Points2D:positions"]).astype(np.float64)
+        assert len(x) == scene.n
+        eps = 1e-5 * max(scene.periodic.lengths)
+        inside = (np.abs(x[:, None, :] - centers[None]) <= half[None] + eps).all(-1).any(-1)
+        assert inside.all(), f"step {step}: {int((~inside).sum())} disc centres outside every cell"
+    assert max(stale) > 0        # the last rebuild's hash would have missed some
+

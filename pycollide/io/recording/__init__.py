@@ -33,8 +33,9 @@ Entities (all in world units; the 2-D view shows ``+y`` up, see below):
 ``world/fixed``       the fixed discs, grey (#8c8c8c), logged once as static
                       data (they never move; should a frame show one moved, its
                       positions are logged from then on as well).
-``world/cells``       overlay ``cells``: every occupied spatial-hash cell as an
-                      outline box (lower-left corner ``CellInfo.corners()``, i.e.
+``world/cells``       overlay ``cells``: every occupied cell of the spatial hash
+                      of the frame's positions (``Simulation.frame_cells``: every
+                      disc centre lies in one) as an outline box (lower-left corner ``CellInfo.corners()``, i.e.
                       ``origin + cell * size`` of the cell's radius class);
                       slate (#5a6e8c) for a cell alone in its hash bucket,
                       red (#ff2828) for an *aliased* cell, one sharing its
@@ -42,8 +43,10 @@ Entities (all in world units; the 2-D view shows ``+y`` up, see below):
                       neighbour search filters out).
 ``world/contacts``    overlay ``contacts``: one white segment per touching pair
                       ``i < j`` from ``x_i`` to ``x_i + d_ij`` (``d_ij`` the
-                      minimum image in a periodic box, so a pair across the
-                      boundary sticks out of the box instead of crossing it).
+                      minimum image in a periodic box); a pair across the
+                      periodic seam is cut at the box edge and its rest drawn
+                      from the partner's side (appended after the pair
+                      segments), so every segment stays in the box.
 ``world/velocities``  overlay ``velocities``: a pink arrow ``v * tau`` from every
                       moving disc, ``tau = 2 * median(radius) / v_ref`` fixed at
                       the start: a disc moving at ``v_ref`` gets an arrow one

@@ -49,13 +49,21 @@ def velocity_arrows(v: np.ndarray, tau: float) -> np.ndarray:
 
 
 def contact_segments(pos: np.ndarray, pairs: Optional[np.ndarray],
-                     period: Optional[np.ndarray]) -> np.ndarray:
-    """float32 (P, 2, 2): segment end points ``x_i -> x_i + d_ij`` of the touching pairs.
+                     period: Optional[np.ndarray], box_lo: Optional[np.ndarray] = None) -> np.ndarray:
+    """float32 (S, 2, 2): segment end points of the touching pairs.
 
     pos     float64 (N, 2) positions, world units
     pairs   int (P, 2) touching pairs ``i < j``, or None (no segment)
     period  float64 (2,) periodic box lengths, or None: ``d_ij`` is then the plain
-            difference, else its minimum image (a pair across the boundary sticks out)
+            difference, else its minimum image
+    box_lo  float64 (2,) the periodic box's lower-left corner (with ``period``)
+
+    Row k < P is pair k's segment ``x_i -> x_i + d_ij``.  With ``box_lo``, a pair
+    whose segment crosses the periodic seam is cut where it leaves the box: row k
+    then runs from x_i to the box edge, and the rest of it, shifted by box lengths
+    into the box (one piece, two across a corner, ending at x_j), is appended after
+    the P rows.  So every segment lies in the box and joins the discs as drawn.
+    Without ``box_lo`` (or without ``period``) S = P and a pair across the seam sticks out.
     """
     if pairs is None or len(pairs) == 0:
         return np.zeros((0, 2, 2), np.float32)
@@ -67,8 +75,34 @@ def contact_segments(pos: np.ndarray, pairs: Optional[np.ndarray],
         d -= period * np.rint(d / period)
     seg = np.empty((len(pairs), 2, 2), np.float32)
     seg[:, 0] = a
-    d += a
-    seg[:, 1] = d
+    end = a + d
+    seg[:, 1] = end
+    if period is None or box_lo is None:
+        return seg
+    lo = np.asarray(box_lo, np.float64)
+    hi = lo + period
+    out_of_box = np.flatnonzero(((end < lo) | (end > hi)).any(axis=1))
+    if len(out_of_box) == 0:
+        return seg
+    extra = []
+    for k in out_of_box:
+        ak, dk = a[k], d[k]
+        ts = []
+        for ax in (0, 1):
+            if end[k, ax] > hi[ax]:
+                ts.append((hi[ax] - ak[ax]) / dk[ax])
+            elif end[k, ax] < lo[ax]:
+                ts.append((lo[ax] - ak[ax]) / dk[ax])
+        cuts = [0.0] + sorted(t for t in ts if 0.0 < t < 1.0) + [1.0]
+        pieces = []
+        for t0, t1 in zip(cuts[:-1], cuts[1:]):
+            p0, p1 = ak + t0 * dk, ak + t1 * dk
+            shift = -period * np.floor((0.5 * (p0 + p1) - lo) / period)
+            pieces.append((p0 + shift, p1 + shift))
+        seg[k] = pieces[0]
+        extra.extend(pieces[1:])
+    if extra:
+        seg = np.concatenate([seg, np.asarray(extra, np.float64).astype(np.float32)])
     return seg
 
 

@@ -79,6 +79,8 @@ class Recorder:
         self._colours = SpeedColours(self.v_ref)
         self.arrow_tau = arrow_tau(scene.radii[self._moving], self.v_ref)
         self._period = None if scene.periodic is None else np.asarray(scene.periodic.lengths, float)
+        self._box_lo = (None if scene.periodic is None
+                        else np.array([scene.periodic.xmin, scene.periodic.ymin], float))
         self._arrow = ArrowComponents(rr)
         self.frames_logged = 0
 
@@ -164,7 +166,7 @@ class Recorder:
         if "velocities" in self.overlays:
             record.vec = velocity_arrows(v, self.arrow_tau)
         if "contacts" in self.overlays:
-            record.strips = contact_segments(pos, frame.pairs, self._period)
+            record.strips = contact_segments(pos, frame.pairs, self._period, self._box_lo)
         if "cells" in self.overlays:
             record.cells = cell_boxes(frame.cells)
         self._sender.add(record)
