@@ -691,3 +691,25 @@ def test_cells_overlay_holds_every_disc_at_every_frame(tmp_path):
         assert inside.all(), f"step {step}: {int((~inside).sum())} disc centres outside every cell"
     assert max(stale) > 0        # the last rebuild's hash would have missed some
 
+
+def test_plots_get_a_y_range_with_margin(tmp_path):
+    """At close the layout is sent again with each plot's y range: the run's values plus
+    a margin, so the total energy (the top line) is not drawn on the frame's edge."""
+    scene = make_scene(n=80)
+    fl = list(frames(scene, 12))
+    path = tmp_path / "plots.rrd"
+    record(path, scene, fl)
+    assert rrd_verify(path).returncode == 0
+    reader = RrdReader(str(path))
+    ranges = []
+    for store in reader.blueprints():
+        for ch in reader.stream(store=store):
+            rb = ch.to_record_batch()
+            for name in rb.schema.names:
+                if name.endswith("ScalarAxis:range"):
+                    ranges += [tuple(v[0]) for v in rb.column(name).to_pylist() if v]
+    assert len(ranges) == 4          # energy, contacts, max_overlap, wall_per_step
+    energies = np.array([[f.kinetic, f.potential, f.total] for f in fl])
+    lo, hi = energies.min(), energies.max()
+    (e_lo, e_hi), = [r for r in ranges if r[0] <= lo and r[1] >= hi and r[1] - r[0] < 2 * (hi - lo)]
+    assert hi < e_hi - 0.05 * (hi - lo) and lo > e_lo + 0.05 * (hi - lo)

@@ -1,11 +1,28 @@
 """The default blueprint (layout) a recording carries: the 2-D view beside the plots."""
 from __future__ import annotations
 
+import numpy as np
+
 from .box import scene_extent
 
 
-def default_blueprint(scene):
+def y_range(lo: float, hi: float):
+    """``[lo - m, hi + m]`` with m = 10 % of the span (at least 5 % of the larger |value|,
+    or 0.1 when both are 0), so no line runs along the plot's edge; None if not finite."""
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return None
+    span = max(hi - lo, 0.05 * max(abs(lo), abs(hi)))
+    m = 0.1 * span if span > 0 else 0.1
+    return [float(lo - m), float(hi + m)]
+
+
+def default_blueprint(scene, ranges=None):
     """A ``rerun.blueprint.Blueprint`` for ``scene``.
+
+    ``ranges``: {plot origin: (lo, hi)} of the values logged (the Recorder sends
+    the blueprint again at close with the whole run's ranges); each plot's y axis
+    is then :func:`y_range` of it: the extremes (the total energy) sit inside the
+    frame, not on its edge.  Without it the viewer fits the data.
 
     Left, 3/5 of the width: the 2-D view of ``/world/**``, bounded to the
     scene's extent plus 3 %.  Right: the energy, contact-count, largest-overlap
@@ -22,9 +39,16 @@ def default_blueprint(scene):
     # the whole run on the x axis (the viewer's default is a window around the cursor)
     inf = rr.TimeRangeBoundary.infinite()
 
+    ranges = ranges or {}
+
     def series(origin, name):
+        kw = {}
+        r = ranges.get(origin)
+        yr = None if r is None else y_range(*r)
+        if yr is not None:
+            kw["axis_y"] = rrb.ScalarAxis(range=yr, zoom_lock=False)
         return rrb.TimeSeriesView(origin=origin, name=name, axis_x=rrb.TimeAxis(
-            view_range=rr.TimeRange(start=inf, end=inf)))
+            view_range=rr.TimeRange(start=inf, end=inf)), **kw)
 
     plots = [
         series("/plots/energy", "energy"),

@@ -83,6 +83,7 @@ class Recorder:
                         else np.array([scene.periodic.xmin, scene.periodic.ymin], float))
         self._arrow = ArrowComponents(rr)
         self.frames_logged = 0
+        self._ranges = {}              # plot origin -> [lo, hi] of the values logged
 
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4().hex)
         if mode == "log":
@@ -158,6 +159,13 @@ class Recorder:
         record = FrameRecord(step=int(frame.step), ns=int(round(float(frame.time) * 1e9)),
                              pos=p.astype(np.float32), col=self._colours(v),
                              scalars=tuple(float(getattr(frame, field)) for field, _, _ in SERIES))
+        for (field, path, _), value in zip(SERIES, record.scalars):
+            if field == "wall_per_step" and self.frames_logged == 0:
+                continue                   # frame 0 has no wall time (not plotted)
+            if np.isfinite(value):
+                origin = "/" + path.rsplit("/", 1)[0] if path.startswith("plots/energy/") else "/" + path
+                r = self._ranges.setdefault(origin, [value, value])
+                r[0], r[1] = min(r[0], value), max(r[1], value)
         if self._fixed.any() and not self._fixed_temporal:
             if not np.array_equal(pos[self._fixed], self._fixed_pos0):
                 self._fixed_temporal = True
@@ -192,6 +200,10 @@ class Recorder:
             pass
         try:
             self._sender.flush()
+            if self._ranges:
+                # the layout again, with each plot's y range: the whole run plus a margin
+                self._rec.send_blueprint(default_blueprint(self.scene, self._ranges),
+                                         make_active=True, make_default=True)
         finally:
             try:
                 self._rec.flush(timeout_sec=timeout)
