@@ -222,7 +222,8 @@ class Simulation:
     def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
             cells: bool = False, progress: Optional[Callable[[int, float], None]] = None,
             guard: Optional[Callable[[Frame], None]] = None,
-            guard_every: Optional[int] = None) -> "RunStats":
+            guard_every: Optional[int] = None,
+            check: Optional[Callable[[], None]] = None) -> "RunStats":
         """Advance ``steps`` steps, handing a :class:`Frame` to every writer
         (``writer.log_frame(frame)``) at the start, every ``every`` steps and at
         the end.  With no writers, frames are built only for ``guard``, every
@@ -231,6 +232,9 @@ class Simulation:
 
         ``guard(frame)`` may raise to stop the run (the frame is written first).
         ``progress(steps_done, wall_seconds)`` is called after every block.
+        ``check()`` is called after every block and after every written frame,
+        a safe point at which it may raise to stop the run (the command line's
+        signal handlers only set a flag; ``check`` raises for them).
         A run stopped by an exception has written every frame completed so far.
         """
         steps = int(steps)
@@ -250,6 +254,8 @@ class Simulation:
             return frame
 
         first = emit(0.0)
+        if check is not None:
+            check()
         e0 = first.total
         last_frame = first
         writing = bool(writers)
@@ -282,6 +288,8 @@ class Simulation:
                 last_frame = self.frame(wall_per_step=per_step)
                 if guard is not None:
                     guard(last_frame)
+            if check is not None:
+                check()
         wall = _time.perf_counter() - t_start
         return RunStats(steps=self.timestep - start_step, particles=self.n, wall=wall,
                         e0=e0, e1=last_frame.total)

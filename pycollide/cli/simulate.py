@@ -8,18 +8,19 @@ under SIGINT/SIGTERM handlers; close the writers; one summary line.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import signal
 import sys
 
 from ..analysis.check import RunGuard, check_scene
-from ..io.recording import DEFAULT_CONNECT_URL, Recorder, ViewerNotListening, parse_overlays
+from ..io.output import Output, OutputError, check_target, same_target
+from ..io.recording import (DEFAULT_CONNECT_URL, Recorder, ViewerNotListening, connect_url,
+                             parse_overlays, parse_viewer_url)
 from ..io.trajectory import TrajectoryWriter
 from ..scene import INTEGRATORS, SceneError
 from ..simulation import InstabilityError, Simulation
 from .args import nonneg_int, positive_float, positive_int, scene_from_args
-from .errors import (EXIT_INT, EXIT_OK, EXIT_TERM, EXIT_UNSAFE, CliError, Terminated,
+from .errors import (EXIT_INT, EXIT_OK, EXIT_TERM, EXIT_UNSAFE, EXIT_WRITE, CliError, Terminated,
                      print_error, print_warning)
 
 HELP = "run a scene, write a trajectory and/or a recording"
@@ -51,25 +52,26 @@ def add_arguments(s) -> None:
 
 
 def check_output_path(path: str, overwrite: bool, what: str) -> None:
-    """Refuse before the run: an existing file without --overwrite, a path we cannot write."""
-    if os.path.isdir(path):
-        raise CliError(f"{what} {path!r} is a directory")
-    if os.path.exists(path) and not overwrite:
-        raise CliError(f"{what} {path!r} already exists (use --overwrite to replace it)")
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise CliError(f"{what} {path!r}: directory {parent!r} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
-        raise CliError(f"{what} {path!r} is not writable")
+    """Refuse before the run (CliError): see :func:`pycollide.io.output.check_target`."""
+    try:
+        check_target(path, what, overwrite)
+    except OutputError as e:
+        raise CliError(str(e)) from None
 
 
 def _outputs_and_overlays(args) -> frozenset:
-    """Refuse bad output paths and overlays (CliError); the overlays asked for."""
-    if args.out and args.rrd and os.path.abspath(args.out) == os.path.abspath(args.rrd):
-        raise CliError("--out and --rrd name the same file")
+    """Refuse bad output paths, a bad --connect URL and bad overlays (CliError);
+    the overlays asked for."""
+    if args.out is not None and args.rrd is not None and same_target(args.out, args.rrd):
+        raise CliError(f"--out {args.out!r} and --rrd {args.rrd!r} are the same file")
     for path, what in ((args.out, "trajectory"), (args.rrd, "recording")):
-        if path:
+        if path is not None:
             check_output_path(path, args.overwrite, what)
+    if args.connect is not None:
+        try:
+            parse_viewer_url(connect_url(args.connect))
+        except ValueError as e:
+            raise CliError(f"--connect: {e}") from None
     if not args.overlay:
         return frozenset()
     try:
@@ -97,67 +99,136 @@ def _preflight(args, scene) -> bool:
     return True
 
 
-@contextlib.contextmanager
-def _signals():
-    """SIGTERM raises Terminated; SIGINT raises KeyboardInterrupt (a parent shell may have
-    started us with SIGINT ignored, as a background job: Ctrl-C must still stop the run
-    cleanly).  The previous handlers come back on exit."""
-    def on_term(signum, frame):
-        raise Terminated()
+class _Signals:
+    """SIGINT and SIGTERM for the whole command: the handler only records the
+    first signal (and counts the others); it never raises, so no signal can be
+    swallowed by an ``__del__`` or a weakref callback it happened to interrupt.
+    :meth:`check`, called by the stepping loop at safe points, raises
+    KeyboardInterrupt or Terminated for it; while the writers flush, close and
+    rename, nothing raises and the exit status is the first signal's.  (A parent
+    shell may have started us with SIGINT ignored, as a background job: Ctrl-C
+    must still stop the run cleanly.)  The previous handlers come back on exit."""
 
-    old_term = signal.signal(signal.SIGTERM, on_term)
-    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old_term)
-        signal.signal(signal.SIGINT, old_int)
+    def __init__(self):
+        self.first = None
+        self.count = 0
+
+    def _handler(self, signum, frame):
+        self.count += 1
+        if self.first is None:
+            self.first = signum
+
+    def check(self) -> None:
+        if self.first is not None:
+            raise KeyboardInterrupt() if self.first == signal.SIGINT else Terminated()
+
+    @property
+    def status(self):
+        if self.first is None:
+            return None
+        return EXIT_INT if self.first == signal.SIGINT else EXIT_TERM
+
+    @property
+    def word(self) -> str:
+        return "interrupted" if self.first == signal.SIGINT else "terminated"
+
+    def __enter__(self):
+        self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
+        return self
+
+    def __exit__(self, *exc):
+        for s, old in self._old.items():
+            signal.signal(s, old)
+        return False
+
+
+def _signals():
+    return _Signals()
 
 
 def open_writers(args, scene, overlays) -> list:
-    """The recording first (a --connect to nowhere fails fast, before any file
-    exists), then the trajectory.  On any failure, whatever was opened is
-    closed and the files this call created are removed: nothing half-written."""
-    writers, created = [], []
+    """The writers, each as ``(writer, Output or None)``: the recording first (a
+    --connect to nowhere fails fast), then the trajectory, each writing into its
+    Output's temporary.  On any failure, whatever was opened is closed and the
+    temporaries are removed: nothing is left behind, no user file is touched."""
+    pairs = []
+    out = None
     try:
-        if args.rrd or args.connect:
-            # created before the constructor runs: one cut short (a signal,
-            # an error) may have made the file already
-            if args.rrd and not os.path.exists(args.rrd):
-                created.append(args.rrd)
-            writers.append(Recorder(scene, path=args.rrd, overlays=overlays, connect=args.connect))
-        if args.out:
-            existed = os.path.exists(args.out)
-            if not existed:
-                created.append(args.out)
-            writers.append(TrajectoryWriter(args.out, scene, overwrite=args.overwrite))
-            if existed:
-                created.append(args.out)     # overwritten: ours now (never before it was)
-        return writers
+        if args.rrd is not None or args.connect is not None:
+            tmp = None
+            out = None
+            if args.rrd is not None:
+                out = Output(args.rrd, "recording", args.overwrite)
+                tmp = out.open()
+            try:
+                rec = Recorder(scene, path=tmp, overlays=overlays, connect=args.connect)
+            except BaseException:
+                if out is not None:
+                    out.abandon()
+                raise
+            pairs.append((rec, out))
+            out = None
+        if args.out is not None:
+            out = Output(args.out, "trajectory", args.overwrite)
+            tmp = out.open()
+            try:
+                traj = TrajectoryWriter(tmp, scene, overwrite=True)   # the temporary is ours
+            except BaseException:
+                out.abandon()
+                raise
+            pairs.append((traj, out))
+            out = None
+        return pairs
     except BaseException as err:
-        for w in writers:
+        for w, o in pairs:
             try:
                 w.close()
-            except Exception:  # noqa: BLE001 - already failing
+            except BaseException:  # noqa: BLE001 - already failing
                 pass
-        for path in created:
-            try:
-                os.remove(path)
-            except OSError:
-                pass
+            if o is not None:
+                o.abandon()
         if isinstance(err, ViewerNotListening):
             raise CliError(f"--connect: {err}") from None
+        if isinstance(err, OutputError):
+            raise CliError(str(err)) from None
         if isinstance(err, OSError):
-            raise CliError(f"cannot create output: {err}") from None
+            raise CliError(f"cannot create output: {err.strerror or err}") from None
         raise
 
 
-def _close_writers(writers) -> None:
-    for w in writers:
+def _close_writers(pairs, reported) -> tuple:
+    """Close every writer and put its file in place: (paths kept, failed?).
+    A trajectory is renamed into place also after a write error (it holds the
+    frames written before); an incomplete recording is left in its temporary
+    and reported.  Every message is one line, each printed once."""
+    kept, failed = [], False
+    for w, o in pairs:
+        err = None
         try:
             w.close()
+        except OutputError as e:
+            err = e
         except Exception as e:  # noqa: BLE001 - report, keep closing the others
-            print_error(f"closing {type(w).__name__}: {e}")
+            err = OutputError(f"closing the {type(w).__name__}: {e}")
+        if err is not None:
+            failed = True
+            if str(err) not in reported:
+                print_error(str(err))
+                reported.add(str(err))
+        if o is None:
+            continue
+        if err is not None and not isinstance(w, TrajectoryWriter):
+            o.keep()
+            print_error(f"the incomplete {o.what} is left in {o.tmp!r}; {o.path!r} was not "
+                        "written")
+            continue
+        try:
+            o.commit()
+            kept.append(o.path)
+        except OutputError as e:
+            failed = True
+            print_error(str(e))
+    return kept, failed
 
 
 def _progress_bar(args, scene):
@@ -170,7 +241,7 @@ def _progress_bar(args, scene):
                 desc=os.path.basename(args.scene))
 
 
-def _run(args, scene, sim, writers, overlays, guard) -> int:
+def _run(args, scene, sim, writers, overlays, guard, sig, reported) -> int:
     """Step the scene to its end; the exit status, with the one line that explains it."""
     bar = None
     try:
@@ -181,7 +252,7 @@ def _run(args, scene, sim, writers, overlays, guard) -> int:
         stats = sim.run(scene.steps, every=args.every, writers=writers,
                         pairs="contacts" in overlays, cells="cells" in overlays,
                         progress=progress, guard=guard.check_frame,
-                        guard_every=max(args.every, 100))
+                        guard_every=max(args.every, 100), check=sig.check)
         if bar is not None:
             bar.close()
             bar = None
@@ -192,22 +263,28 @@ def _run(args, scene, sim, writers, overlays, guard) -> int:
             print(f"implicit-euler: CG iterations per step mean {cg['total'] / stats.steps:.1f}, "
                   f"max {cg['max']}{capped} (tolerance {args.cg_tol:g})")
         return EXIT_OK
-    except KeyboardInterrupt:
-        print_error(f"interrupted at step {sim.timestep}")
-        return EXIT_INT
-    except Terminated:
-        print_error(f"terminated at step {sim.timestep}")
-        return EXIT_TERM
+    except (KeyboardInterrupt, Terminated) as e:
+        if sig.first is None:   # raised by other code than our handlers (a writer, a test)
+            sig.first = signal.SIGINT if isinstance(e, KeyboardInterrupt) else signal.SIGTERM
+        return sig.status
     except InstabilityError as e:
         print_error(f"{args.scene}: {e}; stopped (every completed frame was kept)")
         return EXIT_UNSAFE
+    except OutputError as e:
+        print_error(str(e))
+        reported.add(str(e))
+        return EXIT_WRITE
     finally:
         if bar is not None:
             bar.close()
-        _close_writers(writers)
 
 
 def run(args) -> int:
+    with _signals() as sig:
+        return _simulate(args, sig)
+
+
+def _simulate(args, sig) -> int:
     scene = scene_from_args(args)
     overlays = _outputs_and_overlays(args)
     if not _preflight(args, scene):
@@ -218,21 +295,43 @@ def run(args) -> int:
                          cg_maxiter=args.cg_maxiter)
     except SceneError as e:
         raise CliError(f"{args.scene}: {e.message}") from None
-    with _signals():
+    if sig.first is None:
         try:
-            # (open_writers removes what it created if this is cut short)
-            writers = open_writers(args, scene, overlays)
+            pairs = open_writers(args, scene, overlays)
         except (KeyboardInterrupt, Terminated) as e:
-            # a signal while the outputs were being opened: no step was run,
-            # nothing is kept, and the message is the usual one, not a traceback
-            interrupted = isinstance(e, KeyboardInterrupt)
-            print_error(f"{'interrupted' if interrupted else 'terminated'} before the first step; "
-                        "no output was written")
-            return EXIT_INT if interrupted else EXIT_TERM
-        status = _run(args, scene, sim, writers, overlays, guard)
-    if status != EXIT_OK:
-        written = [p for p in (args.out, args.rrd) if p]
-        if written:
-            print(f"pycollide: kept the frames completed so far in {', '.join(written)}",
-                  file=sys.stderr)
+            # (only from a writer's own code: our handlers never raise)
+            if sig.first is None:
+                sig.first = signal.SIGINT if isinstance(e, KeyboardInterrupt) else signal.SIGTERM
+            pairs = None
+    else:
+        pairs = None
+    if sig.first is not None:
+        # a signal before the first step: nothing is kept
+        for w, o in pairs or ():
+            try:
+                w.close()
+            except BaseException:  # noqa: BLE001
+                pass
+            if o is not None:
+                o.abandon()
+        print_error(f"{sig.word} before the first step; no output was written")
+        return sig.status
+    if not args.quiet:
+        for _, o in pairs:
+            if o is not None:
+                print(f"pycollide: writing {o.path} as {os.path.basename(o.tmp)} until the run "
+                      "ends", file=sys.stderr)
+    reported = set()
+    status = _run(args, scene, sim, [w for w, _ in pairs], overlays, guard, sig, reported)
+    # from here on signals are only recorded: the files are closed and renamed whatever comes
+    kept, failed = _close_writers(pairs, reported)
+    if sig.first is not None:
+        print_error(f"{sig.word} at step {sim.timestep}" + (f" ({sig.count} signals)"
+                                                             if sig.count > 1 else ""))
+        status = sig.status
+    elif failed and status == EXIT_OK:
+        status = EXIT_WRITE
+    if status != EXIT_OK and kept:
+        print(f"pycollide: kept the frames completed so far in {', '.join(kept)}",
+              file=sys.stderr)
     return status

@@ -14,13 +14,21 @@ Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)
     /observables/{kinetic_energy, potential_energy, total_energy, contacts}/{value, step, time}
     /parameters/pycollide      attributes: dt, integrator, contact, walls, periodic, gravity
 
-The file is opened in HDF5's single-writer/multiple-reader (SWMR) mode.
-Frames are written in blocks (at most ~1 s or 8 MiB apart) and the file is
-flushed after each block; ``close()`` -- which the command line runs on
-Ctrl-C, SIGTERM and instabilities -- writes the rest, so a run that stops
-early leaves a readable file holding every frame completed.  A hard kill
-(SIGKILL, power loss) still leaves a readable file, missing at most the last
-second of frames.
+The file is written without SWMR, in HDF5's default (1.8-compatible)
+format, with metadata evictions switched off: the file on disk changes its
+metadata only at a flush.  Frames are written in blocks (at most ~1 s or
+8 MiB apart) and the file is flushed after each block, so a plain
+``h5py.File(path, "r")`` opens it at any moment, also after a SIGKILL, with
+every frame of the last completed flush.  ``close()`` -- which the command
+line runs on Ctrl-C, SIGTERM and instabilities -- writes the rest.
+
+A write error (a full disk, an I/O error) is raised once as
+:class:`~pycollide.io.output.OutputError` naming the file and the cause;
+from then on h5py is not called again except to close the file, and the
+file holds every frame of the blocks written before.  Before each block the
+free space is checked, so a full disk is reported before HDF5 runs into it.
+(The command line writes into a temporary beside the final name and renames
+it at the end: :mod:`pycollide.io.output`.)
 """
 from __future__ import annotations
 
@@ -34,6 +42,7 @@ import numpy as np
 from .._version import __version__
 from ..frames import Frame
 from ..scene import Scene
+from .output import OutputError
 
 OBSERVABLES = ("kinetic_energy", "potential_energy", "total_energy", "contacts")
 
@@ -56,22 +65,43 @@ class TrajectoryWriter:
         self.path = os.fspath(path)
         self.n = scene.n
         self.frames = 0
+        self.error: Optional[OutputError] = None
         self._buf = []
         self._buf_bytes = 0
         self._last_flush = time.monotonic()
-        self._file = h5py.File(self.path, "w" if overwrite else "x", libver="latest")
+        self._file = None
         try:
+            # locking=False: HDF5's own flock would stop readers between flushes;
+            # one writer per output is pycollide.io.output's lock
+            self._file = h5py.File(self.path, "w" if overwrite else "x", locking=False)
+            self._no_evictions()
             self._create(scene)
-            self._file.swmr_mode = True
-        except BaseException:
-            # nothing half-written: a file we could not set up is removed
-            self._file.close()
+            self._file.flush()
+        except BaseException as err:
+            # nothing half-written: a file we could not set up is closed (the
+            # caller owns the path: it is a temporary the CLI removes)
+            if self._file is not None:
+                try:
+                    self._file.close()
+                except Exception:  # noqa: BLE001 - already failing
+                    pass
             self._file = None
-            try:
-                os.remove(self.path)
-            except OSError:
-                pass
+            if isinstance(err, OSError):
+                raise OutputError(f"trajectory {self.path!r}: {_h5cause(err)}") from None
             raise
+
+    def _no_evictions(self) -> None:
+        """Keep dirty metadata in memory until a flush: the file on disk is then
+        the one of the last flush (plus raw data in space no metadata points to)."""
+        cfg = self._file.id.get_mdc_config()
+        cfg.evictions_enabled = False
+        cfg.incr_mode = 0          # H5C_incr__off
+        cfg.flash_incr_mode = 0    # H5C_flash_incr__off
+        cfg.decr_mode = 0          # H5C_decr__off
+        cfg.max_size = max(cfg.max_size, 64 << 20)
+        cfg.set_initial_size = True
+        cfg.initial_size = 16 << 20
+        self._file.id.set_mdc_config(cfg)
 
     def _create(self, scene: Scene) -> None:
         f = self._file
@@ -140,51 +170,86 @@ class TrajectoryWriter:
 
     def log_frame(self, frame: Frame) -> None:
         """Queue one frame; frames go to disk in blocks (<= ~1 s or 8 MiB apart)."""
+        if self.error is not None:
+            raise self.error
         self._buf.append(frame)
         self._buf_bytes += frame.positions.nbytes + frame.velocities.nbytes
         now = time.monotonic()
         if self._buf_bytes >= (8 << 20) or now - self._last_flush >= 1.0 or len(self._buf) >= 4096:
             self.flush()
 
+    def _fail(self, cause: str) -> OutputError:
+        self.error = OutputError(f"trajectory {self.path!r}: {cause}; the file holds the "
+                                 f"{self.frames} frames written before")
+        return self.error
+
+    def _check_space(self, nbytes: int) -> None:
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except OSError:
+            return
+        free = st.f_bavail * st.f_frsize
+        need = int(nbytes * 1.1) + (1 << 20)
+        if free < need:
+            raise self._fail(f"no space left on device ({free / 2**20:.1f} MiB free, "
+                             f"{need / 2**20:.1f} MiB needed for the next block)")
+
     def flush(self) -> None:
-        """Write the queued frames and flush the file (readable by SWMR readers)."""
-        if not self._buf:
+        """Write the queued frames and flush the file (raises OutputError on a write error)."""
+        if self.error is not None:
+            raise self.error
+        if not self._buf or self._file is None:
             return
         k, m = self.frames, len(self._buf)
-        # the queue is emptied only once the frames are on disk: a signal in the
-        # middle of the writes leaves them queued, and close() writes them again
-        # into the same slots
+        # the queue is emptied only once the frames are on disk
         frames = self._buf
+        img = 0 if self._img is None else frames[0].positions.nbytes
+        self._check_space(m * (2 * frames[0].positions.nbytes + img + 64))
         series = [(self._pos, "positions"), (self._vel, "velocities")]
         if self._img is not None:
             series.append((self._img, "images"))
-        for grp, attr in series:
-            ds = grp["value"]
-            ds.resize(k + m, axis=0)
-            ds[k:k + m] = np.stack([getattr(fr, attr) for fr in frames])
-        for name, attr in (("kinetic_energy", "kinetic"), ("potential_energy", "potential"),
-                           ("total_energy", "total"), ("contacts", "contacts")):
-            ds = self._obs[name]["value"]
-            ds.resize(k + m, axis=0)
-            ds[k:k + m] = [getattr(fr, attr) for fr in frames]
-        # step and time last: a reader counts frames by the step dataset
-        for name, attr in (("time", "time"), ("step", "step")):
-            ds = self._pos[name]
-            ds.resize(k + m, axis=0)
-            ds[k:k + m] = [getattr(fr, attr) for fr in frames]
+        try:
+            for grp, attr in series:
+                ds = grp["value"]
+                ds.resize(k + m, axis=0)
+                ds[k:k + m] = np.stack([getattr(fr, attr) for fr in frames])
+            for name, attr in (("kinetic_energy", "kinetic"), ("potential_energy", "potential"),
+                               ("total_energy", "total"), ("contacts", "contacts")):
+                ds = self._obs[name]["value"]
+                ds.resize(k + m, axis=0)
+                ds[k:k + m] = [getattr(fr, attr) for fr in frames]
+            # step and time last: a reader counts frames by the step dataset
+            for name, attr in (("time", "time"), ("step", "step")):
+                ds = self._pos[name]
+                ds.resize(k + m, axis=0)
+                ds[k:k + m] = [getattr(fr, attr) for fr in frames]
+            self._file.flush()
+        except (OSError, RuntimeError, ValueError) as e:
+            raise self._fail(_h5cause(e)) from None
         self.frames = k + m
         self._buf, self._buf_bytes = [], 0
-        self._file.flush()
         self._last_flush = time.monotonic()
 
     def close(self) -> None:
-        """Write what is queued and close; safe to call twice."""
-        if self._file is not None and self._file.id.valid:
-            try:
+        """Write what is queued and close; safe to call twice.  Raises the
+        OutputError of a write error (once more, after closing)."""
+        if self._file is None:
+            if self.error is not None:
+                raise self.error
+            return
+        try:
+            if self.error is None:
                 self.flush()
-            finally:
-                self._file.close()
-        self._file = None
+        finally:
+            f, self._file = self._file, None
+            try:
+                if f.id.valid:
+                    f.close()
+            except Exception as e:  # noqa: BLE001
+                if self.error is None:
+                    self._fail(_h5cause(e))
+        if self.error is not None:
+            raise self.error
 
     def __enter__(self):
         return self
@@ -200,7 +265,7 @@ def read_trajectory(path: str) -> dict:
     mass, radius, fixed ([N]) and the observables ([frames]).  Frames are
     counted by the step dataset, which is written last for each frame.
     """
-    with h5py.File(path, "r", libver="latest", swmr=True) as f:
+    with h5py.File(path, "r", locking=False) as f:
         pos = f["particles/all/position"]
         nframes = len(pos["step"])
         out = {
@@ -217,3 +282,11 @@ def read_trajectory(path: str) -> dict:
         if "image" in f["particles/all"]:
             out["image"] = f["particles/all/image/value"][:nframes]
         return out
+
+
+def _h5cause(err: BaseException) -> str:
+    """The cause of an h5py error, in a few words (errno text when there is one)."""
+    if isinstance(err, OSError) and err.errno:
+        return os.strerror(err.errno)
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return text[:200]

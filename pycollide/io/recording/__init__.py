@@ -116,9 +116,10 @@ always pass ``--bind 127.0.0.1``.)  Rerun's usage analytics are a per-user
 setting (``rerun analytics disable``); the tests and tools switch them off.
 """
 from .colours import SPEED_STOPS, reference_speed, speed_lut
-from .connect import DEFAULT_CONNECT_URL, ViewerNotListening
+from .connect import DEFAULT_CONNECT_URL, ViewerNotListening, connect_url, parse_viewer_url
 from .overlays import OVERLAYS, parse_overlays
 from .recorder import Recorder
 
 __all__ = ["DEFAULT_CONNECT_URL", "OVERLAYS", "SPEED_STOPS", "Recorder", "ViewerNotListening",
+           "connect_url", "parse_viewer_url",
            "parse_overlays", "reference_speed", "speed_lut"]

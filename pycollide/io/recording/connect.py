@@ -25,20 +25,31 @@ def connect_url(connect) -> Optional[str]:
     return str(connect)
 
 
-def check_listening(url: str, timeout: float = 2.0) -> None:
-    """Raise :class:`ValueError` for a URL that is no viewer's, :class:`ViewerNotListening`
-    when a TCP connection to its host and port fails within ``timeout`` seconds."""
-    u = urllib.parse.urlparse(url)
+def parse_viewer_url(url: str) -> tuple:
+    """(host, port) of a viewer URL; :class:`ValueError` with one line for anything else."""
+    try:
+        u = urllib.parse.urlparse(url)
+        port = u.port
+    except ValueError as e:
+        raise ValueError(f"bad viewer URL {url!r}: {e}") from None
     if u.scheme not in ("rerun", "rerun+http", "rerun+https") or u.path != "/proxy":
         raise ValueError(f"bad viewer URL {url!r}: expected rerun+http://HOST:PORT/proxy "
                          "(schemes rerun://, rerun+http://, rerun+https://; path /proxy)")
     host = u.hostname or "127.0.0.1"
-    port = u.port or (443 if u.scheme in ("rerun", "rerun+https") else 9876)
+    port = port or (443 if u.scheme in ("rerun", "rerun+https") else 9876)
+    return host, port
+
+
+def check_listening(url: str, timeout: float = 2.0) -> None:
+    """Raise :class:`ValueError` for a URL that is no viewer's, :class:`ViewerNotListening`
+    when a TCP connection to its host and port fails within ``timeout`` seconds."""
+    host, port = parse_viewer_url(url)
     try:
         with socket.create_connection((host, port), timeout=timeout):
             pass
-    except OSError as err:
+    except (OSError, UnicodeError) as err:
         raise ViewerNotListening(
-            f"no Rerun viewer is listening at {url} ({err.strerror or err}); start one first "
-            f"(e.g. `rerun --bind 127.0.0.1 --port {port}`), or record to a file with --rrd"
+            f"no Rerun viewer is listening at {url} ({getattr(err, 'strerror', None) or err}); "
+            f"start one first (e.g. `rerun --bind 127.0.0.1 --port {port}`), or record to a "
+            "file with --rrd"
         ) from None

@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import atexit
+import os
 import uuid
 from typing import Optional
 
 import numpy as np
 
 from ...frames import Frame
+from ..output import OutputError
 from .arrow import ArrowComponents
 from .batching import SERIES, ColumnBatcher, FrameLogger, FrameRecord
 from .blueprint import default_blueprint
@@ -81,6 +83,7 @@ class Recorder:
         self._period = None if scene.periodic is None else np.asarray(scene.periodic.lengths, float)
         self._arrow = ArrowComponents(rr)
         self.frames_logged = 0
+        self.error: Optional[OutputError] = None
 
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4().hex)
         if mode == "log":
@@ -144,6 +147,9 @@ class Recorder:
         """Record one written frame (buffered; sent every ``flush_every`` frames and at close)."""
         if self._closed:
             raise RuntimeError("Recorder.log_frame after close()")
+        if self.error is not None:
+            raise self.error
+        self._check_space()
         pos = np.asarray(frame.positions)
         vel = np.asarray(frame.velocities)
         if pos.shape != (self.scene.n, 2) or vel.shape != (self.scene.n, 2):
@@ -174,12 +180,53 @@ class Recorder:
         """Send the buffered frames now (see :meth:`.batching.ColumnBatcher.flush`)."""
         self._sender.flush()
 
+    # ------------------------------------------------------------ write errors
+    #: the end of a finished .rrd (rerun 0.41): its footer's magic and version
+    FOOTER_MAGIC = b"RRF2FOOT"
+
+    def _fail(self, cause: str) -> OutputError:
+        self.error = OutputError(f"recording {self.path!r}: {cause}; the recording is incomplete")
+        return self.error
+
+    def _check_space(self) -> None:
+        """Rerun's file sink writes on its own thread and reports nothing to us:
+        refuse to go on before the disk is full (OutputError)."""
+        if self.path is None:
+            return
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except OSError:
+            return
+        free = st.f_bavail * st.f_frsize
+        need = 2 * getattr(self._sender, "flush_bytes", 4 << 20) + (1 << 20)
+        if free < need:
+            raise self._fail(f"no space left on device ({free / 2**20:.1f} MiB free, "
+                             f"{need / 2**20:.1f} MiB needed to go on)")
+
+    def _check_file(self) -> None:
+        """After the stream is closed: the file must end with rerun's footer (a
+        write error in rerun's sink leaves it short)."""
+        if self.path is None or self.error is not None:
+            return
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(0, os.SEEK_END)
+                size = f.tell()
+                f.seek(max(0, size - 12))
+                tail = f.read()
+        except OSError as e:
+            raise self._fail(e.strerror or str(e)) from None
+        if len(tail) < 12 or tail[:8] != self.FOOTER_MAGIC:
+            raise self._fail("the file does not end with rerun's footer (a write error?)")
+
     # ---------------------------------------------------------------- closing
     def close(self, timeout: float = 10.0) -> None:
         """Send what is buffered, flush, and finish the file (write its footer).  Idempotent.
 
         Waits at most ``timeout`` seconds for the data to reach the file and the
-        viewer (a viewer that went away does not hang it).
+        viewer (a viewer that went away does not hang it).  Raises
+        :class:`~pycollide.io.output.OutputError` when the file could not be
+        completed (a write error before or while closing).
         """
         if self._closed:
             return
@@ -189,7 +236,8 @@ class Recorder:
         except Exception:  # pragma: no cover
             pass
         try:
-            self._sender.flush()
+            if self.error is None:
+                self._sender.flush()
         finally:
             try:
                 self._rec.flush(timeout_sec=timeout)
@@ -197,6 +245,9 @@ class Recorder:
                 pass
             finally:
                 self._rr.bindings.disconnect(recording=self._rec.to_native())
+        self._check_file()
+        if self.error is not None:
+            raise self.error
 
     @property
     def closed(self) -> bool:
