@@ -86,3 +86,14 @@ def interrupt_on_call(real, n):
         return real(*args, **kw)
 
     return wrapper
+
+
+def temporary_of(path):
+    """The temporary a running pycollide writes for the output ``path``
+    (``.NAME.pycollide-PID.tmp`` beside it; pycollide.io.output), or None."""
+    import glob
+    import os
+
+    d, name = os.path.split(os.path.abspath(os.fspath(path)))
+    found = sorted(glob.glob(os.path.join(glob.escape(d), f".{glob.escape(name)}.pycollide-*.tmp")))
+    return found[0] if found else None

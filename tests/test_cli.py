@@ -100,7 +100,7 @@ def test_unwritable_output_reported_before_run(gas_file, tmp_path):
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupt_keeps_completed_frames(tmp_path, sig, code):
-    from _reference import gas_scene
+    from _reference import gas_scene, temporary_of
 
     scene_path = str(tmp_path / "long.txt")
     pc.write_scene(gas_scene(3000, seed=2, overlaps=False, steps=10_000_000), scene_path)
@@ -113,9 +113,10 @@ def test_interrupt_keeps_completed_frames(tmp_path, sig, code):
         # wait until the run is under way and has flushed some frames
         while time.time() < deadline:
             time.sleep(0.5)
-            if os.path.exists(out):
+            tmp = temporary_of(out)     # the run writes there until it ends
+            if tmp is not None:
                 try:
-                    if len(read_trajectory(out)["step"]) >= 3:
+                    if len(read_trajectory(tmp)["step"]) >= 3:
                         break
                 except (OSError, KeyError):
                     pass

@@ -359,9 +359,10 @@ def test_cli_writes_file_and_refuses_overwrite(tmp_path, capsys):
     assert out.read_text().startswith(
         "# made by: pycollide generate gas --n 50 --seed 4 --area-fraction 0.3\n")
     before = out.read_text()
-    assert cli(["gas", "--n", "60", "--out", str(out)]) == 1
+    assert cli(["gas", "--n", "60", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err == f"pycollide: error: {out} exists; pass --overwrite to replace it\n"
+    assert err == (f"pycollide: error: scene file {str(out)!r} already exists "
+                   "(use --overwrite to replace it)\n")
     assert out.read_text() == before
     assert cli(["gas", "--n", "60", "--out", str(out), "--overwrite"]) == 0
     assert pc.load_scene(out).n == 60

@@ -564,7 +564,16 @@ def test_cli_sigterm_keeps_a_verified_recording(tmp_path):
         # some frames are on disk: the static data alone is some 50 kB (a
         # threshold of 20 kB sent the signal while the recording was still
         # being opened -- flaky), the first batch of frames half a megabyte
-        while not (out.exists() and out.stat().st_size > 300000):
+        from _reference import temporary_of
+
+        def size():
+            tmp = temporary_of(out)       # the run writes there until it ends
+            try:
+                return os.path.getsize(tmp) if tmp else 0
+            except OSError:
+                return 0
+
+        while not size() > 300000:
             assert proc.poll() is None, proc.communicate()[1]
             assert time.monotonic() < deadline, "no frames written within 30 s"
             time.sleep(0.1)

@@ -6,9 +6,10 @@ import os
 import sys
 
 from ..generate import KINDS
+from ..io.output import Output, OutputError
 from ..io.scenefile import write_scene
 from ..scene import INTEGRATORS, SceneError
-from .errors import print_error
+from .errors import EXIT_USAGE, print_error
 
 HELP = "write a scene file (gas, pile, two-body, rest)"
 
@@ -60,8 +61,8 @@ def _command(kind: str, kwargs: dict) -> str:
 
 
 def run(args) -> int:
-    """Run ``pycollide generate``; returns the exit status (0 ok, 1 output refused or
-    failed, 2 bad parameters).  Messages go to stderr as ``pycollide: error: ...``."""
+    """Run ``pycollide generate``; returns the exit status (0 ok, 1 the file could not
+    be written, 2 bad parameters or an output refused: it exists, it is no regular file).  Messages go to stderr as ``pycollide: error: ...``."""
     func = KINDS[args.kind]
     accepted = inspect.signature(func).parameters
     names = list(_OPTIONS) + ["integrator", "overlaps", "closed_top"]
@@ -87,12 +88,27 @@ def run(args) -> int:
             os.dup2(devnull, sys.stdout.fileno())
             return 1
         return 0
-    if os.path.exists(args.out) and not args.overwrite:
-        return _error(f"{args.out} exists; pass --overwrite to replace it", 1)
+    # the one writer layer: refused before anything is written (exists, a link, a
+    # device...: exit 2), written to a temporary beside it, renamed into place
+    out = Output(args.out, "scene file", args.overwrite)
     try:
-        write_scene(scene, args.out, comment=comment)
-    except OSError as e:
-        return _error(f"cannot write {args.out}: {e.strerror or e}", 1)
+        tmp = out.open()
+    except OutputError as e:
+        return _error(str(e), EXIT_USAGE)
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
+            write_scene(scene, f, comment=comment)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException as e:
+        out.abandon()
+        if isinstance(e, OSError):
+            return _error(f"cannot write {args.out}: {e.strerror or e}", 1)
+        raise
+    try:
+        out.commit()
+    except OutputError as e:
+        return _error(str(e), 1)
     return 0
 
 

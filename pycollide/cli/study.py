@@ -2,11 +2,13 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 
 import numpy as np
 
 from ..analysis.study import DEFAULT_DTS, StudyError, parse_dts, study
+from ..io.output import OutputError, check_directory
 from .errors import EXIT_OK, CliError
 
 HELP = "error against run time (work-precision) report"
@@ -69,13 +71,19 @@ def run(args) -> int:
             raise StudyError("--workers must be >= 1")
         if args.repeat < 1 or not (args.min_time >= 0):
             raise StudyError("--repeat must be >= 1 and --min-time >= 0")
+        out = args.out
+        if out is None:
+            out = os.path.splitext(os.path.basename(args.scene))[0] + ".study"
+        check_directory(out, "--out")
         log = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr,
                                                                        flush=True))
         res = study(args.scene, integrators=integrators, dts=dts, horizon=args.horizon,
-                    out=args.out, threads=args.threads, workers=args.workers,
+                    out=out, threads=args.threads, workers=args.workers,
                     repeat=args.repeat, min_time=args.min_time, diverge_at=args.diverge_at,
                     plot=not args.no_plot, log=log)
-    except StudyError as e:
+    except (StudyError, OutputError) as e:
         raise CliError(str(e)) from None
+    except OSError as e:
+        raise CliError(f"study output {e.filename or args.out!r}: {e.strerror or e}") from None
     print(res.report, end="")
     return EXIT_OK

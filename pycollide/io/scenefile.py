@@ -94,6 +94,7 @@ class _Header:
         self.values: dict = {}
         self.lines: dict[str, int] = {}   # statement -> line number
         self.nlines = 0                   # lines consumed so far
+        self.text: Optional[str] = None   # the whole file, read once (a pipe cannot be reread)
 
     def fail(self, msg: str, line: Optional[int]) -> SceneError:
         return SceneError(msg, self.path, line)
@@ -262,7 +263,10 @@ class _DataLines:
         self.last = hdr.nlines
 
     def __iter__(self):
-        with open(self.hdr.path, encoding="utf-8-sig") as f:
+        text = self.hdr.text
+        if text is None:                  # a header read by hand (the tests): read the file
+            text = self.hdr.text = _read_text(self.hdr.path)
+        with io.StringIO(text) as f:
             lineno = 0
             for raw in f:
                 lineno += 1
@@ -324,17 +328,23 @@ def _particle_line(hdr: _Header, index: int) -> Optional[int]:
     return None
 
 
-def _decode_error(path: str, err: UnicodeDecodeError) -> SceneError:
+def _decode_error(path: str, raw: bytes, e: UnicodeDecodeError) -> SceneError:
+    line = raw.count(b"\n", 0, e.start) + 1
+    return SceneError(f"not UTF-8 text: byte 0x{raw[e.start]:02x} cannot be decoded", path, line)
+
+
+def _read_text(path: str) -> str:
+    """The file's text, read once (so a pipe -- /dev/stdin, <(...) -- reads like a
+    file): UTF-8, a BOM dropped, newlines universal as open() reads them."""
+    with open(path, "rb") as f:
+        raw = f.read()
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
     try:
-        with open(path, "rb") as f:
-            raw = f.read()
-        raw.decode("utf-8")
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        line = raw.count(b"\n", 0, e.start) + 1
-        return SceneError(f"not UTF-8 text: byte 0x{raw[e.start]:02x} cannot be decoded", path, line)
-    except OSError:
-        pass
-    return SceneError(f"not UTF-8 text ({err.reason})", path)
+        raise _decode_error(path, raw, e) from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
 def load_scene(path: PathLike) -> Scene:
@@ -343,17 +353,17 @@ def load_scene(path: PathLike) -> Scene:
     Returns a validated :class:`Scene` (float64 arrays, ``fixed`` bool) whose
     ``source`` is ``str(path)``.  Raises :class:`SceneError` (``PATH:LINE:
     message``) for every violation, and for an unreadable file (no line).
+    The file is read once, so a pipe gives the same messages as a file.
     """
     spath = os.fspath(path)
     hdr = _Header(str(spath))
     try:
-        with open(spath, encoding="utf-8-sig") as f:
-            _read_header(f, hdr)
-            return _finish(f, hdr)
-    except UnicodeDecodeError as e:
-        raise _decode_error(spath, e) from None
+        hdr.text = _read_text(spath)
     except OSError as e:
         raise SceneError(f"cannot read scene file: {e.strerror or e}", hdr.path) from None
+    with io.StringIO(hdr.text) as f:
+        _read_header(f, hdr)
+        return _finish(f, hdr)
 
 
 def _finish(f: TextIO, hdr: _Header) -> Scene:

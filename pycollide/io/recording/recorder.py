@@ -101,7 +101,7 @@ class Recorder:
         self._closed = False
         if scene.source:
             self._rec.send_recording_name(str(scene.source))
-        atexit.register(self.close)
+        atexit.register(self._close_at_exit)
         self._log_static()
 
     # ------------------------------------------------------------------ setup
@@ -232,7 +232,7 @@ class Recorder:
             return
         self._closed = True
         try:
-            atexit.unregister(self.close)
+            atexit.unregister(self._close_at_exit)
         except Exception:  # pragma: no cover
             pass
         try:
@@ -248,6 +248,12 @@ class Recorder:
         self._check_file()
         if self.error is not None:
             raise self.error
+
+    def _close_at_exit(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - nothing to report to at exit
+            pass
 
     @property
     def closed(self) -> bool:
