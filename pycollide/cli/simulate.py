@@ -161,7 +161,8 @@ def open_writers(args, scene, overlays) -> list:
                 out = Output(args.rrd, "recording", args.overwrite)
                 tmp = out.open()
             try:
-                rec = Recorder(scene, path=tmp, overlays=overlays, connect=args.connect)
+                rec = Recorder(scene, path=tmp, overlays=overlays, connect=args.connect,
+                               name=args.rrd)
             except BaseException:
                 if out is not None:
                     out.abandon()
@@ -172,7 +173,7 @@ def open_writers(args, scene, overlays) -> list:
             out = Output(args.out, "trajectory", args.overwrite)
             tmp = out.open()
             try:
-                traj = TrajectoryWriter(tmp, scene, overwrite=True)   # the temporary is ours
+                traj = TrajectoryWriter(tmp, scene, overwrite=True, name=args.out)  # tmp: ours
             except BaseException:
                 out.abandon()
                 raise

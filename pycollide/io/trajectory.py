@@ -61,8 +61,10 @@ class TrajectoryWriter:
     (4, 1, 2)
     """
 
-    def __init__(self, path: str, scene: Scene, overwrite: bool = False):
+    def __init__(self, path: str, scene: Scene, overwrite: bool = False,
+                 name: Optional[str] = None):
         self.path = os.fspath(path)
+        self.name = name or self.path      # in messages (the CLI writes to a temporary)
         self.n = scene.n
         self.frames = 0
         self.error: Optional[OutputError] = None
@@ -87,7 +89,7 @@ class TrajectoryWriter:
                     pass
             self._file = None
             if isinstance(err, OSError):
-                raise OutputError(f"trajectory {self.path!r}: {_h5cause(err)}") from None
+                raise OutputError(f"trajectory {self.name!r}: {_h5cause(err)}") from None
             raise
 
     def _no_evictions(self) -> None:
@@ -179,32 +181,42 @@ class TrajectoryWriter:
             self.flush()
 
     def _fail(self, cause: str) -> OutputError:
-        self.error = OutputError(f"trajectory {self.path!r}: {cause}; the file holds the "
+        self.error = OutputError(f"trajectory {self.name!r}: {cause}; the file holds the "
                                  f"{self.frames} frames written before")
         return self.error
 
-    def _check_space(self, nbytes: int) -> None:
+    def _frames_that_fit(self, per_frame: int, m: int) -> int:
+        """How many of m frames of per_frame bytes the file system has room for
+        (keeping 256 KiB for HDF5's metadata and the close)."""
         try:
             st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
         except OSError:
-            return
-        free = st.f_bavail * st.f_frsize
-        need = int(nbytes * 1.1) + (1 << 20)
-        if free < need:
-            raise self._fail(f"no space left on device ({free / 2**20:.1f} MiB free, "
-                             f"{need / 2**20:.1f} MiB needed for the next block)")
+            return m
+        free = st.f_bavail * st.f_frsize - (256 << 10)
+        return max(0, min(m, int(free // (per_frame * 1.1 + 64))))
 
     def flush(self) -> None:
-        """Write the queued frames and flush the file (raises OutputError on a write error)."""
+        """Write the queued frames and flush the file (raises OutputError on a write
+        error; before a full disk, the frames that fit are written first)."""
         if self.error is not None:
             raise self.error
         if not self._buf or self._file is None:
             return
-        k, m = self.frames, len(self._buf)
-        # the queue is emptied only once the frames are on disk
         frames = self._buf
-        img = 0 if self._img is None else frames[0].positions.nbytes
-        self._check_space(m * (2 * frames[0].positions.nbytes + img + 64))
+        per_frame = (2 + (self._img is not None)) * frames[0].positions.nbytes + 64
+        fit = self._frames_that_fit(per_frame, len(frames))
+        if fit:
+            self._write(frames[:fit])
+        if fit < len(frames):
+            raise self._fail("no space left on device (checked before writing: "
+                             f"{len(frames) - fit} frames did not fit)")
+        self._buf, self._buf_bytes = [], 0
+        self._last_flush = time.monotonic()
+
+    def _write(self, frames) -> None:
+        """Write frames after the last one on disk, then flush the file."""
+        # the queue is emptied only once the frames are on disk (the caller's job)
+        k, m = self.frames, len(frames)
         series = [(self._pos, "positions"), (self._vel, "velocities")]
         if self._img is not None:
             series.append((self._img, "images"))
@@ -227,8 +239,6 @@ class TrajectoryWriter:
         except (OSError, RuntimeError, ValueError) as e:
             raise self._fail(_h5cause(e)) from None
         self.frames = k + m
-        self._buf, self._buf_bytes = [], 0
-        self._last_flush = time.monotonic()
 
     def close(self) -> None:
         """Write what is queued and close; safe to call twice.  Raises the

@@ -51,7 +51,8 @@ class Recorder:
     def __init__(self, scene, path=None, overlays=frozenset(), connect=None,
                  application_id="pycollide", *, speed_scale: Optional[float] = None,
                  flush_every: int = 256, flush_bytes: int = 4 << 20, flush_seconds: float = 0.5,
-                 recording_id: Optional[str] = None, mode: str = "columns"):
+                 recording_id: Optional[str] = None, mode: str = "columns",
+                 name: Optional[str] = None):
         import rerun as rr
         import rerun.blueprint as rrb  # noqa: F401  (fail early if missing)
 
@@ -62,6 +63,7 @@ class Recorder:
         self.overlays = parse_overlays(overlays)
         self.url = connect_url(connect)
         self.path = None if path is None else str(path)
+        self.name = name or self.path      # in messages (the CLI writes to a temporary)
         if self.path is None and self.url is None:
             raise ValueError("Recorder needs a path to write or a viewer to connect to")
         if self.url is not None:
@@ -185,7 +187,7 @@ class Recorder:
     FOOTER_MAGIC = b"RRF2FOOT"
 
     def _fail(self, cause: str) -> OutputError:
-        self.error = OutputError(f"recording {self.path!r}: {cause}; the recording is incomplete")
+        self.error = OutputError(f"recording {self.name!r}: {cause}; the recording is incomplete")
         return self.error
 
     def _check_space(self) -> None:
@@ -198,7 +200,7 @@ class Recorder:
         except OSError:
             return
         free = st.f_bavail * st.f_frsize
-        need = 2 * getattr(self._sender, "flush_bytes", 4 << 20) + (1 << 20)
+        need = 2 * (getattr(self._sender, "_buf_bytes", 0) + 12 * self.scene.n) + (256 << 10)
         if free < need:
             raise self._fail(f"no space left on device ({free / 2**20:.1f} MiB free, "
                              f"{need / 2**20:.1f} MiB needed to go on)")
