@@ -9,6 +9,7 @@ keeps every frame it completed.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Optional
 
@@ -44,6 +45,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[list] = None) -> int:
+    status = _main(argv)
+    if argv is None:
+        # run as the program: a trajectory HDF5 failed to write (a disk filled
+        # by someone else) must not crash the interpreter's exit (h5py would
+        # try the writes again and can segfault): the outputs are settled, end here
+        trajectory = sys.modules.get("pycollide.io.trajectory")
+        if trajectory is not None and trajectory.BROKEN:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(status)
+    return status
+
+
+def _main(argv: Optional[list]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -32,7 +32,11 @@ it at the end: :mod:`pycollide.io.output`.)
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import re
+import sys
 import time
 from typing import Optional
 
@@ -45,6 +49,11 @@ from ..scene import Scene
 from .output import OutputError
 
 OBSERVABLES = ("kinetic_energy", "potential_energy", "total_energy", "contacts")
+
+#: files whose h5py calls failed (a write error HDF5 itself ran into): they are
+#: never closed through HDF5 again (closing them can crash the interpreter); the
+#: command line ends with os._exit when this is not empty
+BROKEN = []
 
 
 class TrajectoryWriter:
@@ -130,6 +139,7 @@ class TrajectoryWriter:
 
         # ~1 MiB chunks of whole frames
         frames_per_chunk = int(max(1, min(1024, (1 << 20) // max(16 * n, 1))))
+        self._fpc = frames_per_chunk
         self._pos = self._time_series(part, "position", (n, 2), np.float64, frames_per_chunk)
         self._vel = self._time_series(part, "velocity", (n, 2), np.float64, frames_per_chunk,
                                       share=part["position"])
@@ -185,15 +195,33 @@ class TrajectoryWriter:
                                  f"{self.frames} frames written before")
         return self.error
 
-    def _frames_that_fit(self, per_frame: int, m: int) -> int:
-        """How many of m frames of per_frame bytes the file system has room for
-        (keeping 256 KiB for HDF5's metadata and the close)."""
+    def _bytes_for(self, k: int, m: int) -> int:
+        """Bytes of new chunks HDF5 allocates to grow the file from k to k + m frames."""
+        def new_chunks(per_chunk):
+            return -(-(k + m) // per_chunk) - -(-k // per_chunk)
+        big = new_chunks(self._fpc) * self._fpc * max(1, 2 * self.n) * 8
+        small = new_chunks(1024) * 1024 * 8
+        return (2 + (self._img is not None)) * big + 6 * small
+
+    def _frames_that_fit(self, m: int) -> int:
+        """How many of the m queued frames the file system has room for, whole
+        chunks counted (keeping 256 KiB for HDF5's metadata and the close)."""
         try:
             st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
         except OSError:
             return m
         free = st.f_bavail * st.f_frsize - (256 << 10)
-        return max(0, min(m, int(free // (per_frame * 1.1 + 64))))
+        k = self.frames
+        if self._bytes_for(k, m) <= free:
+            return m
+        lo, hi = 0, m                   # the most frames that fit: bisect
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if self._bytes_for(k, mid) <= free:
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo
 
     def flush(self) -> None:
         """Write the queued frames and flush the file (raises OutputError on a write
@@ -203,8 +231,7 @@ class TrajectoryWriter:
         if not self._buf or self._file is None:
             return
         frames = self._buf
-        per_frame = (2 + (self._img is not None)) * frames[0].positions.nbytes + 64
-        fit = self._frames_that_fit(per_frame, len(frames))
+        fit = self._frames_that_fit(len(frames))
         if fit:
             self._write(frames[:fit])
         if fit < len(frames):
@@ -215,6 +242,10 @@ class TrajectoryWriter:
 
     def _write(self, frames) -> None:
         """Write frames after the last one on disk, then flush the file."""
+        with _quiet_h5py_deallocs():
+            self._write_frames(frames)
+
+    def _write_frames(self, frames) -> None:
         # the queue is emptied only once the frames are on disk (the caller's job)
         k, m = self.frames, len(frames)
         series = [(self._pos, "positions"), (self._vel, "velocities")]
@@ -237,8 +268,16 @@ class TrajectoryWriter:
                 ds[k:k + m] = [getattr(fr, attr) for fr in frames]
             self._file.flush()
         except (OSError, RuntimeError, ValueError) as e:
+            self._broken()
             raise self._fail(_h5cause(e)) from None
         self.frames = k + m
+
+    def _broken(self) -> None:
+        """HDF5 failed a write: stop calling it; keep its objects alive (their
+        deallocation would try to write again) until the process ends."""
+        if self._file is not None:
+            BROKEN.append((self.path, self._file, self._pos, self._vel, self._img, self._obs))
+            self._file = None
 
     def close(self) -> None:
         """Write what is queued and close; safe to call twice.  Raises the
@@ -252,12 +291,14 @@ class TrajectoryWriter:
                 self.flush()
         finally:
             f, self._file = self._file, None
-            try:
-                if f.id.valid:
-                    f.close()
-            except Exception as e:  # noqa: BLE001
-                if self.error is None:
-                    self._fail(_h5cause(e))
+            if f is not None:
+                try:
+                    if f.id.valid:
+                        f.close()
+                except Exception as e:  # noqa: BLE001
+                    BROKEN.append((self.path, f))
+                    if self.error is None:
+                        self._fail(_h5cause(e))
         if self.error is not None:
             raise self.error
 
@@ -298,5 +339,32 @@ def _h5cause(err: BaseException) -> str:
     """The cause of an h5py error, in a few words (errno text when there is one)."""
     if isinstance(err, OSError) and err.errno:
         return os.strerror(err.errno)
+    m = re.search(r"errno = (\d+)", str(err))
+    if m:
+        return os.strerror(int(m.group(1)))
     text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
     return text[:200]
+
+
+@contextlib.contextmanager
+def _quiet_h5py_deallocs():
+    """While HDF5 writes: an h5py object freed after a failed write prints its
+    own traceback ("Exception ignored in ... ObjectID.__dealloc__"); the failure
+    is reported once, in one line, by the writer instead.  What is printed in
+    between is held back, and printed after a write that succeeded."""
+    old_hook, old_err = sys.unraisablehook, sys.stderr
+    held = io.StringIO()
+
+    def hook(unraisable):
+        if "h5py" not in repr(getattr(unraisable, "object", "")):
+            old_hook(unraisable)
+
+    sys.unraisablehook, sys.stderr = hook, held
+    ok = False
+    try:
+        yield
+        ok = True
+    finally:
+        sys.unraisablehook, sys.stderr = old_hook, old_err
+        if ok and held.getvalue():
+            old_err.write(held.getvalue())
