@@ -45,22 +45,39 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[list] = None) -> int:
-    status = _main(argv)
+    """Run the command line; the exit status.  Run as the program (``argv`` None),
+    ``simulate`` ends the process itself once its outputs are settled (see below)."""
     if argv is None:
-        # run as the program: a trajectory HDF5 failed to write (a disk filled
-        # by someone else) must not crash the interpreter's exit (h5py would
-        # try the writes again and can segfault): the outputs are settled, end here
-        trajectory = sys.modules.get("pycollide.io.trajectory")
-        if trajectory is not None and trajectory.BROKEN:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(status)
+        # the program: simulate keeps its recording-only handlers to the very end
+        simulate._Signals.restore = False
+    status = _main(argv)
+    if argv is None and _ran[-1:] == ["simulate"]:
+        # The outputs are settled and the status is known.  Python's teardown
+        # gives SIGINT/SIGTERM their default action back, so a late second
+        # signal would kill the process with another status; and a trajectory
+        # HDF5 failed to write (a disk filled by someone else) could crash the
+        # interpreter's exit (h5py would try the writes again).  End here; a
+        # signal that came after the status was set still sets it.
+        sig = simulate.LAST_SIGNALS
+        if sig is not None and sig.first is not None and status == 0:
+            print_error(f"{sig.word} as the run ended (its outputs are complete)")
+            status = sig.status
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(status)
     return status
+
+
+_ran: list = []
 
 
 def _main(argv: Optional[list]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _ran.append(args.command)
     try:
         return int(args.func(args) or 0)
     except CliError as e:

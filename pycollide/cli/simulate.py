@@ -133,13 +133,24 @@ class _Signals:
         return "interrupted" if self.first == signal.SIGINT else "terminated"
 
     def __enter__(self):
+        global LAST_SIGNALS
         self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
+        LAST_SIGNALS = self
         return self
 
+    #: give the previous handlers back at the end (cli.main, run as the program,
+    #: keeps ours to the process's exit: a late second signal changes nothing)
+    restore = True
+
     def __exit__(self, *exc):
-        for s, old in self._old.items():
-            signal.signal(s, old)
+        if self.restore:
+            for s, old in self._old.items():
+                signal.signal(s, old)
         return False
+
+
+#: the handlers of the last run (cli.main looks at them once more before the exit)
+LAST_SIGNALS = None
 
 
 def _signals():

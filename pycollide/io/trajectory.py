@@ -243,7 +243,11 @@ class TrajectoryWriter:
     def _write(self, frames) -> None:
         """Write frames after the last one on disk, then flush the file."""
         with _quiet_h5py_deallocs():
-            self._write_frames(frames)
+            try:
+                self._write_frames(frames)
+            except (OSError, RuntimeError, ValueError) as e:
+                self._broken()
+                raise self._fail(_h5cause(e)) from None
 
     def _write_frames(self, frames) -> None:
         # the queue is emptied only once the frames are on disk (the caller's job)
@@ -251,25 +255,21 @@ class TrajectoryWriter:
         series = [(self._pos, "positions"), (self._vel, "velocities")]
         if self._img is not None:
             series.append((self._img, "images"))
-        try:
-            for grp, attr in series:
-                ds = grp["value"]
-                ds.resize(k + m, axis=0)
-                ds[k:k + m] = np.stack([getattr(fr, attr) for fr in frames])
-            for name, attr in (("kinetic_energy", "kinetic"), ("potential_energy", "potential"),
-                               ("total_energy", "total"), ("contacts", "contacts")):
-                ds = self._obs[name]["value"]
-                ds.resize(k + m, axis=0)
-                ds[k:k + m] = [getattr(fr, attr) for fr in frames]
-            # step and time last: a reader counts frames by the step dataset
-            for name, attr in (("time", "time"), ("step", "step")):
-                ds = self._pos[name]
-                ds.resize(k + m, axis=0)
-                ds[k:k + m] = [getattr(fr, attr) for fr in frames]
-            self._file.flush()
-        except (OSError, RuntimeError, ValueError) as e:
-            self._broken()
-            raise self._fail(_h5cause(e)) from None
+        for grp, attr in series:
+            ds = grp["value"]
+            ds.resize(k + m, axis=0)
+            ds[k:k + m] = np.stack([getattr(fr, attr) for fr in frames])
+        for name, attr in (("kinetic_energy", "kinetic"), ("potential_energy", "potential"),
+                           ("total_energy", "total"), ("contacts", "contacts")):
+            ds = self._obs[name]["value"]
+            ds.resize(k + m, axis=0)
+            ds[k:k + m] = [getattr(fr, attr) for fr in frames]
+        # step and time last: a reader counts frames by the step dataset
+        for name, attr in (("time", "time"), ("step", "step")):
+            ds = self._pos[name]
+            ds.resize(k + m, axis=0)
+            ds[k:k + m] = [getattr(fr, attr) for fr in frames]
+        self._file.flush()
         self.frames = k + m
 
     def _broken(self) -> None:
