@@ -328,6 +328,10 @@ def _simulate(args, sig) -> int:
                 o.abandon()
         print_error(f"{sig.word} before the first step; no output was written")
         return sig.status
+    for _, o in pairs:
+        for old in getattr(o, "stale", ()):
+            print_warning(f"{old} is left from a run that was killed; it holds that run's "
+                          "frames (docs/format.md section 4, 'Output files')")
     if not args.quiet:
         for _, o in pairs:
             if o is not None:

@@ -10,8 +10,14 @@ _COMPILED = ("_integrate", "_hash", "_forces", "_implicit", "_buildinfo")
 
 
 def __getattr__(name):
-    if name in _COMPILED:
-        here = _os.path.dirname(_os.path.abspath(__file__))
+    import sys
+
+    full = f"{__name__}.{name}"
+    if full in sys.modules:         # being imported (a cycle): as Python would give it
+        return sys.modules[full]
+    here = _os.path.dirname(_os.path.abspath(__file__))
+    if name in _COMPILED and not any(f.startswith(name + ".") and f.endswith((".so", ".pyd"))
+                                     for f in _os.listdir(here)):
         raise ImportError(
             f"pycollide's compiled kernels are missing in {here} (no {name} extension): Python "
             f"imported the source tree in {_os.path.dirname(_os.path.dirname(here))}, not an "

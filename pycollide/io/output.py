@@ -186,6 +186,7 @@ class Output:
         self._tmp_id = None
         self._lock_fd: Optional[int] = None
         self._lock_id = None
+        self.stale: list = []   # temporaries of earlier runs that were killed (set by open)
 
     # -- lock
     def _lock(self) -> None:
@@ -242,6 +243,7 @@ class Output:
         self._lock()
         try:
             check_target(self.path, self.what, self.overwrite)
+            self.stale = self._stale_temporaries()
             pid = os.getpid()
             for k in range(100):
                 suffix = "" if k == 0 else f"-{k}"
@@ -262,6 +264,16 @@ class Output:
         except BaseException:
             self._unlock()
             raise
+
+    def _stale_temporaries(self) -> list:
+        """Temporaries of this output left by runs that were killed (we hold the
+        lock: no live run writes one; they are reported, never removed)."""
+        import glob
+        import re
+
+        pattern = os.path.join(glob.escape(self.dir), f".{glob.escape(self.name)}.pycollide-*.tmp")
+        return sorted(p for p in glob.glob(pattern)
+                      if re.search(r"\.pycollide-\d+(-\d+)?\.tmp$", p))
 
     def _is_ours(self) -> bool:
         if self.tmp is None:
