@@ -1,5 +1,6 @@
 """The command line as a user runs it (docs/format.md sections 3 and 4)."""
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -256,3 +257,57 @@ def test_one_table_of_exit_codes():
     assert viewer.EXIT_NO_FILE == errors.EXIT_USAGE
     assert viewer.EXIT_NO_DISPLAY == errors.EXIT_NO_DISPLAY
     assert set(errors.EXIT_CODES) == {0, 1, 2, 3, 130, 143}
+
+
+def test_readme_commands_run_in_order(tmp_path):
+    """The README's first command, then docs/recording.md's: the second must not
+    fail because the first wrote gas.rrd / gas.h5."""
+    import re
+    import shlex
+
+    def command(doc, start):
+        for line in open(os.path.join(ROOT, doc)):
+            m = re.search(r"(pycollide simulate .*?)(?:\s+#.*)?$", line.strip())
+            if m and m.group(1).startswith(start):
+                return shlex.split(m.group(1))[2:]
+        raise AssertionError(f"no '{start}' command in {doc}")
+
+    first = command("README.md", "pycollide simulate examples/gas.txt")
+    second = command("docs/recording.md", "pycollide simulate examples/gas.txt")
+    os.symlink(os.path.join(ROOT, "examples"), tmp_path / "examples")
+    for argv in (first, second):
+        r = subprocess.run([sys.executable, "-m", "pycollide", "simulate", *argv, "--quiet"],
+                           capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                           env=dict(os.environ, PYTHONPATH=ROOT))
+        assert r.returncode == 0, (argv, r.stderr)
+
+
+def test_python_example_from_a_source_tree_says_what_to_do(tmp_path):
+    """From a repository root whose kernels are not built (after `pip install .`
+    Python imports the source tree), the error says exactly what to do."""
+    src = tmp_path / "src"
+    shutil.copytree(os.path.join(ROOT, "pycollide"), src / "pycollide",
+                    ignore=shutil.ignore_patterns("*.so", "*.pyd", "__pycache__"))
+    shutil.copytree(os.path.join(ROOT, "examples"), src / "examples")
+    # (as `python` without -P / PYTHONSAFEPATH: the current directory first)
+    code = ("import sys\nsys.path.insert(0, '')\nimport pycollide as pc\nscene = pc.load_scene('examples/gas.txt')\n"
+            "sim = pc.Simulation(scene, threads=2)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=src,
+                       env={k: v for k, v in os.environ.items()
+                            if k not in ("PYTHONPATH", "PYTHONSAFEPATH")})
+    assert r.returncode == 1
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("ImportError: pycollide's compiled kernels are missing")
+    assert "python setup.py build_ext --inplace" in last and "another directory" in last
+
+
+def test_output_exists_is_exit_2_everywhere(tmp_path, gas_file):
+    f = tmp_path / "exists.txt"
+    f.write_text("mine")
+    for argv in (["generate", "two-body", "--out", str(f)],
+                 ["simulate", gas_file, "--out", str(f), "--quiet"],
+                 ["simulate", gas_file, "--rrd", str(f), "--quiet"]):
+        r = run(*argv)
+        assert r.returncode == 2 and "already exists" in r.stderr, (argv, r.stderr)
+        assert r.stderr.count("\n") == 1
+    assert f.read_text() == "mine"
