@@ -338,7 +338,11 @@ def _simulate(args, sig) -> int:
                 print(f"pycollide: writing {o.path} as {os.path.basename(o.tmp)} until the run "
                       "ends", file=sys.stderr)
     reported = set()
-    status = _run(args, scene, sim, [w for w, _ in pairs], overlays, guard, sig, reported)
+    try:
+        status = _run(args, scene, sim, [w for w, _ in pairs], overlays, guard, sig, reported)
+    except BaseException:
+        _close_writers(pairs, reported)     # an unforeseen error: the files still settle
+        raise
     # from here on signals are only recorded: the files are closed and renamed whatever comes
     kept, failed = _close_writers(pairs, reported)
     if sig.first is not None:
