@@ -38,11 +38,13 @@ from __future__ import annotations
 
 import os
 import time
+from typing import Optional
 
 import numpy as np
 
 from ..frames import Frame
 from ..scene import Scene
+from .output import OutputError
 
 TYPES = ["mobile", "fixed"]
 LOG = "pycollide/"
@@ -95,10 +97,17 @@ class GSDWriter:
     (4, 3)
     """
 
-    def __init__(self, path: str, scene: Scene, overwrite: bool = False):
+    #: after a write error the file still holds the frames written before
+    #: (the command line puts it in place rather than discarding it)
+    keeps_partial = True
+
+    def __init__(self, path: str, scene: Scene, overwrite: bool = False,
+                 name: Optional[str] = None):
         import gsd.hoomd
 
         self.path = os.fspath(path)
+        self.name = name or self.path      # in messages (the CLI writes to a temporary)
+        self.error: Optional[OutputError] = None
         self.n = scene.n
         self.frames = 0
         self.origin, self.lengths = gsd_box(scene)
@@ -106,6 +115,14 @@ class GSDWriter:
         self._scene = scene
         self._last_flush = time.monotonic()
         self._file = gsd.hoomd.open(self.path, "w" if overwrite else "x")
+
+    def _fail(self, err: BaseException) -> OutputError:
+        """The one error of this writer: it names the file and the cause, and from
+        now on nothing more is written (close only closes)."""
+        cause = getattr(err, "strerror", None) or str(err) or type(err).__name__
+        self.error = OutputError(f"trajectory {self.name!r}: {cause}; the file holds the "
+                                 f"{self.frames} frames written before")
+        return self.error
 
     def _frame(self, fr: Frame):
         import gsd.hoomd
@@ -145,24 +162,40 @@ class GSDWriter:
 
     def log_frame(self, frame: Frame) -> None:
         """Append one frame (flushed to disk at least every second)."""
+        if self.error is not None:
+            raise self.error
         if self._file is None:
             raise RuntimeError("GSDWriter.log_frame after close()")
-        self._file.append(self._frame(frame))
+        try:
+            self._file.append(self._frame(frame))
+        except (OSError, RuntimeError) as e:
+            raise self._fail(e) from None
         self.frames += 1
         now = time.monotonic()
         if now - self._last_flush >= 1.0:
             self.flush()
 
     def flush(self) -> None:
-        if self._file is not None:
-            self._file.flush()
+        """Write the frames appended so far to disk (OutputError on a write error)."""
+        if self._file is not None and self.error is None:
+            try:
+                self._file.flush()
+            except (OSError, RuntimeError) as e:
+                raise self._fail(e) from None
             self._last_flush = time.monotonic()
 
     def close(self) -> None:
-        """Flush and close; safe to call twice."""
+        """Flush and close; safe to call twice.  Raises the writer's OutputError, if any,
+        once the file is closed."""
         if self._file is not None:
             f, self._file = self._file, None
-            f.close()
+            try:
+                f.close()
+            except (OSError, RuntimeError) as e:
+                if self.error is None:
+                    self._fail(e)
+        if self.error is not None:
+            raise self.error
 
     def __enter__(self):
         return self

@@ -22,19 +22,32 @@ Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)
 The author is ``author=`` if given, else the environment variable
 ``PYCOLLIDE_AUTHOR``, else the login name (``getpass.getuser()``).
 
-The file is opened in HDF5's single-writer/multiple-reader (SWMR) mode.
-Frames are written in blocks (at most ~1 s or 8 MiB apart) and the file is
-flushed after each block; ``close()`` -- which the command line runs on
-Ctrl-C, SIGTERM and instabilities -- writes the rest, so a run that stops
-early leaves a readable file holding every frame completed.  A hard kill
-(SIGKILL, power loss) still leaves a readable file, missing at most the last
-second of frames.
+The file is written without SWMR, in HDF5's default (1.8-compatible)
+format, with metadata evictions switched off: the file on disk changes its
+metadata only at a flush.  Frames are written in blocks (at most ~1 s or
+8 MiB apart) and the file is flushed after each block, so a plain
+``h5py.File(path, "r")`` opens it at any moment, also after a SIGKILL, with
+every frame of the last completed flush.  ``close()`` -- which the command
+line runs on Ctrl-C, SIGTERM and instabilities -- writes the rest.
+
+A write error (a full disk, an I/O error) is raised once as
+:class:`~pycollide.io.output.OutputError` naming the file and the cause;
+from then on h5py is not called again except to close the file, and the
+file holds every frame of the blocks written before.  Before each block the
+free space is checked, so a full disk is reported before HDF5 runs into it.
+(The command line writes into a temporary beside the final name and renames
+it at the end: :mod:`pycollide.io.output`.)
 """
 from __future__ import annotations
 
+import contextlib
 import getpass
+import io
 import os
+import re
+import sys
 import time
+from typing import Optional
 
 import h5py
 import numpy as np
@@ -42,8 +55,14 @@ import numpy as np
 from .._version import __version__
 from ..frames import Frame
 from ..scene import Scene
+from .output import OutputError
 
 OBSERVABLES = ("kinetic_energy", "potential_energy", "total_energy", "contacts")
+
+#: files whose h5py calls failed (a write error HDF5 itself ran into): they are
+#: never closed through HDF5 again (closing them can crash the interpreter); the
+#: command line ends with os._exit when this is not empty
+BROKEN = []
 
 
 def default_author() -> str:
@@ -81,28 +100,54 @@ class TrajectoryWriter:
     (4, 1, 2)
     """
 
+    #: after a write error the file still holds the frames written before
+    #: (the command line puts it in place rather than discarding it)
+    keeps_partial = True
+
     def __init__(self, path: str, scene: Scene, overwrite: bool = False,
-                 author: "str | None" = None):
+                 author: Optional[str] = None, name: Optional[str] = None):
         self.author = default_author() if author is None else str(author)
         self.path = os.fspath(path)
+        self.name = name or self.path      # in messages (the CLI writes to a temporary)
         self.n = scene.n
         self.frames = 0
+        self.error: Optional[OutputError] = None
         self._buf = []
         self._buf_bytes = 0
         self._last_flush = time.monotonic()
-        self._file = h5py.File(self.path, "w" if overwrite else "x", libver="latest")
+        self._file = None
         try:
+            # locking=False: HDF5's own flock would stop readers between flushes;
+            # one writer per output is pycollide.io.output's lock
+            self._file = h5py.File(self.path, "w" if overwrite else "x", locking=False)
+            self._no_evictions()
             self._create(scene)
-            self._file.swmr_mode = True
-        except BaseException:
-            # nothing half-written: a file we could not set up is removed
-            self._file.close()
+            self._file.flush()
+        except BaseException as err:
+            # nothing half-written: a file we could not set up is closed (the
+            # caller owns the path: it is a temporary the CLI removes)
+            if self._file is not None:
+                try:
+                    self._file.close()
+                except Exception:  # noqa: BLE001 - already failing
+                    pass
             self._file = None
-            try:
-                os.remove(self.path)
-            except OSError:
-                pass
+            if isinstance(err, OSError):
+                raise OutputError(f"trajectory {self.name!r}: {_h5cause(err)}") from None
             raise
+
+    def _no_evictions(self) -> None:
+        """Keep dirty metadata in memory until a flush: the file on disk is then
+        the one of the last flush (plus raw data in space no metadata points to)."""
+        cfg = self._file.id.get_mdc_config()
+        cfg.evictions_enabled = False
+        cfg.incr_mode = 0          # H5C_incr__off
+        cfg.flash_incr_mode = 0    # H5C_flash_incr__off
+        cfg.decr_mode = 0          # H5C_decr__off
+        cfg.max_size = max(cfg.max_size, 64 << 20)
+        cfg.set_initial_size = True
+        cfg.initial_size = 16 << 20
+        self._file.id.set_mdc_config(cfg)
 
     def _create(self, scene: Scene) -> None:
         f = self._file
@@ -131,6 +176,7 @@ class TrajectoryWriter:
 
         # ~1 MiB chunks of whole frames
         frames_per_chunk = int(max(1, min(1024, (1 << 20) // max(16 * n, 1))))
+        self._fpc = frames_per_chunk
         self._pos = self._time_series(part, "position", (n, 2), np.float64, frames_per_chunk)
         self._vel = self._time_series(part, "velocity", (n, 2), np.float64, frames_per_chunk,
                                       share=part["position"])
@@ -175,21 +221,76 @@ class TrajectoryWriter:
 
     def log_frame(self, frame: Frame) -> None:
         """Queue one frame; frames go to disk in blocks (<= ~1 s or 8 MiB apart)."""
+        if self.error is not None:
+            raise self.error
         self._buf.append(frame)
         self._buf_bytes += frame.positions.nbytes + frame.velocities.nbytes
         now = time.monotonic()
         if self._buf_bytes >= (8 << 20) or now - self._last_flush >= 1.0 or len(self._buf) >= 4096:
             self.flush()
 
+    def _fail(self, cause: str) -> OutputError:
+        self.error = OutputError(f"trajectory {self.name!r}: {cause}; the file holds the "
+                                 f"{self.frames} frames written before")
+        return self.error
+
+    def _bytes_for(self, k: int, m: int) -> int:
+        """Bytes of new chunks HDF5 allocates to grow the file from k to k + m frames."""
+        def new_chunks(per_chunk):
+            return -(-(k + m) // per_chunk) - -(-k // per_chunk)
+        big = new_chunks(self._fpc) * self._fpc * max(1, 2 * self.n) * 8
+        small = new_chunks(1024) * 1024 * 8
+        return (2 + (self._img is not None)) * big + 6 * small
+
+    def _frames_that_fit(self, m: int) -> int:
+        """How many of the m queued frames the file system has room for, whole
+        chunks counted (keeping 256 KiB for HDF5's metadata and the close)."""
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except OSError:
+            return m
+        free = st.f_bavail * st.f_frsize - (256 << 10)
+        k = self.frames
+        if self._bytes_for(k, m) <= free:
+            return m
+        lo, hi = 0, m                   # the most frames that fit: bisect
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if self._bytes_for(k, mid) <= free:
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo
+
     def flush(self) -> None:
-        """Write the queued frames and flush the file (readable by SWMR readers)."""
-        if not self._buf:
+        """Write the queued frames and flush the file (raises OutputError on a write
+        error; before a full disk, the frames that fit are written first)."""
+        if self.error is not None:
+            raise self.error
+        if not self._buf or self._file is None:
             return
-        k, m = self.frames, len(self._buf)
-        # the queue is emptied only once the frames are on disk: a signal in the
-        # middle of the writes leaves them queued, and close() writes them again
-        # into the same slots
         frames = self._buf
+        fit = self._frames_that_fit(len(frames))
+        if fit:
+            self._write(frames[:fit])
+        if fit < len(frames):
+            raise self._fail("no space left on device (checked before writing: "
+                             f"{len(frames) - fit} frames did not fit)")
+        self._buf, self._buf_bytes = [], 0
+        self._last_flush = time.monotonic()
+
+    def _write(self, frames) -> None:
+        """Write frames after the last one on disk, then flush the file."""
+        with _quiet_h5py_deallocs():
+            try:
+                self._write_frames(frames)
+            except (OSError, RuntimeError, ValueError) as e:
+                self._broken()
+                raise self._fail(_h5cause(e)) from None
+
+    def _write_frames(self, frames) -> None:
+        # the queue is emptied only once the frames are on disk (the caller's job)
+        k, m = self.frames, len(frames)
         series = [(self._pos, "positions"), (self._vel, "velocities")]
         if self._img is not None:
             series.append((self._img, "images"))
@@ -207,19 +308,38 @@ class TrajectoryWriter:
             ds = self._pos[name]
             ds.resize(k + m, axis=0)
             ds[k:k + m] = [getattr(fr, attr) for fr in frames]
-        self.frames = k + m
-        self._buf, self._buf_bytes = [], 0
         self._file.flush()
-        self._last_flush = time.monotonic()
+        self.frames = k + m
+
+    def _broken(self) -> None:
+        """HDF5 failed a write: stop calling it; keep its objects alive (their
+        deallocation would try to write again) until the process ends."""
+        if self._file is not None:
+            BROKEN.append((self.path, self._file, self._pos, self._vel, self._img, self._obs))
+            self._file = None
 
     def close(self) -> None:
-        """Write what is queued and close; safe to call twice."""
-        if self._file is not None and self._file.id.valid:
-            try:
+        """Write what is queued and close; safe to call twice.  Raises the
+        OutputError of a write error (once more, after closing)."""
+        if self._file is None:
+            if self.error is not None:
+                raise self.error
+            return
+        try:
+            if self.error is None:
                 self.flush()
-            finally:
-                self._file.close()
-        self._file = None
+        finally:
+            f, self._file = self._file, None
+            if f is not None:
+                try:
+                    if f.id.valid:
+                        f.close()
+                except Exception as e:  # noqa: BLE001
+                    BROKEN.append((self.path, f))
+                    if self.error is None:
+                        self._fail(_h5cause(e))
+        if self.error is not None:
+            raise self.error
 
     def __enter__(self):
         return self
@@ -236,7 +356,7 @@ def read_trajectory(path: str) -> dict:
     observables ([frames]) and image ([frames, N, 2], periodic box only).  Frames are
     counted by the step dataset, which is written last for each frame.
     """
-    with h5py.File(path, "r", libver="latest", swmr=True) as f:
+    with h5py.File(path, "r", locking=False) as f:
         pos = f["particles/all/position"]
         nframes = len(pos["step"])
         out = {
@@ -255,3 +375,38 @@ def read_trajectory(path: str) -> dict:
         if "image" in f["particles/all"]:
             out["image"] = f["particles/all/image/value"][:nframes]
         return out
+
+
+def _h5cause(err: BaseException) -> str:
+    """The cause of an h5py error, in a few words (errno text when there is one)."""
+    if isinstance(err, OSError) and err.errno:
+        return os.strerror(err.errno)
+    m = re.search(r"errno = (\d+)", str(err))
+    if m:
+        return os.strerror(int(m.group(1)))
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return text[:200]
+
+
+@contextlib.contextmanager
+def _quiet_h5py_deallocs():
+    """While HDF5 writes: an h5py object freed after a failed write prints its
+    own traceback ("Exception ignored in ... ObjectID.__dealloc__"); the failure
+    is reported once, in one line, by the writer instead.  What is printed in
+    between is held back, and printed after a write that succeeded."""
+    old_hook, old_err = sys.unraisablehook, sys.stderr
+    held = io.StringIO()
+
+    def hook(unraisable):
+        if "h5py" not in repr(getattr(unraisable, "object", "")):
+            old_hook(unraisable)
+
+    sys.unraisablehook, sys.stderr = hook, held
+    ok = False
+    try:
+        yield
+        ok = True
+    finally:
+        sys.unraisablehook, sys.stderr = old_hook, old_err
+        if ok and held.getvalue():
+            old_err.write(held.getvalue())

@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import atexit
+import os
 import uuid
 from typing import Optional
 
 import numpy as np
 
 from ...frames import Frame
+from ..output import OutputError
 from .arrow import ArrowComponents
 from .batching import SERIES, ColumnBatcher, FrameLogger, FrameRecord
 from .blueprint import default_blueprint
@@ -49,7 +51,8 @@ class Recorder:
     def __init__(self, scene, path=None, overlays=frozenset(), connect=None,
                  application_id="pycollide", *, speed_scale: Optional[float] = None,
                  flush_every: int = 256, flush_bytes: int = 4 << 20, flush_seconds: float = 0.5,
-                 recording_id: Optional[str] = None, mode: str = "columns"):
+                 recording_id: Optional[str] = None, mode: str = "columns",
+                 name: Optional[str] = None):
         import rerun as rr
         import rerun.blueprint as rrb  # noqa: F401  (fail early if missing)
 
@@ -60,6 +63,7 @@ class Recorder:
         self.overlays = parse_overlays(overlays)
         self.url = connect_url(connect)
         self.path = None if path is None else str(path)
+        self.name = name or self.path      # in messages (the CLI writes to a temporary)
         if self.path is None and self.url is None:
             raise ValueError("Recorder needs a path to write or a viewer to connect to")
         if self.url is not None:
@@ -84,6 +88,7 @@ class Recorder:
         self._arrow = ArrowComponents(rr)
         self.frames_logged = 0
         self._ranges = {}              # plot origin -> [lo, hi] of the values logged
+        self.error: Optional[OutputError] = None
 
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4().hex)
         if mode == "log":
@@ -101,7 +106,7 @@ class Recorder:
         self._closed = False
         if scene.source:
             self._rec.send_recording_name(str(scene.source))
-        atexit.register(self.close)
+        atexit.register(self._close_at_exit)
         self._log_static()
 
     # ------------------------------------------------------------------ setup
@@ -147,6 +152,9 @@ class Recorder:
         """Record one written frame (buffered; sent every ``flush_every`` frames and at close)."""
         if self._closed:
             raise RuntimeError("Recorder.log_frame after close()")
+        if self.error is not None:
+            raise self.error
+        self._check_space()
         pos = np.asarray(frame.positions)
         vel = np.asarray(frame.velocities)
         if pos.shape != (self.scene.n, 2) or vel.shape != (self.scene.n, 2):
@@ -184,26 +192,68 @@ class Recorder:
         """Send the buffered frames now (see :meth:`.batching.ColumnBatcher.flush`)."""
         self._sender.flush()
 
+    # ------------------------------------------------------------ write errors
+    #: the end of a finished .rrd (rerun 0.41): its footer's magic and version
+    FOOTER_MAGIC = b"RRF2FOOT"
+
+    def _fail(self, cause: str) -> OutputError:
+        self.error = OutputError(f"recording {self.name!r}: {cause}; the recording is incomplete")
+        return self.error
+
+    def _check_space(self) -> None:
+        """Rerun's file sink writes on its own thread and reports nothing to us:
+        refuse to go on before the disk is full (OutputError)."""
+        if self.path is None:
+            return
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except OSError:
+            return
+        free = st.f_bavail * st.f_frsize
+        need = 2 * (getattr(self._sender, "_buf_bytes", 0) + 12 * self.scene.n) + (256 << 10)
+        if free < need:
+            raise self._fail(f"no space left on device ({free / 2**20:.1f} MiB free, "
+                             f"{need / 2**20:.1f} MiB needed to go on)")
+
+    def _check_file(self) -> None:
+        """After the stream is closed: the file must end with rerun's footer (a
+        write error in rerun's sink leaves it short)."""
+        if self.path is None or self.error is not None:
+            return
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(0, os.SEEK_END)
+                size = f.tell()
+                f.seek(max(0, size - 12))
+                tail = f.read()
+        except OSError as e:
+            raise self._fail(e.strerror or str(e)) from None
+        if len(tail) < 12 or tail[:8] != self.FOOTER_MAGIC:
+            raise self._fail("the file does not end with rerun's footer (a write error?)")
+
     # ---------------------------------------------------------------- closing
     def close(self, timeout: float = 10.0) -> None:
         """Send what is buffered, flush, and finish the file (write its footer).  Idempotent.
 
         Waits at most ``timeout`` seconds for the data to reach the file and the
-        viewer (a viewer that went away does not hang it).
+        viewer (a viewer that went away does not hang it).  Raises
+        :class:`~pycollide.io.output.OutputError` when the file could not be
+        completed (a write error before or while closing).
         """
         if self._closed:
             return
         self._closed = True
         try:
-            atexit.unregister(self.close)
+            atexit.unregister(self._close_at_exit)
         except Exception:  # pragma: no cover
             pass
         try:
-            self._sender.flush()
-            if self._ranges:
-                # the layout again, with each plot's y range: the whole run plus a margin
-                self._rec.send_blueprint(default_blueprint(self.scene, self._ranges),
-                                         make_active=True, make_default=True)
+            if self.error is None:
+                self._sender.flush()
+                if self._ranges:
+                    # the layout again, with each plot's y range: the whole run plus a margin
+                    self._rec.send_blueprint(default_blueprint(self.scene, self._ranges),
+                                             make_active=True, make_default=True)
         finally:
             try:
                 self._rec.flush(timeout_sec=timeout)
@@ -211,6 +261,15 @@ class Recorder:
                 pass
             finally:
                 self._rr.bindings.disconnect(recording=self._rec.to_native())
+        self._check_file()
+        if self.error is not None:
+            raise self.error
+
+    def _close_at_exit(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - nothing to report to at exit
+            pass
 
     @property
     def closed(self) -> bool:
