@@ -26,7 +26,8 @@ def default_blueprint(scene, ranges=None):
 
     Left, 3/5 of the width: the 2-D view of ``/world/**``, bounded to the
     scene's extent plus 3 %.  Right: the energy, contact-count, largest-overlap
-    and wall-time plots (each over the whole run) and the legend.  Blueprint and
+    and wall-time plots (each over the whole run) in a 2 x 2 grid, the legend
+    below them.  Blueprint and
     selection panels collapsed; time panel collapsed, on ``step``.
     """
     import rerun as rr
@@ -50,18 +51,21 @@ def default_blueprint(scene, ranges=None):
         return rrb.TimeSeriesView(origin=origin, name=name, axis_x=rrb.TimeAxis(
             view_range=rr.TimeRange(start=inf, end=inf)), **kw)
 
+    # the four plots in a 2 x 2 grid above the legend: each is then tall enough
+    # for the viewer to label several ticks of its y axis (it labels only grid
+    # lines at powers of ten that are some 25 px apart)
     plots = [
-        series("/plots/energy", "energy"),
-        series("/plots/contacts", "contacts"),
-        series("/plots/max_overlap", "largest overlap"),
-        series("/plots/wall_per_step", "wall s / step"),
+        rrb.Grid(series("/plots/energy", "energy"),
+                 series("/plots/contacts", "contacts"),
+                 series("/plots/max_overlap", "largest overlap"),
+                 series("/plots/wall_per_step", "wall s / step"), grid_columns=2),
         rrb.TextDocumentView(origin="/legend", name="legend"),
     ]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="/", contents="/world/**", name="discs",
                               visual_bounds=bounds),
-            rrb.Vertical(*plots, row_shares=[3, 2, 2, 2, 2]),
+            rrb.Vertical(*plots, row_shares=[5, 1]),
             column_shares=[3, 2],
         ),
         rrb.BlueprintPanel(state="collapsed"),
