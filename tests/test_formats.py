@@ -165,6 +165,24 @@ def test_ovito_reads_gsd(tmp_path):
     print(f"ovito read {len(h['step'])} frames in {time.perf_counter() - t0:.2f} s")
 
 
+@pytest.mark.slow
+def test_mdanalysis_reads_gsd(tmp_path):
+    """MDAnalysis, whose H5MD reader takes only 3-D boxes, reads the GSD file."""
+    mda = pytest.importorskip("MDAnalysis", reason="MDAnalysis is not installed "
+                                                   "(pip install MDAnalysis)")
+    from _reference import gas_scene
+
+    scene = gas_scene(200, seed=5, overlaps=False, steps=200)
+    h, path = _run_both(tmp_path, scene, 200, 50)
+    u = mda.Universe(path)
+    assert len(u.atoms) == scene.n and len(u.trajectory) == len(h["step"])
+    origin = np.asarray(read_gsd(path)["origin"])
+    for ts in u.trajectory:
+        np.testing.assert_allclose(ts.positions[:, :2] + origin, h["position"][ts.frame],
+                                   atol=1e-4)
+        assert ts.dimensions[:2] == pytest.approx(scene.periodic.lengths, rel=1e-6)
+
+
 # ---------------------------------------------------------------- H5MD 1.1
 def _h5md_file(tmp_path, periodic=True, author=None):
     from _reference import gas_scene
