@@ -44,6 +44,7 @@ import numpy as np
 
 from ..frames import Frame
 from ..scene import Scene
+from .box import clamp_to_walls
 from .output import OutputError
 
 TYPES = ["mobile", "fixed"]
@@ -67,15 +68,7 @@ def gsd_box(scene: Scene):
         else:
             lo, hi = np.zeros(2), np.ones(2)
         m = 0.5 * max(float((hi - lo).max()), 1.0 if scene.n == 0 else 1e-12)
-        lo, hi = lo - m, hi + m
-        if scene.walls is not None:
-            w = scene.walls
-            for k, v in enumerate((w.xmin, w.ymin)):
-                if np.isfinite(v):
-                    lo[k] = float(v)
-            for k, v in enumerate((w.xmax, w.ymax)):
-                if np.isfinite(v):
-                    hi[k] = float(v)
+        lo, hi = (np.array(v) for v in clamp_to_walls(lo - m, hi + m, scene.walls))
     origin = 0.5 * (lo + hi)
     return origin, hi - lo
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .box import scene_extent
+from ..box import scene_extent
 
 
 def y_range(lo: float, hi: float):

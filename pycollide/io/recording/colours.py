@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .box import scene_extent
+from ..box import scene_extent
 
 # the speed scale, evenly spaced from speed 0 to v_ref: blue - sky - green - yellow - amber - red.
 # Every stop is bright, so slow discs stay visible on the viewer's black background (the usual

@@ -13,7 +13,7 @@ from ..output import OutputError
 from .arrow import ArrowComponents
 from .batching import SERIES, ColumnBatcher, FrameLogger, FrameRecord
 from .blueprint import default_blueprint
-from .box import box_outline
+from ..box import box_outline
 from .colours import (FIXED_COLOR, PERIODIC_COLOR, SERIES_COLORS, WALL_COLOR, SpeedColours,
                       reference_speed, ui_points)
 from .connect import check_listening, connect_url

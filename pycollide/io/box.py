@@ -1,4 +1,5 @@
-"""The scene's box as the 2-D view shows it: its extent and its outline (world units)."""
+"""The scene's box as the recording's 2-D view and the GSD file show it: its extent,
+its outline, the walls' sides (world units)."""
 from __future__ import annotations
 
 import numpy as np
@@ -19,17 +20,23 @@ def scene_extent(scene):
     if scene.periodic is not None:
         b = scene.periodic
         return (b.xmin, b.ymin), (b.xmax, b.ymax)
-    lo = [float(plo[0]), float(plo[1])]
-    hi = [float(phi[0]), float(phi[1])]
-    if scene.walls is not None:
-        w = scene.walls
-        for k, v in enumerate((w.xmin, w.ymin)):
+    lo, hi = clamp_to_walls([float(plo[0]), float(plo[1])], [float(phi[0]), float(phi[1])],
+                            scene.walls)
+    return (lo[0], lo[1]), (hi[0], hi[1])
+
+
+def clamp_to_walls(lo, hi, walls):
+    """``(lo, hi)`` (lists [x, y], world units) with each side replaced by the wall
+    where ``walls`` (a :class:`pycollide.Walls` or None) has one on that side."""
+    lo, hi = list(lo), list(hi)
+    if walls is not None:
+        for k, v in enumerate((walls.xmin, walls.ymin)):
             if np.isfinite(v):
                 lo[k] = float(v)
-        for k, v in enumerate((w.xmax, w.ymax)):
+        for k, v in enumerate((walls.xmax, walls.ymax)):
             if np.isfinite(v):
                 hi[k] = float(v)
-    return (lo[0], lo[1]), (hi[0], hi[1])
+    return lo, hi
 
 
 def box_outline(scene):
