@@ -278,7 +278,7 @@ def test_readme_commands_run_in_order(tmp_path):
     for argv in (first, second):
         r = subprocess.run([sys.executable, "-m", "pycollide", "simulate", *argv, "--quiet"],
                            capture_output=True, text=True, cwd=tmp_path, timeout=300,
-                           env=dict(os.environ, PYTHONPATH=ROOT))
+                           env=dict(os.environ))
         assert r.returncode == 0, (argv, r.stderr)
 
 

@@ -23,7 +23,9 @@ from pycollide.io.output import Output, OutputError, rename_noreplace
 from _reference import gas_scene, temporary_of
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
+# conftest.py points PYTHONPATH at the pycollide this session imports (the installed
+# one in CI): the source tree, which has no compiled kernels there, must not come first
+ENV = dict(os.environ)
 
 
 @pytest.fixture
