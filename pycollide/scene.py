@@ -69,11 +69,67 @@ class Box(NamedTuple):
 
 
 def _as_array(name: str, value, shape_tail: tuple, dtype) -> np.ndarray:
-    arr = np.ascontiguousarray(np.asarray(value, dtype=dtype))
+    """``value`` as a C-contiguous ``dtype`` array of shape (N, *shape_tail).
+
+    Only real numbers are taken: a complex, string or other non-numeric
+    ``value`` is a :class:`SceneError` naming ``name`` (converting it would
+    drop the imaginary part or guess at the text)."""
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if raw.dtype.kind not in "biufO" or (raw.dtype.kind == "O" and raw.size
+                                          and any(isinstance(v, (complex, str, bytes))
+                                                  for v in raw.flat)):
+        raise SceneError(f"{name} must be real numbers, got {_kind_of(raw)}")
+    try:
+        arr = np.ascontiguousarray(raw, dtype=dtype)
+    except (TypeError, ValueError) as e:
+        raise SceneError(f"{name} must be real numbers ({e})") from None
     if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
         want = "(N, " + ", ".join(map(str, shape_tail)) + ")" if shape_tail else "(N,)"
         raise SceneError(f"{name} must have shape {want}, got {arr.shape}")
     return arr
+
+
+def _kind_of(arr: np.ndarray) -> str:
+    return {"c": "complex values", "U": "text", "S": "bytes"}.get(arr.dtype.kind, f"dtype {arr.dtype}")
+
+
+def _as_fixed(value, n: int) -> np.ndarray:
+    """``fixed`` as a bool (N,) array: booleans, or the integers 0 and 1 only.
+
+    2, 0.5 or ``'no'`` are a :class:`SceneError`: there is no obvious flag
+    they mean, and ``bool(2)`` or ``bool('no')`` would both fix the disc."""
+    raw = np.asarray(value)
+    if raw.size == 0:
+        return _as_array("fixed", np.zeros(raw.shape, dtype=bool), (), bool)
+    if raw.dtype.kind == "b":
+        return _as_array("fixed", raw, (), bool)
+    if raw.dtype.kind in "iu":
+        if not np.isin(raw, (0, 1)).all():
+            bad = raw[~np.isin(raw, (0, 1))].flat[0]
+            raise SceneError(f"fixed must be booleans or 0/1, got {bad!r}")
+        return _as_array("fixed", raw != 0, (), bool)
+    raise SceneError(f"fixed must be booleans or 0/1 integers, got {_kind_of(raw)}")
+
+
+def _real(name: str, value) -> float:
+    """A real number as float; text, complex and bool are a SceneError naming ``name``."""
+    if isinstance(value, (str, bytes, bool, np.bool_, complex, np.complexfloating)):
+        raise SceneError(f"{name} must be a real number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise SceneError(f"{name} must be a real number, got {value!r}") from None
+
+
+def _record(name: str, value, cls, fields: str):
+    """``value`` as the NamedTuple ``cls`` of real numbers; else a SceneError naming ``name``."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise SceneError(f"{name} must be {cls.__name__}({fields}), got {value!r}")
+    try:
+        rec = value if isinstance(value, cls) else cls(*value)
+    except TypeError:
+        raise SceneError(f"{name} must be {cls.__name__}({fields}), got {value!r}") from None
+    return cls(*(_real(f"{name} {f}", v) for f, v in zip(cls._fields, rec)))
 
 
 @dataclass
@@ -118,22 +174,32 @@ class Scene:
         self.radii = _as_array("radii", self.radii, (), np.float64)
         if self.fixed is None:
             self.fixed = np.zeros(n, dtype=bool)
-        self.fixed = _as_array("fixed", self.fixed, (), bool)
+        self.fixed = _as_fixed(self.fixed, n)
         for name in ("velocities", "masses", "radii", "fixed"):
             if getattr(self, name).shape[0] != n:
                 raise SceneError(f"{name} has {getattr(self, name).shape[0]} rows, positions has {n}")
-        if self.contact is not None and not isinstance(self.contact, Contact):
-            self.contact = Contact(*self.contact)
-        if self.walls is not None and not isinstance(self.walls, Walls):
-            self.walls = Walls(*self.walls)
-        if self.periodic is not None and not isinstance(self.periodic, Box):
-            self.periodic = Box(*self.periodic)
+        if self.contact is not None:
+            self.contact = _record("contact", self.contact, Contact, "stiffness, damping, thickness")
+        if self.walls is not None:
+            self.walls = _record("walls", self.walls, Walls, "xmin, ymin, xmax, ymax, stiffness")
+        if self.periodic is not None:
+            self.periodic = _record("periodic", self.periodic, Box, "xmin, ymin, xmax, ymax")
         if self.gravity is not None:
-            self.gravity = (float(self.gravity[0]), float(self.gravity[1]))
-        self.dt = float(self.dt)
-        if isinstance(self.steps, float) and not self.steps.is_integer():
+            g = self.gravity
+            if isinstance(g, (str, bytes)) or not hasattr(g, "__len__") or len(g) != 2:
+                raise SceneError(f"gravity must have exactly 2 values (gx, gy), got {g!r}")
+            self.gravity = (_real("gravity gx", g[0]), _real("gravity gy", g[1]))
+        self.dt = _real("dt", self.dt)
+        if isinstance(self.steps, (str, bytes, bool, np.bool_)):
+            raise SceneError(f"steps must be an integer, got {self.steps!r}")
+        if isinstance(self.steps, (float, np.floating)) and not float(self.steps).is_integer():
             raise SceneError(f"steps must be an integer, got {self.steps}")
-        self.steps = int(self.steps)
+        try:
+            self.steps = int(self.steps)
+        except (TypeError, ValueError, OverflowError):
+            raise SceneError(f"steps must be an integer, got {self.steps!r}") from None
+        if not isinstance(self.integrator, str):
+            raise SceneError(f"integrator must be a name, got {self.integrator!r}")
         validate(self)
 
     @property
@@ -156,8 +222,42 @@ class Scene:
         return Scene(**kw)
 
 
+def _check_structure(scene: Scene) -> None:
+    """The field types and shapes ``Scene.__post_init__`` establishes, checked
+    again for a scene changed since (attribute assignment): O(1) per field."""
+    n = scene.positions.shape[0] if isinstance(scene.positions, np.ndarray) else None
+    for name, tail, dtype in (("positions", (2,), np.float64), ("velocities", (2,), np.float64),
+                              ("masses", (), np.float64), ("radii", (), np.float64),
+                              ("fixed", (), np.bool_)):
+        arr = getattr(scene, name)
+        if not isinstance(arr, np.ndarray) or arr.dtype != dtype:
+            what = f"dtype {arr.dtype}" if isinstance(arr, np.ndarray) else type(arr).__name__
+            raise SceneError(f"{name} must be a {np.dtype(dtype).name} array, got {what}")
+        if arr.shape != (n,) + tail:
+            raise SceneError(f"{name} must have shape {(n,) + tail} (N = {n} positions), "
+                             f"got {arr.shape}")
+    for name, cls in (("contact", Contact), ("walls", Walls), ("periodic", Box)):
+        v = getattr(scene, name)
+        if v is not None and not (isinstance(v, cls) and all(type(f) is float for f in v)):
+            raise SceneError(f"{name} must be None or a {cls.__name__} of floats, got {v!r}")
+    g = scene.gravity
+    if g is not None and not (isinstance(g, tuple) and len(g) == 2
+                              and all(type(f) is float for f in g)):
+        raise SceneError(f"gravity must be None or a tuple of 2 floats, got {g!r}")
+    if type(scene.dt) is not float:
+        raise SceneError(f"dt must be a float, got {scene.dt!r}")
+    if type(scene.steps) is not int:
+        raise SceneError(f"steps must be an int, got {scene.steps!r}")
+    if not isinstance(scene.integrator, str):
+        raise SceneError(f"integrator must be a name, got {scene.integrator!r}")
+
+
 def validate(scene: Scene, where=None) -> None:
     """Check a scene against docs/format.md section 1; raise :class:`SceneError`.
+
+    Also checks the fields' types and shapes (float64 (N, 2) positions and
+    velocities, float64 (N,) masses and radii, bool (N,) fixed, float records),
+    so a scene changed after construction is caught; all of it is O(N).
 
     ``where(topic, index=None)`` maps a failing item to ``(path, line)`` so the
     file reader can point at the offending line; topics are ``"dt"``,
@@ -169,6 +269,7 @@ def validate(scene: Scene, where=None) -> None:
         path, line = where(topic, index) if where is not None else (None, None)
         raise SceneError(msg, path, line)
 
+    _check_structure(scene)
     if not np.isfinite(scene.dt) or scene.dt <= 0:
         fail(f"dt must be finite and > 0, got {scene.dt!r}", "dt")
     if scene.steps < 0:
