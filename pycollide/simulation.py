@@ -1,6 +1,7 @@
 """The Python stepping loop over the compiled engine."""
 from __future__ import annotations
 
+import operator
 import time as _time
 from typing import Callable, Iterable, NamedTuple, Optional
 
@@ -8,7 +9,7 @@ import numpy as np
 
 from ._version import __version__
 from .frames import CellInfo, Frame
-from .scene import Scene, SceneError
+from .scene import Scene, SceneError, validate
 from .core import laws
 from .core.threads import default_threads, resolve_threads
 
@@ -88,6 +89,9 @@ class Simulation:
 
         if not isinstance(scene, Scene):
             raise TypeError(f"expected a pycollide.Scene, got {type(scene).__name__}")
+        # the scene may have changed since it was built (scene.radii[0] = -1,
+        # scene.dt = ...): the engine takes only what validate accepts
+        validate(scene)
         if scene.integrator not in _integrate.INTEGRATOR_CODES:
             raise SceneError(f"integrator {scene.integrator!r} is not available in this build")
         self.scene = scene
@@ -151,10 +155,12 @@ class Simulation:
 
     # -- stepping --------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance n steps (one call into the extension, GIL released)."""
-        n = int(n)
-        if n < 0:
-            raise ValueError("n must be >= 0")
+        """Advance n steps (one call into the extension, GIL released).
+
+        ``n``: an integer >= 0; an integer-valued float (``2.0``) counts as
+        that integer, as in ``Scene(steps=...)``.  ``1.7``, a bool or text is
+        a TypeError naming ``n``, a negative count a ValueError."""
+        n = _count("n", n, 0)
         from .core._integrate import NonFiniteState
 
         try:
@@ -237,9 +243,15 @@ class Simulation:
         a safe point at which it may raise to stop the run (the command line's
         signal handlers only set a flag; ``check`` raises for them).
         A run stopped by an exception has written every frame completed so far.
+
+        ``steps`` (>= 0), ``every`` and ``guard_every`` (>= 1) are integers as
+        for :meth:`step`: a non-integer is a TypeError, one out of range a
+        ValueError, each naming the argument.
         """
-        steps = int(steps)
-        every = max(1, int(every))
+        steps = _count("steps", steps, 0)
+        every = _count("every", every, 1)
+        if guard_every is not None:
+            guard_every = _count("guard_every", guard_every, 1)
         writers = list(writers)
         start_step = self.timestep
         end = start_step + steps
@@ -294,6 +306,27 @@ class Simulation:
         wall = _time.perf_counter() - t_start
         return RunStats(steps=self.timestep - start_step, particles=self.n, wall=wall,
                         e0=e0, e1=last_frame.total)
+
+
+#: the most steps one call takes (the extension counts in int64)
+_MAX_COUNT = 2**63 - 1
+
+
+def _count(name: str, value, minimum: int) -> int:
+    """``value`` as an int in [minimum, 2**63 - 1]: an int, or an integer-valued
+    float; a bool, a fraction or text is a TypeError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
+    try:
+        v = operator.index(value)
+    except TypeError:
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+            v = int(value)
+        else:
+            raise TypeError(f"{name} must be an integer, got {value!r}") from None
+    if not minimum <= v <= _MAX_COUNT:
+        raise ValueError(f"{name} must be an integer in [{minimum}, 2**63 - 1], got {value!r}")
+    return v
 
 
 def _cell_info(levels) -> Optional[CellInfo]:
