@@ -11,10 +11,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from typing import Optional
 
 from . import check, generate, info, simulate, study, view
-from .errors import EXIT_INT, EXIT_USAGE, CliError, Terminated, print_error
+from ..core.threads import ThreadCapWarning
+from .errors import EXIT_INT, EXIT_USAGE, CliError, Terminated, print_error, print_warning
 
 __all__ = ["main", "build_parser", "COMMANDS", "CliError", "Terminated"]
 
@@ -32,10 +34,19 @@ class _VersionAction(argparse.Action):
         parser.exit()
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the command line's one error line: ``pycollide: error: ...``
+    and a pointer to ``--help`` instead of the usage block, exit 2."""
+
+    def error(self, message):
+        print_error(f"{message} (see {self.prog} --help)")
+        self.exit(EXIT_USAGE)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="pycollide", description="Deterministic 2-D disc collisions.")
+    p = _Parser(prog="pycollide", description="Deterministic 2-D disc collisions.")
     p.add_argument("--version", action=_VersionAction)
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, module in COMMANDS.items():
         c = sub.add_parser(name, help=module.HELP)
@@ -75,16 +86,29 @@ _ran: list = []
 
 
 def _main(argv: Optional[list]) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    _ran.append(args.command)
-    try:
-        return int(args.func(args) or 0)
-    except CliError as e:
-        print_error(str(e))
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        return EXIT_INT
+    with warnings.catch_warnings():
+        # a capped thread request is one line, once a run (the same cap may
+        # be met by the version line and by the simulation both)
+        warnings.simplefilter("once", ThreadCapWarning)
+        shown = warnings.showwarning
+
+        def show(message, category, *rest, **kw):
+            if issubclass(category, ThreadCapWarning):
+                print_warning(str(message))
+            else:
+                shown(message, category, *rest, **kw)
+
+        warnings.showwarning = show
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        _ran.append(args.command)
+        try:
+            return int(args.func(args) or 0)
+        except CliError as e:
+            print_error(str(e))
+            return EXIT_USAGE
+        except KeyboardInterrupt:
+            return EXIT_INT
 
 
 if __name__ == "__main__":

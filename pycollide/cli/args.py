@@ -8,8 +8,13 @@ from ..scene import SceneError
 from .errors import CliError
 
 
-def int_at_least(minimum: int, wording: str):
-    """An argparse type: an integer >= minimum, with one clear message otherwise."""
+#: the largest integer an option takes: the extension counts steps in int64
+MAX_INT = 2**63 - 1
+
+
+def int_at_least(minimum: int, wording: str, maximum: int = MAX_INT):
+    """An argparse type: an integer in [minimum, maximum] (decimal digits; not
+    ``1e30``), with one clear message otherwise (argparse: exit 2)."""
 
     def parse(text: str) -> int:
         try:
@@ -18,6 +23,8 @@ def int_at_least(minimum: int, wording: str):
             v = None
         if v is None or v < minimum:
             raise argparse.ArgumentTypeError(f"expected {wording}, got {text!r}")
+        if v > maximum:
+            raise argparse.ArgumentTypeError(f"expected {wording} <= {maximum}, got {text!r}")
         return v
 
     return parse
