@@ -3,7 +3,7 @@
 A :class:`Scene` is everything a run needs: the particles and the forces the
 scene names.  Anything the scene does not name is ``None`` and none of its code
 runs.  The text format (``pycollide 1``) is read by :func:`load_scene` and
-written by :func:`write_scene` (``pycollide.scenefile``).
+written by :func:`write_scene` (``pycollide.io.scenefile``).
 
 Units are whatever the user chose, consistently (SI in the examples).
 """

@@ -150,7 +150,9 @@ class Simulation:
         return self._engine.cg_stats()
 
     def timers(self) -> dict:
-        """Seconds spent in the kernels so far: list (hash + list), force, integrate."""
+        """What the kernels spent so far: seconds in the list (hash, search, mover checks,
+        reorders, skin), force and integrate passes, and counters (builds, kept lists,
+        reorders, the current skin, search work); every key the engine returns."""
         return self._engine.timers()
 
     # -- stepping --------------------------------------------------------

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..analysis.study import DEFAULT_DTS, StudyError, parse_dts, study
 from ..io.output import OutputError, check_directory
-from .args import scene_from_args
+from .args import positive_int, scene_from_args
 from .errors import EXIT_OK, CliError
 
 HELP = "error against run time (work-precision) report"
@@ -32,12 +32,12 @@ def add_arguments(parser) -> None:
                         help="simulated seconds per run (default: the scene's steps x dt)")
     parser.add_argument("--out", metavar="DIR",
                         help="output and cache directory (default: SCENE-NAME.study)")
-    parser.add_argument("--threads", type=int, metavar="T",
+    parser.add_argument("--threads", type=positive_int, metavar="T",
                         help="threads in all (default: OMP_NUM_THREADS, else all cores); each "
                              "of the W parallel runs gets max(1, T // W)")
-    parser.add_argument("--workers", type=int, metavar="W",
+    parser.add_argument("--workers", type=positive_int, metavar="W",
                         help="parallel runs (processes; default: min(T, cores, runs))")
-    parser.add_argument("--repeat", type=int, default=3, metavar="N",
+    parser.add_argument("--repeat", type=positive_int, default=3, metavar="N",
                         help="timed repetitions of each run, at least (default %(default)s)")
     parser.add_argument("--min-time", type=float, default=0.2, metavar="S",
                         help="repeat each timed run until S seconds in all (default %(default)s)")

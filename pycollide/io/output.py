@@ -329,11 +329,3 @@ class Output:
     def keep(self) -> None:
         """Leave the temporary as it is (an incomplete output) and release the lock."""
         self._unlock()
-
-    def free_bytes(self) -> Optional[int]:
-        """Bytes free to us on the output's file system (None when unknown)."""
-        try:
-            s = os.statvfs(self.dir)
-        except OSError:
-            return None
-        return s.f_bavail * s.f_frsize

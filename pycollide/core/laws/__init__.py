@@ -47,7 +47,7 @@ class LinearSpringDashpot:
     """
 
     name = "linear-spring-dashpot"
-    code = 0        # PYC_LAW_LINEAR in laws/linear.h
+    code = 0        # PYC_LAW_LINEAR in laws/laws.h
 
     def __init__(self, stiffness: float, damping: float = 0.0):
         self.stiffness_k = float(stiffness)
@@ -124,4 +124,6 @@ def law_of(contact, stiffness: Optional[float] = None):
         if contact is None:
             return None
         stiffness = contact.stiffness
-    return LinearSpringDashpot(stiffness, damping)
+    # the contact statement names the linear spring-dashpot; a law with a
+    # keyword of its own is looked up here by that name (ARCHITECTURE.md)
+    return LAWS[LinearSpringDashpot.name](stiffness, damping)
