@@ -36,7 +36,6 @@ Frames are flushed to disk at least every second and on :meth:`close`.
 """
 from __future__ import annotations
 
-import os
 import time
 from typing import Optional
 
@@ -45,7 +44,7 @@ import numpy as np
 from ..frames import Frame
 from ..scene import Scene
 from .box import clamp_to_walls
-from .output import OutputError
+from .output import OutputError, TrajectoryFile
 
 TYPES = ["mobile", "fixed"]
 LOG = "pycollide/"
@@ -73,7 +72,7 @@ def gsd_box(scene: Scene):
     return origin, hi - lo
 
 
-class GSDWriter:
+class GSDWriter(TrajectoryFile):
     """Appends :class:`~pycollide.frames.Frame` s to a GSD (HOOMD schema) file.
 
     The same interface as :class:`~pycollide.io.trajectory.TrajectoryWriter`:
@@ -90,32 +89,21 @@ class GSDWriter:
     (4, 3)
     """
 
-    #: after a write error the file still holds the frames written before
-    #: (the command line puts it in place rather than discarding it)
-    keeps_partial = True
-
     def __init__(self, path: str, scene: Scene, overwrite: bool = False,
                  name: Optional[str] = None):
         import gsd.hoomd
 
-        self.path = os.fspath(path)
-        self.name = name or self.path      # in messages (the CLI writes to a temporary)
-        self.error: Optional[OutputError] = None
+        super().__init__(path, name)
         self.n = scene.n
-        self.frames = 0
         self.origin, self.lengths = gsd_box(scene)
         self._periodic = scene.periodic is not None
         self._scene = scene
         self._last_flush = time.monotonic()
         self._file = gsd.hoomd.open(self.path, "w" if overwrite else "x")
 
-    def _fail(self, err: BaseException) -> OutputError:
-        """The one error of this writer: it names the file and the cause, and from
-        now on nothing more is written (close only closes)."""
-        cause = getattr(err, "strerror", None) or str(err) or type(err).__name__
-        self.error = OutputError(f"trajectory {self.name!r}: {cause}; the file holds the "
-                                 f"{self.frames} frames written before")
-        return self.error
+    def _fail_on(self, err: BaseException) -> OutputError:
+        """The writer's one error (TrajectoryFile._fail) from what gsd raised."""
+        return self._fail(getattr(err, "strerror", None) or str(err) or type(err).__name__)
 
     def _frame(self, fr: Frame):
         import gsd.hoomd
@@ -162,7 +150,7 @@ class GSDWriter:
         try:
             self._file.append(self._frame(frame))
         except (OSError, RuntimeError) as e:
-            raise self._fail(e) from None
+            raise self._fail_on(e) from None
         self.frames += 1
         now = time.monotonic()
         if now - self._last_flush >= 1.0:
@@ -174,7 +162,7 @@ class GSDWriter:
             try:
                 self._file.flush()
             except (OSError, RuntimeError) as e:
-                raise self._fail(e) from None
+                raise self._fail_on(e) from None
             self._last_flush = time.monotonic()
 
     def close(self) -> None:
@@ -186,15 +174,9 @@ class GSDWriter:
                 f.close()
             except (OSError, RuntimeError) as e:
                 if self.error is None:
-                    self._fail(e)
+                    self._fail_on(e)
         if self.error is not None:
             raise self.error
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def read_gsd(path: str) -> dict:

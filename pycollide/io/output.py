@@ -40,6 +40,34 @@ class OutputError(Exception):
     """An output that cannot be used or written: one line naming the file and the cause."""
 
 
+class TrajectoryFile:
+    """What the trajectory writers (H5MD, GSD) share: the path, the name their
+    messages use, the frame count, and their one error.  After a write error a
+    trajectory still holds the frames written before, so the command line puts
+    it in place (``keeps_partial``) rather than discarding it."""
+
+    keeps_partial = True
+
+    def __init__(self, path, name: Optional[str] = None):
+        self.path = os.fspath(path)
+        self.name = name or self.path      # in messages (the CLI writes to a temporary)
+        self.frames = 0
+        self.error: Optional[OutputError] = None
+
+    def _fail(self, cause: str) -> OutputError:
+        """The writer's one error, naming the file and the cause; from then on
+        nothing more is written (close only closes)."""
+        self.error = OutputError(f"trajectory {self.name!r}: {cause}; the file holds the "
+                                 f"{self.frames} frames written before")
+        return self.error
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 def _kind(mode: int) -> Optional[str]:
     """What a non-regular file is, in words (None for a regular file)."""
     if stat.S_ISREG(mode):

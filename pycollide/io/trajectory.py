@@ -55,7 +55,7 @@ import numpy as np
 from .._version import __version__
 from ..frames import Frame
 from ..scene import Scene
-from .output import OutputError
+from .output import OutputError, TrajectoryFile
 
 OBSERVABLES = ("kinetic_energy", "potential_energy", "total_energy", "contacts")
 
@@ -86,7 +86,7 @@ def fixed_string(text: str) -> np.ndarray:
         return np.array(raw, dtype=h5py.string_dtype("utf-8", max(1, len(raw))))
 
 
-class TrajectoryWriter:
+class TrajectoryWriter(TrajectoryFile):
     """Appends :class:`~pycollide.frames.Frame` s to an H5MD file.
 
     >>> import pycollide as pc, tempfile, os
@@ -100,18 +100,11 @@ class TrajectoryWriter:
     (4, 1, 2)
     """
 
-    #: after a write error the file still holds the frames written before
-    #: (the command line puts it in place rather than discarding it)
-    keeps_partial = True
-
     def __init__(self, path: str, scene: Scene, overwrite: bool = False,
                  author: Optional[str] = None, name: Optional[str] = None):
+        super().__init__(path, name)
         self.author = default_author() if author is None else str(author)
-        self.path = os.fspath(path)
-        self.name = name or self.path      # in messages (the CLI writes to a temporary)
         self.n = scene.n
-        self.frames = 0
-        self.error: Optional[OutputError] = None
         self._buf = []
         self._buf_bytes = 0
         self._last_flush = time.monotonic()
@@ -229,11 +222,6 @@ class TrajectoryWriter:
         if self._buf_bytes >= (8 << 20) or now - self._last_flush >= 1.0 or len(self._buf) >= 4096:
             self.flush()
 
-    def _fail(self, cause: str) -> OutputError:
-        self.error = OutputError(f"trajectory {self.name!r}: {cause}; the file holds the "
-                                 f"{self.frames} frames written before")
-        return self.error
-
     def _bytes_for(self, k: int, m: int) -> int:
         """Bytes of new chunks HDF5 allocates to grow the file from k to k + m frames."""
         def new_chunks(per_chunk):
@@ -340,12 +328,6 @@ class TrajectoryWriter:
                         self._fail(_h5cause(e))
         if self.error is not None:
             raise self.error
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def read_trajectory(path: str) -> dict:
