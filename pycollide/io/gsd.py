@@ -85,7 +85,7 @@ class GSDWriter(TrajectoryFile):
     >>> with GSDWriter(path, scene) as w:
     ...     _ = pc.Simulation(scene, threads=1).run(3, writers=[w])
     >>> with gsd.hoomd.open(path) as t:
-    ...     len(t), t[3].configuration.step
+    ...     len(t), int(t[3].configuration.step)
     (4, 3)
     """
 

@@ -14,7 +14,7 @@ A law is two pieces with one definition each:
 scene's ``contact`` statement.  ARCHITECTURE.md lists the steps to add one.
 
 >>> law = LinearSpringDashpot(stiffness=1e4, damping=0.0)
->>> round(law.contact_duration(m_eff=0.5), 6)
+>>> round(float(law.contact_duration(m_eff=0.5)), 6)
 0.022214
 >>> float(law.force(0.01, 0.0)), float(law.energy(0.01))
 (100.0, 0.5)
