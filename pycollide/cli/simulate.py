@@ -183,11 +183,9 @@ def open_writers(args, scene, overlays) -> list:
     Output's temporary.  On any failure, whatever was opened is closed and the
     temporaries are removed: nothing is left behind, no user file is touched."""
     pairs = []
-    out = None
     try:
         if args.rrd is not None or args.connect is not None:
-            tmp = None
-            out = None
+            tmp = out = None
             if args.rrd is not None:
                 out = Output(args.rrd, "recording", args.overwrite)
                 tmp = out.open()
@@ -199,7 +197,6 @@ def open_writers(args, scene, overlays) -> list:
                     out.abandon()
                 raise
             pairs.append((rec, out))
-            out = None
         if args.out is not None:
             out = Output(args.out, "trajectory", args.overwrite)
             tmp = out.open()
@@ -209,7 +206,6 @@ def open_writers(args, scene, overlays) -> list:
                 out.abandon()
                 raise
             pairs.append((traj, out))
-            out = None
         return pairs
     except BaseException as err:
         for w, o in pairs:
