@@ -1,0 +1,166 @@
+"""LAMMPS peer for frictional scenes (``lammps[mpi]``, GRANULAR package).
+
+The law of docs/format.md section 7 as a LAMMPS input:
+
+    units lj, dimension 2, atom_style sphere, comm_modify vel yes
+    pair_style granular
+    pair_coeff * * hooke K C tangential linear_history KT CT/C MU damping velocity
+    fix wall/gran granular hooke KW C tangential linear_history KTW CT/C MU damping velocity
+        xplane XMIN XMAX  and  yplane YMIN YMAX          (a walled box)
+    fix nve/sphere disc (velocity Verlet with I = m r^2 / 2), fix enforce2d
+    fix gravity G vector GX GY 0
+
+``CT/C`` because LAMMPS's tangential damping is a multiple of the normal one
+(``x_gamma,t``); a scene with C = 0 and CT > 0 has no LAMMPS equivalent and is
+refused.  Fixed discs are left out of the integrating group.  One MPI rank, no
+OpenMP (``pair_style granular`` has no ``/omp`` variant in the wheel).
+
+``run(...)`` returns a dict with the final ``x`` (N, 2), ``v`` (N, 2),
+``omega`` (N,) and ``seconds``, the wall time of ``run steps`` (includes
+LAMMPS's setup: first neighbour build and force evaluation).
+
+The wheel's liblammps links libmpi.so.12 from the ``mpich`` wheel in
+``<venv>/lib``; it is preloaded here (as in ``lammps_gas``).
+"""
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+import sys
+import time
+
+import numpy as np
+
+NAME = "lammps-granular"
+
+try:
+    import lammps as _lammps_pkg
+except ImportError as _err:
+    raise ImportError(f"lammps is not installed ({_err})") from None
+
+
+def _preload_mpi() -> None:
+    for d in (os.path.join(sys.prefix, "lib"), *os.environ.get("LD_LIBRARY_PATH", "").split(":")):
+        for lib in sorted(glob.glob(os.path.join(d, "libmpi.so.12*"))):
+            try:
+                ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
+                return
+            except OSError:
+                pass
+
+
+def version() -> str:
+    _preload_mpi()
+    lmp = _lammps_pkg.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    v = lmp.version()
+    lmp.close()
+    return f"LAMMPS {v}"
+
+
+def _damping_ratio(C: float, CT: float) -> float:
+    if C == 0.0:
+        if CT != 0.0:
+            raise ValueError("LAMMPS's tangential damping is CT/C times the normal one: "
+                             "C = 0 with CT > 0 has no LAMMPS equivalent")
+        return 0.0
+    return CT / C
+
+
+def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
+        walls=None, KTW=None, gravity=(0.0, 0.0), fixed=None, skin=None,
+        threads=1) -> dict:
+    """Run the scene in LAMMPS.
+
+    x, v: (N, 2) float64; omega, mass, radius: (N,) float64; fixed: (N,) bool
+    or None.  walls: (XMIN, YMIN, XMAX, YMAX, KW) or None (open space).
+    KTW: the walls' tangential stiffness (default 2/7 KW, as docs/format.md).
+    skin: neighbour skin (default 0.3 x the largest diameter).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    v = np.asarray(v, dtype=np.float64)
+    omega = np.asarray(omega, dtype=np.float64).reshape(n)
+    mass = np.asarray(mass, dtype=np.float64).reshape(n)
+    radius = np.asarray(radius, dtype=np.float64).reshape(n)
+    fixed = np.zeros(n, bool) if fixed is None else np.asarray(fixed, bool).reshape(n)
+    xgt = _damping_ratio(float(C), float(CT))
+    rmax = float(radius.max())
+    skin = 0.3 * 2.0 * rmax if skin is None else float(skin)
+    if walls is not None:
+        xmin, ymin, xmax, ymax, KW = (float(w) for w in walls)
+        pad = 2.0 * rmax + skin
+        box = (xmin - pad, xmax + pad, ymin - pad, ymax + pad)
+        boundary = "f f p"
+    else:
+        lo = x.min(axis=0) - 50.0 * rmax
+        hi = x.max(axis=0) + 50.0 * rmax
+        box = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+        boundary = "m m p"
+
+    _preload_mpi()
+    lmp = _lammps_pkg.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    cmds = f"""
+        units lj
+        dimension 2
+        boundary {boundary}
+        atom_style sphere
+        atom_modify map array
+        comm_modify vel yes
+        region box block {box[0]!r} {box[1]!r} {box[2]!r} {box[3]!r} -0.5 0.5
+        create_box 1 box
+        """
+    for line in cmds.strip().splitlines():
+        lmp.command(line.strip())
+    xyz = np.zeros((n, 3))
+    xyz[:, :2] = x
+    vxyz = np.zeros((n, 3))
+    vxyz[:, :2] = v
+    made = lmp.create_atoms(n, np.arange(1, n + 1).tolist(), [1] * n, xyz.ravel().tolist(),
+                            vxyz.ravel().tolist())
+    if made != n:
+        raise RuntimeError(f"LAMMPS created {made} of {n} atoms")
+    lmp.scatter_atoms("radius", 1, 1, (ctypes.c_double * n)(*radius))
+    lmp.scatter_atoms("rmass", 1, 1, (ctypes.c_double * n)(*mass))
+    om = np.zeros((n, 3))
+    om[:, 2] = omega
+    lmp.scatter_atoms("omega", 1, 3, (ctypes.c_double * (3 * n))(*om.ravel()))
+
+    law = (f"hooke {float(K)!r} {float(C)!r} tangential linear_history {float(KT)!r} "
+           f"{xgt!r} {float(MU)!r} damping velocity")
+    lines = [
+        "pair_style granular",
+        f"pair_coeff * * {law}",
+        f"neighbor {skin!r} bin",
+        "neigh_modify every 1 delay 0 check yes",
+        f"timestep {float(dt)!r}",
+    ]
+    mobile = np.flatnonzero(~fixed) + 1
+    if len(mobile) == n:
+        lines.append("group mobile union all")
+    elif len(mobile):
+        lines.append("group mobile id " + " ".join(str(i) for i in mobile))
+    else:
+        lines.append("group mobile empty")
+    lines.append("fix move mobile nve/sphere disc")
+    lines.append("fix flat all enforce2d")
+    if walls is not None:
+        ktw = 2.0 / 7.0 * KW if KTW is None else float(KTW)
+        wlaw = (f"hooke {KW!r} {float(C)!r} tangential linear_history {ktw!r} {xgt!r} "
+                f"{float(MU)!r} damping velocity")
+        lines.append(f"fix wx mobile wall/gran granular {wlaw} xplane {xmin!r} {xmax!r}")
+        lines.append(f"fix wy mobile wall/gran granular {wlaw} yplane {ymin!r} {ymax!r}")
+    gx, gy = (float(c) for c in gravity)
+    g = float(np.hypot(gx, gy))
+    if g > 0:
+        lines.append(f"fix grav mobile gravity {g!r} vector {gx / g!r} {gy / g!r} 0.0")
+    for line in lines:
+        lmp.command(line)
+    t0 = time.perf_counter()
+    lmp.command(f"run {int(steps)}")
+    seconds = time.perf_counter() - t0
+    xf = np.ctypeslib.as_array(lmp.gather_atoms("x", 1, 3)).reshape(n, 3)[:, :2].copy()
+    vf = np.ctypeslib.as_array(lmp.gather_atoms("v", 1, 3)).reshape(n, 3)[:, :2].copy()
+    wf = np.ctypeslib.as_array(lmp.gather_atoms("omega", 1, 3)).reshape(n, 3)[:, 2].copy()
+    lmp.close()
+    return {"x": xf, "v": vf, "omega": wf, "seconds": seconds}
