@@ -275,3 +275,13 @@ def test_pyh5md_reads_the_trajectory(tmp_path):
             if periodic:
                 edges = pyh5md.element(part["box"], "edges")
                 np.testing.assert_array_equal(edges.value[()], scene.periodic.lengths)
+
+
+def test_read_gsd_without_frames_is_one_clear_error(tmp_path):
+    import gsd.hoomd
+
+    path = str(tmp_path / "empty.gsd")
+    with gsd.hoomd.open(path, "w"):
+        pass
+    with pytest.raises(ValueError, match="no frames"):
+        read_gsd(path)

@@ -185,12 +185,15 @@ def read_gsd(path: str) -> dict:
     Returns the keys of :func:`~pycollide.io.trajectory.read_trajectory` that GSD
     holds: step, time, position (float64, origin added back), velocity
     ([frames, N, 2]), image (periodic), mass, radius, fixed and the four
-    observables; plus origin and box ((Lx, Ly)).
+    observables; plus origin and box ((Lx, Ly)).  A file without frames is a
+    ValueError.
     """
     import gsd.hoomd
 
     with gsd.hoomd.open(path, "r") as t:
         frames = list(t)
+    if not frames:
+        raise ValueError(f"{path}: the GSD file holds no frames")
     f0 = frames[0]
     origin = np.asarray(f0.log[LOG + "origin"], np.float64)
     out = {
