@@ -142,6 +142,8 @@ class Scene:
       masses     float64 (N,)     > 0
       radii      float64 (N,)     > 0
       fixed      bool    (N,)     immovable obstacles (never integrated, feel no force)
+      segments   float64 (M, 5)   static segment walls, one row (x1, y1, x2, y2, K) each,
+                                  in file order; None when the scene has none
 
     Example:
         >>> import pycollide as pc
@@ -164,6 +166,7 @@ class Scene:
     contact: Optional[Contact] = None
     walls: Optional[Walls] = None
     periodic: Optional[Box] = None
+    segments: Optional[np.ndarray] = None
     source: Optional[str] = field(default=None, compare=False)
 
     def __post_init__(self):
@@ -184,6 +187,8 @@ class Scene:
             self.walls = _record("walls", self.walls, Walls, "xmin, ymin, xmax, ymax, stiffness")
         if self.periodic is not None:
             self.periodic = _record("periodic", self.periodic, Box, "xmin, ymin, xmax, ymax")
+        if self.segments is not None:
+            self.segments = _as_segments(self.segments)
         if self.gravity is not None:
             g = self.gravity
             if isinstance(g, (str, bytes)) or not hasattr(g, "__len__") or len(g) != 2:
@@ -222,6 +227,15 @@ class Scene:
         return Scene(**kw)
 
 
+def _as_segments(value) -> Optional[np.ndarray]:
+    """``segments`` as a float64 (M, 5) array, or None for no segment at all
+    (an empty array is the same scene as none, and stays None)."""
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if raw.size == 0 and raw.ndim <= 2:
+        return None
+    return _as_array("segments", raw, (5,), np.float64)
+
+
 def _check_structure(scene: Scene) -> None:
     """The field types and shapes ``Scene.__post_init__`` establishes, checked
     again for a scene changed since (attribute assignment): O(1) per field."""
@@ -240,6 +254,11 @@ def _check_structure(scene: Scene) -> None:
         v = getattr(scene, name)
         if v is not None and not (isinstance(v, cls) and all(type(f) is float for f in v)):
             raise SceneError(f"{name} must be None or a {cls.__name__} of floats, got {v!r}")
+    seg = scene.segments
+    if seg is not None and not (isinstance(seg, np.ndarray) and seg.dtype == np.float64
+                                and seg.ndim == 2 and seg.shape[1] == 5 and seg.shape[0] > 0):
+        what = f"{seg.dtype} {seg.shape}" if isinstance(seg, np.ndarray) else type(seg).__name__
+        raise SceneError(f"segments must be None or a float64 (M, 5) array with M >= 1, got {what}")
     g = scene.gravity
     if g is not None and not (isinstance(g, tuple) and len(g) == 2
                               and all(type(f) is float for f in g)):
@@ -262,7 +281,8 @@ def validate(scene: Scene, where=None) -> None:
     ``where(topic, index=None)`` maps a failing item to ``(path, line)`` so the
     file reader can point at the offending line; topics are ``"dt"``,
     ``"steps"``, ``"integrator"``, ``"gravity"``, ``"contact"``, ``"walls"``,
-    ``"periodic"`` and ``"particle"`` (with the particle index).
+    ``"periodic"``, ``"segment"`` (with the segment index) and ``"particle"``
+    (with the particle index).
     """
 
     def fail(msg, topic, index=None):
@@ -306,6 +326,9 @@ def validate(scene: Scene, where=None) -> None:
         if not (b.xmin < b.xmax and b.ymin < b.ymax):
             fail(f"periodic box must have XMIN < XMAX and YMIN < YMAX, got {tuple(b)}", "periodic")
 
+    if scene.segments is not None:
+        _validate_segments(scene, fail)
+
     n = scene.n
     if n == 0:
         return
@@ -340,3 +363,28 @@ def validate(scene: Scene, where=None) -> None:
         if min(lx, ly) < 2.0 * reach:
             fail(f"periodic box {lx:g} x {ly:g} is narrower than twice the largest contact reach "
                  f"2*r_max + H = {reach:g} (need each side >= {2 * reach:g})", "periodic")
+
+
+def _validate_segments(scene, fail) -> None:
+    """The rules of the ``segment`` statement (docs/format.md section 1): five
+    finite numbers, K > 0; not in a periodic box; not with implicit Euler.  A
+    zero-length segment (both ends equal) is a legal rounded point."""
+    seg = scene.segments
+    bad = ~np.isfinite(seg).all(axis=1)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        fail(f"segment {k}: X1 Y1 X2 Y2 K must be finite, got {seg[k].tolist()}", "segment", k)
+    bad = ~(seg[:, 4] > 0)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        fail(f"segment {k}: stiffness K must be finite and > 0, got {float(seg[k, 4])!r}",
+             "segment", k)
+    if scene.periodic is not None:
+        # the segment grid and the closest-point test are not minimum-image aware
+        fail("'segment' and 'periodic' exclude each other (segment walls need an open or "
+             "walled scene)", "segment", 0)
+    if scene.integrator == "implicit-euler":
+        # the implicit solver's Jacobian has no segment term (yet): refuse rather
+        # than integrate with a wrong, possibly unstable, linearisation
+        fail("segment walls are not supported with integrator implicit-euler; use "
+             "symplectic-euler or velocity-verlet", "segment", 0)

@@ -101,7 +101,8 @@ class Simulation:
             scene.positions, scene.velocities, scene.masses, scene.radii, scene.fixed,
             contact=scene.contact, walls=scene.walls, periodic=scene.periodic,
             gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin,
-            reorder_every=reorder_every, law=laws.law_of(scene.contact).code if scene.contact else 0)
+            reorder_every=reorder_every, law=laws.law_of(scene.contact).code if scene.contact else 0,
+            segments=scene.segments)
         self._engine.set_cg(cg_tol, cg_maxiter)
         self.timestep = 0
 

@@ -2,7 +2,8 @@
 """Forces and energies (docs/format.md section 2), gathered per particle.
 
 Each particle sums the forces on itself, over its neighbour row in ascending j,
-then walls (left, right, bottom, top), then gravity.  Nothing is scattered, so
+then walls (left, right, bottom, top), then segment walls (in file order), then
+gravity.  Nothing is scattered, so
 there is no race and no floating-point reduction whose order depends on the
 thread count; the price is that every pair is evaluated from both sides.  The
 pair force is antisymmetric bitwise (a - b == -(b - a) in IEEE arithmetic), so
@@ -48,6 +49,7 @@ cdef extern from "_screen.h" nogil:
 
 from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
+                       segment_cell, segment_overlap,
                        CLAIM_PAD, MAXCLAIM)
 
 
@@ -125,10 +127,37 @@ cdef inline void _wall_force(const System *s, int64_t i, double *fx, double *fy)
             f[0] = f[0] + sign * fn
 
 
+cdef inline void _segment_term(const System *s, int64_t i, int64_t k, double delta, double nx,
+                               double ny, double *fx, double *fy) noexcept nogil:
+    """The force of segment k on disc i in contact (delta > 0, n from
+    segment_overlap): the box walls' law, F = (K_k delta - C (v_i . n)) n --
+    the segment is a body of infinite mass at rest.  (A tangential term goes
+    here, with delta and n.)"""
+    cdef double vn = s.v[2 * i] * nx + s.v[2 * i + 1] * ny
+    cdef double fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.seg[5 * k + 4], delta), s.C, vn)
+    fx[0] = fx[0] + fn * nx
+    fy[0] = fy[0] + fn * ny
+
+
+cdef inline void _segment_force(const System *s, int64_t i, double *fx, double *fy) noexcept nogil:
+    # the segments listed in the disc's cell of the segment grid, in file order
+    cdef int64_t c = segment_cell(s, i), q, k
+    cdef double delta, nx = 0.0, ny = 0.0
+    if c < 0:
+        return
+    for q in range(s.sg_start[c], s.sg_start[c + 1]):
+        k = s.sg_idx[q]
+        delta = segment_overlap(s, i, k, &nx, &ny)
+        if delta > 0.0:
+            _segment_term(s, i, k, delta, nx, ny, fx, fy)
+
+
 cdef inline void _particle_rest(const System *s, int64_t i, double fx, double fy) noexcept nogil:
-    # after the contacts (fx, fy): walls, gravity, store
+    # after the contacts (fx, fy): walls, segments, gravity, store
     if s.has_walls:
         _wall_force(s, i, &fx, &fy)
+    if s.has_segments:
+        _segment_force(s, i, &fx, &fy)
     if s.has_gravity:
         fx = fx + s.m[i] * s.gx
         fy = fy + s.m[i] * s.gy
@@ -391,6 +420,22 @@ cdef inline double _wall_energy(const System *s, int64_t i, double *maxov) noexc
     return e
 
 
+cdef inline double _segment_energy(const System *s, int64_t i, double *maxov) noexcept nogil:
+    # K_k delta^2 / 2 of every segment touching disc i, in file order
+    cdef int64_t c = segment_cell(s, i), q, k
+    cdef double delta, nx = 0.0, ny = 0.0, e = 0.0
+    if c < 0:
+        return 0.0
+    for q in range(s.sg_start[c], s.sg_start[c + 1]):
+        k = s.sg_idx[q]
+        delta = segment_overlap(s, i, k, &nx, &ny)
+        if delta > 0.0:
+            e = e + pyc_law_energy(s.law, s.seg[5 * k + 4], delta)
+            if delta > maxov[0]:
+                maxov[0] = delta
+    return e
+
+
 cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, double *ekin,
                                   double *epot, int64_t *ncont, double *maxov) noexcept nogil:
     # the energies of particle i go to ekin[0], epot[0], ncont[0], maxov[0]
@@ -411,6 +456,8 @@ cdef inline void _particle_energy(const System *s, const NList *nl, int64_t i, d
     if not s.fixed[i]:
         if s.has_walls:
             e = e + _wall_energy(s, i, &mo)
+        if s.has_segments:
+            e = e + _segment_energy(s, i, &mo)
         if s.has_gravity:
             # unwrapped height in a periodic box: the potential does not jump at a wrap
             if s.periodic:

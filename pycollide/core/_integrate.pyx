@@ -358,7 +358,7 @@ cdef class Engine:
     cdef int uniform_mass   # every m the same
     cdef readonly int64_t reorders
     cdef readonly object x, v, f, m, r, fixed_arr
-    cdef object _invm, _movable, _keep
+    cdef object _invm, _movable, _keep, _segments_keep
     cdef double[:, ::1] _xv, _vv, _fv
     cdef int forces_fresh
     cdef int vv_open        # within _run: this velocity-Verlet step's kick and drift are done
@@ -404,7 +404,7 @@ cdef class Engine:
 
     def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
                  periodic=None, gravity=None, int nthreads=1, skin=None, int reorder_every=8,
-                 int law=0):
+                 int law=0, segments=None):
         cdef int64_t n = len(positions)
         check_particle_count(n)
         self.x = np.array(positions, dtype=np.float64, order="C").reshape(n, 2)
@@ -489,8 +489,9 @@ cdef class Engine:
             s.Ly = s.bymax - s.bymin
         s.has_gravity = gravity is not None
         s.gx, s.gy = (float(gravity[0]), float(gravity[1])) if gravity is not None else (0.0, 0.0)
+        self._set_segments(segments)
         self.vel_dependent = s.C != 0.0
-        self.has_forces = s.has_contact or s.has_walls or s.has_gravity
+        self.has_forces = s.has_contact or s.has_walls or s.has_gravity or s.has_segments
         self.forces_fresh = 0
         self.nthreads = max(1, nthreads)
         s.nthreads = self.nthreads
@@ -521,6 +522,46 @@ cdef class Engine:
         self.nl.skin = self.skin
         self.cg_tol = 1e-10
         self.cg_maxiter = 1000
+
+    def _set_segments(self, segments):
+        """The segment walls (float64 (M, 5): x1 y1 x2 y2 K) and their grid
+        (core/segments.py), or none: every pointer NULL, has_segments 0."""
+        cdef System *s = &self.s
+        s.has_segments = 0
+        s.nseg = 0
+        s.seg = NULL
+        s.sg_start = NULL
+        s.sg_idx = NULL
+        s.sg_ncx = s.sg_ncy = 0
+        s.sg_ox = s.sg_oy = s.sg_side = s.sg_iside = 0.0
+        if segments is None or len(segments) == 0 or s.n == 0:
+            return
+        if s.periodic:
+            raise ValueError("segment walls are not supported in a periodic box")
+        from .segments import segment_grid
+        seg = np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 5)
+        if len(seg) >= 2**31:
+            raise ValueError("too many segments (at most 2**31 - 1)")
+        grid = segment_grid(seg, s.rmax + s.H)
+        cdef double[:, ::1] segv = seg
+        cdef int64_t[::1] startv = grid.start
+        cdef int32_t[::1] idxv = grid.idx if len(grid.idx) else np.zeros(1, dtype=np.int32)
+        self._segments_keep = (seg, grid, segv, startv, idxv)
+        s.seg = &segv[0, 0]
+        s.nseg = len(seg)
+        s.sg_start = &startv[0]
+        s.sg_idx = &idxv[0]
+        s.sg_ox, s.sg_oy, s.sg_side = grid.ox, grid.oy, grid.side
+        s.sg_iside = 1.0 / grid.side
+        s.sg_ncx, s.sg_ncy = grid.ncx, grid.ncy
+        s.has_segments = 1
+
+    def segment_grid_info(self):
+        """(side, ncx, ncy, entries) of the segment grid; None without segments."""
+        if not self.s.has_segments:
+            return None
+        return (self.s.sg_side, int(self.s.sg_ncx), int(self.s.sg_ncy),
+                int(self.s.sg_start[self.s.sg_ncx * self.s.sg_ncy]))
 
     def _set_nt_eff(self):
         # Fork/join costs microseconds and oversubscribed cores turn OpenMP

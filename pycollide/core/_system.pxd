@@ -58,6 +58,18 @@ ctypedef struct System:
     int uniform_r, uniform_m
     double r0, invm0
     int general             # 1: none of the specialised paths (tests compare the two)
+    # segment walls (core/segments.py builds the grid): seg is (nseg, 5), rows
+    # x1 y1 x2 y2 K in file order; a uniform grid of their own, sg_ncx x sg_ncy
+    # cells of side sg_side from the corner (sg_ox, sg_oy), cell c = cy * sg_ncx
+    # + cx listing sg_idx[sg_start[c]:sg_start[c + 1]] (ascending): every
+    # segment that a disc centred in the cell can touch.  NULL without segments.
+    int has_segments
+    int64_t nseg
+    const double *seg
+    double sg_ox, sg_oy, sg_side, sg_iside
+    int64_t sg_ncx, sg_ncy
+    const int64_t *sg_start
+    const int32_t *sg_idx
 
 
 cdef extern from "_geometry.h" nogil:
@@ -294,3 +306,64 @@ cdef inline void wall_overlaps(const System *s, int64_t i, double *d) noexcept n
     d[1] = reach - (s.wxmax - x)
     d[2] = reach - (y - s.wymin)
     d[3] = reach - (s.wymax - y)
+
+
+cdef inline int64_t segment_cell(const System *s, int64_t i) noexcept nogil:
+    """The segment grid's cell of disc i's centre, or -1 outside the grid (no
+    segment is within reach there; a NaN centre is outside too).  The cell is
+    floor((x - ox) / side) computed as floor((x - ox) * (1/side)), the formula
+    core/segments.py bins with: both are monotone in x, so the binning's
+    margin covers the rounding."""
+    cdef double fx = (s.x[2 * i] - s.sg_ox) * s.sg_iside
+    cdef double fy = (s.x[2 * i + 1] - s.sg_oy) * s.sg_iside
+    if not (fx >= 0.0 and fx < <double>s.sg_ncx and fy >= 0.0 and fy < <double>s.sg_ncy):
+        return -1
+    return (<int64_t>floor(fy)) * s.sg_ncx + <int64_t>floor(fx)
+
+
+cdef inline double segment_overlap(const System *s, int64_t i, int64_t k,
+                                   double *nx, double *ny) noexcept nogil:
+    """delta = r_i + H - (distance from disc i's centre to segment k), and the
+    unit normal n from the segment's closest point to the centre.
+
+    The one definition of the disc-segment contact (force, energy and any
+    tangential term use it).  Returns a value <= 0 when not in contact (then n
+    is not set).  The closest point is an end when the projection falls
+    outside the segment (the rounded ends: n along the end-to-centre
+    direction), else x1 + t (x2 - x1), t in (0, 1).  A zero-length segment is
+    a rounded point.  A centre exactly on the segment (distance 0) gets the
+    segment's left normal, (-ey, ex)/|e| for e = (x2 - x1, y2 - y1) (on a
+    zero-length segment: +y)."""
+    cdef const double *q = s.seg + 5 * k
+    cdef double x1 = q[0], y1 = q[1], ex = q[2] - q[0], ey = q[3] - q[1]
+    cdef double px = s.x[2 * i] - x1, py = s.x[2 * i + 1] - y1
+    cdef double l2 = ex * ex + ey * ey, t, dx, dy, d2, d, reach, inv
+    t = (px * ex + py * ey) / l2 if l2 > 0.0 else 0.0
+    if t <= 0.0:
+        dx = px
+        dy = py
+    elif t >= 1.0:
+        dx = s.x[2 * i] - q[2]
+        dy = s.x[2 * i + 1] - q[3]
+    else:
+        dx = s.x[2 * i] - (x1 + t * ex)
+        dy = s.x[2 * i + 1] - (y1 + t * ey)
+    d2 = dx * dx + dy * dy
+    reach = s.r[i] + s.H
+    if not may_touch(d2, reach):
+        return -1.0
+    d = sqrt(d2)
+    if not (d < reach):
+        return -1.0
+    if d > 0.0:
+        inv = 1.0 / d
+        nx[0] = dx * inv
+        ny[0] = dy * inv
+    elif l2 > 0.0:
+        inv = 1.0 / sqrt(l2)
+        nx[0] = -ey * inv
+        ny[0] = ex * inv
+    else:
+        nx[0] = 0.0
+        ny[0] = 1.0
+    return reach - d

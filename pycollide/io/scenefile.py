@@ -30,8 +30,8 @@ Rules, beyond the statement table (docs/format.md section 1):
   :func:`write_scene` always writes ``steps``.
 * Each data line independently has 6 or 7 columns; the 7th (``fixed``) is
   the number 0 or 1 (``1.0`` is accepted).
-* Every statement may appear at most once, ``particles`` last; then exactly
-  N data lines.
+* Every statement may appear at most once (``segment`` excepted: any number,
+  in file order), ``particles`` last; then exactly N data lines.
 
 Every violation raises :class:`pycollide.scene.SceneError` whose ``str`` is
 one line ``PATH:LINE: what was expected`` (``PATH: ...`` when the file cannot
@@ -75,11 +75,14 @@ _ARITY = {
     "contact": (1, 3, "K [C [H]]"),
     "walls": (5, 5, "XMIN YMIN XMAX YMAX K"),
     "periodic": (4, 4, "XMIN YMIN XMAX YMAX"),
+    "segment": (5, 5, "X1 Y1 X2 Y2 K"),
     "particles": (1, 1, "N"),
 }
 _COLUMNS = ("x", "y", "vx", "vy", "mass", "radius", "fixed")
 _DATA_HINT = "'x y vx vy mass radius [fixed]'"
 _MAX_STEPS = 2**63 - 1  # the kernels count steps in int64
+#: statements that may be given any number of times (each one more item)
+_REPEATABLE = ("segment",)
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -92,7 +95,9 @@ class _Header:
     def __init__(self, path: str):
         self.path = path
         self.values: dict = {}
-        self.lines: dict[str, int] = {}   # statement -> line number
+        self.lines: dict[str, int] = {}   # statement -> line number (a repeatable one: the first)
+        self.segments: list = []          # the 'segment' statements' values, in file order
+        self.segment_lines: list = []     # ... and their line numbers
         self.nlines = 0                   # lines consumed so far
         self.text: Optional[str] = None   # the whole file, read once (a pipe cannot be reread)
 
@@ -154,6 +159,12 @@ def _statement(hdr: _Header, key: str, args: list[str], lineno: int) -> None:
             value = value[0]
         if key == "duration" and not math.isfinite(value):
             raise hdr.fail(f"'duration': T must be finite, got {args[0]!r}", lineno)
+    if key == "segment":
+        # finiteness and K > 0 are validate()'s, pointed at this line by index
+        hdr.segments.append(value)
+        hdr.segment_lines.append(lineno)
+        hdr.lines.setdefault(key, lineno)
+        return
     hdr.values[key] = value
     hdr.lines[key] = lineno
 
@@ -180,7 +191,7 @@ def _read_header(f: TextIO, hdr: _Header) -> None:
             raise hdr.fail(f"the first statement must be 'pycollide {FORMAT_VERSION}', got {key!r}",
                            lineno)
         first = False
-        if key in hdr.lines:
+        if key in hdr.lines and key not in _REPEATABLE:
             raise hdr.fail(f"duplicate '{key}' statement (first given at line {hdr.lines[key]})",
                            lineno)
         other = {"steps": "duration", "duration": "steps"}.get(key)
@@ -192,6 +203,11 @@ def _read_header(f: TextIO, hdr: _Header) -> None:
             # validate() also refuses this, but cannot say where the other one was
             raise hdr.fail(f"'walls' and 'periodic' exclude each other ('{other}' at line "
                            f"{hdr.lines[other]})", lineno)
+        other = {"segment": "periodic", "periodic": "segment"}.get(key)
+        if other in hdr.lines:
+            raise hdr.fail(f"'segment' and 'periodic' exclude each other ('{other}' at line "
+                           f"{hdr.lines[other]}): segment walls need an open or walled scene",
+                           lineno)
         _statement(hdr, key, args, lineno)
         if key == "particles":
             return
@@ -226,6 +242,7 @@ def _header_kwargs(hdr: _Header) -> dict:
         contact=Contact(*v["contact"]) if "contact" in v else None,
         walls=Walls(*v["walls"]) if "walls" in v else None,
         periodic=Box(*v["periodic"]) if "periodic" in v else None,
+        segments=np.array(hdr.segments, dtype=np.float64) if hdr.segments else None,
     )
 
 
@@ -380,6 +397,8 @@ def _finish(f: TextIO, hdr: _Header) -> Scene:
             if index not in index_line:
                 index_line[index] = _particle_line(hdr, index)
             return hdr.path, index_line[index]
+        if topic == "segment":
+            return hdr.path, hdr.segment_lines[index] if index is not None else lines.get(topic, at)
         if topic == "steps" and "duration" in lines:
             topic = "duration"
         return hdr.path, lines.get(topic, at)
@@ -446,6 +465,8 @@ def _header_text(scene: Scene, comment: Optional[str]) -> str:
         out.append(f"walls {_float_list(scene.walls)}")
     if scene.periodic is not None:
         out.append(f"periodic {_float_list(scene.periodic)}")
+    if scene.segments is not None:
+        out.extend(f"segment {_float_list(row)}" for row in scene.segments)
     out.append(f"particles {scene.n}")
     with_fixed = bool(np.any(scene.fixed))
     out.append("# x y vx vy mass radius" + (" fixed" if with_fixed else ""))
