@@ -42,7 +42,14 @@ code                   severity  condition
                                  of the smallest motion per step or overlap
 ``crowding``           warning   the fullest hash bucket holds > 64 discs
 ``radius-ratio``       warning   r_max / r_min > 10
+``segment-outside``    warning   a segment wall no disc can reach: wholly
+                                 outside the walled box
 =====================  ========  =============================================
+
+A segment wall is a wall of its own stiffness: its spring (the stiffest
+segment, lightest disc) joins the stiffness and steps-per-contact checks, its
+impact overlap the tunnelling check, and discs overlapping a segment at the
+start the overlap check.
 """
 from __future__ import annotations
 
@@ -57,13 +64,14 @@ from ..scene import INTEGRATORS, Scene
 from ._text import _floor_sig, _g
 from .guard import RunGuard, _drop_along_gravity
 from .stability import Spring as _Spring, _radius, _two, stable_dt, stable_step
+from .stability import segment_springs as _segment_springs
 from .stability import springs as _springs
 
 __all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", "RunGuard",
            "CODES", "CHECKS"]
 
 CODES = ("stiffness", "steps-per-contact", "tunnelling", "overlap", "precision", "crowding",
-         "radius-ratio")
+         "radius-ratio", "segment-outside")
 
 # thresholds (docs/check.md explains each)
 MIN_STEPS_PER_CONTACT = 20.0     # below: a warning (coarse)
@@ -212,7 +220,9 @@ class _Context:
     pair_heavy: Optional[_Spring] = None
     wall_light: Optional[_Spring] = None
     wall_heavy: Optional[_Spring] = None
-    springs: list = field(default_factory=list)      # [pair_light, wall_light], those present
+    segment_light: Optional[_Spring] = None           # the stiffest segment's
+    segment_heavy: Optional[_Spring] = None
+    springs: list = field(default_factory=list)      # [pair_light, wall_light, segment_light], those present
     # speeds: the two largest, and what gravity adds (to every speed, to relative speeds)
     v1: float = 0.0
     v2: float = 0.0
@@ -248,7 +258,9 @@ def _measure(scene: Scene, nthreads: int, notes: dict) -> Optional[_Context]:
     r_min, r_max = float(r.min()), float(r.max())
     notes.update(r_min=r_min, r_max=r_max, radius_ratio=r_max / r_min)
     ctx = _Context(scene, notes, nthreads, movable, speed, r_min, float(r[movable].min()),
-                   " or implicit-euler" if notes["implicit_available"] else "")
+                   # (implicit-euler refuses segment walls: not a fix there)
+                   " or implicit-euler" if notes["implicit_available"]
+                   and scene.segments is None else "")
     _measure_springs(ctx)
     _measure_speeds(ctx)
     _measure_overlaps(ctx)
@@ -261,9 +273,12 @@ def _measure_springs(ctx: _Context) -> None:
     """The stiffest springs and each integrator's stable dt against them."""
     scene, notes = ctx.scene, ctx.notes
     ctx.pair_light, ctx.pair_heavy, ctx.wall_light, ctx.wall_heavy = _springs(scene)
-    ctx.springs = [s for s in (ctx.pair_light, ctx.wall_light) if s is not None]
+    ctx.segment_light, ctx.segment_heavy = _segment_springs(scene)
+    ctx.springs = [s for s in (ctx.pair_light, ctx.wall_light, ctx.segment_light)
+                   if s is not None]
     for key, s in (("pair", ctx.pair_light), ("pair_heaviest", ctx.pair_heavy),
-                   ("wall", ctx.wall_light), ("wall_heaviest", ctx.wall_heavy)):
+                   ("wall", ctx.wall_light), ("wall_heaviest", ctx.wall_heavy),
+                   ("segment", ctx.segment_light), ("segment_heaviest", ctx.segment_heavy)):
         if s is not None:
             notes[key] = {"K": s.K, "m_eff": s.m_eff, "omega": s.omega, "zeta": s.zeta,
                           "contact_time": s.contact_time,
@@ -287,13 +302,14 @@ def _measure_speeds(ctx: _Context) -> None:
             dmax = float(drop[movable].max())
             dv_g = min(gn * T, math.sqrt(2.0 * gn * dmax)) if math.isfinite(dmax) else gn * T
     # gravity changes relative speeds only where something holds discs back
-    dv_rel = dv_g if (scene.walls is not None or scene.fixed.any()) else 0.0
+    dv_rel = dv_g if (scene.walls is not None or scene.segments is not None
+                      or scene.fixed.any()) else 0.0
     ctx.v1, ctx.v2, ctx.dv_g, ctx.dv_rel = v1, v2, dv_g, dv_rel
     notes.update(max_speed=v1, gravity_speedup=dv_g)
     has_contact = scene.contact is not None
     r_min = ctx.r_min
     lim = TUNNEL_FRACTION * r_min
-    if has_contact or ctx.wall_light is not None:
+    if has_contact or ctx.wall_light is not None or ctx.segment_light is not None:
         v_app = (v1 + v2 + dv_rel) if has_contact else (v1 + dv_g)
         travel = v_app * scene.dt
         notes.update(approach_speed=v_app, travel_per_step=travel)
@@ -337,6 +353,19 @@ def _measure_speeds(ctx: _Context) -> None:
                 f"radius at wall K = {_g(Kw)}",
                 f"raise the wall K to >= "
                 f"{_g(Kw * (float(ovw[k]) / (TUNNEL_FRACTION * ctx.r_min_mov)) ** 2)}"))
+    if ctx.segment_light is not None:
+        Ks = float(scene.segments[:, 4].min())      # the softest segment lets a disc deepest
+        ovs = (speed[movable] + dv_g) * np.sqrt(m[movable] / Ks)
+        k = int(np.argmax(ovs))
+        notes["impact_overlap_segment"] = float(ovs[k])
+        if ovs[k] > TUNNEL_FRACTION * ctx.r_min_mov:
+            ctx.tunnel.append((
+                f"the segment walls are too soft for the speeds: the fastest disc hits the "
+                f"softest segment {_g(float(ovs[k]))} deep = "
+                f"{_g(float(ovs[k]) / ctx.r_min_mov)} x the smallest radius at segment K = "
+                f"{_g(Ks)}",
+                f"raise the segment K to >= "
+                f"{_g(Ks * (float(ovs[k]) / (TUNNEL_FRACTION * ctx.r_min_mov)) ** 2)}"))
 
 
 def _measure_overlaps(ctx: _Context) -> None:
@@ -386,8 +415,27 @@ def _measure_overlaps(ctx: _Context) -> None:
                 side = ("left", "right", "bottom", "top")[int(np.argmax(dw[k]))]
                 deepest = (float(dmax_w[k]), float(relw[k]), f"disc {k} and the {side} wall")
             deep_launch = max(deep_launch, float(dmax_w.max()) * ctx.wall_light.omega)
+    n_seg = 0
+    if ctx.segment_light is not None:
+        from ..core.segments import segment_contacts
+
+        H = scene.contact.thickness if has_contact else 0.0
+        disc, which, delta, _ = segment_contacts(x, r, H, scene.segments)
+        keep = movable[disc]              # fixed discs feel no segment
+        disc, which, delta = disc[keep], which[keep], delta[keep]
+        n_seg = len(disc)
+        if n_seg:
+            rel = delta / r[disc]
+            n_deep += int(np.count_nonzero(rel > DEEP_OVERLAP))
+            k = int(np.argmax(rel))
+            if deepest is None or rel[k] > deepest[1]:
+                deepest = (float(delta[k]), float(rel[k]),
+                           f"disc {int(disc[k])} and segment {int(which[k])}")
+            deep_launch = max(deep_launch, float(delta.max()) * ctx.segment_light.omega)
     ctx.n_deep, ctx.deep_launch = n_deep, deep_launch
     notes.update(overlapping_pairs=n_pairs, wall_overlaps=n_wall, deep_overlaps=n_deep)
+    if scene.segments is not None:
+        notes["segment_overlaps"] = n_seg
     if deepest is not None:
         notes.update(deepest_overlap=deepest[0], deepest_overlap_relative=deepest[1],
                      deepest_between=deepest[2])
@@ -447,10 +495,10 @@ def _measure_precision(ctx: _Context) -> None:
     if v_typ > 0:
         scales["motion per step"] = v_typ * scene.dt
     gn = math.hypot(*scene.gravity) if scene.gravity is not None else 0.0
-    for s in (ctx.pair_light, ctx.wall_light):
+    for s in (ctx.pair_light, ctx.wall_light, ctx.segment_light):
         if s is None:
             continue
-        label = "contact" if s.name == "pair" else "wall"
+        label = {"pair": "contact"}.get(s.name, s.name)
         if gn > 0:
             scales[f"resting {label} overlap"] = float(m[movable].min()) * gn / s.K
         elif v_typ > 0:
@@ -478,6 +526,8 @@ def _spring_what(s: _Spring) -> tuple:
     """(what the spring is, the name of its stiffness) for the messages."""
     if s.name == "pair":
         return "contact (lightest pair, m_eff = %s)" % _g(s.m_eff), "K"
+    if s.name == "segment":
+        return "stiffest segment wall (lightest disc, m = %s)" % _g(s.m_eff), "segment K"
     return "wall (lightest disc, m = %s)" % _g(s.m_eff), "wall K"
 
 
@@ -539,8 +589,9 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
             continue
         floor_dt = s.contact_time / MIN_STEPS_HARD
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
-        who = ("a pair contact (lightest pair)" if s.name == "pair"
-               else "a wall contact (lightest disc)")
+        who = {"pair": "a pair contact (lightest pair)",
+               "segment": "a segment contact (stiffest segment, lightest disc)"}.get(
+                   s.name, "a wall contact (lightest disc)")
         if not INTEGRATOR_RECORDS[integ].explicit:
             p = Problem(
                 "steps-per-contact",
@@ -593,7 +644,9 @@ def _check_overlap(scene: Scene, ctx: _Context) -> list:
         "overlap",
         f"{n_deep} initial overlap{'s' if n_deep != 1 else ''} deeper than "
         f"{DEEP_OVERLAP:.0%} of the smaller radius ({notes['overlapping_pairs']} pair and "
-        f"{notes['wall_overlaps']} wall overlaps in all); the deepest, {where}, is "
+        f"{notes['wall_overlaps']} wall"
+        + (f", {notes['segment_overlaps']} segment" if "segment_overlaps" in notes else "")
+        + f" overlaps in all); the deepest, {where}, is "
         f"{_g(depth)} = {notes['deepest_overlap_relative']:.0%} of the radius: the stored "
         "energy K delta^2/2 is released in the first steps",
         f"separate the discs before the run (move {where} apart by {_g(depth)}), "
@@ -666,6 +719,30 @@ def _check_precision(scene: Scene, ctx: _Context) -> list:
         "pycollide works in absolute coordinates")]
 
 
+def _check_segment_outside(scene: Scene, ctx: _Context) -> list:
+    """Segment walls wholly outside the walled box (grown by r_max + H): no disc
+    can ever touch them."""
+    if scene.segments is None or scene.walls is None:
+        return []
+    w, seg = scene.walls, scene.segments
+    pad = ctx.notes["r_max"] + (scene.contact.thickness if scene.contact is not None else 0.0)
+    xlo, xhi = np.minimum(seg[:, 0], seg[:, 2]), np.maximum(seg[:, 0], seg[:, 2])
+    ylo, yhi = np.minimum(seg[:, 1], seg[:, 3]), np.maximum(seg[:, 1], seg[:, 3])
+    out = ((xhi < w.xmin - pad) | (xlo > w.xmax + pad)
+           | (yhi < w.ymin - pad) | (ylo > w.ymax + pad))
+    ctx.notes["segments_outside"] = int(np.count_nonzero(out))
+    if not out.any():
+        return []
+    k = int(np.flatnonzero(out)[0])
+    return [Problem(
+        "segment-outside",
+        f"{int(out.sum())} of {len(seg)} segment walls lie wholly outside the walled box "
+        f"{tuple(w[:4])} (the first: segment {k}, {tuple(seg[k, :4].tolist())}): no disc "
+        "can reach them",
+        "move them into the box or remove them; the run is correct",
+        severity="warning")]
+
+
 #: code -> check, in the order the report lists the problems
 CHECKS = {
     "stiffness": _check_stiffness,
@@ -675,6 +752,7 @@ CHECKS = {
     "crowding": _check_crowding,
     "radius-ratio": _check_radius_ratio,
     "precision": _check_precision,
+    "segment-outside": _check_segment_outside,
 }
 assert set(CHECKS) == set(CODES)
 
@@ -725,7 +803,8 @@ def _format_springs(rep: CheckReport, n: dict) -> list:
     out = ["stiffness (omega = sqrt(K / m_eff), contact time pi / omega_damped):"]
     any_spring = False
     for key, label in (("pair", "lightest pair"), ("pair_heaviest", "heaviest pair"),
-                       ("wall", "wall, lightest disc"), ("wall_heaviest", "wall, heaviest disc")):
+                       ("wall", "wall, lightest disc"), ("wall_heaviest", "wall, heaviest disc"),
+                       ("segment", "segment, lightest"), ("segment_heaviest", "segment, heaviest")):
         # (a pair with a fixed disc has m_eff = the movable mass)
         s = n.get(key)
         if s is None:
@@ -737,7 +816,8 @@ def _format_springs(rep: CheckReport, n: dict) -> list:
                    f"omega = {_g(s['omega']):<8} zeta = {_g(s['zeta'], 2):<6} "
                    f"contact {_g(s['contact_time'])} s = {_g(s['steps_per_contact'])} steps")
     if not any_spring:
-        out.append("  no contact springs (no 'contact', no walls): nothing to be unstable")
+        out.append("  no contact springs (no 'contact', no walls, no segments): nothing to "
+                   "be unstable")
         return out
     parts = []
     for name, b in n["stable_dt"].items():
@@ -763,7 +843,8 @@ def _format_speeds(rep: CheckReport, n: dict) -> list:
                    f"{_g(n['travel_per_step'])} per "
                    f"step = {_g(n['travel_per_step'] / n['r_min'])} x r_min "
                    f"(limit {TUNNEL_FRACTION:g})")
-    for key, label in (("impact_overlap_pair", "pair"), ("impact_overlap_wall", "wall")):
+    for key, label in (("impact_overlap_pair", "pair"), ("impact_overlap_wall", "wall"),
+                       ("impact_overlap_segment", "segment")):
         if key in n:
             out.append(f"  fastest {label} impact overlaps {_g(n[key])} = "
                        f"{_g(n[key] / n['r_min'])} x r_min (limit {TUNNEL_FRACTION:g})")
@@ -771,10 +852,12 @@ def _format_speeds(rep: CheckReport, n: dict) -> list:
 
 
 def _format_overlaps(rep: CheckReport, n: dict) -> list:
-    if not (n.get("overlapping_pairs", 0) or n.get("wall_overlaps", 0)):
+    if not (n.get("overlapping_pairs", 0) or n.get("wall_overlaps", 0)
+            or n.get("segment_overlaps", 0)):
         return ["initial overlaps:", "  none"]
+    segs = f", {n['segment_overlaps']} segment contacts" if "segment_overlaps" in n else ""
     return ["initial overlaps:",
-            f"  {n['overlapping_pairs']} pairs, {n['wall_overlaps']} wall contacts; "
+            f"  {n['overlapping_pairs']} pairs, {n['wall_overlaps']} wall contacts{segs}; "
             f"{n['deep_overlaps']} deeper than {DEEP_OVERLAP:.0%} of the radius; deepest "
             f"{_g(n['deepest_overlap'])} ({n['deepest_overlap_relative']:.1%}) between "
             f"{n['deepest_between']}"]

@@ -13,7 +13,7 @@ import numpy as np
 from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..scene import Scene
 from ._text import _g
-from .stability import springs
+from .stability import segment_springs, springs
 
 __all__ = ["RunGuard"]
 
@@ -90,7 +90,8 @@ class RunGuard:
         self.mass_total = float(scene.masses[movable].sum())
         self.periodic_gravity = scene.periodic is not None and self.gn > 0
         pl, _, wl, _ = springs(scene)
-        s_max = max((s.omega for s in (pl, wl) if s is not None), default=0.0) * scene.dt
+        sl, _ = segment_springs(scene)
+        s_max = max((s.omega for s in (pl, wl, sl) if s is not None), default=0.0) * scene.dt
         self.omega_dt = s_max
         self.tol = self.tolerance(scene.integrator, s_max)
         # work gravity can do over the run

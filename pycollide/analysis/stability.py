@@ -20,7 +20,7 @@ from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..core.laws import law_of
 from ..scene import Scene
 
-__all__ = ["stable_step", "stable_dt", "Spring", "springs"]
+__all__ = ["stable_step", "stable_dt", "Spring", "springs", "segment_springs"]
 
 
 def _radius(integrator: str, s: float, zeta: float) -> float:
@@ -104,7 +104,7 @@ def _two(values: np.ndarray, largest: bool):
 class Spring:
     """One kind of contact spring at its stiffest: omega, damping ratio, contact time."""
 
-    name: str          # "pair" or "wall"
+    name: str          # "pair", "wall" or "segment"
     K: float
     m_eff: float
     omega: float
@@ -146,3 +146,13 @@ def springs(scene: Scene):
         wall_light = Spring.make("wall", law, float(m.min()))
         wall_heavy = Spring.make("wall", law, float(m.max()))
     return pair_light, pair_heavy, wall_light, wall_heavy
+
+
+def segment_springs(scene: Scene):
+    """(lightest disc, heaviest disc) on the stiffest segment wall: a segment is
+    a wall (m_eff = the disc's mass) of its own K; (None, None) without segments."""
+    m = scene.masses[~scene.fixed]
+    if scene.segments is None or len(m) == 0:
+        return None, None
+    law = law_of(scene.contact, stiffness=float(scene.segments[:, 4].max()))
+    return Spring.make("segment", law, float(m.min())), Spring.make("segment", law, float(m.max()))

@@ -140,3 +140,55 @@ def _entries(rows, x1, x2, xlo, xhi, y1, y2, ox, oy, inv, side, margin, ncx, max
     cx = np.repeat(c0, ncell) + (np.arange(total, dtype=np.int64) - first)
     cell = np.repeat(cy, ncell) * ncx + cx
     return cell, seg
+
+
+def segment_contacts(positions: np.ndarray, radii: np.ndarray, thickness: float,
+                     segments: np.ndarray, grid: "SegmentGrid | None" = None):
+    """Every disc-segment contact of a state, with numpy (``check`` and the tests).
+
+    positions float64 (N, 2), radii float64 (N,), segments float64 (M, 5).
+    Returns (disc int64 (P,), segment int64 (P,), delta float64 (P,), normal
+    float64 (P, 2)), sorted by disc then segment: the contacts with delta =
+    r + H - distance > 0, computed as ``_system.segment_overlap`` computes
+    them (the same operations; the normal of a centre on a segment is its
+    left normal).  Candidates come from the grid, so the cost is that of the
+    contacts, not N x M."""
+    x = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 2)
+    r = np.ascontiguousarray(radii, dtype=np.float64).reshape(-1)
+    seg = np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 5)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 2)))
+    if len(x) == 0 or len(seg) == 0:
+        return empty
+    if grid is None:
+        grid = segment_grid(seg, float(r.max()) + float(thickness))
+    inv = 1.0 / grid.side
+    fx = (x[:, 0] - grid.ox) * inv
+    fy = (x[:, 1] - grid.oy) * inv
+    inside = (fx >= 0) & (fx < grid.ncx) & (fy >= 0) & (fy < grid.ncy)
+    disc = np.flatnonzero(inside)
+    cell = (np.floor(fy[disc]).astype(np.int64) * grid.ncx
+            + np.floor(fx[disc]).astype(np.int64))
+    lo, hi = grid.start[cell], grid.start[cell + 1]
+    cnt = hi - lo
+    i = np.repeat(disc, cnt)
+    first = np.repeat(np.cumsum(cnt) - cnt, cnt)
+    k = grid.idx[np.repeat(lo, cnt) + (np.arange(int(cnt.sum())) - first)].astype(np.int64)
+    q = seg[k]
+    ex, ey = q[:, 2] - q[:, 0], q[:, 3] - q[:, 1]
+    px, py = x[i, 0] - q[:, 0], x[i, 1] - q[:, 1]
+    l2 = ex * ex + ey * ey
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(l2 > 0.0, (px * ex + py * ey) / l2, 0.0)
+    dx = np.where(t <= 0.0, px, np.where(t >= 1.0, x[i, 0] - q[:, 2], x[i, 0] - (q[:, 0] + t * ex)))
+    dy = np.where(t <= 0.0, py, np.where(t >= 1.0, x[i, 1] - q[:, 3], x[i, 1] - (q[:, 1] + t * ey)))
+    d = np.sqrt(dx * dx + dy * dy)
+    delta = (r[i] + thickness) - d
+    keep = delta > 0.0
+    i, k, delta, d, dx, dy, ex, ey, l2 = (a[keep] for a in (i, k, delta, d, dx, dy, ex, ey, l2))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_d = 1.0 / d
+        inv_l = 1.0 / np.sqrt(l2)
+        nx = np.where(d > 0, dx * inv_d, np.where(l2 > 0, -ey * inv_l, 0.0))
+        ny = np.where(d > 0, dy * inv_d, np.where(l2 > 0, ex * inv_l, 1.0))
+    order = np.lexsort((k, i))
+    return i[order], k[order], delta[order], np.stack([nx, ny], axis=1)[order]
