@@ -10,6 +10,9 @@ N s/m) by convention.
 * :func:`two_body` -- two discs in a head-on collision (see :func:`pycollide.analysis.analytic.two_body`).
 * :func:`rest`     -- one disc oscillating in contact with the floor (see
   :func:`pycollide.analysis.analytic.rest`).
+* :func:`incline`  -- a row of discs resting on a slope made of one segment wall.
+* :func:`hopper`   -- a bed of polydisperse discs above a funnel of two segment walls
+  with an opening, a floor segment far below.
 
 ``pycollide generate`` (:mod:`pycollide.cli.generate`) writes them as scene files.
 """
@@ -23,7 +26,7 @@ import numpy as np
 from .core import laws
 from .scene import Box, Contact, Scene, Walls
 
-__all__ = ["gas", "pile", "two_body", "rest", "KINDS"]
+__all__ = ["gas", "pile", "two_body", "rest", "incline", "hopper", "KINDS"]
 
 
 # --------------------------------------------------------------------------- generators
@@ -196,6 +199,108 @@ def rest(radius: float = 0.5, mass: float = 1.0, wall_stiffness: float = 1e4,
                  walls=Walls(-math.inf, 0.0, math.inf, math.inf, wall_stiffness))
 
 
+def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 1.0,
+            stiffness: float = 1e5, wall_stiffness: Optional[float] = None,
+            restitution: float = 0.5, damping: Optional[float] = None,
+            length: Optional[float] = None, gravity: float = 9.81, dt: float = 2e-4,
+            steps: int = 10000, integrator: str = "velocity-verlet") -> Scene:
+    """A row of ``n`` discs resting on a slope of ``angle`` degrees (0 < angle < 90).
+
+    The slope is one segment wall from (0, h) down to (length cos a, 0),
+    h = length sin a, with a floor segment from its foot to 2 length further
+    right.  The discs sit in a row along the slope, 2.1 r apart starting
+    2.1 r from the top, each at its equilibrium overlap m g cos(a) / K_s with
+    the slope (so it starts without a normal bounce), at rest.  Without
+    friction they slide down together with acceleration g sin(a) along the
+    slope.  ``length`` defaults to 4.2 r (n + 2) + 10 r.  The segments' K_s
+    is ``wall_stiffness`` (default ``stiffness``); the damping C defaults to
+    the value giving ``restitution`` for two discs of mass ``mass``.
+    """
+    n = _count(n)
+    if not 0.0 < angle < 90.0:
+        raise ValueError(f"angle must be in (0, 90) degrees, got {angle!r}")
+    if not radius > 0:
+        raise ValueError(f"radius must be > 0, got {radius!r}")
+    a = math.radians(angle)
+    ks = stiffness if wall_stiffness is None else wall_stiffness
+    length = 4.2 * radius * (n + 2) + 10.0 * radius if length is None else float(length)
+    if not length > 2.1 * radius * (n + 1):
+        raise ValueError(f"length {length!r} is too short for {n} discs 2.1 r apart")
+    h = length * math.sin(a)
+    top = np.array([0.0, h])
+    down = np.array([math.cos(a), -math.sin(a)])      # along the slope, downhill
+    up_normal = np.array([math.sin(a), math.cos(a)])  # from the slope to the discs
+    foot = top + length * down
+    delta_eq = mass * gravity * math.cos(a) / ks
+    s = 2.1 * radius * (np.arange(n) + 1.0)
+    pos = top + s[:, None] * down + (radius - delta_eq) * up_normal
+    if damping is None:
+        damping = laws.LinearSpringDashpot.damping_for_restitution(restitution, mass / 2.0, stiffness)
+    segments = [[top[0], top[1], foot[0], foot[1], ks],
+                [foot[0], foot[1], foot[0] + 2.0 * length, foot[1], ks]]
+    return Scene(positions=pos, velocities=np.zeros((n, 2)), masses=np.full(n, float(mass)),
+                 radii=np.full(n, float(radius)), dt=dt, steps=steps, integrator=integrator,
+                 gravity=(0.0, -gravity), contact=Contact(stiffness, damping),
+                 segments=segments)
+
+
+def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: float = 0.2,
+           mass: float = 1.0, opening: Optional[float] = None, angle: float = 60.0,
+           stiffness: float = 1e5, wall_stiffness: Optional[float] = None,
+           restitution: float = 0.5, damping: Optional[float] = None, gravity: float = 9.81,
+           dt: float = 2e-4, steps: int = 20000, integrator: str = "velocity-verlet") -> Scene:
+    """A bed of ``n`` polydisperse discs above a funnel with an opening D, a floor far below.
+
+    Radii are uniform in radius * [1 - polydispersity, 1 + polydispersity],
+    masses scale with area.  The funnel is two segment walls at ``angle``
+    degrees from the horizontal, their lower ends ``opening`` apart (D,
+    default 5 mean diameters) at height y0, their upper ends W/2 from the
+    axis x = 0 (W: the bed's width, ceil(sqrt(n)) lattice spacings a = 2.1
+    r_max, and at least D + 4a).  The bed fills columns of the top width on a
+    jittered lattice from one spacing above the funnel's top, at rest.  The
+    floor is a segment at y = 0 from -1.5 W to 1.5 W, with a side segment
+    up to y0 / 2 at each end (frictionless discs would slide off); y0 is
+    twice the funnel's height plus 4a, so the floor is far below the opening.  Segment K is
+    ``wall_stiffness`` (default ``stiffness``); the damping C defaults to
+    the value giving ``restitution`` for two discs of mass ``mass``.
+    """
+    n = _count(n)
+    if not 0.0 <= polydispersity < 1.0:
+        raise ValueError(f"polydispersity must be in [0, 1), got {polydispersity!r}")
+    if not 0.0 < angle < 90.0:
+        raise ValueError(f"angle must be in (0, 90) degrees, got {angle!r}")
+    if not radius > 0:
+        raise ValueError(f"radius must be > 0, got {radius!r}")
+    rng = np.random.default_rng(seed)
+    radii = radius * (1.0 + polydispersity * rng.uniform(-1.0, 1.0, size=n))
+    masses = mass * (radii / radius) ** 2
+    r_max = radius * (1.0 + polydispersity)
+    a = 2.1 * r_max
+    D = 10.0 * radius if opening is None else float(opening)
+    if not D > 0:
+        raise ValueError(f"opening must be > 0, got {opening!r}")
+    cols = max(1, math.ceil(math.sqrt(n)), math.ceil((D + 4.0 * a) / a))
+    width = cols * a
+    funnel_h = 0.5 * (width - D) * math.tan(math.radians(angle))
+    y0 = 2.0 * funnel_h + 4.0 * a
+    y_top = y0 + funnel_h
+    k = np.arange(n)
+    jitter = 0.5 * (0.5 * a - radii)
+    x = -0.5 * width + (k % cols + 0.5) * a + rng.uniform(-1.0, 1.0, size=n) * jitter
+    y = y_top + (k // cols + 1.0) * a + rng.uniform(-1.0, 1.0, size=n) * jitter
+    ks = stiffness if wall_stiffness is None else wall_stiffness
+    if damping is None:
+        damping = laws.LinearSpringDashpot.damping_for_restitution(restitution, mass / 2.0, stiffness)
+    segments = [[-0.5 * width, y_top, -0.5 * D, y0, ks],
+                [0.5 * width, y_top, 0.5 * D, y0, ks],
+                [-1.5 * width, 0.0, 1.5 * width, 0.0, ks],
+                [-1.5 * width, 0.0, -1.5 * width, 0.5 * y0, ks],
+                [1.5 * width, 0.0, 1.5 * width, 0.5 * y0, ks]]
+    return Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)), masses=masses,
+                 radii=radii, dt=dt, steps=steps, integrator=integrator, gravity=(0.0, -gravity),
+                 contact=Contact(stiffness, damping), segments=segments)
+
+
 def _lattice(n: int, side: float):
     """Lattice sites for >= n discs in the periodic box [0, side)^2, spread as far apart as
     possible: the better of a square m x m lattice and an offset (near-hexagonal) lattice of
@@ -228,4 +333,5 @@ def _count(n) -> int:
     return int(n)
 
 
-KINDS = {"gas": gas, "pile": pile, "two-body": two_body, "rest": rest}
+KINDS = {"gas": gas, "pile": pile, "two-body": two_body, "rest": rest, "incline": incline,
+         "hopper": hopper}

@@ -11,20 +11,28 @@ from ..io.scenefile import write_scene
 from ..scene import INTEGRATORS, SceneError
 from .errors import EXIT_USAGE, print_error
 
-HELP = "write a scene file (gas, pile, two-body, rest)"
+HELP = "write a scene file (gas, pile, two-body, rest, incline, hopper)"
 
 
 #: option dest -> (flag, type, help); only options a kind's function accepts apply to it.
 _OPTIONS = {
-    "n": ("--n", int, "number of discs (gas, pile)"),
-    "seed": ("--seed", int, "random seed (gas, pile)"),
+    "n": ("--n", int, "number of discs (gas, pile, incline, hopper)"),
+    "seed": ("--seed", int, "random seed (gas, pile, hopper)"),
     "area_fraction": ("--area-fraction", float, "disc area / box area (gas)"),
     "radius": ("--radius", float, "disc radius [m]"),
     "mass": ("--mass", float, "disc mass [kg]"),
     "stiffness": ("--stiffness", float, "contact stiffness K [N/m] (gas, pile, two-body)"),
-    "wall_stiffness": ("--wall-stiffness", float, "wall stiffness [N/m] (pile, rest)"),
+    "wall_stiffness": ("--wall-stiffness", float, "wall or segment stiffness [N/m] (pile, rest, "
+                       "incline, hopper)"),
+    "angle": ("--angle", float, "slope angle (incline) or funnel wall angle (hopper) from the "
+              "horizontal [degrees]"),
+    "opening": ("--opening", float, "funnel opening D [m] (hopper)"),
+    "length": ("--length", float, "slope length [m] (incline)"),
+    "polydispersity": ("--polydispersity", float, "radius spread, radii in r [1 - p, 1 + p] "
+                       "(pile, hopper)"),
     "damping": ("--damping", float, "contact damping C [N s/m]"),
-    "restitution": ("--restitution", float, "restitution setting the damping (pile)"),
+    "restitution": ("--restitution", float, "restitution setting the damping (pile, incline, "
+                    "hopper)"),
     "v": ("--v", float, "approach speed of each disc [m/s] (two-body)"),
     "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
     "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
