@@ -419,3 +419,25 @@ def test_generate_cli_incline_and_hopper(tmp_path):
         s = scenefile.load_scene(out)
         assert s.segments is not None and s.n == int(extra[1])
     assert main(["generate", "incline", "--opening", "3"]) == 2
+
+
+# --------------------------------------------------------------------------- outputs
+
+def test_simulate_records_segments_once_as_static_strips(tmp_path):
+    from test_recording import read_rrd, rrd_verify
+    from pycollide.cli import main
+    scene_path = tmp_path / "hopper.txt"
+    pc.write_scene(generate.hopper(n=30, steps=20), scene_path)
+    rrd, h5 = tmp_path / "run.rrd", tmp_path / "run.h5"
+    assert main(["simulate", str(scene_path), "--rrd", str(rrd), "--out", str(h5), "--quiet",
+                 "--every", "5"]) == 0
+    assert rrd_verify(rrd).returncode == 0
+    temporal, static = read_rrd(rrd)
+    assert "/world/segments" in static and "/world/segments" not in temporal
+    strips = np.array(static["/world/segments"]["LineStrips2D:strips"].as_py(), dtype=np.float32)
+    seg = scenefile.load_scene(scene_path).segments
+    np.testing.assert_array_equal(strips.reshape(-1, 4), seg[:, :4].astype(np.float32))
+    # the view reaches the floor segment, far below the discs
+    from pycollide.io.box import scene_extent
+    (x0, y0), (x1, y1) = scene_extent(scenefile.load_scene(scene_path))
+    assert y0 <= 0.0 and x0 <= seg[2, 0] and x1 >= seg[2, 2]

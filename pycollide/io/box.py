@@ -8,8 +8,8 @@ import numpy as np
 def scene_extent(scene):
     """``((x0, y0), (x1, y1))``, world units: the corners of what the 2-D view shows.
 
-    The periodic box; else the bounding box of the initial discs, each side
-    replaced by the wall where that side has one.
+    The periodic box; else the bounding box of the initial discs and of the
+    segment walls' ends, each side replaced by the wall where that side has one.
     """
     if scene.n:
         r = scene.radii[:, None]
@@ -17,6 +17,11 @@ def scene_extent(scene):
         phi = (scene.positions + r).max(axis=0)
     else:
         plo, phi = np.zeros(2), np.ones(2)
+    seg = getattr(scene, "segments", None)
+    if seg is not None:
+        ends = seg[:, :4].reshape(-1, 2)
+        lo_s, hi_s = ends.min(axis=0), ends.max(axis=0)
+        plo, phi = (np.minimum(plo, lo_s), np.maximum(phi, hi_s)) if scene.n else (lo_s, hi_s)
     if scene.periodic is not None:
         b = scene.periodic
         return (b.xmin, b.ymin), (b.xmax, b.ymax)
@@ -67,3 +72,12 @@ def box_outline(scene):
     if np.isfinite(w.ymax):
         strips.append([(xs[0], w.ymax), (xs[1], w.ymax)])
     return strips, False
+
+
+def segment_strips(scene):
+    """float32 (M, 2, 2): each segment wall as a 2-point line strip, world units;
+    None without segments."""
+    seg = getattr(scene, "segments", None)
+    if seg is None:
+        return None
+    return seg[:, :4].reshape(-1, 2, 2).astype(np.float32)

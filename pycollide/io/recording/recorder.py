@@ -13,7 +13,7 @@ from ..output import OutputError
 from .arrow import ArrowComponents
 from .batching import SERIES, ColumnBatcher, FrameLogger, FrameRecord
 from .blueprint import default_blueprint
-from ..box import box_outline
+from ..box import box_outline, segment_strips
 from .colours import (FIXED_COLOR, PERIODIC_COLOR, SERIES_COLORS, WALL_COLOR, SpeedColours,
                       reference_speed, ui_points)
 from .connect import check_listening, connect_url
@@ -111,7 +111,8 @@ class Recorder:
 
     # ------------------------------------------------------------------ setup
     def _log_static(self) -> None:
-        """What never changes: the y flip, the box, radii, fixed discs, styles, legend."""
+        """What never changes: the y flip, the box, the segment walls, radii, fixed discs,
+        styles, legend."""
         rr, rec, scene = self._rr, self._rec, self.scene
         # Rerun's 2-D view draws +y down (ViewCoordinates are ignored in 2-D views): flip it
         rec.log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
@@ -121,6 +122,11 @@ class Recorder:
             colour = PERIODIC_COLOR if periodic else WALL_COLOR
             rec.log("world/box", rr.LineStrips2D(strips, colors=[colour], radii=ui_points(1.5)),
                     static=True)
+        segments = segment_strips(scene)
+        if segments is not None:
+            # static walls, logged once; a wall is a line (discs touch it at r + H)
+            rec.log("world/segments", rr.LineStrips2D(segments, colors=[WALL_COLOR],
+                                                      radii=ui_points(1.5)), static=True)
         if self._n_moving:
             radii = self._arrow.f32(scene.radii[self._moving])
             rec.log("world/particles", [self._arrow.batch("rad", radii)], static=True)
