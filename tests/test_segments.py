@@ -437,6 +437,9 @@ def test_simulate_records_segments_once_as_static_strips(tmp_path):
     strips = np.array(static["/world/segments"]["LineStrips2D:strips"].as_py(), dtype=np.float32)
     seg = scenefile.load_scene(scene_path).segments
     np.testing.assert_array_equal(strips.reshape(-1, 4), seg[:, :4].astype(np.float32))
+    import h5py
+    with h5py.File(h5, "r") as f:
+        np.testing.assert_array_equal(f["parameters/pycollide/segments"][()], seg)
     # the view reaches the floor segment, far below the discs
     from pycollide.io.box import scene_extent
     (x0, y0), (x1, y1) = scene_extent(scenefile.load_scene(scene_path))

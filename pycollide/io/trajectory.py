@@ -17,7 +17,8 @@ Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)
     /observables/{kinetic_energy, potential_energy, total_energy, contacts}/{value, step, time}
     /parameters/pycollide      attributes: dt, integrator, steps, contact, walls, periodic,
                                gravity, units = "scene" (no element has a unit attribute: the
-                               numbers are in the scene's own consistent units)
+                               numbers are in the scene's own consistent units); dataset
+                               segments [M, 5] (x1 y1 x2 y2 K) when the scene has segments
 
 The author is ``author=`` if given, else the environment variable
 ``PYCOLLIDE_AUTHOR``, else the login name (``getpass.getuser()``).
@@ -194,6 +195,9 @@ class TrajectoryWriter(TrajectoryFile):
             value = getattr(scene, name)
             if value is not None:
                 par.attrs[name] = np.array(tuple(value), dtype=np.float64)
+        if scene.segments is not None:
+            # a dataset, not an attribute: 10,000 segments outgrow HDF5's 64 KiB attributes
+            par.create_dataset("segments", data=scene.segments)
 
     @staticmethod
     def _time_series(parent, name, shape, dtype, frames_per_chunk, share=None):
