@@ -318,7 +318,8 @@ cdef inline int64_t segment_cell(const System *s, int64_t i) noexcept nogil:
     cdef double fy = (s.x[2 * i + 1] - s.sg_oy) * s.sg_iside
     if not (fx >= 0.0 and fx < <double>s.sg_ncx and fy >= 0.0 and fy < <double>s.sg_ncy):
         return -1
-    return (<int64_t>floor(fy)) * s.sg_ncx + <int64_t>floor(fx)
+    # (truncation is floor here, both being >= 0: no libm call)
+    return (<int64_t>fy) * s.sg_ncx + <int64_t>fx
 
 
 cdef inline double segment_overlap(const System *s, int64_t i, int64_t k,

@@ -54,7 +54,8 @@ def gsd_box(scene: Scene):
     """``(origin, (Lx, Ly))``: the centre (world units) and sides of the box written.
 
     See the module docstring: the periodic box, the walled box (open sides from
-    the open rule), or the initial discs' bounding box grown by half its larger side.
+    the open rule), or the bounding box of the initial discs and the segment
+    walls' ends, grown by half its larger side.
     """
     if scene.periodic is not None:
         b = scene.periodic
@@ -66,6 +67,10 @@ def gsd_box(scene: Scene):
             hi = (scene.positions + r).max(axis=0).astype(float)
         else:
             lo, hi = np.zeros(2), np.ones(2)
+        if scene.segments is not None:
+            ends = scene.segments[:, :4].reshape(-1, 2)
+            lo = np.minimum(lo, ends.min(axis=0)) if scene.n else ends.min(axis=0)
+            hi = np.maximum(hi, ends.max(axis=0)) if scene.n else ends.max(axis=0)
         m = 0.5 * max(float((hi - lo).max()), 1.0 if scene.n == 0 else 1e-12)
         lo, hi = (np.array(v) for v in clamp_to_walls(lo - m, hi + m, scene.walls))
     origin = 0.5 * (lo + hi)
