@@ -143,7 +143,7 @@ def test_generate_then_simulate(tmp_path):
 
 
 def test_example_scenes_run(tmp_path):
-    for name in ("gas.txt", "pile.txt"):
+    for name in ("gas.txt", "pile.txt", "hopper.txt", "incline.txt"):
         r = run("simulate", os.path.join(ROOT, "examples", name), "--steps", "50", "--quiet",
                 "--out", str(tmp_path / f"{name}.h5"))
         assert r.returncode == 0, r.stderr

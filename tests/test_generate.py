@@ -382,7 +382,7 @@ def test_cli_stdout(capsys):
 @pytest.mark.parametrize("kind", list(generate.KINDS))
 def test_cli_every_kind(tmp_path, kind):
     out = tmp_path / "s.txt"
-    extra = ["--n", "20"] if kind in ("gas", "pile") else []
+    extra = ["--n", "20"] if kind in ("gas", "pile", "hopper") else []
     assert cli([kind, "--out", str(out), "--dt", "1e-4", "--steps", "7"] + extra) == 0
     s = pc.load_scene(out)
     assert (s.dt, s.steps) == (1e-4, 7)
@@ -397,7 +397,7 @@ def test_cli_bad_parameters(capsys):
     assert err.count("\n") == 1
 
 
-@pytest.mark.parametrize("name", ["gas.txt", "pile.txt"])
+@pytest.mark.parametrize("name", ["gas.txt", "pile.txt", "hopper.txt"])
 def test_examples_are_reproducible(name):
     path = os.path.join(REPO, "examples", name)
     text = open(path).read()
