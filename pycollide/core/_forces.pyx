@@ -127,29 +127,29 @@ cdef inline void _wall_force(const System *s, int64_t i, double *fx, double *fy)
             f[0] = f[0] + sign * fn
 
 
-cdef inline void _segment_term(const System *s, int64_t i, int64_t k, double delta, double nx,
-                               double ny, double *fx, double *fy) noexcept nogil:
-    """The force of segment k on disc i in contact (delta > 0, n from
-    segment_overlap): the box walls' law, F = (K_k delta - C (v_i . n)) n --
-    the segment is a body of infinite mass at rest.  (A tangential term goes
-    here, with delta and n.)"""
+cdef inline double _segment_normal(const System *s, int64_t i, int64_t k, double delta,
+                                   double nx, double ny) noexcept nogil:
+    """The total normal force (spring plus damping, along n) of segment k on
+    disc i in contact (delta > 0, n from segment_overlap): the box walls' law,
+    K_k delta - C (v_i . n) -- the segment is a body of infinite mass at rest.
+    A tangential term takes this fn, delta and n (a static body's friction)."""
     cdef double vn = s.v[2 * i] * nx + s.v[2 * i + 1] * ny
-    cdef double fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.seg[5 * k + 4], delta), s.C, vn)
-    fx[0] = fx[0] + fn * nx
-    fy[0] = fy[0] + fn * ny
+    return pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.seg[5 * k + 4], delta), s.C, vn)
 
 
 cdef inline void _segment_force(const System *s, int64_t i, double *fx, double *fy) noexcept nogil:
     # the segments listed in the disc's cell of the segment grid, in file order
     cdef int64_t c = segment_cell(s, i), q, k
-    cdef double delta, nx = 0.0, ny = 0.0
+    cdef double delta, fn, nx = 0.0, ny = 0.0
     if c < 0:
         return
     for q in range(s.sg_start[c], s.sg_start[c + 1]):
         k = s.sg_idx[q]
         delta = segment_overlap(s, i, k, &nx, &ny)
         if delta > 0.0:
-            _segment_term(s, i, k, delta, nx, ny, fx, fy)
+            fn = _segment_normal(s, i, k, delta, nx, ny)
+            fx[0] = fx[0] + fn * nx
+            fy[0] = fy[0] + fn * ny
 
 
 cdef inline void _particle_rest(const System *s, int64_t i, double fx, double fy) noexcept nogil:
