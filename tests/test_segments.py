@@ -371,6 +371,7 @@ def test_check_covers_segments():
     rep = check_scene(soft)
     assert rep.safe, rep.format()
     assert "segment, lightest" in rep.format()
+    assert "implicit-euler refuses segment walls" in rep.format()
 
 
 # --------------------------------------------------------------------------- generators

@@ -274,6 +274,8 @@ def _measure_springs(ctx: _Context) -> None:
     scene, notes = ctx.scene, ctx.notes
     ctx.pair_light, ctx.pair_heavy, ctx.wall_light, ctx.wall_heavy = _springs(scene)
     ctx.segment_light, ctx.segment_heavy = _segment_springs(scene)
+    if scene.segments is not None:
+        notes["segments"] = int(len(scene.segments))
     ctx.springs = [s for s in (ctx.pair_light, ctx.wall_light, ctx.segment_light)
                    if s is not None]
     for key, s in (("pair", ctx.pair_light), ("pair_heaviest", ctx.pair_heavy),
@@ -821,7 +823,9 @@ def _format_springs(rep: CheckReport, n: dict) -> list:
         return out
     parts = []
     for name, b in n["stable_dt"].items():
-        if math.isinf(b):
+        if name == "implicit-euler" and n.get("segments"):
+            parts.append(f"{name} refuses segment walls")
+        elif math.isinf(b):
             parts.append(f"{name} any dt")
         elif b == 0:
             parts.append(f"{name} none (unconditionally unstable)")
