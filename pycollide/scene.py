@@ -379,6 +379,14 @@ def _validate_segments(scene, fail) -> None:
         k = int(np.flatnonzero(bad)[0])
         fail(f"segment {k}: stiffness K must be finite and > 0, got {float(seg[k, 4])!r}",
              "segment", k)
+    ends = seg[:, :4].reshape(-1, 2)
+    with np.errstate(over="ignore"):
+        span = ends.max(axis=0) - ends.min(axis=0)
+        length2 = (seg[:, 2] - seg[:, 0]) ** 2 + (seg[:, 3] - seg[:, 1]) ** 2
+    if not (np.isfinite(span).all() and np.isfinite(length2).all()):
+        k = int(np.flatnonzero(~np.isfinite(length2))[0]) if not np.isfinite(length2).all() else 0
+        fail(f"segment walls span {span.tolist()}: more than float64 can measure (keep "
+             "|coordinates| well below 1e150)", "segment", k)
     if scene.periodic is not None:
         # the segment grid and the closest-point test are not minimum-image aware
         fail("'segment' and 'periodic' exclude each other (segment walls need an open or "

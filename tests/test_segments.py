@@ -39,6 +39,8 @@ BAD = [
      ["'segment' and 'periodic'", "line 4"]),
     ("implicit-euler", H + "integrator implicit-euler\nsegment 0 0 1 0 1\n" + P1, 5,
      ["implicit-euler", "symplectic-euler"]),
+    ("huge-span", H + "segment 0 0 1 0 1\nsegment -1e200 0 1e200 0 1\n" + P1, 5,
+     ["float64"]),
 ]
 
 
