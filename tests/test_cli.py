@@ -311,3 +311,16 @@ def test_output_exists_is_exit_2_everywhere(tmp_path, gas_file):
         assert r.returncode == 2 and "already exists" in r.stderr, (argv, r.stderr)
         assert r.stderr.count("\n") == 1
     assert f.read_text() == "mine"
+
+
+@pytest.mark.parametrize("argv", [["check", "examples/hopper.txt"], ["info"]])
+def test_stdout_reader_gone_is_quiet(argv):
+    # `pycollide check s.txt | head`: the reader closes the pipe before the
+    # report is written; no traceback, exit 1 (an output that could not be written)
+    p = subprocess.Popen([sys.executable, "-m", "pycollide", *argv], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    rc = p.wait(timeout=120)
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert rc == 1

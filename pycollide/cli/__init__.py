@@ -16,7 +16,7 @@ from typing import Optional
 
 from . import check, generate, info, simulate, study, view
 from ..core.threads import ThreadCapWarning
-from .errors import EXIT_INT, EXIT_USAGE, CliError, Terminated, print_error, print_warning
+from .errors import EXIT_INT, EXIT_USAGE, EXIT_WRITE, CliError, Terminated, print_error, print_warning
 
 __all__ = ["main", "build_parser", "COMMANDS", "CliError", "Terminated"]
 
@@ -109,6 +109,20 @@ def _main(argv: Optional[list]) -> int:
             return EXIT_USAGE
         except KeyboardInterrupt:
             return EXIT_INT
+        except BrokenPipeError:
+            # The reader of stdout went away (`pycollide check s.txt | head`):
+            # silence the exit-time flush, as Python's documentation recommends,
+            # and report the unwritten output with its exit code.
+            _stdout_to_devnull()
+            return EXIT_WRITE
+
+
+def _stdout_to_devnull() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 if __name__ == "__main__":
