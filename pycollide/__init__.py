@@ -11,11 +11,11 @@ The heavy parts (the compiled kernels) are imported on first use, so that
 ``import pycollide`` and the command line start quickly.
 """
 from ._version import __version__
-from .scene import INTEGRATORS, Box, Contact, Scene, SceneError, Walls
+from .scene import INTEGRATORS, Box, Contact, Friction, Scene, SceneError, Walls
 from .io.scenefile import load_scene, write_scene
 
 __all__ = [
-    "__version__", "INTEGRATORS", "Box", "Contact", "Scene", "SceneError", "Walls",
+    "__version__", "INTEGRATORS", "Box", "Contact", "Friction", "Scene", "SceneError", "Walls",
     "load_scene", "write_scene", "Simulation", "find_pairs", "build_info", "InstabilityError",
 ]
 

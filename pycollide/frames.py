@@ -56,6 +56,10 @@ class Frame:
     cells       CellInfo (only when asked for, else None)
     images      int64 (N, 2) periodic box lengths crossed (unwrapped x = x + images * L);
                 None outside a periodic box
+    angles      float64 (N,) disc angles [rad] (scenes with ``friction``, else None)
+    angular_velocities  float64 (N,) [rad/s, counter-clockwise] (``friction``, else None)
+    With friction, kinetic includes sum I w^2 / 2 and potential the tangential
+    springs' sum KT |xi|^2 / 2 (docs/format.md section 7).
     """
 
     step: int
@@ -71,3 +75,5 @@ class Frame:
     pairs: Optional[np.ndarray] = None
     cells: Optional[CellInfo] = None
     images: Optional[np.ndarray] = None
+    angles: Optional[np.ndarray] = None
+    angular_velocities: Optional[np.ndarray] = None

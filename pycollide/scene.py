@@ -55,6 +55,30 @@ class Walls(NamedTuple):
     stiffness: float
 
 
+class Friction(NamedTuple):
+    """Tangential contact (docs/format.md section 7): Coulomb coefficient MU >= 0,
+    tangential stiffness KT >= 0 and damping CT >= 0 for every contact.  KT and
+    CT None take the defaults: KT = 2K/7 (a wall: 2/7 of the wall's K), CT = C/2
+    (:meth:`resolved`)."""
+
+    mu: float
+    tangential_stiffness: Optional[float] = None
+    tangential_damping: Optional[float] = None
+
+    def resolved(self, contact: "Contact", wall_stiffness: Optional[float] = None):
+        """(MU, KT, CT, the walls' KT) as floats, the defaults filled in from
+        ``contact`` (K, C) and the walls' K (None: no walls)."""
+        kt = self.tangential_stiffness
+        ct = self.tangential_damping
+        wkt = kt
+        if kt is None:
+            kt = 2.0 * contact.stiffness / 7.0
+            wkt = 2.0 * wall_stiffness / 7.0 if wall_stiffness is not None else 0.0
+        if ct is None:
+            ct = 0.5 * contact.damping
+        return float(self.mu), float(kt), float(ct), float(wkt)
+
+
 class Box(NamedTuple):
     """Periodic box [xmin, xmax) x [ymin, ymax)."""
 
@@ -142,6 +166,8 @@ class Scene:
       masses     float64 (N,)     > 0
       radii      float64 (N,)     > 0
       fixed      bool    (N,)     immovable obstacles (never integrated, feel no force)
+      angular_velocities float64 (N,) or None   initial spin [rad/s], counter-clockwise
+                                  (None: zeros; it changes only with ``friction``)
 
     Example:
         >>> import pycollide as pc
@@ -165,6 +191,8 @@ class Scene:
     walls: Optional[Walls] = None
     periodic: Optional[Box] = None
     source: Optional[str] = field(default=None, compare=False)
+    friction: Optional[Friction] = None
+    angular_velocities: Optional[np.ndarray] = None
 
     def __post_init__(self):
         self.positions = _as_array("positions", self.positions, (2,), np.float64)
@@ -184,6 +212,14 @@ class Scene:
             self.walls = _record("walls", self.walls, Walls, "xmin, ymin, xmax, ymax, stiffness")
         if self.periodic is not None:
             self.periodic = _record("periodic", self.periodic, Box, "xmin, ymin, xmax, ymax")
+        if self.friction is not None:
+            self.friction = _friction_record(self.friction)
+        if self.angular_velocities is not None:
+            self.angular_velocities = _as_array("angular_velocities", self.angular_velocities, (),
+                                                np.float64)
+            if self.angular_velocities.shape[0] != n:
+                raise SceneError(f"angular_velocities has {self.angular_velocities.shape[0]} "
+                                 f"rows, positions has {n}")
         if self.gravity is not None:
             g = self.gravity
             if isinstance(g, (str, bytes)) or not hasattr(g, "__len__") or len(g) != 2:
@@ -222,6 +258,20 @@ class Scene:
         return Scene(**kw)
 
 
+def _friction_record(value) -> Friction:
+    """``value`` as a :class:`Friction` of floats (KT, CT may be None); else a SceneError."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise SceneError(f"friction must be Friction(mu, tangential_stiffness, "
+                         f"tangential_damping), got {value!r}")
+    try:
+        rec = value if isinstance(value, Friction) else Friction(*value)
+    except TypeError:
+        raise SceneError(f"friction must be Friction(mu, tangential_stiffness, "
+                         f"tangential_damping), got {value!r}") from None
+    return Friction(*(None if (v is None and f != "mu") else _real(f"friction {f}", v)
+                      for f, v in zip(Friction._fields, rec)))
+
+
 def _check_structure(scene: Scene) -> None:
     """The field types and shapes ``Scene.__post_init__`` establishes, checked
     again for a scene changed since (attribute assignment): O(1) per field."""
@@ -240,6 +290,16 @@ def _check_structure(scene: Scene) -> None:
         v = getattr(scene, name)
         if v is not None and not (isinstance(v, cls) and all(type(f) is float for f in v)):
             raise SceneError(f"{name} must be None or a {cls.__name__} of floats, got {v!r}")
+    fr = getattr(scene, "friction", None)
+    if fr is not None and not (isinstance(fr, Friction) and type(fr.mu) is float
+                               and all(f is None or type(f) is float for f in fr[1:])):
+        raise SceneError(f"friction must be None or a Friction of floats, got {fr!r}")
+    w = getattr(scene, "angular_velocities", None)
+    if w is not None and not (isinstance(w, np.ndarray) and w.dtype == np.float64
+                              and w.shape == (n,)):
+        what = (f"{w.dtype} {w.shape}" if isinstance(w, np.ndarray) else type(w).__name__)
+        raise SceneError(f"angular_velocities must be None or a float64 array of shape ({n},), "
+                         f"got {what}")
     g = scene.gravity
     if g is not None and not (isinstance(g, tuple) and len(g) == 2
                               and all(type(f) is float for f in g)):
@@ -262,7 +322,7 @@ def validate(scene: Scene, where=None) -> None:
     ``where(topic, index=None)`` maps a failing item to ``(path, line)`` so the
     file reader can point at the offending line; topics are ``"dt"``,
     ``"steps"``, ``"integrator"``, ``"gravity"``, ``"contact"``, ``"walls"``,
-    ``"periodic"`` and ``"particle"`` (with the particle index).
+    ``"periodic"``, ``"friction"`` and ``"particle"`` (with the particle index).
     """
 
     def fail(msg, topic, index=None):
@@ -287,6 +347,18 @@ def validate(scene: Scene, where=None) -> None:
             fail(f"contact damping C must be finite and >= 0, got {c!r}", "contact")
         if not (np.isfinite(h) and h >= 0):
             fail(f"contact thickness H must be finite and >= 0, got {h!r}", "contact")
+    fr = getattr(scene, "friction", None)
+    if fr is not None:
+        for what, v in (("MU", fr.mu), ("KT", fr.tangential_stiffness),
+                        ("CT", fr.tangential_damping)):
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                fail(f"friction {what} must be finite and >= 0, got {v!r}", "friction")
+        if scene.contact is None:
+            fail("'friction' needs 'contact' (the normal force it is bounded by)", "friction")
+        if scene.integrator == "implicit-euler":
+            fail("'friction' is not available with implicit-euler (its linear system has no "
+                 "tangential terms); use velocity-verlet, symplectic-euler or explicit-euler",
+                 "friction")
     if scene.walls is not None and scene.periodic is not None:
         fail("'walls' and 'periodic' exclude each other", "periodic")
     if scene.walls is not None:
@@ -309,8 +381,10 @@ def validate(scene: Scene, where=None) -> None:
     n = scene.n
     if n == 0:
         return
+    spins = getattr(scene, "angular_velocities", None)
     for name, arr in (("position", scene.positions), ("velocity", scene.velocities),
-                      ("mass", scene.masses), ("radius", scene.radii)):
+                      ("mass", scene.masses), ("radius", scene.radii),
+                      ("angular velocity", spins if spins is not None else scene.radii[:0])):
         bad = ~np.isfinite(arr)
         if bad.any():
             i = int(np.flatnonzero(bad.reshape(n, -1).any(axis=1))[0])

@@ -27,11 +27,18 @@ class InstabilityError(FloatingPointError):
 
 
 class Energy(NamedTuple):
+    """Energies [J] of one state.  With ``friction``, ``kinetic`` includes the
+    rotational part sum I w^2 / 2 (also given as ``rotational``) and
+    ``potential`` the tangential springs' sum KT |xi|^2 / 2 (``tangential``);
+    without it those two are 0.0 and the others are what they always were."""
+
     kinetic: float
     potential: float
     total: float
     contacts: int
     max_overlap: float
+    rotational: float = 0.0
+    tangential: float = 0.0
 
 
 def build_info() -> dict:
@@ -101,7 +108,10 @@ class Simulation:
             scene.positions, scene.velocities, scene.masses, scene.radii, scene.fixed,
             contact=scene.contact, walls=scene.walls, periodic=scene.periodic,
             gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin,
-            reorder_every=reorder_every, law=laws.law_of(scene.contact).code if scene.contact else 0)
+            reorder_every=reorder_every, law=laws.law_of(scene.contact).code if scene.contact else 0,
+            friction=(scene.friction.resolved(scene.contact, scene.walls.stiffness if scene.walls
+                                              else None) if scene.friction is not None else None),
+            angular_velocities=scene.angular_velocities)
         self._engine.set_cg(cg_tol, cg_maxiter)
         self.timestep = 0
 
@@ -131,6 +141,27 @@ class Simulation:
         v = self._engine.velocities()
         v.flags.writeable = False
         return v
+
+    @property
+    def angles(self) -> np.ndarray:
+        """float64 (N,) [rad], read-only, in the scene's particle order: the disc
+        angles, 0 at the start (they change only with ``friction``)."""
+        a = self._engine.angles()
+        if a is None:
+            a = np.zeros(self.n)
+        a.flags.writeable = False
+        return a
+
+    @property
+    def angular_velocities(self) -> np.ndarray:
+        """float64 (N,) [rad/s, counter-clockwise], read-only, in the scene's
+        particle order (without ``friction``: the scene's initial values)."""
+        w = self._engine.angular_velocities()
+        if w is None:
+            w = (np.array(self.scene.angular_velocities) if self.scene.angular_velocities
+                 is not None else np.zeros(self.n))
+        w.flags.writeable = False
+        return w
 
     @property
     def threads(self) -> int:
@@ -185,7 +216,10 @@ class Simulation:
     def energy(self) -> Energy:
         """Energies of the current state (docs/format.md section 2), summed in a fixed order."""
         ek, ep, nc, mo = self._engine.energy()
-        return Energy(ek, ep, ek + ep, nc, mo)
+        if self.scene.friction is None:
+            return Energy(ek, ep, ek + ep, nc, mo)
+        er, et = self._engine.friction_energy()
+        return Energy(ek, ep, ek + ep, nc, mo, er, et)
 
     def contacts(self) -> np.ndarray:
         """int64 (P, 2): the pairs i < j in contact now: find_pairs on the current
@@ -226,7 +260,8 @@ class Simulation:
                      contacts=e.contacts, max_overlap=e.max_overlap, wall_per_step=wall_per_step,
                      pairs=self.contacts() if pairs else None,
                      cells=self.frame_cells() if cells else None,
-                     images=self._engine.images() if self.scene.periodic is not None else None)
+                     images=self._engine.images() if self.scene.periodic is not None else None,
+                     angles=self._engine.angles(), angular_velocities=self._engine.angular_velocities())
 
     def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
             cells: bool = False, progress: Optional[Callable[[int, float], None]] = None,

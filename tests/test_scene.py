@@ -122,8 +122,25 @@ BAD_SCENES = [
     ("statement-in-data", H + "particles 2\n0 0 0 0 1 0.5\ngravity 0 -1\n", 6,
      ["data line 2 of 2", "statement 'gravity'", "last statement"]),
     ("data-5-columns", H + "particles 2\n0 0 0 0 1 0.5\n3 0 0 0 1\n", 6,
-     ["data line 2 of 2", "6 or 7 columns", "got 5"]),
-    ("data-8-columns", H + "particles 1\n0 0 0 0 1 0.5 0 9\n", 5, ["6 or 7 columns", "got 8"]),
+     ["data line 2 of 2", "6, 7 or 8 columns", "got 5"]),
+    ("data-9-columns", H + "particles 1\n0 0 0 0 1 0.5 0 9 1\n", 5, ["6, 7 or 8 columns", "got 9"]),
+    # friction (docs/format.md section 7)
+    ("friction-arity-0", H + "contact 1e3\nfriction\n" + P1, 5, ["'friction' takes 1 to 3",
+                                                                 "MU [KT [CT]]"]),
+    ("friction-arity-4", H + "contact 1e3\nfriction 1 2 3 4\n" + P1, 5, ["'friction'", "got 4"]),
+    ("friction-not-number", H + "contact 1e3\nfriction lots\n" + P1, 5, ["'friction'", "MU",
+                                                                         "'lots'"]),
+    ("friction-mu-negative", H + "contact 1e3\nfriction -0.1\n" + P1, 5, ["friction MU", ">= 0"]),
+    ("friction-kt-negative", H + "contact 1e3\nfriction 0.5 -1\n" + P1, 5, ["friction KT", ">= 0"]),
+    ("friction-ct-inf", H + "contact 1e3\nfriction 0.5 1 inf\n" + P1, 5, ["friction CT", "finite"]),
+    ("friction-without-contact", H + "friction 0.5\n" + P1, 4, ["'friction' needs 'contact'"]),
+    ("friction-implicit", H + "integrator implicit-euler\ncontact 1e3\nfriction 0.5\n" + P1, 6,
+     ["implicit-euler", "velocity-verlet"]),
+    ("friction-duplicate", H + "contact 1e3\nfriction 0.5\nfriction 0.5\n" + P1, 6,
+     ["duplicate", "'friction'"]),
+    ("omega-not-number", H + "particles 1\n0 0 0 0 1 0.5 0 fast\n", 5, ["'omega'", "'fast'"]),
+    ("omega-not-finite", H + "particles 2\n0 0 0 0 1 0.5\n3 0 0 0 1 0.5 0 nan\n", 6,
+     ["particle 1", "angular velocity", "finite"]),
     # boxes
     ("walls-zero-width", H + "walls 0 0 0 10 1e3\n" + P1, 4, ["walls box", "XMIN < XMAX"]),
     ("walls-inverted", H + "walls 0 10 10 0 1e3\n" + P1, 4, ["walls box", "YMIN < YMAX"]),
@@ -296,11 +313,15 @@ def assert_same_scene(a, b):
         assert x.dtype == y.dtype and x.shape == y.shape, name
         assert x.tobytes() == y.tobytes(), name   # bitwise: -0.0, subnormals, ...
     assert repr(a.dt) == repr(b.dt) and a.steps == b.steps and a.integrator == b.integrator
-    for name in ("gravity", "contact", "walls", "periodic"):
+    for name in ("gravity", "contact", "walls", "periodic", "friction"):
         x, y = getattr(a, name), getattr(b, name)
         assert (x is None) == (y is None), name
         if x is not None:
-            assert [repr(float(v)) for v in x] == [repr(float(v)) for v in y], name
+            assert [repr(v) for v in x] == [repr(v) for v in y], name
+    x, y = a.angular_velocities, b.angular_velocities
+    assert (x is None) == (y is None)
+    if x is not None:
+        assert x.tobytes() == y.tobytes()
 
 
 UNUSUAL = {
@@ -309,6 +330,7 @@ UNUSUAL = {
     "unicode-digits": "\u0661 0 0 0 1 0.5\n",
     "comments-and-blanks": "\n0 0 0 0 1 0.5 # one\n# two\n\n  1 0 0 0 1 0.5#three\n\n",
     "fixed-as-float": "0 0 0 0 1 0.5 1.0\n1 0 0 0 1 0.5 0e0\n",
+    "omega-column-on-some-lines": "0 0 0 0 1 0.5 0 -2.5\n1 0 0 0 1 0.5\n2 0 0 0 1 0.5 1\n",
 }
 
 

@@ -49,6 +49,7 @@ cdef extern from "_screen.h" nogil:
 from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
                        CLAIM_PAD, MAXCLAIM)
+from ._friction cimport pair_friction, static_friction, pyc_tangential_energy
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -141,6 +142,148 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
     if s.has_contact:
         _contact_gather(s, nl, i, &fx, &fy)
     _particle_rest(s, i, fx, fy)
+
+
+# -- friction (docs/format.md section 7; _friction.pxd) -------------------
+# A scene with `friction` takes these row-by-row gathers instead of the
+# flat ones: each disc sums, per neighbour in ascending user id, the normal
+# term (the very operations of _pair_term) plus the tangential one, and its
+# torque; then its walls, then gravity.  The tangential term is computed
+# from both sides, each row advancing its own copy of the contact's
+# history; the copies and the forces are bitwise opposites (the law is odd
+# in n, v_c and xi), so momentum is exchanged exactly and no pass over
+# pairs is needed.
+
+cdef inline void _contact_gather_friction(const System *s, const NList *nl, int64_t i,
+                                          double *fx, double *fy, double *tq) noexcept nogil:
+    cdef int64_t k, j, kend = nl.start[i + 1]
+    # the history slot of entry k is 2 * (hoff + k): the row of user ids[i]
+    cdef int64_t hoff = s.hstart[s.ids[i]] - nl.start[i]
+    cdef const double *x = s.x
+    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = s.r[i], H = s.H
+    cdef double vxi = s.v[2 * i], vyi = s.v[2 * i + 1]
+    cdef double K = s.K, C = s.C
+    cdef double dx, dy, d2, d, reach, delta, inv, nx, ny, fn, vn, tx, ty
+    cdef double ax = 0.0, ay = 0.0, at = 0.0
+    cdef double ft[2]
+    cdef double *slot
+    for k in range(nl.start[i], kend):
+        j = nl.idx[k]
+        dx = xi - x[2 * j]
+        dy = yi - x[2 * j + 1]
+        if s.periodic:
+            dx = min_image(dx, s.Lx)
+            dy = min_image(dy, s.Ly)
+        d2 = dx * dx + dy * dy
+        reach = ri + s.r[j] + H
+        slot = &s.hxi[2 * (hoff + k)]
+        # _pair_term's operations, in its order (the same normal bits)
+        d = sqrt(d2)
+        delta = pyc_positive_part(reach - d)
+        if not (delta > 0.0):
+            # out of contact: the history ends (an exact zero is added, as
+            # in _pair_term)
+            if s.hupdate:
+                slot[0] = 0.0
+                slot[1] = 0.0
+            continue
+        if d > 0.0:
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+        else:
+            nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
+            ny = 0.0
+        fn = pyc_law_spring(s.law, K, delta)
+        if C != 0.0:
+            vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
+            fn = pyc_law_dashpot(s.law, fn, C, vn) * <double>(delta > 0.0)
+        tx = fn * nx
+        ty = fn * ny
+        at = at + pair_friction(s, i, j, nx, ny, delta, fn, slot, ft)
+        if ft[0] != 0.0 or ft[1] != 0.0:
+            # (MU = 0: nothing added, the frictionless bits)
+            tx = tx + ft[0]
+            ty = ty + ft[1]
+        ax = ax + tx
+        ay = ay + ty
+    fx[0] = ax
+    fy[0] = ay
+    tq[0] = at
+
+
+cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, double *fy,
+                                      double *tq) noexcept nogil:
+    # _wall_force's normal terms, then each wall's tangential one
+    # (static_friction) with its history slot and the walls' KT
+    cdef double d[4]
+    cdef double ft[2]
+    cdef double *f
+    cdef double *slots = &s.wxi[8 * <int64_t>s.ids[i]]
+    cdef double sign, vn, fn
+    cdef int k
+    wall_overlaps(s, i, d)
+    for k in range(4):
+        if d[k] > 0.0:
+            sign = 1.0 if k % 2 == 0 else -1.0
+            vn = sign * s.v[2 * i + k // 2]
+            fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
+            f = fx if k < 2 else fy
+            f[0] = f[0] + sign * fn
+            if k < 2:
+                tq[0] = tq[0] + static_friction(s, i, sign, 0.0, d[k], fn, s.wKT,
+                                                &slots[2 * k], ft)
+            else:
+                tq[0] = tq[0] + static_friction(s, i, 0.0, sign, d[k], fn, s.wKT,
+                                                &slots[2 * k], ft)
+            if ft[0] != 0.0 or ft[1] != 0.0:
+                fx[0] = fx[0] + ft[0]
+                fy[0] = fy[0] + ft[1]
+        elif s.hupdate:
+            slots[2 * k] = 0.0
+            slots[2 * k + 1] = 0.0
+
+
+cdef inline void _particle_force_friction(System *s, const NList *nl, int64_t i) noexcept nogil:
+    # a fixed disc's row only advances its copies of the histories (its
+    # partners' rows are their own): it feels no force and no wall
+    cdef double fx = 0.0, fy = 0.0, t = 0.0
+    if s.has_contact:
+        _contact_gather_friction(s, nl, i, &fx, &fy, &t)
+    if s.fixed[i]:
+        return
+    if s.has_walls:
+        _wall_force_friction(s, i, &fx, &fy, &t)
+    if s.has_gravity:
+        fx = fx + s.m[i] * s.gx
+        fy = fy + s.m[i] * s.gy
+    s.f[2 * i] = fx
+    s.f[2 * i + 1] = fy
+    s.tq[i] = t
+
+
+cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
+                               int check) noexcept nogil:
+    cdef int64_t i
+    cdef int bad = 0
+    for i in range(lo, hi):
+        _particle_force_friction(s, nl, i)
+        if check and not s.fixed[i]:
+            bad |= not _kick_is_finite(s, i, half)
+    return bad
+
+
+cdef int _friction_pass(System *s, NList *nl, double half, int check, int nthreads) noexcept nogil:
+    """f and the torque of every movable disc, and the histories of every
+    disc's rows (fixed ones too: their copies are read by the energy), in
+    blocks of GATHER_ROWS over memory order, guided (each disc's values
+    are its own: who computes them changes no bit)."""
+    cdef int64_t b, nb = (s.n + GATHER_ROWS - 1) // GATHER_ROWS
+    cdef int bad = 0
+    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
+        bad |= _friction_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n), half,
+                              check)
+    return bad
 
 
 cdef enum:
@@ -321,6 +464,8 @@ cdef int _force_pass(System *s, NList *nl, double half, int check, int nthreads)
     cdef int bad = 0
     cdef int flat = s.has_contact and s.nmovable == s.n and not s.general
     cdef long long q[MAXCLAIM * CLAIM_PAD]
+    if s.has_friction:
+        return _friction_pass(s, nl, half, check, nthreads)
     if flat:
         # thread t gathers its own span (thread_span_start): the discs whose
         # x and v the velocity-Verlet pass just wrote on this core, and whose
@@ -455,6 +600,53 @@ cdef void compute_energy(System *s, NList *nl, int64_t nchunks, double *ekin, do
     for c in prange(nchunks, nogil=True, num_threads=nthreads, schedule='static'):
         _energy_chunk(s, nl, min(c * chunk, s.n), min((c + 1) * chunk, s.n),
                       &ekin[c], &epot[c], &ncont[c], &maxov[c])
+
+
+cdef inline void _friction_energy(const System *s, const NList *nl, int64_t i, double *erot,
+                                  double *etan) noexcept nogil:
+    # disc i's I w^2 / 2 (I = m r^2 / 2) and its share of the tangential
+    # springs: half of each pair's (both rows hold a copy of the same
+    # length), all of its walls'
+    cdef int64_t k, j, hoff
+    cdef double nx = 0.0, ny = 0.0, e = 0.0
+    cdef double d[4]
+    cdef int w
+    if s.has_contact:
+        hoff = s.hstart[s.ids[i]] - nl.start[i]
+        for k in range(nl.start[i], nl.start[i + 1]):
+            j = nl.idx[k]
+            if pair_overlap(s, i, j, &nx, &ny) > 0.0:
+                e = e + 0.5 * pyc_tangential_energy(s.KT, &s.hxi[2 * (hoff + k)])
+    if s.has_walls and not s.fixed[i]:
+        wall_overlaps(s, i, d)
+        for w in range(4):
+            if d[w] > 0.0:
+                e = e + pyc_tangential_energy(s.wKT, &s.wxi[8 * <int64_t>s.ids[i] + 2 * w])
+    erot[0] = 0.5 * (0.5 * s.m[i] * s.r[i] * s.r[i]) * (s.w[i] * s.w[i])
+    etan[0] = e
+
+
+cdef inline void _friction_energy_chunk(const System *s, const NList *nl, int64_t lo, int64_t hi,
+                                        double *erot, double *etan) noexcept nogil:
+    cdef int64_t u
+    cdef double er = 0.0, et = 0.0, a, b
+    for u in range(lo, hi):
+        _friction_energy(s, nl, s.inv[u], &a, &b)
+        er = er + a
+        et = et + b
+    erot[0] = er
+    etan[0] = et
+
+
+cdef void compute_friction_energy(System *s, NList *nl, int64_t nchunks, double *erot,
+                                  double *etan, int nthreads) noexcept nogil:
+    """The rotational kinetic energy and the tangential springs' energy of
+    the users in each of nchunks fixed chunks (as compute_energy), each
+    summed in user order; the caller adds the chunks in order."""
+    cdef int64_t c, chunk = (s.n + nchunks - 1) // nchunks
+    for c in prange(nchunks, nogil=True, num_threads=nthreads, schedule='static'):
+        _friction_energy_chunk(s, nl, min(c * chunk, s.n), min((c + 1) * chunk, s.n),
+                               &erot[c], &etan[c])
 
 
 cdef inline int64_t _contact_row(const System *s, const NList *nl, int64_t i,

@@ -33,7 +33,8 @@ from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
                      grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
-                       contact_fill)
+                       contact_fill, compute_friction_energy)
+from ._friction cimport History, history_init, history_free, history_merge
 from ._reorder cimport cell_order, apply_order
 from ._skin cimport (SkinClimb, AUTO_WINDOW, AUTO_RUNGS, AUTO_FORGET, COST_ENTRY,
                      COST_VISIT, COST_BUILD, climb_init, climb_rung_skin, climb_add_build, climb_due,
@@ -328,6 +329,20 @@ cdef inline int _kick(System *s, int64_t i, double half) noexcept nogil:
     return 0 if (isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])) else BAD_NONFINITE
 
 
+cdef inline int _spin(System *s, int64_t i, double kick, double drift, int drift_first) noexcept nogil:
+    """The rotation of disc i with friction: w += kick * torque / I and
+    th += drift * w, in the integrator's order (drift_first: the angle with
+    the old w, as explicit Euler moves x).  BAD_NONFINITE when w is not
+    finite."""
+    if drift_first:
+        s.th[i] = s.th[i] + drift * s.w[i]
+    if kick != 0.0:
+        s.w[i] = s.w[i] + kick * (s.tq[i] * s.invI[i])
+    if not drift_first:
+        s.th[i] = s.th[i] + drift * s.w[i]
+    return 0 if isfinite(s.w[i]) else BAD_NONFINITE
+
+
 class NonFiniteState(FloatingPointError):
     """The state went bad during a step.  .steps_done counts the steps applied,
     the bad one included; the engine state is left as it is for diagnosis."""
@@ -386,6 +401,10 @@ cdef class Engine:
     cdef int64_t steps_run
     cdef readonly double t_list, t_force, t_integrate, t_reorder
     cdef readonly int64_t force_evals
+    cdef History hist       # the pair contact history (friction only: _friction.pxd)
+    cdef int hist_ready
+    cdef object _spin_arrays   # friction: w, th, tq, 1/I, the wall slots, the f and tq saver
+    cdef double *fsave      # (3n) f and the torque across a reorder (friction only)
 
     def __cinit__(self):
         grid_init(&self.g)
@@ -399,12 +418,17 @@ cdef class Engine:
         grid_free(&self.g)
         hash_free(&self.hsort)
         nlist_free(&self.nl)
+        if self.hist_ready:
+            history_free(&self.hist)
         if self.iw_ready:
             implicit_free(&self.iw)
 
     def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
                  periodic=None, gravity=None, int nthreads=1, skin=None, int reorder_every=8,
-                 int law=0):
+                 int law=0, friction=None, angular_velocities=None):
+        """friction: None, or (MU, KT, CT, the walls' KT) resolved
+        (docs/format.md section 7: the defaults are the caller's), with
+        angular_velocities float64 (n,) [rad/s] or None (zeros)."""
         cdef int64_t n = len(positions)
         check_particle_count(n)
         self.x = np.array(positions, dtype=np.float64, order="C").reshape(n, 2)
@@ -489,7 +513,20 @@ cdef class Engine:
             s.Ly = s.bymax - s.bymin
         s.has_gravity = gravity is not None
         s.gx, s.gy = (float(gravity[0]), float(gravity[1])) if gravity is not None else (0.0, 0.0)
-        self.vel_dependent = s.C != 0.0
+        s.has_friction = friction is not None
+        s.w = s.th = s.tq = s.invI = s.wxi = s.hxi = NULL
+        s.hstart = NULL
+        s.hstep = 0.0
+        s.hupdate = 0
+        s.mu = s.KT = s.CT = s.wKT = 0.0
+        self.fsave = NULL
+        if friction is not None:
+            self._init_friction(friction, angular_velocities, fixed)
+        # (friction: the tangential damping, and the history's advance by
+        # h v_t, make the forces depend on v; without tangential damping the
+        # forces of the mid-step evaluation serve the next opening kick, as
+        # in LAMMPS)
+        self.vel_dependent = s.C != 0.0 or (s.has_friction and s.CT != 0.0)
         self.has_forces = s.has_contact or s.has_walls or s.has_gravity
         self.forces_fresh = 0
         self.nthreads = max(1, nthreads)
@@ -521,6 +558,37 @@ cdef class Engine:
         self.nl.skin = self.skin
         self.cg_tol = 1e-10
         self.cg_maxiter = 1000
+
+    def _init_friction(self, friction, angular_velocities, fixed):
+        cdef System *s = &self.s
+        cdef int64_t n = s.n
+        s.mu, s.KT, s.CT, s.wKT = (float(v) for v in friction)
+        if not s.has_contact:
+            raise ValueError("friction needs contact")
+        w = (np.zeros(n) if angular_velocities is None
+             else np.array(angular_velocities, dtype=np.float64).reshape(n))
+        w[fixed] = 0.0          # fixed discs neither move nor spin
+        invI = np.where(fixed, 0.0, 2.0 / (self.m * self.r * self.r))
+        one = max(n, 1)
+        arrays = [np.zeros(one) for _ in range(3)] + [np.zeros(one), np.zeros(8 * one),
+                                                      np.zeros(3 * one)]
+        arrays[0][:n] = w
+        arrays[3][:n] = invI
+        cdef double[::1] wv = arrays[0], tv = arrays[1], qv = arrays[2], iv = arrays[3]
+        cdef double[::1] xv = arrays[4], fv = arrays[5]
+        s.w = &wv[0]
+        s.th = &tv[0]
+        s.tq = &qv[0]
+        s.invI = &iv[0]
+        s.wxi = &xv[0]
+        self.fsave = &fv[0]
+        self._spin_arrays = arrays
+        if history_init(&self.hist, n) != PYC_OK:
+            history_free(&self.hist)
+            raise MemoryError("contact history")
+        self.hist_ready = 1
+        s.hstart = self.hist.start
+        s.hxi = self.hist.xi
 
     def _set_nt_eff(self):
         # Fork/join costs microseconds and oversubscribed cores turn OpenMP
@@ -608,6 +676,11 @@ cdef class Engine:
                     self.t_list += omp_get_wtime() - t0
                     return err
             err = nlist_build(&self.nl, &self.g, &self.s, self.nt_eff, hashed)
+            if err == PYC_OK and self.s.has_friction:
+                # the contact history follows the new rows (_friction.pxd)
+                err = history_merge(&self.hist, &self.nl, &self.s, self.nt_eff)
+                if err != PYC_OK:
+                    self.nl.valid = 0
             if err == PYC_OK:
                 climb_add_build(&self.climb, self.nl.start[self.s.n], self.nl.work)
             # x == xref now; a later drift pass says again
@@ -623,13 +696,31 @@ cdef class Engine:
         grid_renumbered), so the list build that follows need not hash again."""
         cdef int32_t *p = NULL
         cdef int err
+        cdef int64_t k, n = self.s.n
+        cdef int nt = self.nt_eff
+        cdef double *fs = self.fsave
+        cdef System *s = &self.s
         if self.s.n < 2:
             return PYC_OK
         err = cell_order(&self.s, &self.g, &self.hsort, self.nl.skin, self.nt_eff, &p)
         if err != PYC_OK or p == NULL:
             return err
+        if s.has_friction:
+            # with friction the forces are not recomputed after a reorder (a
+            # second evaluation would advance or re-read the histories, and
+            # reordering must change no bit): f and the torque move with the discs
+            for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+                fs[3 * k] = s.f[2 * p[k]]
+                fs[3 * k + 1] = s.f[2 * p[k] + 1]
+                fs[3 * k + 2] = s.tq[p[k]]
         apply_order(&self.s, p, self.scratch_i, not self.uniform_mass, self.nt_eff)
-        self.forces_fresh = 0
+        if s.has_friction:
+            for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
+                s.f[2 * k] = fs[3 * k]
+                s.f[2 * k + 1] = fs[3 * k + 1]
+                s.tq[k] = fs[3 * k + 2]
+        else:
+            self.forces_fresh = 0
         self.nl.valid = 0
         if p == self.g.lev[0].order:
             # the contact hash sorted them: renumber it rather than hash again
@@ -640,11 +731,15 @@ cdef class Engine:
 
     # -- stepping ----------------------------------------------------------
 
-    cdef int _forces(self, double half=0.0) noexcept nogil:
+    cdef int _forces(self, double half=0.0, double hstep=0.0) noexcept nogil:
         """f = F(x, v).  half != 0: also find out whether every half kick with
-        it will be finite (kick_ok), which the fused velocity-Verlet pass needs."""
+        it will be finite (kick_ok), which the fused velocity-Verlet pass needs.
+        With friction, hstep > 0 makes this the step's one evaluation that
+        advances the contact histories by hstep (else they are only read)."""
         cdef double t0
         cdef int err
+        self.s.hstep = hstep
+        self.s.hupdate = hstep > 0.0
         self.kick_ok = 1
         if not self.has_forces:
             return PYC_OK
@@ -719,6 +814,16 @@ cdef class Engine:
                 bad |= _kick_kick_drift(s, s.movable[ii], half, h, dr)
         return bad
 
+    cdef int _spin_pass(self, double kick, double drift, int drift_first) noexcept nogil:
+        """_spin over every movable disc (friction only); the OR of the bad bits."""
+        cdef System *s = &self.s
+        cdef int64_t ii
+        cdef int bad = 0
+        for ii in prange(s.nmovable, nogil=True, num_threads=self.nt_eff, schedule='guided',
+                         chunksize=4096):
+            bad |= _spin(s, s.movable[ii], kick, drift, drift_first)
+        return bad
+
     cdef int _run(self, int64_t nsteps, double h, int integrator, int64_t *done) noexcept nogil:
         cdef int64_t it, ii, nm = self.s.nmovable
         cdef int err = PYC_OK, bad
@@ -727,9 +832,18 @@ cdef class Engine:
         cdef int nt = self.nt_eff
         cdef Drift dr
         cdef int fuse
+        cdef int spin = s.has_friction
         for it in range(nsteps):
             bad = 0
-            if not self.forces_fresh:
+            if spin and integrator != VELOCITY_VERLET:
+                # the Euler methods' one evaluation per step, at its start,
+                # advances the contact histories
+                err = self._forces(0.0, h)
+                if err != PYC_OK:
+                    return err
+            elif not self.forces_fresh:
+                # (velocity Verlet with friction: only read the histories; the
+                # mid-step evaluation below advances them)
                 err = self._forces()
                 if err != PYC_OK:
                     return err
@@ -740,6 +854,8 @@ cdef class Engine:
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                     bad |= _explicit_euler(s, s.movable[ii], h, &dr)
                 bad = self._drift_done(bad, &dr)
+                if spin:
+                    bad |= self._spin_pass(h, h, 1)
                 self.forces_fresh = 0
             elif integrator == IMPLICIT_EULER:
                 self.iw.tol = self.cg_tol
@@ -755,18 +871,22 @@ cdef class Engine:
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                     bad |= _symplectic_euler(s, s.movable[ii], h, &dr)
                 bad = self._drift_done(bad, &dr)
+                if spin:
+                    bad |= self._spin_pass(h, h, 0)
                 self.forces_fresh = 0
             else:
                 # velocity Verlet.  Unless the step opened with a fused pass
                 # (below), kick and drift here.
                 if not self.vv_open:
                     bad = self._drift_done(self._vv_pass(1, half, h, &dr), &dr)
+                    if spin:
+                        bad |= self._spin_pass(half, h, 0)
                 self.vv_open = 0
                 self.t_integrate += omp_get_wtime() - t0
                 if bad:
                     self.bad = bad
                     return PYC_TUNNEL
-                err = self._forces(half)
+                err = self._forces(half, h)
                 if err != PYC_OK:
                     return err
                 t0 = omp_get_wtime()
@@ -775,7 +895,7 @@ cdef class Engine:
                 # drift of the next go in one pass -- unless some closing kick
                 # will not be finite: then this step fails in the plain kick
                 # below, leaving the state as it always did
-                fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok
+                fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok and not spin
                 if fuse:
                     self._drift_setup(&dr)
                     bad = self._drift_done(self._vv_pass(2, half, h, &dr), &dr)
@@ -791,6 +911,8 @@ cdef class Engine:
                     continue
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                     bad |= _kick(s, s.movable[ii], half)
+                if spin:
+                    bad |= self._spin_pass(half, 0.0, 0)
                 self.forces_fresh = not self.vel_dependent
             self.t_integrate += omp_get_wtime() - t0
             if bad:
@@ -808,6 +930,9 @@ cdef class Engine:
         if self.s.n == 0 or nsteps <= 0:
             return nsteps if nsteps > 0 else 0
         self.bad = 0
+        if code == IMPLICIT_EULER and self.s.has_friction:
+            raise ValueError("implicit-euler does not take friction (docs/format.md section 7): "
+                             "use velocity-verlet, symplectic-euler or explicit-euler")
         if code == IMPLICIT_EULER and not self.iw_ready:
             if implicit_init(&self.iw, self.s.n) != PYC_OK:
                 implicit_free(&self.iw)
@@ -837,6 +962,66 @@ cdef class Engine:
     def velocities(self):
         """float64 (n, 2) copy of the velocities in the user's particle order."""
         return self.v[self.inv_arr[:self.s.n]]
+
+    def angles(self):
+        """float64 (n,) copy of the angles [rad] in the user's order; None without friction."""
+        if not self.s.has_friction:
+            return None
+        return self._spin_arrays[1][:self.s.n][self.inv_arr[:self.s.n]]
+
+    def angular_velocities(self):
+        """float64 (n,) copy of the angular velocities [rad/s, counter-clockwise]
+        in the user's order; None without friction."""
+        if not self.s.has_friction:
+            return None
+        return self._spin_arrays[0][:self.s.n][self.inv_arr[:self.s.n]]
+
+    def torques(self):
+        """float64 (n,) copy of the torques [N m] of the last force evaluation,
+        in the user's order; None without friction."""
+        if not self.s.has_friction:
+            return None
+        return self._spin_arrays[2][:self.s.n][self.inv_arr[:self.s.n]]
+
+    def wall_history(self):
+        """float64 (n, 4, 2) copy of the wall contacts' tangential displacements
+        [m] (left, right, bottom, top), by user id; None without friction."""
+        if not self.s.has_friction:
+            return None
+        return self._spin_arrays[4][:8 * self.s.n].reshape(self.s.n, 4, 2).copy()
+
+    def pair_history(self):
+        """The pair contact history by user ids: (start int64 (n+1,), partner int32 (E,),
+        xi float64 (E, 2)) as of the last list build and force pass (every
+        neighbour entry, zero out of contact); None without friction."""
+        cdef int64_t n = self.s.n, e, k
+        if not self.s.has_friction:
+            return None
+        e = self.hist.start[n]
+        start = np.array([self.hist.start[k] for k in range(n + 1)], dtype=np.int64)
+        pid = np.array([self.hist.pid[k] for k in range(e)], dtype=np.int32)
+        xi = np.array([self.hist.xi[k] for k in range(2 * e)], dtype=np.float64).reshape(e, 2)
+        return start, pid, xi
+
+    def friction_energy(self):
+        """(rotational kinetic, tangential springs) energies [J], in fixed chunks of
+        user ids (as energy(), which includes them); (0.0, 0.0) without friction."""
+        cdef int64_t c
+        cdef double er = 0.0, et = 0.0
+        cdef double a[ENERGY_CHUNKS]
+        cdef double b[ENERGY_CHUNKS]
+        cdef int err
+        if self.s.n == 0 or not self.s.has_friction:
+            return 0.0, 0.0
+        with nogil:
+            err = self._ensure_list()
+            if err == PYC_OK:
+                compute_friction_energy(&self.s, &self.nl, ENERGY_CHUNKS, a, b, self.nt_eff)
+                for c in range(ENERGY_CHUNKS):
+                    er += a[c]
+                    et += b[c]
+        _check(err)
+        return er, et
 
     def images(self):
         """int64 (n, 2): periodic box lengths crossed, in the user's particle order."""
@@ -868,6 +1053,10 @@ cdef class Engine:
                     if d[c] > mo:
                         mo = d[c]
         _check(err)
+        if self.s.has_friction:
+            er, et = self.friction_energy()
+            ek += er
+            ep += et
         return ek, ep, int(nc), mo
 
     def contact_pairs(self):

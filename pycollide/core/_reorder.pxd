@@ -85,7 +85,8 @@ cdef inline void apply_order(System *s, const int32_t *p, int32_t *scratch, int 
                              int nt) noexcept nogil:
     """Permute every per-particle array of s by p (new index k is old index
     p[k]): x, v, img, ids, fixed, lvl, and m (when permute_m), 1/m and r
-    (unless uniform); inv follows ids, movable is listed again.  scratch: n
+    (unless uniform), and the spin's w, th and 1/I with friction; inv follows ids,
+    movable is listed again.  scratch: n
     int32.  The force buffer f is the scratch space for the rest (2n
     doubles): forces are computed again before they are next used (F(x, v)
     of the same state gives the same bits), so there is no buffer of its own
@@ -101,6 +102,11 @@ cdef inline void apply_order(System *s, const int32_t *p, int32_t *scratch, int 
     if not s.uniform_r:
         permute(s.r, p, s.f, n, 1, nt)
     permute(s.img, p, <int64_t*>s.f, n, 2, nt)
+    if s.has_friction:
+        # (the torque is the caller's: like f, it is kept or recomputed there)
+        permute(s.w, p, s.f, n, 1, nt)
+        permute(s.th, p, s.f, n, 1, nt)
+        permute(s.invI, p, s.f, n, 1, nt)
     permute(s.ids, p, scratch, n, 1, nt)
     for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
         scratch[k] = s.fixed[p[k]] | (s.lvl[p[k]] << 1)

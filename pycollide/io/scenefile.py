@@ -28,8 +28,9 @@ Rules, beyond the statement table (docs/format.md section 1):
   are rejected); ``steps`` >= 0, ``particles`` >= 0.
 * ``duration T`` (finite, >= 0) is converted to ``steps = round(T / dt)``;
   :func:`write_scene` always writes ``steps``.
-* Each data line independently has 6 or 7 columns; the 7th (``fixed``) is
-  the number 0 or 1 (``1.0`` is accepted).
+* Each data line independently has 6, 7 or 8 columns; the 7th (``fixed``) is
+  the number 0 or 1 (``1.0`` is accepted), the 8th the initial angular
+  velocity omega [rad/s] (docs/format.md section 7).
 * Every statement may appear at most once, ``particles`` last; then exactly
   N data lines.
 
@@ -60,7 +61,7 @@ from typing import Optional, TextIO, Union
 
 import numpy as np
 
-from ..scene import DEFAULT_INTEGRATOR, Box, Contact, Scene, SceneError, Walls, validate
+from ..scene import DEFAULT_INTEGRATOR, Box, Contact, Friction, Scene, SceneError, Walls, validate
 
 FORMAT_VERSION = 1
 
@@ -75,10 +76,11 @@ _ARITY = {
     "contact": (1, 3, "K [C [H]]"),
     "walls": (5, 5, "XMIN YMIN XMAX YMAX K"),
     "periodic": (4, 4, "XMIN YMIN XMAX YMAX"),
+    "friction": (1, 3, "MU [KT [CT]]"),
     "particles": (1, 1, "N"),
 }
-_COLUMNS = ("x", "y", "vx", "vy", "mass", "radius", "fixed")
-_DATA_HINT = "'x y vx vy mass radius [fixed]'"
+_COLUMNS = ("x", "y", "vx", "vy", "mass", "radius", "fixed", "omega")
+_DATA_HINT = "'x y vx vy mass radius [fixed [omega]]'"
 _MAX_STEPS = 2**63 - 1  # the kernels count steps in int64
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -95,6 +97,7 @@ class _Header:
         self.lines: dict[str, int] = {}   # statement -> line number
         self.nlines = 0                   # lines consumed so far
         self.text: Optional[str] = None   # the whole file, read once (a pipe cannot be reread)
+        self.omega_column = False         # some data line has the 8th column (the slow parser)
 
     def fail(self, msg: str, line: Optional[int]) -> SceneError:
         return SceneError(msg, self.path, line)
@@ -226,6 +229,7 @@ def _header_kwargs(hdr: _Header) -> dict:
         contact=Contact(*v["contact"]) if "contact" in v else None,
         walls=Walls(*v["walls"]) if "walls" in v else None,
         periodic=Box(*v["periodic"]) if "periodic" in v else None,
+        friction=Friction(*v["friction"]) if "friction" in v else None,
     )
 
 
@@ -245,9 +249,9 @@ def _read_data_fast(f: TextIO, n: int) -> Optional[np.ndarray]:
         return None
     if data.size == 0:
         data = np.zeros((0, 6))
-    if data.shape[0] != n or data.shape[1] not in (6, 7):
+    if data.shape[0] != n or data.shape[1] not in (6, 7, 8):
         return None
-    if data.shape[1] == 7:
+    if data.shape[1] >= 7:
         col = data[:, 6]
         if not np.all((col == 0.0) | (col == 1.0)):
             return None
@@ -279,10 +283,10 @@ class _DataLines:
 
 
 def _read_data_slow(hdr: _Header, n: int) -> np.ndarray:
-    """Per-line parser of the data block: float64 (n, 7), or the exact SceneError."""
+    """Per-line parser of the data block: float64 (n, 8), or the exact SceneError."""
     pline = hdr.lines["particles"]
     # Grown as lines arrive, so that a wrong huge N costs nothing before it is reported.
-    data = np.zeros((min(n, 4096), 7))
+    data = np.zeros((min(n, 4096), 8))
     count = 0
     lines = _DataLines(hdr)
     for lineno, toks in lines:
@@ -294,11 +298,11 @@ def _read_data_slow(hdr: _Header, n: int) -> np.ndarray:
         if toks[0] in _ARITY:
             raise hdr.fail(f"expected data line {count + 1} of {n} {_DATA_HINT}, got statement "
                            f"{toks[0]!r}: 'particles N' must be the last statement", lineno)
-        if len(toks) not in (6, 7):
-            raise hdr.fail(f"data line {count + 1} of {n}: expected 6 or 7 columns {_DATA_HINT}, "
+        if len(toks) not in (6, 7, 8):
+            raise hdr.fail(f"data line {count + 1} of {n}: expected 6, 7 or 8 columns {_DATA_HINT}, "
                            f"got {len(toks)}", lineno)
         if count == data.shape[0]:
-            data = np.concatenate([data, np.zeros((min(count, n - count), 7))])
+            data = np.concatenate([data, np.zeros((min(count, n - count), 8))])
         row = data[count]
         for j, tok in enumerate(toks):
             try:
@@ -306,7 +310,9 @@ def _read_data_slow(hdr: _Header, n: int) -> np.ndarray:
             except ValueError:
                 raise hdr.fail(f"data line {count + 1} of {n}: column '{_COLUMNS[j]}' must be a "
                                f"number, got {tok!r}", lineno) from None
-        if len(toks) == 7 and row[6] not in (0.0, 1.0):
+        if len(toks) == 8:
+            hdr.omega_column = True
+        if len(toks) >= 7 and row[6] not in (0.0, 1.0):
             raise hdr.fail(f"data line {count + 1} of {n}: column 'fixed' must be 0 or 1, "
                            f"got {toks[6]!r}", lineno)
         count += 1
@@ -408,11 +414,17 @@ def _finish(f: TextIO, hdr: _Header) -> Scene:
         head["steps"] = round(ratio)
 
     data = _read_data_fast(f, n)
-    if data is None:
+    if data is not None:
+        omega_column = data.shape[1] == 8
+    else:
+        # (its block has 8 columns whatever the lines had)
         data = _read_data_slow(hdr, n)
+        omega_column = hdr.omega_column
     kw = dict(head, positions=data[:, 0:2], velocities=data[:, 2:4], masses=data[:, 4],
               radii=data[:, 5],
-              fixed=data[:, 6] == 1.0 if data.shape[1] == 7 else np.zeros(n, dtype=bool))
+              fixed=data[:, 6] == 1.0 if data.shape[1] >= 7 else np.zeros(n, dtype=bool))
+    if omega_column:
+        kw["angular_velocities"] = np.ascontiguousarray(data[:, 7])
     try:
         return Scene(**kw, source=hdr.path)
     except SceneError as e:
@@ -446,9 +458,13 @@ def _header_text(scene: Scene, comment: Optional[str]) -> str:
         out.append(f"walls {_float_list(scene.walls)}")
     if scene.periodic is not None:
         out.append(f"periodic {_float_list(scene.periodic)}")
+    if scene.friction is not None:
+        out.append("friction " + _float_list(v for v in scene.friction if v is not None))
     out.append(f"particles {scene.n}")
-    with_fixed = bool(np.any(scene.fixed))
-    out.append("# x y vx vy mass radius" + (" fixed" if with_fixed else ""))
+    with_omega = scene.angular_velocities is not None
+    with_fixed = with_omega or bool(np.any(scene.fixed))
+    out.append("# x y vx vy mass radius" + (" fixed" if with_fixed else "")
+               + (" omega" if with_omega else ""))
     return "\n".join(out) + "\n"
 
 
@@ -463,9 +479,12 @@ def _write_data(scene: Scene, f: TextIO) -> None:
     columns = [scene.positions[:, 0], scene.positions[:, 1], scene.velocities[:, 0],
                scene.velocities[:, 1], scene.masses, scene.radii]
     fmts = ["%r"] * 6
-    if np.any(scene.fixed):
+    if np.any(scene.fixed) or scene.angular_velocities is not None:
         columns.append(scene.fixed.astype(np.float64))
         fmts.append("%d")
+    if scene.angular_velocities is not None:
+        columns.append(scene.angular_velocities)
+        fmts.append("%r")
     template, varying = [], []
     for col, fmt in zip(columns, fmts):
         bits = col.view(np.int64) if col.dtype == np.float64 else col

@@ -55,6 +55,9 @@ def scene_digest(scene: Scene) -> str:
         if name == "source":
             continue
         value = getattr(scene, name)
+        if value is None and name in ("friction", "angular_velocities"):
+            # (fields added after the caches began: absent, they leave the digest as it was)
+            continue
         h.update(name.encode() + b"=")
         if isinstance(value, np.ndarray):
             a = np.ascontiguousarray(value)

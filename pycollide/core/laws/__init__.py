@@ -26,7 +26,8 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["LinearSpringDashpot", "LAWS", "law_of", "effective_mass"]
+__all__ = ["LinearSpringDashpot", "LinearHistoryTangential", "LAWS", "TANGENTIAL_LAWS", "law_of",
+           "effective_mass"]
 
 
 def effective_mass(m1: float, m2: float) -> float:
@@ -111,8 +112,82 @@ class LinearSpringDashpot:
         return 2.0 * z * math.sqrt(stiffness * m_eff)
 
 
+class LinearHistoryTangential:
+    """The tangential law of ``friction MU [KT [CT]]`` (``laws/tangential.h``):
+    Cundall-Strack's spring with history, LAMMPS ``tangential linear_history``.
+
+    One contact carries a tangential displacement xi [m], zero when it forms.
+    Per step (:meth:`step`): xi is projected onto the current tangent and
+    rescaled to its old length, xi += h v_t, F_t = -KT xi - CT v_t; where
+    |F_t| > MU |F_n|, F_t is scaled to MU |F_n| and xi = -(F_t + CT v_t) / KT
+    (0 when KT or MU |F_n| is 0).  Rolling without slipping on an incline of
+    angle theta (I = m r^2 / 2) needs tan(theta) <= 3 MU; in gross sliding an
+    impact at normal speed v_n changes v_t by 2 MU v_n (e = 1).
+    """
+
+    name = "linear-history"
+    #: LAMMPS's threshold: xi is re-projected only when |xi . n| KT > EPSILON MU |F_n|
+    EPSILON = 1e-10
+
+    def __init__(self, mu: float, stiffness: float, damping: float = 0.0):
+        self.mu = float(mu)
+        self.stiffness_kt = float(stiffness)
+        self.damping_ct = float(damping)
+
+    def step(self, xi, n, vc, fn, h, update=True):
+        """One evaluation: (xi', F_t), float64 (..., 2) each, from xi (..., 2) [m],
+        the unit normal n (..., 2), the contact velocity vc (..., 2) [m/s], the
+        total normal force fn (...) [N] and the step h [s] (update False: xi is
+        not advanced, as the engine's evaluations that only read the history)."""
+        xi = np.array(xi, dtype=np.float64)
+        n = np.asarray(n, dtype=np.float64)
+        vc = np.asarray(vc, dtype=np.float64)
+        kt, ct = self.stiffness_kt, self.damping_ct
+        fscrit = self.mu * np.abs(np.asarray(fn, dtype=np.float64))
+        vn = vc[..., 0] * n[..., 0] + vc[..., 1] * n[..., 1]
+        vt = vc - vn[..., None] * n
+        if update:
+            rsht = xi[..., 0] * n[..., 0] + xi[..., 1] * n[..., 1]
+            frame = np.abs(rsht) * kt > self.EPSILON * fscrit
+            shrmag = np.sqrt(xi[..., 0] * xi[..., 0] + xi[..., 1] * xi[..., 1])
+            proj = xi - rsht[..., None] * n
+            prjmag = np.sqrt(proj[..., 0] * proj[..., 0] + proj[..., 1] * proj[..., 1])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                sc = np.where(prjmag > 0, shrmag / prjmag, 0.0)
+            xi = np.where(frame[..., None], sc[..., None] * proj, xi)
+            xi = xi + h * vt
+        ft = (-kt) * xi - ct * vt
+        mag = np.sqrt(ft[..., 0] * ft[..., 0] + ft[..., 1] * ft[..., 1])
+        slide = mag > fscrit
+        has = np.any(xi != 0.0, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sc = np.where(slide, fscrit * (1.0 / mag), 1.0)
+        capped = sc[..., None] * ft
+        keep = (kt > 0) & (fscrit > 0)
+        # (the C code's operations in its order: the same bits)
+        xi_slide = np.where(np.asarray(keep)[..., None],
+                            (capped + ct * vt) * (-1.0 / (kt if kt > 0 else 1.0)), 0.0)
+        ft = np.where((slide & has)[..., None], capped, np.where(slide[..., None], 0.0, ft))
+        xi = np.where((slide & has)[..., None], xi_slide, xi)
+        return xi, ft
+
+    def energy(self, xi):
+        """KT |xi|^2 / 2 [J] of each contact, xi (..., 2)."""
+        xi = np.asarray(xi, dtype=np.float64)
+        return 0.5 * self.stiffness_kt * (xi[..., 0] ** 2 + xi[..., 1] ** 2)
+
+    @staticmethod
+    def rolling_limit(mu: float) -> float:
+        """The steepest incline tan(theta) on which a disc (I = m r^2 / 2) rolls
+        without slipping: 3 MU."""
+        return 3.0 * mu
+
+
 #: name -> law class; one line per law
 LAWS = {LinearSpringDashpot.name: LinearSpringDashpot}
+
+#: the tangential laws of ``friction`` (one: the scene statement names no law)
+TANGENTIAL_LAWS = {LinearHistoryTangential.name: LinearHistoryTangential}
 
 
 def law_of(contact, stiffness: Optional[float] = None):

@@ -1,0 +1,184 @@
+# Friction and spin (docs/format.md section 7): the tangential terms of one
+# contact, the wall (static body) version of them, and the contact history
+# that survives list rebuilds.  Inline nogil functions, compiled into the
+# modules that cimport them (_forces for the terms, _integrate for the merge).
+#
+# The history is keyed by the user's numbering, never by memory slots: the
+# pair history of user u is one row of (partner user id, xi) in ascending
+# partner id, the entries of u's neighbour row in the same order; the wall
+# slots are 4 per user.  A reorder moves discs in memory and changes no key,
+# so the history needs nothing then; a list rebuild changes the rows, and
+# history_merge carries every (u, partner) entry over by a merge of the old
+# row and the new one (both ascend by user id).  Each row of a pair keeps
+# its own copy of xi; the two copies are bitwise opposites because every
+# operation of the law is odd in (n, v_c, xi) (laws/tangential.h).
+from cython.parallel cimport prange
+from libc.math cimport fabs
+from libc.stdint cimport int32_t, int64_t
+
+from ._system cimport NList, System, PYC_OK, PYC_ENOMEM
+
+cdef extern from "laws/tangential.h" nogil:
+    void pyc_tangential_linear_history(double nx, double ny, double vcx, double vcy,
+                                       double fscrit, double KT, double CT, double h,
+                                       int update, double *xi, double *ft)
+    double pyc_tangential_energy(double KT, const double *xi)
+
+cdef extern from "_mem.h" nogil:
+    void *pyc_malloc(size_t nbytes)
+    void *pyc_calloc(size_t count, size_t size)
+    void pyc_free(void *p)
+
+
+cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double nx, double ny,
+                                 double delta, double fn, double *slot,
+                                 double *ft) noexcept nogil:
+    """The tangential force ft (2) on disc i from disc j in contact (unit
+    normal n from j to i, overlap delta, total normal force fn), advancing
+    the history slot (2) when s.hupdate; returns the torque on i,
+    -a_i (n x F_t) with a_i = r_i - delta/2.  The contact point moves at
+    v_c = (v_i - v_j) - (a_i w_i + a_j w_j) t, t = (-n_y, n_x)."""
+    cdef double ai = s.r[i] - 0.5 * delta, aj = s.r[j] - 0.5 * delta
+    cdef double wsum = ai * s.w[i] + aj * s.w[j]
+    cdef double vcx = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
+    cdef double vcy = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
+    cdef double xi[2]
+    xi[0] = slot[0]
+    xi[1] = slot[1]
+    pyc_tangential_linear_history(nx, ny, vcx, vcy, s.mu * fabs(fn), s.KT, s.CT, s.hstep,
+                                  s.hupdate, xi, ft)
+    if s.hupdate:
+        slot[0] = xi[0]
+        slot[1] = xi[1]
+    return -ai * (nx * ft[1] - ny * ft[0])
+
+
+cdef inline double static_friction(const System *s, int64_t i, double nx, double ny,
+                                   double delta, double fn, double KT, double *slot,
+                                   double *ft) noexcept nogil:
+    """pair_friction against a static body (a box wall, a segment): infinite
+    mass, no motion, no spin.  n: the unit normal from the body's closest
+    point to the disc's centre; delta: the overlap; fn: the total normal
+    force on the disc; KT: the body's tangential stiffness; slot (2): this
+    (disc, body) contact's history.  Returns the torque on the disc."""
+    cdef double a = s.r[i] - 0.5 * delta
+    cdef double wa = a * s.w[i]
+    cdef double vcx = s.v[2 * i] + wa * ny
+    cdef double vcy = s.v[2 * i + 1] - wa * nx
+    cdef double xi[2]
+    xi[0] = slot[0]
+    xi[1] = slot[1]
+    pyc_tangential_linear_history(nx, ny, vcx, vcy, s.mu * fabs(fn), KT, s.CT, s.hstep,
+                                  s.hupdate, xi, ft)
+    if s.hupdate:
+        slot[0] = xi[0]
+        slot[1] = xi[1]
+    return -a * (nx * ft[1] - ny * ft[0])
+
+
+ctypedef struct History:
+    # the pair history (see the top of this file) and a spare set of
+    # buffers that the next merge writes into; swapped after each merge
+    int64_t n
+    int64_t *start          # (n + 1) row of user u: entries start[u] .. start[u+1]-1
+    int32_t *pid            # (cap) partner user id of each entry
+    double *xi              # (2 cap)
+    int64_t cap
+    int64_t *start2
+    int32_t *pid2
+    double *xi2
+    int64_t cap2
+
+
+cdef inline int history_init(History *h, int64_t n) noexcept nogil:
+    """Empty rows for n users; PYC_ENOMEM when the offsets cannot be allocated."""
+    h.n = n
+    h.start = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
+    h.start2 = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
+    h.pid = NULL
+    h.xi = NULL
+    h.pid2 = NULL
+    h.xi2 = NULL
+    h.cap = 0
+    h.cap2 = 0
+    return PYC_OK if (h.start != NULL and h.start2 != NULL) else PYC_ENOMEM
+
+
+cdef inline void history_free(History *h) noexcept nogil:
+    pyc_free(h.start)
+    pyc_free(h.start2)
+    pyc_free(h.pid)
+    pyc_free(h.xi)
+    pyc_free(h.pid2)
+    pyc_free(h.xi2)
+    h.start = h.start2 = NULL
+    h.pid = h.pid2 = NULL
+    h.xi = h.xi2 = NULL
+    h.cap = h.cap2 = 0
+
+
+cdef inline void _merge_row(History *h, const NList *nl, const System *s, int64_t u) noexcept nogil:
+    # the new row of user u (its neighbour row, partners in ascending user
+    # id) from the old one (also ascending): a partner in both keeps its xi
+    cdef int64_t i = s.inv[u], k, o = h.start[u], o1 = h.start[u + 1], p = h.start2[u]
+    cdef int32_t pj
+    for k in range(nl.start[i], nl.start[i + 1]):
+        pj = s.ids[nl.idx[k]]
+        while o < o1 and h.pid[o] < pj:
+            o += 1
+        if o < o1 and h.pid[o] == pj:
+            h.xi2[2 * p] = h.xi[2 * o]
+            h.xi2[2 * p + 1] = h.xi[2 * o + 1]
+            o += 1
+        else:
+            h.xi2[2 * p] = 0.0
+            h.xi2[2 * p + 1] = 0.0
+        h.pid2[p] = pj
+        p += 1
+
+
+cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) noexcept nogil:
+    """After a list build: the history rows for the new list, carried over
+    from the old rows by user ids, and s.hstart, s.hxi pointed at them.
+    Each user's row is its own work, so the result is the same for any
+    thread count.  Returns PYC_OK or PYC_ENOMEM (the old history intact)."""
+    cdef int64_t n = s.n, u, i, total, cap
+    cdef int64_t *tst
+    cdef int32_t *tpid
+    cdef double *txi
+    h.start2[0] = 0
+    for u in range(n):
+        i = s.inv[u]
+        h.start2[u + 1] = h.start2[u] + (nl.start[i + 1] - nl.start[i])
+    total = h.start2[n]
+    if total > h.cap2:
+        cap = total + total // 4 + 16
+        pyc_free(h.pid2)
+        pyc_free(h.xi2)
+        h.pid2 = <int32_t *>pyc_malloc(<size_t>cap * sizeof(int32_t))
+        h.xi2 = <double *>pyc_malloc(<size_t>cap * 2 * sizeof(double))
+        if h.pid2 == NULL or h.xi2 == NULL:
+            pyc_free(h.pid2)
+            pyc_free(h.xi2)
+            h.pid2 = NULL
+            h.xi2 = NULL
+            h.cap2 = 0
+            return PYC_ENOMEM
+        h.cap2 = cap
+    for u in prange(n, nogil=True, num_threads=nt, schedule='static'):
+        _merge_row(h, nl, s, u)
+    tst = h.start
+    h.start = h.start2
+    h.start2 = tst
+    tpid = h.pid
+    h.pid = h.pid2
+    h.pid2 = tpid
+    txi = h.xi
+    h.xi = h.xi2
+    h.xi2 = txi
+    cap = h.cap
+    h.cap = h.cap2
+    h.cap2 = cap
+    s.hstart = h.start
+    s.hxi = h.xi
+    return PYC_OK
