@@ -46,7 +46,7 @@ cdef extern from "_screen.h" nogil:
                                     double *sx2, double *sy2, double *s22, double *sr2,
                                     int64_t *c_out)
 
-from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image,
+from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, may_touch,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
                        CLAIM_PAD, MAXCLAIM)
 from ._friction cimport pair_friction, static_friction, pyc_tangential_energy
@@ -154,59 +154,72 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
 # in n, v_c and xi), so momentum is exchanged exactly and no pass over
 # pairs is needed.
 
-cdef inline void _contact_gather_friction(const System *s, const NList *nl, int64_t i,
-                                          double *fx, double *fy, double *tq) noexcept nogil:
-    cdef int64_t k, j, kend = nl.start[i + 1]
-    # the history slot of entry k is 2 * (hoff + k): the row of user ids[i]
-    cdef int64_t hoff = s.hstart[s.ids[i]] - nl.start[i]
-    cdef const double *x = s.x
-    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = s.r[i], H = s.H
-    cdef double vxi = s.v[2 * i], vyi = s.v[2 * i + 1]
-    cdef double K = s.K, C = s.C
-    cdef double dx, dy, d2, d, reach, delta, inv, nx, ny, fn, vn, tx, ty
-    cdef double ax = 0.0, ay = 0.0, at = 0.0
+cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx, double dy,
+                               double d2, double reach, double *slot, double *tx, double *ty,
+                               double *tq) noexcept nogil:
+    """The force (tx, ty) and torque tq on disc i from j, (dx, dy) = x_i - x_j
+    (minimum image), d2 its square, reach = (r_i + r_j) + H, slot the
+    contact's history (2); 0 when they do not touch (nothing to add: a pair
+    out of reach would add an exact zero, and the sums are never -0.0; the
+    history ends).  The normal part is _pair_term's operations in its order
+    (the same bits), the tangential part pair_friction's."""
+    cdef double d = 0.0, delta = 0.0, inv, nx, ny, fn, vn
     cdef double ft[2]
-    cdef double *slot
-    for k in range(nl.start[i], kend):
-        j = nl.idx[k]
-        dx = xi - x[2 * j]
-        dy = yi - x[2 * j + 1]
-        if s.periodic:
-            dx = min_image(dx, s.Lx)
-            dy = min_image(dy, s.Ly)
-        d2 = dx * dx + dy * dy
-        reach = ri + s.r[j] + H
-        slot = &s.hxi[2 * (hoff + k)]
-        # _pair_term's operations, in its order (the same normal bits)
+    if may_touch(d2, reach):
         d = sqrt(d2)
         delta = pyc_positive_part(reach - d)
-        if not (delta > 0.0):
-            # out of contact: the history ends (an exact zero is added, as
-            # in _pair_term)
-            if s.hupdate:
-                slot[0] = 0.0
-                slot[1] = 0.0
-            continue
-        if d > 0.0:
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-        else:
-            nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
-            ny = 0.0
-        fn = pyc_law_spring(s.law, K, delta)
-        if C != 0.0:
-            vn = (vxi - s.v[2 * j]) * nx + (vyi - s.v[2 * j + 1]) * ny
-            fn = pyc_law_dashpot(s.law, fn, C, vn) * <double>(delta > 0.0)
-        tx = fn * nx
-        ty = fn * ny
-        at = at + pair_friction(s, i, j, nx, ny, delta, fn, slot, ft)
-        if ft[0] != 0.0 or ft[1] != 0.0:
-            # (MU = 0: nothing added, the frictionless bits)
-            tx = tx + ft[0]
-            ty = ty + ft[1]
-        ax = ax + tx
-        ay = ay + ty
+    if not (delta > 0.0):
+        # (written only when it held something: most entries stay zero)
+        if s.hupdate and (slot[0] != 0.0 or slot[1] != 0.0):
+            slot[0] = 0.0
+            slot[1] = 0.0
+        return 0
+    if d > 0.0:
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+    else:
+        nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
+        ny = 0.0
+    fn = pyc_law_spring(s.law, s.K, delta)
+    if s.C != 0.0:
+        vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
+        fn = pyc_law_dashpot(s.law, fn, s.C, vn) * <double>(delta > 0.0)
+    tx[0] = fn * nx
+    ty[0] = fn * ny
+    tq[0] = pair_friction(s, i, j, nx, ny, delta, fn, slot, ft)
+    if ft[0] != 0.0 or ft[1] != 0.0:
+        # (MU = 0: nothing added, the frictionless bits)
+        tx[0] = tx[0] + ft[0]
+        ty[0] = ty[0] + ft[1]
+    return 1
+
+
+cdef inline void _separation(const System *s, int64_t i, int64_t j, double *dx, double *dy,
+                             double *d2, double *reach) noexcept nogil:
+    # x_i - x_j (minimum image), its square and the reach (r_i + r_j) + H
+    dx[0] = s.x[2 * i] - s.x[2 * j]
+    dy[0] = s.x[2 * i + 1] - s.x[2 * j + 1]
+    if s.periodic:
+        dx[0] = min_image(dx[0], s.Lx)
+        dy[0] = min_image(dy[0], s.Ly)
+    d2[0] = dx[0] * dx[0] + dy[0] * dy[0]
+    reach[0] = s.r[i] + s.r[j] + s.H
+
+
+cdef inline void _contact_gather_friction(const System *s, const NList *nl, int64_t i,
+                                          double *fx, double *fy, double *tq) noexcept nogil:
+    # row by row: the sums _friction_rows forms from its screened pairs
+    cdef int64_t k, j
+    cdef double dx, dy, d2, reach, tx, ty, t
+    cdef double ax = 0.0, ay = 0.0, at = 0.0
+    for k in range(nl.start[i], nl.start[i + 1]):
+        j = nl.idx[k]
+        _separation(s, i, j, &dx, &dy, &d2, &reach)
+        if _friction_term(s, i, j, dx, dy, d2, reach, &s.hxi[2 * k], &tx, &ty, &t):
+            ax = ax + tx
+            ay = ay + ty
+            at = at + t
     fx[0] = ax
     fy[0] = ay
     tq[0] = at
@@ -244,12 +257,10 @@ cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, do
             slots[2 * k + 1] = 0.0
 
 
-cdef inline void _particle_force_friction(System *s, const NList *nl, int64_t i) noexcept nogil:
-    # a fixed disc's row only advances its copies of the histories (its
-    # partners' rows are their own): it feels no force and no wall
-    cdef double fx = 0.0, fy = 0.0, t = 0.0
-    if s.has_contact:
-        _contact_gather_friction(s, nl, i, &fx, &fy, &t)
+cdef inline void _friction_rest(System *s, int64_t i, double fx, double fy, double t) noexcept nogil:
+    # after the contacts (fx, fy, torque t): walls, gravity, store.  A fixed
+    # disc's row only advanced its copies of the histories (its partners'
+    # rows are their own): it feels no force and no wall
     if s.fixed[i]:
         return
     if s.has_walls:
@@ -262,12 +273,85 @@ cdef inline void _particle_force_friction(System *s, const NList *nl, int64_t i)
     s.tq[i] = t
 
 
+cdef enum:
+    FRICTION_ROOM = 1024    # screened entries per flush of _friction_rows, on the stack
+
+
+cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
+                                 const int64_t *ck, const int32_t *cr, const double *sx,
+                                 const double *sy, const double *s2, const double *sr,
+                                 int64_t lo, double *ax_, double *ay_, double *at_) noexcept nogil:
+    # the terms of c screened entries (entry ck, row cr), summed into their
+    # rows in entry order, each row from 0.0: _contact_gather_friction's sums
+    cdef int64_t t, i
+    cdef double tx, ty, tq
+    for t in range(c):
+        i = cr[t]
+        if _friction_term(s, i, nl.idx[ck[t]], sx[t], sy[t], s2[t], sr[t], &s.hxi[2 * ck[t]],
+                          &tx, &ty, &tq):
+            ax_[i - lo] = ax_[i - lo] + tx
+            ay_[i - lo] = ay_[i - lo] + ty
+            at_[i - lo] = at_[i - lo] + tq
+
+
 cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
                                int check) noexcept nogil:
-    cdef int64_t i
+    """f, the torque and the histories of discs lo..hi-1 (at most
+    GATHER_ROWS): the bits of _contact_gather_friction row by row (which the
+    general paths take, and a row too long for the buffers).  About half the
+    list entries are in the skin, not in contact, and a branch on that is a
+    coin toss: a branch-free screen (pair_overlap's pre-test; every entry is
+    appended and the count advances by the outcome) lists the entries that
+    may touch and ends the history of the others, then their terms are
+    computed in one loop and summed into their rows in entry order."""
+    cdef int64_t ck[FRICTION_ROOM]
+    cdef int32_t cr[FRICTION_ROOM]
+    cdef double sx[FRICTION_ROOM]
+    cdef double sy[FRICTION_ROOM]
+    cdef double s2[FRICTION_ROOM]
+    cdef double sr[FRICTION_ROOM]
+    cdef double ax_[GATHER_ROWS]
+    cdef double ay_[GATHER_ROWS]
+    cdef double at_[GATHER_ROWS]
+    cdef int64_t i, k, j, c = 0
+    cdef const int32_t *idx = nl.idx
+    cdef double *hxi = s.hxi
+    cdef int upd = s.hupdate, cand
+    cdef double dx, dy, d2, reach
     cdef int bad = 0
     for i in range(lo, hi):
-        _particle_force_friction(s, nl, i)
+        ax_[i - lo] = 0.0
+        ay_[i - lo] = 0.0
+        at_[i - lo] = 0.0
+    if s.has_contact and s.general:
+        for i in range(lo, hi):
+            _contact_gather_friction(s, nl, i, &ax_[i - lo], &ay_[i - lo], &at_[i - lo])
+    elif s.has_contact:
+        for i in range(lo, hi):
+            if nl.start[i + 1] - nl.start[i] > FRICTION_ROOM - c:
+                _friction_flush(s, nl, c, ck, cr, sx, sy, s2, sr, lo, ax_, ay_, at_)
+                c = 0
+                if nl.start[i + 1] - nl.start[i] > FRICTION_ROOM:
+                    _contact_gather_friction(s, nl, i, &ax_[i - lo], &ay_[i - lo], &at_[i - lo])
+                    continue
+            for k in range(nl.start[i], nl.start[i + 1]):
+                j = idx[k]
+                _separation(s, i, j, &dx, &dy, &d2, &reach)
+                cand = may_touch(d2, reach)
+                ck[c] = k
+                cr[c] = <int32_t>i
+                sx[c] = dx
+                sy[c] = dy
+                s2[c] = d2
+                sr[c] = reach
+                c += cand
+                if upd:
+                    # out of reach: the history ends (a select, no branch)
+                    hxi[2 * k] = pyc_select_keep(hxi[2 * k], cand)
+                    hxi[2 * k + 1] = pyc_select_keep(hxi[2 * k + 1], cand)
+        _friction_flush(s, nl, c, ck, cr, sx, sy, s2, sr, lo, ax_, ay_, at_)
+    for i in range(lo, hi):
+        _friction_rest(s, i, ax_[i - lo], ay_[i - lo], at_[i - lo])
         if check and not s.fixed[i]:
             bad |= not _kick_is_finite(s, i, half)
     return bad
@@ -607,16 +691,15 @@ cdef inline void _friction_energy(const System *s, const NList *nl, int64_t i, d
     # disc i's I w^2 / 2 (I = m r^2 / 2) and its share of the tangential
     # springs: half of each pair's (both rows hold a copy of the same
     # length), all of its walls'
-    cdef int64_t k, j, hoff
+    cdef int64_t k, j
     cdef double nx = 0.0, ny = 0.0, e = 0.0
     cdef double d[4]
     cdef int w
     if s.has_contact:
-        hoff = s.hstart[s.ids[i]] - nl.start[i]
         for k in range(nl.start[i], nl.start[i + 1]):
             j = nl.idx[k]
             if pair_overlap(s, i, j, &nx, &ny) > 0.0:
-                e = e + 0.5 * pyc_tangential_energy(s.KT, &s.hxi[2 * (hoff + k)])
+                e = e + 0.5 * pyc_tangential_energy(s.KT, &s.hxi[2 * k])
     if s.has_walls and not s.fixed[i]:
         wall_overlaps(s, i, d)
         for w in range(4):

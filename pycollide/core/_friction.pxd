@@ -5,11 +5,13 @@
 #
 # The history is keyed by the user's numbering, never by memory slots: the
 # pair history of user u is one row of (partner user id, xi) in ascending
-# partner id, the entries of u's neighbour row in the same order; the wall
-# slots are 4 per user.  A reorder moves discs in memory and changes no key,
-# so the history needs nothing then; a list rebuild changes the rows, and
-# history_merge carries every (u, partner) entry over by a merge of the old
-# row and the new one (both ascend by user id).  Each row of a pair keeps
+# partner id, found by u (History.ubeg, uend); it is stored aligned with the
+# neighbour list (entry k's xi at xi[2k]) so that the force pass reads it in
+# order.  The wall slots are 4 per user.  A reorder moves discs in memory
+# and changes no key, so the history needs nothing then (the rebuild that
+# follows every reorder merges it); a list rebuild changes the rows, and
+# history_merge carries every (u, partner) entry over by a merge of u's old
+# row and its new one (both ascend by user id).  Each row of a pair keeps
 # its own copy of xi; the two copies are bitwise opposites because every
 # operation of the law is odd in (n, v_c, xi) (laws/tangential.h).
 from cython.parallel cimport prange
@@ -77,14 +79,18 @@ cdef inline double static_friction(const System *s, int64_t i, double nx, double
 
 
 ctypedef struct History:
-    # the pair history (see the top of this file) and a spare set of
-    # buffers that the next merge writes into; swapped after each merge
+    # the pair history, aligned with the neighbour list: entry k of the list
+    # has its xi at xi[2k] and its partner's user id at pid[k] (so the force
+    # pass reads it in the list's order); ubeg[u] .. uend[u] is user u's row.
+    # A spare set of buffers that the next merge writes; swapped after it.
     int64_t n
-    int64_t *start          # (n + 1) row of user u: entries start[u] .. start[u+1]-1
-    int32_t *pid            # (cap) partner user id of each entry
+    int64_t *ubeg           # (n) by user id
+    int64_t *uend           # (n)
+    int32_t *pid            # (cap)
     double *xi              # (2 cap)
     int64_t cap
-    int64_t *start2
+    int64_t *ubeg2
+    int64_t *uend2
     int32_t *pid2
     double *xi2
     int64_t cap2
@@ -93,64 +99,65 @@ ctypedef struct History:
 cdef inline int history_init(History *h, int64_t n) noexcept nogil:
     """Empty rows for n users; PYC_ENOMEM when the offsets cannot be allocated."""
     h.n = n
-    h.start = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
-    h.start2 = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
+    h.ubeg = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
+    h.uend = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
+    h.ubeg2 = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
+    h.uend2 = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
     h.pid = NULL
     h.xi = NULL
     h.pid2 = NULL
     h.xi2 = NULL
     h.cap = 0
     h.cap2 = 0
-    return PYC_OK if (h.start != NULL and h.start2 != NULL) else PYC_ENOMEM
+    return PYC_OK if (h.ubeg != NULL and h.uend != NULL and h.ubeg2 != NULL
+                      and h.uend2 != NULL) else PYC_ENOMEM
 
 
 cdef inline void history_free(History *h) noexcept nogil:
-    pyc_free(h.start)
-    pyc_free(h.start2)
+    pyc_free(h.ubeg)
+    pyc_free(h.uend)
+    pyc_free(h.ubeg2)
+    pyc_free(h.uend2)
     pyc_free(h.pid)
     pyc_free(h.xi)
     pyc_free(h.pid2)
     pyc_free(h.xi2)
-    h.start = h.start2 = NULL
+    h.ubeg = h.uend = h.ubeg2 = h.uend2 = NULL
     h.pid = h.pid2 = NULL
     h.xi = h.xi2 = NULL
     h.cap = h.cap2 = 0
 
 
-cdef inline void _merge_row(History *h, const NList *nl, const System *s, int64_t u) noexcept nogil:
-    # the new row of user u (its neighbour row, partners in ascending user
-    # id) from the old one (also ascending): a partner in both keeps its xi
-    cdef int64_t i = s.inv[u], k, o = h.start[u], o1 = h.start[u + 1], p = h.start2[u]
+cdef inline void _merge_row(History *h, const NList *nl, const System *s, int64_t i) noexcept nogil:
+    # the new row of memory row i (user u, partners in ascending user id)
+    # from u's old row (also ascending): a partner in both keeps its xi
+    cdef int64_t u = s.ids[i], k, o = h.ubeg[u], o1 = h.uend[u]
     cdef int32_t pj
     for k in range(nl.start[i], nl.start[i + 1]):
         pj = s.ids[nl.idx[k]]
         while o < o1 and h.pid[o] < pj:
             o += 1
         if o < o1 and h.pid[o] == pj:
-            h.xi2[2 * p] = h.xi[2 * o]
-            h.xi2[2 * p + 1] = h.xi[2 * o + 1]
+            h.xi2[2 * k] = h.xi[2 * o]
+            h.xi2[2 * k + 1] = h.xi[2 * o + 1]
             o += 1
         else:
-            h.xi2[2 * p] = 0.0
-            h.xi2[2 * p + 1] = 0.0
-        h.pid2[p] = pj
-        p += 1
+            h.xi2[2 * k] = 0.0
+            h.xi2[2 * k + 1] = 0.0
+        h.pid2[k] = pj
+    h.ubeg2[u] = nl.start[i]
+    h.uend2[u] = nl.start[i + 1]
 
 
 cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) noexcept nogil:
-    """After a list build: the history rows for the new list, carried over
-    from the old rows by user ids, and s.hstart, s.hxi pointed at them.
-    Each user's row is its own work, so the result is the same for any
-    thread count.  Returns PYC_OK or PYC_ENOMEM (the old history intact)."""
-    cdef int64_t n = s.n, u, i, total, cap
-    cdef int64_t *tst
+    """After a list build: the history for the new list's entries, carried
+    over from the old rows by user ids, and s.hxi pointed at it.  Each row
+    is its own work, so the result is the same for any thread count.
+    Returns PYC_OK or PYC_ENOMEM (the old history intact)."""
+    cdef int64_t n = s.n, i, total = nl.start[s.n], cap
+    cdef int64_t *t64
     cdef int32_t *tpid
     cdef double *txi
-    h.start2[0] = 0
-    for u in range(n):
-        i = s.inv[u]
-        h.start2[u + 1] = h.start2[u] + (nl.start[i + 1] - nl.start[i])
-    total = h.start2[n]
     if total > h.cap2:
         cap = total + total // 4 + 16
         pyc_free(h.pid2)
@@ -165,11 +172,14 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
             h.cap2 = 0
             return PYC_ENOMEM
         h.cap2 = cap
-    for u in prange(n, nogil=True, num_threads=nt, schedule='static'):
-        _merge_row(h, nl, s, u)
-    tst = h.start
-    h.start = h.start2
-    h.start2 = tst
+    for i in prange(n, nogil=True, num_threads=nt, schedule='static'):
+        _merge_row(h, nl, s, i)
+    t64 = h.ubeg
+    h.ubeg = h.ubeg2
+    h.ubeg2 = t64
+    t64 = h.uend
+    h.uend = h.uend2
+    h.uend2 = t64
     tpid = h.pid
     h.pid = h.pid2
     h.pid2 = tpid
@@ -179,6 +189,5 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
     cap = h.cap
     h.cap = h.cap2
     h.cap2 = cap
-    s.hstart = h.start
     s.hxi = h.xi
     return PYC_OK

@@ -329,16 +329,20 @@ cdef inline int _kick(System *s, int64_t i, double half) noexcept nogil:
     return 0 if (isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])) else BAD_NONFINITE
 
 
-cdef inline int _spin(System *s, int64_t i, double kick, double drift, int drift_first) noexcept nogil:
+cdef inline int _spin(System *s, int64_t i, double kick, double drift, int mode) noexcept nogil:
     """The rotation of disc i with friction: w += kick * torque / I and
-    th += drift * w, in the integrator's order (drift_first: the angle with
-    the old w, as explicit Euler moves x).  BAD_NONFINITE when w is not
-    finite."""
-    if drift_first:
+    th += drift * w, in the integrator's order: mode 0 kick then drift, 1
+    drift (with the old w, as explicit Euler moves x) then kick, 2 two kicks
+    then the drift (velocity Verlet's fused closing and opening kicks: the
+    operations of mode 0 twice, so the same bits).  BAD_NONFINITE when w is
+    not finite."""
+    if mode == 1:
         s.th[i] = s.th[i] + drift * s.w[i]
     if kick != 0.0:
         s.w[i] = s.w[i] + kick * (s.tq[i] * s.invI[i])
-    if not drift_first:
+        if mode == 2:
+            s.w[i] = s.w[i] + kick * (s.tq[i] * s.invI[i])
+    if mode != 1:
         s.th[i] = s.th[i] + drift * s.w[i]
     return 0 if isfinite(s.w[i]) else BAD_NONFINITE
 
@@ -515,7 +519,6 @@ cdef class Engine:
         s.gx, s.gy = (float(gravity[0]), float(gravity[1])) if gravity is not None else (0.0, 0.0)
         s.has_friction = friction is not None
         s.w = s.th = s.tq = s.invI = s.wxi = s.hxi = NULL
-        s.hstart = NULL
         s.hstep = 0.0
         s.hupdate = 0
         s.mu = s.KT = s.CT = s.wKT = 0.0
@@ -587,7 +590,6 @@ cdef class Engine:
             history_free(&self.hist)
             raise MemoryError("contact history")
         self.hist_ready = 1
-        s.hstart = self.hist.start
         s.hxi = self.hist.xi
 
     def _set_nt_eff(self):
@@ -814,14 +816,14 @@ cdef class Engine:
                 bad |= _kick_kick_drift(s, s.movable[ii], half, h, dr)
         return bad
 
-    cdef int _spin_pass(self, double kick, double drift, int drift_first) noexcept nogil:
+    cdef int _spin_pass(self, double kick, double drift, int mode) noexcept nogil:
         """_spin over every movable disc (friction only); the OR of the bad bits."""
         cdef System *s = &self.s
         cdef int64_t ii
         cdef int bad = 0
         for ii in prange(s.nmovable, nogil=True, num_threads=self.nt_eff, schedule='guided',
                          chunksize=4096):
-            bad |= _spin(s, s.movable[ii], kick, drift, drift_first)
+            bad |= _spin(s, s.movable[ii], kick, drift, mode)
         return bad
 
     cdef int _run(self, int64_t nsteps, double h, int integrator, int64_t *done) noexcept nogil:
@@ -895,10 +897,12 @@ cdef class Engine:
                 # drift of the next go in one pass -- unless some closing kick
                 # will not be finite: then this step fails in the plain kick
                 # below, leaving the state as it always did
-                fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok and not spin
+                fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)
                     bad = self._drift_done(self._vv_pass(2, half, h, &dr), &dr)
+                    if spin:
+                        bad |= self._spin_pass(half, h, 2)
                     self.forces_fresh = 1
                     self.t_integrate += omp_get_wtime() - t0
                     done[0] += 1
@@ -992,15 +996,24 @@ cdef class Engine:
 
     def pair_history(self):
         """The pair contact history by user ids: (start int64 (n+1,), partner int32 (E,),
-        xi float64 (E, 2)) as of the last list build and force pass (every
-        neighbour entry, zero out of contact); None without friction."""
-        cdef int64_t n = self.s.n, e, k
+        xi float64 (E, 2)), user u's row at start[u]:start[u+1] in ascending
+        partner id, as of the last list build and force pass (every neighbour
+        entry, zero out of contact); None without friction.  (For tests: a
+        copy made entry by entry.)"""
+        cdef int64_t n = self.s.n, u, k, e = 0
         if not self.s.has_friction:
             return None
-        e = self.hist.start[n]
-        start = np.array([self.hist.start[k] for k in range(n + 1)], dtype=np.int64)
-        pid = np.array([self.hist.pid[k] for k in range(e)], dtype=np.int32)
-        xi = np.array([self.hist.xi[k] for k in range(2 * e)], dtype=np.float64).reshape(e, 2)
+        start = np.zeros(n + 1, dtype=np.int64)
+        for u in range(n):
+            start[u + 1] = start[u] + (self.hist.uend[u] - self.hist.ubeg[u])
+        pid = np.zeros(start[n], dtype=np.int32)
+        xi = np.zeros((start[n], 2), dtype=np.float64)
+        for u in range(n):
+            for k in range(self.hist.ubeg[u], self.hist.uend[u]):
+                pid[e] = self.hist.pid[k]
+                xi[e, 0] = self.hist.xi[2 * k]
+                xi[e, 1] = self.hist.xi[2 * k + 1]
+                e += 1
         return start, pid, xi
 
     def friction_energy(self):

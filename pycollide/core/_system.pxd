@@ -60,19 +60,17 @@ ctypedef struct System:
     int general             # 1: none of the specialised paths (tests compare the two)
     # friction and spin (docs/format.md section 7; _friction.pxd): all NULL / 0
     # unless the scene names `friction`.  w, th, tq, invI are per disc in
-    # memory order (reordered with the rest); the histories are keyed by the
-    # user's numbering: the pair history row of user u is hxi[2 * hstart[u]
-    # ...], one (x, y) per entry of u's neighbour row (the same order: rows
-    # ascend by user id), and the wall slots wxi[8 u ... 8 u + 7] (left,
-    # right, bottom, top)
+    # memory order (reordered with the rest); the pair history is one (x, y)
+    # per neighbour-list entry, hxi[2k] for entry k (kept by user ids across
+    # rebuilds: _friction.pxd), the wall slots by user id, wxi[8 u ... 8 u +
+    # 7] (left, right, bottom, top)
     int has_friction
     double mu, KT, CT, wKT  # Coulomb coefficient, tangential stiffness and damping, walls' KT
     double *w               # (n) angular velocity [rad/s], counter-clockwise
     double *th              # (n) angle [rad]
     double *tq              # (n) torque [N m]
     double *invI            # (n) 1/I = 2 / (m r^2), 0 for fixed discs
-    int64_t *hstart         # (n + 1) by user id
-    double *hxi             # (2 * entries) tangential displacement of each row entry
+    double *hxi             # (2 * list entries) tangential displacement of each entry
     double *wxi             # (8 n) by user id
     double hstep            # the force pass's history advance: the step h, or 0 (evaluate only)
     int hupdate             # 1: the force pass advances and stores the histories

@@ -149,12 +149,12 @@ class LinearHistoryTangential:
         if update:
             rsht = xi[..., 0] * n[..., 0] + xi[..., 1] * n[..., 1]
             frame = np.abs(rsht) * kt > self.EPSILON * fscrit
+            # xi - (xi . n) n rescaled to |xi|: in 2-D, |xi| sign(xi . t) t
             shrmag = np.sqrt(xi[..., 0] * xi[..., 0] + xi[..., 1] * xi[..., 1])
-            proj = xi - rsht[..., None] * n
-            prjmag = np.sqrt(proj[..., 0] * proj[..., 0] + proj[..., 1] * proj[..., 1])
-            with np.errstate(divide="ignore", invalid="ignore"):
-                sc = np.where(prjmag > 0, shrmag / prjmag, 0.0)
-            xi = np.where(frame[..., None], sc[..., None] * proj, xi)
+            xt = xi[..., 0] * (-n[..., 1]) + xi[..., 1] * n[..., 0]
+            sc = np.where(xt > 0, shrmag, np.where(xt < 0, -shrmag, 0.0))
+            rot = np.stack([sc * (-n[..., 1]), sc * n[..., 0]], axis=-1)
+            xi = np.where(frame[..., None], rot, xi)
             xi = xi + h * vt
         ft = (-kt) * xi - ct * vt
         mag = np.sqrt(ft[..., 0] * ft[..., 0] + ft[..., 1] * ft[..., 1])

@@ -9,7 +9,7 @@
  * force on this disc (out).
  *
  * update != 0 advances the history by one step (the one force evaluation
- * per step that does): xi is projected onto the tangent plane and rescaled to
+ * per step that does): xi is projected onto the tangent and rescaled to
  * its old length (only when its normal part is above LAMMPS's threshold
  * |xi . n| KT > 1e-10 fscrit), then xi += h v_t.  update == 0 evaluates the
  * force from the history as it is (LAMMPS's history_update off).  xi
@@ -35,13 +35,14 @@ static inline void pyc_tangential_linear_history(double nx, double ny, double vc
     if (update) {
         rsht = x * nx + y * ny;
         if (fabs(rsht) * KT > PYC_TANGENTIAL_EPSILON * fscrit) {
+            /* LAMMPS: xi - (xi . n) n, rescaled to |xi|.  In 2-D that is
+             * |xi| times the sign of xi . t along t = (-n_y, n_x) (0 when xi
+             * is along n): the same vector, one square root and no division */
             shrmag = sqrt(x * x + y * y);
-            x = x - rsht * nx;
-            y = y - rsht * ny;
-            prjmag = sqrt(x * x + y * y);
-            sc = prjmag > 0.0 ? shrmag / prjmag : 0.0;
-            x = sc * x;
-            y = sc * y;
+            prjmag = x * (-ny) + y * nx;
+            sc = prjmag > 0.0 ? shrmag : (prjmag < 0.0 ? -shrmag : 0.0);
+            x = sc * (-ny);
+            y = sc * nx;
         }
         x = x + h * vtx;
         y = y + h * vty;
