@@ -47,10 +47,11 @@ cdef extern from "_screen.h" nogil:
                                     double *sx2, double *sy2, double *s22, double *sr2,
                                     int64_t *c_out)
 
-from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image,
+from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, may_touch,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
                        segment_cell, segment_overlap,
                        CLAIM_PAD, MAXCLAIM)
+from ._friction cimport pair_friction, static_friction, pyc_tangential_energy
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -170,6 +171,232 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
     if s.has_contact:
         _contact_gather(s, nl, i, &fx, &fy)
     _particle_rest(s, i, fx, fy)
+
+
+# -- friction (docs/format.md section 7; _friction.pxd) -------------------
+# A scene with `friction` takes these row-by-row gathers instead of the
+# flat ones: each disc sums, per neighbour in ascending user id, the normal
+# term (the very operations of _pair_term) plus the tangential one, and its
+# torque; then its walls, then gravity.  The tangential term is computed
+# from both sides, each row advancing its own copy of the contact's
+# history; the copies and the forces are bitwise opposites (the law is odd
+# in n, v_c and xi), so momentum is exchanged exactly and no pass over
+# pairs is needed.
+
+cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx, double dy,
+                               double d2, double reach, double *slot, double *tx, double *ty,
+                               double *tq) noexcept nogil:
+    """The force (tx, ty) and torque tq on disc i from j, (dx, dy) = x_i - x_j
+    (minimum image), d2 its square, reach = (r_i + r_j) + H, slot the
+    contact's history (2); 0 when they do not touch (nothing to add: a pair
+    out of reach would add an exact zero, and the sums are never -0.0; the
+    history ends).  The normal part is _pair_term's operations in its order
+    (the same bits), the tangential part pair_friction's."""
+    cdef double d = 0.0, delta = 0.0, inv, nx, ny, fn, vn
+    cdef double ft[2]
+    if may_touch(d2, reach):
+        d = sqrt(d2)
+        delta = pyc_positive_part(reach - d)
+    if not (delta > 0.0):
+        # (written only when it held something: most entries stay zero)
+        if s.hupdate and (slot[0] != 0.0 or slot[1] != 0.0):
+            slot[0] = 0.0
+            slot[1] = 0.0
+        return 0
+    if d > 0.0:
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+    else:
+        nx = 1.0 if s.ids[i] > s.ids[j] else -1.0
+        ny = 0.0
+    fn = pyc_law_spring(s.law, s.K, delta)
+    if s.C != 0.0:
+        vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
+        fn = pyc_law_dashpot(s.law, fn, s.C, vn) * <double>(delta > 0.0)
+    tx[0] = fn * nx
+    ty[0] = fn * ny
+    tq[0] = pair_friction(s, i, j, nx, ny, delta, fn, slot, ft)
+    if ft[0] != 0.0 or ft[1] != 0.0:
+        # (MU = 0: nothing added, the frictionless bits)
+        tx[0] = tx[0] + ft[0]
+        ty[0] = ty[0] + ft[1]
+    return 1
+
+
+cdef inline void _separation(const System *s, int64_t i, int64_t j, double *dx, double *dy,
+                             double *d2, double *reach) noexcept nogil:
+    # x_i - x_j (minimum image), its square and the reach (r_i + r_j) + H
+    dx[0] = s.x[2 * i] - s.x[2 * j]
+    dy[0] = s.x[2 * i + 1] - s.x[2 * j + 1]
+    if s.periodic:
+        dx[0] = min_image(dx[0], s.Lx)
+        dy[0] = min_image(dy[0], s.Ly)
+    d2[0] = dx[0] * dx[0] + dy[0] * dy[0]
+    reach[0] = s.r[i] + s.r[j] + s.H
+
+
+cdef inline void _contact_gather_friction(const System *s, const NList *nl, int64_t i,
+                                          double *fx, double *fy, double *tq) noexcept nogil:
+    # row by row: the sums _friction_rows forms from its screened pairs
+    cdef int64_t k, j
+    cdef double dx, dy, d2, reach, tx, ty, t
+    cdef double ax = 0.0, ay = 0.0, at = 0.0
+    for k in range(nl.start[i], nl.start[i + 1]):
+        j = nl.idx[k]
+        _separation(s, i, j, &dx, &dy, &d2, &reach)
+        if _friction_term(s, i, j, dx, dy, d2, reach, &s.hxi[2 * k], &tx, &ty, &t):
+            ax = ax + tx
+            ay = ay + ty
+            at = at + t
+    fx[0] = ax
+    fy[0] = ay
+    tq[0] = at
+
+
+cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, double *fy,
+                                      double *tq) noexcept nogil:
+    # _wall_force's normal terms, then each wall's tangential one
+    # (static_friction) with its history slot and the walls' KT
+    cdef double d[4]
+    cdef double ft[2]
+    cdef double *f
+    cdef double *slots = &s.wxi[8 * <int64_t>s.ids[i]]
+    cdef double sign, vn, fn
+    cdef int k
+    wall_overlaps(s, i, d)
+    for k in range(4):
+        if d[k] > 0.0:
+            sign = 1.0 if k % 2 == 0 else -1.0
+            vn = sign * s.v[2 * i + k // 2]
+            fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
+            f = fx if k < 2 else fy
+            f[0] = f[0] + sign * fn
+            if k < 2:
+                tq[0] = tq[0] + static_friction(s, i, sign, 0.0, d[k], fn, s.wKT,
+                                                &slots[2 * k], ft)
+            else:
+                tq[0] = tq[0] + static_friction(s, i, 0.0, sign, d[k], fn, s.wKT,
+                                                &slots[2 * k], ft)
+            if ft[0] != 0.0 or ft[1] != 0.0:
+                fx[0] = fx[0] + ft[0]
+                fy[0] = fy[0] + ft[1]
+        elif s.hupdate:
+            slots[2 * k] = 0.0
+            slots[2 * k + 1] = 0.0
+
+
+cdef inline void _friction_rest(System *s, int64_t i, double fx, double fy, double t) noexcept nogil:
+    # after the contacts (fx, fy, torque t): walls, gravity, store.  A fixed
+    # disc's row only advanced its copies of the histories (its partners'
+    # rows are their own): it feels no force and no wall
+    if s.fixed[i]:
+        return
+    if s.has_walls:
+        _wall_force_friction(s, i, &fx, &fy, &t)
+    if s.has_gravity:
+        fx = fx + s.m[i] * s.gx
+        fy = fy + s.m[i] * s.gy
+    s.f[2 * i] = fx
+    s.f[2 * i + 1] = fy
+    s.tq[i] = t
+
+
+cdef enum:
+    FRICTION_ROOM = 1024    # screened entries per flush of _friction_rows, on the stack
+
+
+cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
+                                 const int64_t *ck, const int32_t *cr, const double *sx,
+                                 const double *sy, const double *s2, const double *sr,
+                                 int64_t lo, double *ax_, double *ay_, double *at_) noexcept nogil:
+    # the terms of c screened entries (entry ck, row cr), summed into their
+    # rows in entry order, each row from 0.0: _contact_gather_friction's sums
+    cdef int64_t t, i
+    cdef double tx, ty, tq
+    for t in range(c):
+        i = cr[t]
+        if _friction_term(s, i, nl.idx[ck[t]], sx[t], sy[t], s2[t], sr[t], &s.hxi[2 * ck[t]],
+                          &tx, &ty, &tq):
+            ax_[i - lo] = ax_[i - lo] + tx
+            ay_[i - lo] = ay_[i - lo] + ty
+            at_[i - lo] = at_[i - lo] + tq
+
+
+cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
+                               int check) noexcept nogil:
+    """f, the torque and the histories of discs lo..hi-1 (at most
+    GATHER_ROWS): the bits of _contact_gather_friction row by row (which the
+    general paths take, and a row too long for the buffers).  About half the
+    list entries are in the skin, not in contact, and a branch on that is a
+    coin toss: a branch-free screen (pair_overlap's pre-test; every entry is
+    appended and the count advances by the outcome) lists the entries that
+    may touch and ends the history of the others, then their terms are
+    computed in one loop and summed into their rows in entry order."""
+    cdef int64_t ck[FRICTION_ROOM]
+    cdef int32_t cr[FRICTION_ROOM]
+    cdef double sx[FRICTION_ROOM]
+    cdef double sy[FRICTION_ROOM]
+    cdef double s2[FRICTION_ROOM]
+    cdef double sr[FRICTION_ROOM]
+    cdef double ax_[GATHER_ROWS]
+    cdef double ay_[GATHER_ROWS]
+    cdef double at_[GATHER_ROWS]
+    cdef int64_t i, k, j, c = 0
+    cdef const int32_t *idx = nl.idx
+    cdef double *hxi = s.hxi
+    cdef int upd = s.hupdate, cand
+    cdef double dx, dy, d2, reach
+    cdef int bad = 0
+    for i in range(lo, hi):
+        ax_[i - lo] = 0.0
+        ay_[i - lo] = 0.0
+        at_[i - lo] = 0.0
+    if s.has_contact and s.general:
+        for i in range(lo, hi):
+            _contact_gather_friction(s, nl, i, &ax_[i - lo], &ay_[i - lo], &at_[i - lo])
+    elif s.has_contact:
+        for i in range(lo, hi):
+            if nl.start[i + 1] - nl.start[i] > FRICTION_ROOM - c:
+                _friction_flush(s, nl, c, ck, cr, sx, sy, s2, sr, lo, ax_, ay_, at_)
+                c = 0
+                if nl.start[i + 1] - nl.start[i] > FRICTION_ROOM:
+                    _contact_gather_friction(s, nl, i, &ax_[i - lo], &ay_[i - lo], &at_[i - lo])
+                    continue
+            for k in range(nl.start[i], nl.start[i + 1]):
+                j = idx[k]
+                _separation(s, i, j, &dx, &dy, &d2, &reach)
+                cand = may_touch(d2, reach)
+                ck[c] = k
+                cr[c] = <int32_t>i
+                sx[c] = dx
+                sy[c] = dy
+                s2[c] = d2
+                sr[c] = reach
+                c += cand
+                if upd:
+                    # out of reach: the history ends (a select, no branch)
+                    hxi[2 * k] = pyc_select_keep(hxi[2 * k], cand)
+                    hxi[2 * k + 1] = pyc_select_keep(hxi[2 * k + 1], cand)
+        _friction_flush(s, nl, c, ck, cr, sx, sy, s2, sr, lo, ax_, ay_, at_)
+    for i in range(lo, hi):
+        _friction_rest(s, i, ax_[i - lo], ay_[i - lo], at_[i - lo])
+        if check and not s.fixed[i]:
+            bad |= not _kick_is_finite(s, i, half)
+    return bad
+
+
+cdef int _friction_pass(System *s, NList *nl, double half, int check, int nthreads) noexcept nogil:
+    """f and the torque of every movable disc, and the histories of every
+    disc's rows (fixed ones too: their copies are read by the energy), in
+    blocks of GATHER_ROWS over memory order, guided (each disc's values
+    are its own: who computes them changes no bit)."""
+    cdef int64_t b, nb = (s.n + GATHER_ROWS - 1) // GATHER_ROWS
+    cdef int bad = 0
+    for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
+        bad |= _friction_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n), half,
+                              check)
+    return bad
 
 
 cdef enum:
@@ -350,6 +577,8 @@ cdef int _force_pass(System *s, NList *nl, double half, int check, int nthreads)
     cdef int bad = 0
     cdef int flat = s.has_contact and s.nmovable == s.n and not s.general
     cdef long long q[MAXCLAIM * CLAIM_PAD]
+    if s.has_friction:
+        return _friction_pass(s, nl, half, check, nthreads)
     if flat:
         # thread t gathers its own span (thread_span_start): the discs whose
         # x and v the velocity-Verlet pass just wrote on this core, and whose
@@ -502,6 +731,52 @@ cdef void compute_energy(System *s, NList *nl, int64_t nchunks, double *ekin, do
     for c in prange(nchunks, nogil=True, num_threads=nthreads, schedule='static'):
         _energy_chunk(s, nl, min(c * chunk, s.n), min((c + 1) * chunk, s.n),
                       &ekin[c], &epot[c], &ncont[c], &maxov[c])
+
+
+cdef inline void _friction_energy(const System *s, const NList *nl, int64_t i, double *erot,
+                                  double *etan) noexcept nogil:
+    # disc i's I w^2 / 2 (I = m r^2 / 2) and its share of the tangential
+    # springs: half of each pair's (both rows hold a copy of the same
+    # length), all of its walls'
+    cdef int64_t k, j
+    cdef double nx = 0.0, ny = 0.0, e = 0.0
+    cdef double d[4]
+    cdef int w
+    if s.has_contact:
+        for k in range(nl.start[i], nl.start[i + 1]):
+            j = nl.idx[k]
+            if pair_overlap(s, i, j, &nx, &ny) > 0.0:
+                e = e + 0.5 * pyc_tangential_energy(s.KT, &s.hxi[2 * k])
+    if s.has_walls and not s.fixed[i]:
+        wall_overlaps(s, i, d)
+        for w in range(4):
+            if d[w] > 0.0:
+                e = e + pyc_tangential_energy(s.wKT, &s.wxi[8 * <int64_t>s.ids[i] + 2 * w])
+    erot[0] = 0.5 * (0.5 * s.m[i] * s.r[i] * s.r[i]) * (s.w[i] * s.w[i])
+    etan[0] = e
+
+
+cdef inline void _friction_energy_chunk(const System *s, const NList *nl, int64_t lo, int64_t hi,
+                                        double *erot, double *etan) noexcept nogil:
+    cdef int64_t u
+    cdef double er = 0.0, et = 0.0, a, b
+    for u in range(lo, hi):
+        _friction_energy(s, nl, s.inv[u], &a, &b)
+        er = er + a
+        et = et + b
+    erot[0] = er
+    etan[0] = et
+
+
+cdef void compute_friction_energy(System *s, NList *nl, int64_t nchunks, double *erot,
+                                  double *etan, int nthreads) noexcept nogil:
+    """The rotational kinetic energy and the tangential springs' energy of
+    the users in each of nchunks fixed chunks (as compute_energy), each
+    summed in user order; the caller adds the chunks in order."""
+    cdef int64_t c, chunk = (s.n + nchunks - 1) // nchunks
+    for c in prange(nchunks, nogil=True, num_threads=nthreads, schedule='static'):
+        _friction_energy_chunk(s, nl, min(c * chunk, s.n), min((c + 1) * chunk, s.n),
+                               &erot[c], &etan[c])
 
 
 cdef inline int64_t _contact_row(const System *s, const NList *nl, int64_t i,
