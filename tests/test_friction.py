@@ -339,7 +339,7 @@ def test_wall_kernel_is_the_python_record_bitwise():
             xi = np.zeros(2)
             continue
         fn = K * delta - C * v[1]                   # the normal n = +y
-        a = r - 0.5 * delta
+        a = r                                       # a wall's lever arm: the full radius
         vc = np.array([v[0] + (a * w) * 1.0, v[1] - (a * w) * 0.0])
         xi, ft = law.step(xi, np.array([0.0, 1.0]), vc, fn, scene.dt)
         torque = -a * (0.0 * ft[1] - 1.0 * ft[0])

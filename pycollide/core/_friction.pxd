@@ -38,10 +38,13 @@ cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double n
     """The tangential force ft (2) on disc i from disc j in contact (unit
     normal n from j to i, overlap delta, total normal force fn), advancing
     the history slot (2) when s.hupdate; returns the torque on i,
-    -a_i (n x F_t) with a_i = r_i - delta/2.  The contact point moves at
-    v_c = (v_i - v_j) - (a_i w_i + a_j w_j) t, t = (-n_y, n_x)."""
-    cdef double ai = s.r[i] - 0.5 * delta, aj = s.r[j] - 0.5 * delta
-    cdef double wsum = ai * s.w[i] + aj * s.w[j]
+    -a_i (n x F_t) with a_i = r_i - delta/2, the distance from i's centre to
+    the contact point.  The contact point moves at
+    v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t, t = (-n_y, n_x): the full radii,
+    as LAMMPS's pair granular (2025.7.22) computes the relative rotational
+    velocity; the torque arms a_i + a_j = d - H keep the angular momentum."""
+    cdef double ai = s.r[i] - 0.5 * delta
+    cdef double wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
     cdef double vcx = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
     cdef double vcy = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
     cdef double xi[2]
@@ -62,8 +65,10 @@ cdef inline double static_friction(const System *s, int64_t i, double nx, double
     mass, no motion, no spin.  n: the unit normal from the body's closest
     point to the disc's centre; delta: the overlap; fn: the total normal
     force on the disc; KT: the body's tangential stiffness; slot (2): this
-    (disc, body) contact's history.  Returns the torque on the disc."""
-    cdef double a = s.r[i] - 0.5 * delta
+    (disc, body) contact's history.  Returns the torque on the disc,
+    -r_i (n x F_t): for a wall LAMMPS's fix wall/gran takes the full radius
+    both as the torque arm and in v_c = v_i - r_i w_i t."""
+    cdef double a = s.r[i]
     cdef double wa = a * s.w[i]
     cdef double vcx = s.v[2 * i] + wa * ny
     cdef double vcy = s.v[2 * i + 1] - wa * nx
