@@ -22,6 +22,8 @@ def _floor_sig(x: float, digits: int = 2) -> float:
         return x
     e = math.floor(math.log10(x)) - (digits - 1)
     q = 10.0 ** e
+    if q == 0.0:          # x is subnormal: no rounding to digits below float64's range
+        return x
     v = math.floor(x / q * (1 + 1e-12)) * q
     if v > x:  # the 1e-12 nudge must not push it over
         v -= q

@@ -24,8 +24,38 @@ __all__ = ["stable_step", "stable_dt", "Spring", "springs"]
 
 
 def _radius(integrator: str, s: float, zeta: float) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(
-        INTEGRATOR_RECORDS[integrator].one_step_matrix(s, zeta)))))
+    """Spectral radius of the one-step map at omega dt = s; inf where the map's entries
+    overflow float64 (an instability as far as float64 can tell: callers treat it so)."""
+    with np.errstate(all="ignore"):
+        a = INTEGRATOR_RECORDS[integrator].one_step_matrix(s, zeta)
+    if not np.isfinite(a).all():
+        return math.inf
+    return float(np.max(np.abs(np.linalg.eigvals(a))))
+
+
+def _radii(integrator: str, s: np.ndarray, zeta: float) -> np.ndarray:
+    """_radius for every omega dt in the float64 (k,) array s at once (the same entries,
+    so the same bits); inf where the map's entries overflow."""
+    step_map = INTEGRATOR_RECORDS[integrator].step_map
+    c = 2.0 * zeta
+    s = np.asarray(s, dtype=np.float64)
+    a = np.empty(s.shape + (2, 2))
+    with np.errstate(all="ignore"):
+        for k, (x, v) in enumerate(((1.0, 0.0), (0.0, 1.0))):
+            x1, v1 = step_map(x, v, s, lambda x, v: -x - c * v)
+            a[:, 0, k] = x1
+            a[:, 1, k] = v1
+    out = np.full(len(s), math.inf)
+    finite = np.isfinite(a).all(axis=(1, 2))
+    if finite.any():
+        out[finite] = np.abs(np.linalg.eigvals(a[finite])).max(axis=1)
+    return out
+
+
+#: above this damping ratio the numerically found stable step is scaled as 1 / zeta
+#: from its value here (velocity-verlet's omega dt bound is 2 / zeta for zeta >= 1, and
+#: the scan below cannot resolve steps under 1e-6)
+ZETA_ASYMPTOTIC = 1e3
 
 
 _STEP_CACHE: dict = {}
@@ -46,6 +76,10 @@ def stable_step(integrator: str, zeta: float = 0.0) -> float:
     closed = INTEGRATOR_RECORDS[integrator].stable
     if closed is not None:
         return closed(zeta)
+    if not math.isfinite(zeta):
+        return 0.0                 # an infinite damping ratio: no step is stable
+    if zeta > ZETA_ASYMPTOTIC:
+        return stable_step(integrator, ZETA_ASYMPTOTIC) * (ZETA_ASYMPTOTIC / zeta)
     key = (integrator, zeta)
     if key in _STEP_CACHE:
         return _STEP_CACHE[key]
@@ -60,11 +94,11 @@ def stable_step(integrator: str, zeta: float = 0.0) -> float:
         res = 0.0
     else:
         hi = math.inf
-        for s in np.arange(0.01, 8.0, 0.01):
-            if not ok(s):
-                hi = s
-                break
-            lo = s
+        grid = np.arange(0.01, 8.0, 0.01)
+        bad = np.flatnonzero(~(_radii(integrator, grid, zeta) <= 1.0 + 1e-12))
+        if len(bad):
+            hi = grid[bad[0]]
+            lo = grid[bad[0] - 1] if bad[0] > 0 else lo
         if hi == math.inf:
             _STEP_CACHE[key] = math.inf
             return math.inf
@@ -80,10 +114,14 @@ def stable_step(integrator: str, zeta: float = 0.0) -> float:
 
 
 def stable_dt(integrator: str, omega: float, zeta: float = 0.0) -> float:
-    """The stable time-step bound stable_step(integrator, zeta) / omega (inf when omega is 0)."""
+    """The stable time-step bound stable_step(integrator, zeta) / omega (inf when omega is 0,
+    0 when omega is inf and the integrator has a finite bound)."""
     if omega <= 0:
         return math.inf
-    return stable_step(integrator, zeta) / omega
+    step = stable_step(integrator, zeta)
+    if math.isinf(step):
+        return math.inf
+    return step / omega
 
 
 def _two(values: np.ndarray, largest: bool):
@@ -113,11 +151,50 @@ class Spring:
 
     @classmethod
     def make(cls, name, law, m_eff):
-        zeta = law.damping_ratio(m_eff)
-        omega = law.natural_frequency(m_eff)
+        m_eff = max(float(m_eff), _TINY)
+        with np.errstate(all="ignore"):
+            zeta = float(law.damping_ratio(m_eff))
+            omega = float(law.natural_frequency(m_eff))
+        K, C = law.stiffness_k, getattr(law, "damping_c", 0.0)
+        # where K / m_eff or K m_eff leaves float64's range, the same facts on logarithms
+        # (omega and zeta may still be inf or 0 there: check reports that as 'overflow')
+        plain = math.isfinite(omega) and omega > 0.0 and math.isfinite(zeta) \
+            and not (zeta == 0.0 and C > 0.0)
+        if not (math.isfinite(omega) and omega > 0.0):
+            omega = _exp(0.5 * (math.log(K) - math.log(m_eff)))
+        if not math.isfinite(zeta) or (zeta == 0.0 and C > 0.0):
+            zeta = (0.0 if C == 0.0 else
+                    _exp(math.log(C) - math.log(2.0) - 0.5 * (math.log(K) + math.log(m_eff))))
         # an overdamped contact (zeta >= 1) gets the undamped time as its scale
-        time = law.contact_duration(m_eff) if zeta < 1.0 else math.pi / omega
-        return cls(name, law.stiffness_k, m_eff, omega, zeta, time)
+        with np.errstate(all="ignore"):
+            if plain and zeta < 1.0:
+                time = float(law.contact_duration(m_eff))
+            elif zeta < 1.0:
+                time = math.pi / (omega * math.sqrt(1.0 - zeta * zeta))
+            else:
+                time = math.pi / omega if omega > 0.0 else math.inf
+        if not time > 0.0:       # nan (inf / inf) or an underflow: the undamped time
+            time = math.pi / omega if omega > 0.0 else math.inf
+        return cls(name, K, m_eff, omega, zeta, time)
+
+
+_TINY = 5e-324          # the smallest positive float64
+
+
+def _exp(y: float) -> float:
+    """exp(y), inf past float64's range instead of OverflowError."""
+    return math.inf if y > 709.78 else math.exp(y)
+
+
+def _harmonic(a: float, b: float) -> float:
+    """a b / (a + b) for masses a, b > 0 without overflow or underflow to 0 (the plain
+    formula where it is finite and positive, so ordinary scenes keep their bits)."""
+    with np.errstate(all="ignore"):
+        h = a * b / (a + b)
+    if math.isfinite(h) and h > 0.0:
+        return float(h)
+    lo, hi = min(a, b), max(a, b)
+    return max(lo / (1.0 + lo / hi), _TINY)
 
 
 def springs(scene: Scene):
@@ -132,8 +209,8 @@ def springs(scene: Scene):
     if scene.contact is not None and (nm >= 2 or has_fixed):
         a, b = _two(m, largest=False)
         A, B = _two(m, largest=True)
-        light = [a * b / (a + b)] if nm >= 2 else []
-        heavy = [A * B / (A + B)] if nm >= 2 else []
+        light = [_harmonic(a, b)] if nm >= 2 else []
+        heavy = [_harmonic(A, B)] if nm >= 2 else []
         if has_fixed:
             light.append(a)
             heavy.append(A)

@@ -46,11 +46,15 @@ def _ee_stable(zeta: float) -> float:
     # det = 1 - 2 zeta s + s^2 < 1  and  4 - 4 zeta s + s^2 > 0
     if zeta <= 1.0:
         return 2.0 * zeta
+    if zeta > 1e150:             # zeta^2 overflows; sqrt(zeta^2 - 1) = zeta in float64
+        return 1.0 / zeta
     return 2.0 / (zeta + math.sqrt(zeta * zeta - 1.0))
 
 
 def _se_stable(zeta: float) -> float:
     # det = 1 - 2 zeta s, trace = 2 - s^2 - 2 zeta s: s^2 + 4 zeta s - 4 < 0
+    if zeta > 1e150:             # zeta^2 overflows; sqrt(1 + zeta^2) = zeta in float64
+        return 1.0 / zeta
     return 2.0 / (math.sqrt(1.0 + zeta * zeta) + zeta)
 
 
