@@ -299,12 +299,20 @@ def validate(scene: Scene, where=None) -> None:
             fail(f"walls box must have XMIN < XMAX and YMIN < YMAX, got {tuple(w[:4])}", "walls")
         if not (np.isfinite(w.stiffness) and w.stiffness > 0):
             fail(f"wall stiffness K must be finite and > 0, got {w.stiffness!r}", "walls")
+        for lo, hi, axis in ((w.xmin, w.xmax, "X"), (w.ymin, w.ymax, "Y")):
+            if np.isfinite(lo) and np.isfinite(hi) and not np.isfinite(float(hi) - float(lo)):
+                fail(f"walls box side {axis}MAX - {axis}MIN = {hi} - ({lo}) overflows float64 "
+                     "(must be at most 1.8e308)", "walls")
     if scene.periodic is not None:
         b = scene.periodic
         if not all(np.isfinite(b)):
             fail(f"periodic box bounds must be finite, got {tuple(b)}", "periodic")
         if not (b.xmin < b.xmax and b.ymin < b.ymax):
             fail(f"periodic box must have XMIN < XMAX and YMIN < YMAX, got {tuple(b)}", "periodic")
+        for lo, hi, axis in ((b.xmin, b.xmax, "X"), (b.ymin, b.ymax, "Y")):
+            if not np.isfinite(float(hi) - float(lo)):
+                fail(f"periodic box side {axis}MAX - {axis}MIN = {hi} - ({lo}) overflows float64 "
+                     "(must be at most 1.8e308)", "periodic")
 
     n = scene.n
     if n == 0:

@@ -42,11 +42,26 @@ code                   severity  condition
                                  of the smallest motion per step or overlap
 ``crowding``           warning   the fullest hash bucket holds > 64 discs
 ``radius-ratio``       warning   r_max / r_min > 10
+``overflow``           error     a quantity of the run leaves float64's range
+                                 (over 1e-6 of the largest float64: a speed
+                                 after one step, the energies, the positions
+                                 the run reaches, K / m_eff); the other checks
+                                 are skipped, their numbers would be inf
+``clock``              error     dt cannot advance time: dt is subnormal, the
+                                 duration steps x dt overflows, or t + dt == t
+                                 at the run's end
+``extent``             error     the spatial hash cannot be built for these
+                                 positions (they span too many cells)
 =====================  ========  =============================================
+
+Every measurement is total: it runs under ``np.errstate(all="ignore")``, squares
+and exponentials go through helpers that give inf instead of raising, and a
+value float64 cannot hold is reported as ``overflow`` or ``clock``, never raised.
 """
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -63,7 +78,7 @@ __all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", 
            "CODES", "CHECKS"]
 
 CODES = ("stiffness", "steps-per-contact", "tunnelling", "overlap", "precision", "crowding",
-         "radius-ratio")
+         "radius-ratio", "overflow", "clock", "extent")
 
 # thresholds (docs/check.md explains each)
 MIN_STEPS_PER_CONTACT = 20.0     # below: a warning (coarse)
@@ -73,6 +88,11 @@ DEEP_OVERLAP = 0.1             # of the smaller radius of the pair (of the disc,
 PRECISION_LIMIT = 1e-3         # ulp/2 against the smallest motion per step / overlap scale
 CROWDED_BUCKET = 64            # discs in the fullest hash bucket
 RADIUS_RATIO = 10.0
+FLOAT_MAX = float(np.finfo(np.float64).max)
+SMALLEST_NORMAL = float(np.finfo(np.float64).tiny)
+# a quantity above this is out of float64's range: the run adds, squares and sums
+# what the check measures, so it needs headroom below FLOAT_MAX (1.8e302)
+RANGE_LIMIT = 1e-6 * FLOAT_MAX
 
 EXPLICIT = tuple(i.name for i in INTEGRATOR_RECORDS.values() if i.explicit)
 
@@ -148,6 +168,31 @@ def _jsonable(obj):
 
 # ----------------------------------------------------------------------------- helpers
 
+def _sq(x: float) -> float:
+    """x * x: inf past float64's range (Python's ``x ** 2`` raises OverflowError)."""
+    x = float(x)
+    return x * x
+
+
+def _times(a, b):
+    """a * b elementwise with 0 * inf = 0 (no motion gives no overlap, however soft)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    return np.where((a == 0) | (b == 0), 0.0, a * b)
+
+
+def _harmonic_array(m: np.ndarray, big: float) -> np.ndarray:
+    """m big / (m + big) per element (float64), without overflow to nan or underflow
+    to 0 (the plain formula where it is finite and positive)."""
+    plain = m * big / (m + big)
+    safe = np.maximum(m / (1.0 + m / big), 5e-324)
+    return np.where(np.isfinite(plain) & (plain > 0), plain, safe)
+
+
+def _finite_g(x: float) -> str:
+    """_g(x), or 'beyond float64 (> 1.8e+308)' for inf."""
+    return _g(x) if math.isfinite(x) else "beyond float64 (> 1.8e+308)"
+
+
 def _implicit_available() -> bool:
     from ..core import _integrate
 
@@ -186,6 +231,24 @@ def _hash_levels(scene: Scene, nthreads: int, notes: dict) -> list:
                     "mean_per_cell": float(per_cell.mean()), "max_per_cell": int(per_cell.max()),
                     "worst_bucket": int(per_bucket.max()), "buckets": int(snap["nbuckets"])})
     return out
+
+
+# the hash's search costs (r_max / r_min)^2 per large disc: a small scene with a wide size
+# range gets its touching pairs from all n (n - 1) / 2 distances instead
+DIRECT_PAIRS_N = 1024
+DIRECT_PAIRS_RATIO = 1e3
+
+
+def _touching_pairs_direct(x: np.ndarray, r: np.ndarray, H: float, box) -> np.ndarray:
+    """find_pairs' answer from every pair: int64 (P, 2), i < j, rows sorted, for discs
+    with d_ij < r_i + r_j + H (minimum image in a periodic box (xmin, ymin, xmax, ymax))."""
+    i, j = np.triu_indices(len(r), 1)
+    d = x[i] - x[j]
+    if box is not None:
+        L = np.array([box[2] - box[0], box[3] - box[1]])
+        d = d - L * np.rint(d / L)
+    touch = np.hypot(d[:, 0], d[:, 1]) < r[i] + r[j] + H
+    return np.stack([i[touch], j[touch]], axis=1).astype(np.int64)
 
 
 # ----------------------------------------------------------------------------- the measurements
@@ -227,6 +290,10 @@ class _Context:
     levels: list = field(default_factory=list)
     # which spring a problem is about: id(problem) -> index in springs
     spring_of: dict = field(default_factory=dict)
+    # float64's range: one (message, fix) per quantity that leaves it, per way time stalls
+    overflow: list = field(default_factory=list)
+    clock: list = field(default_factory=list)
+    extent_error: str = ""               # the hash's refusal, when it cannot be built
 
 
 def _measure(scene: Scene, nthreads: int, notes: dict) -> Optional[_Context]:
@@ -250,6 +317,12 @@ def _measure(scene: Scene, nthreads: int, notes: dict) -> Optional[_Context]:
     ctx = _Context(scene, notes, nthreads, movable, speed, r_min, float(r[movable].min()),
                    " or implicit-euler" if notes["implicit_available"] else "")
     _measure_springs(ctx)
+    _measure_clock(ctx)
+    _measure_range(ctx)
+    if ctx.overflow:
+        # the speeds, overlaps and precision would be inf or nan: float64's range first
+        notes["out_of_range"] = True
+        return ctx
     _measure_speeds(ctx)
     _measure_overlaps(ctx)
     _measure_hash(ctx)
@@ -257,17 +330,169 @@ def _measure(scene: Scene, nthreads: int, notes: dict) -> Optional[_Context]:
     return ctx
 
 
+def _gravity_speedup(scene: Scene, movable: np.ndarray) -> float:
+    """What gravity adds to a speed over the run: min(|g| T, sqrt(2 |g| h)), h the
+    largest drop along g to a wall (|g| T without one)."""
+    if scene.gravity is None:
+        return 0.0
+    gn = math.hypot(*scene.gravity)
+    if not gn > 0:
+        return 0.0
+    T = scene.steps * scene.dt
+    if not math.isfinite(gn):
+        return math.inf
+    drop = _drop_along_gravity(scene, scene.positions)
+    dmax = float(drop[movable].max())
+    return min(gn * T, math.sqrt(2.0 * gn * dmax)) if math.isfinite(dmax) else gn * T
+
+
+def _measure_clock(ctx: _Context) -> None:
+    """Whether dt advances time: dt normal, steps x dt finite, t + dt > t at the end."""
+    scene, notes = ctx.scene, ctx.notes
+    dt, steps = scene.dt, scene.steps
+    T = steps * dt
+    if dt < SMALLEST_NORMAL:
+        ctx.clock.append((
+            f"dt = {_g(dt)} is subnormal (under {_g(SMALLEST_NORMAL)}, the smallest normal "
+            "float64): dt keeps fewer than 53 bits, and g dt, a dt and dt^2 round to a few "
+            "or no bits",
+            f"use dt >= {_g(SMALLEST_NORMAL * 1e8)}, or measure time in a smaller unit so "
+            "that dt is a normal number"))
+    if not math.isfinite(T):
+        ctx.clock.append((
+            f"the duration steps x dt = {steps} x {_g(dt)} overflows float64",
+            f"use steps <= {_floor_sig(FLOAT_MAX / dt * 1e-6)} at this dt"))
+    elif steps > 0 and T + dt == T:
+        # the frames' times (step x dt) stop telling consecutive steps apart
+        ok = 2 ** 52
+        ctx.clock.append((
+            f"at the run's end t = {_g(T)} s, t + dt == t in float64 (dt = {_g(dt)} is under "
+            f"half the float64 spacing of t, {_g(float(np.spacing(T)))}): the times of "
+            "consecutive steps are the same number",
+            f"use steps <= {ok} (2^52) per run, or a larger dt"))
+    notes["clock_ok"] = not ctx.clock
+
+
+def _measure_range(ctx: _Context) -> None:
+    """Every quantity the run computes that can leave float64's range (above RANGE_LIMIT):
+    the springs' K / m_eff, speeds after one step and over the run, the energies, the
+    positions the run reaches, the gravity force."""
+    scene, notes, movable = ctx.scene, ctx.notes, ctx.movable
+    dt = scene.dt
+    T = scene.steps * dt
+    m, x = scene.masses[movable], scene.positions
+    over = ctx.overflow
+    lim = RANGE_LIMIT
+    for s in (ctx.pair_light, ctx.wall_light):
+        if s is None:
+            continue
+        what = "contact K" if s.name == "pair" else "wall K"
+        w2 = _sq(s.omega)
+        if not w2 <= lim or not math.isfinite(s.zeta):
+            bad = (f"K / m_eff = {_finite_g(w2)}" if not w2 <= lim
+                   else f"the damping ratio C / (2 sqrt(K m_eff)) = {_finite_g(s.zeta)}")
+            over.append((
+                f"the {what} = {_g(s.K)} on m_eff = {_g(s.m_eff)} gives {bad}: the contact "
+                "acceleration per unit overlap (or per unit speed) is out of float64's range",
+                f"bring K / m_eff under {_g(lim)} (a softer {what}, heavier discs, or masses in a "
+                "smaller unit)"))
+    speed = ctx.speed[movable]
+    v1 = float(speed.max())
+    gn = math.hypot(*scene.gravity) if scene.gravity is not None else 0.0
+    dv_g = _gravity_speedup(scene, movable)
+    v_step = v1 + gn * dt
+    notes.update(largest_speed_after_one_step=v_step)
+    if not v_step <= lim:
+        over.append((
+            f"a speed after one step, |v| + |g| dt = {_g(v1)} + {_g(gn)} x {_g(dt)} = "
+            f"{_finite_g(v_step)}, is out of float64's range (limit {_g(lim)})",
+            "lower the speeds" + (" and gravity" if gn else "") + f" (|v| + |g| dt <= {_g(lim)}),"
+            " or measure lengths in a larger unit"))
+    elif not v1 + dv_g <= lim:
+        over.append((
+            f"gravity ({_g(gn)}) speeds discs up by {_finite_g(dv_g)} over the run "
+            f"(T = {_g(T)} s): out of float64's range (limit {_g(lim)})",
+            f"use steps <= {_floor_sig(lim / (gn * dt))} at this dt, or a weaker gravity"))
+    # the energies at the start and the largest the run can give the discs
+    v_run = speed + dv_g
+    kinetic = float(np.sum(0.5 * m * v_run * v_run))
+    notes.update(largest_kinetic_energy=kinetic)
+    if not kinetic <= lim:
+        k = int(np.argmax(m * v_run * v_run))
+        over.append((
+            f"the kinetic energy sum m v^2 / 2 {'over the run ' if dv_g else ''}is "
+            f"{_finite_g(kinetic)} (disc {int(np.flatnonzero(movable)[k])}: m = {_g(float(m[k]))}, "
+            f"v = {_g(float(v_run[k]))}), out of float64's range (limit {_g(lim)})",
+            "lower the masses or speeds (masses or lengths in a smaller unit) so that "
+            f"sum m v^2 / 2 <= {_g(lim)}"))
+    # the positions one step and the whole run can reach (walls and periodic boxes bound
+    # them; one step can still jump past a wall)
+    x_abs = float(np.abs(x).max())
+    step_reach = x_abs + v_step * dt
+    run_reach = x_abs + v1 * T + (0.5 * gn * T * T if gn else 0.0) if (v1 > 0 or gn) else x_abs
+    bounded = scene.periodic is not None or (
+        scene.walls is not None and all(math.isfinite(b) for b in scene.walls[:4]))
+    notes.update(largest_reach=run_reach if not bounded else step_reach)
+    if not step_reach <= FLOAT_MAX * 0.5:
+        over.append((
+            f"one step carries a disc to |x| = {_finite_g(step_reach)} (|x| {_g(x_abs)} + "
+            f"(|v| + |g| dt) dt): out of float64's range",
+            f"use dt <= {_floor_sig(math.sqrt(FLOAT_MAX * 1e-6 / max(v_step, 1e-300)))} "
+            "or lower the speeds"))
+    elif not bounded and not run_reach <= FLOAT_MAX * 0.5:
+        over.append((
+            f"the run carries discs to |x| ~ {_finite_g(run_reach)} (|x| + |v| T + |g| T^2 / 2,"
+            f" T = {_g(T)} s): out of float64's range",
+            "shorten the run (fewer steps or a smaller dt) or lower the speeds, or enclose "
+            "the scene in walls or a periodic box"))
+    if gn:
+        force = float(m.max()) * gn
+        if bounded:        # the box's largest coordinate bounds |x| over the run
+            box = scene.periodic if scene.periodic is not None else scene.walls
+            reach = max(abs(float(b)) for b in tuple(box)[:4])
+        else:
+            reach = run_reach
+        potential = float(m.sum()) * gn * max(reach, x_abs)
+        notes.update(largest_gravity_force=force, largest_gravity_energy=potential)
+        if not (force <= lim and potential <= lim):
+            over.append((
+                f"gravity on these masses (|g| = {_g(gn)}, m up to {_g(float(m.max()))}) gives "
+                f"a force m |g| = {_finite_g(force)} and an energy m |g| |x| up to "
+                f"{_finite_g(potential)}: out of float64's range (limit {_g(lim)})",
+                f"lower gravity or the masses (m |g| |x| <= {_g(lim)}), or measure masses in "
+                "a larger unit"))
+    for s in ctx.springs if scene.integrator in EXPLICIT else ():
+        if (s.omega > 0 and stable_step(scene.integrator, s.zeta) > 0.0
+                and not stable_dt(scene.integrator, s.omega, s.zeta) >= SMALLEST_NORMAL):
+            bound = stable_dt(scene.integrator, s.omega, s.zeta)
+            over.append((
+                f"{scene.integrator}'s stable dt for the {s.name} spring (omega = "
+                f"{_g(s.omega)}, damping ratio {_g(s.zeta)}) is {_g(bound)}, under the smallest "
+                f"normal float64 {_g(SMALLEST_NORMAL)}: no dt float64 can step is stable",
+                f"use implicit-euler, or a softer K or a smaller C (omega and zeta omega under "
+                f"1e300)"))
+    if scene.integrator == "implicit-euler":
+        for s in ctx.springs:
+            wdt = s.omega * dt
+            if not _sq(wdt) <= lim:
+                over.append((
+                    f"implicit-euler's system matrix holds (omega dt)^2 = {_finite_g(_sq(wdt))} "
+                    f"for the {s.name} spring (omega = {_g(s.omega)}): out of float64's range",
+                    f"use dt <= {_floor_sig(math.sqrt(lim) / s.omega)}"))
+
+
 def _measure_springs(ctx: _Context) -> None:
     """The stiffest springs and each integrator's stable dt against them."""
     scene, notes = ctx.scene, ctx.notes
     ctx.pair_light, ctx.pair_heavy, ctx.wall_light, ctx.wall_heavy = _springs(scene)
     ctx.springs = [s for s in (ctx.pair_light, ctx.wall_light) if s is not None]
+    dt = scene.dt
     for key, s in (("pair", ctx.pair_light), ("pair_heaviest", ctx.pair_heavy),
                    ("wall", ctx.wall_light), ("wall_heaviest", ctx.wall_heavy)):
         if s is not None:
             notes[key] = {"K": s.K, "m_eff": s.m_eff, "omega": s.omega, "zeta": s.zeta,
                           "contact_time": s.contact_time,
-                          "steps_per_contact": s.contact_time / scene.dt}
+                          "steps_per_contact": s.contact_time / dt}
     notes["stable_dt"] = {name: min((stable_dt(name, s.omega, s.zeta) for s in ctx.springs),
                                     default=math.inf)
                           for name in INTEGRATORS}
@@ -276,28 +501,21 @@ def _measure_springs(ctx: _Context) -> None:
 def _measure_speeds(ctx: _Context) -> None:
     """The largest speeds, gravity's share, and the travel and impact overlaps they give."""
     scene, notes, movable, speed = ctx.scene, ctx.notes, ctx.movable, ctx.speed
-    T = scene.steps * scene.dt
     v1, v2 = _two(speed[movable], largest=True)
     v2 = 0.0 if math.isnan(v2) else v2
-    dv_g = 0.0
-    if scene.gravity is not None:
-        gn = math.hypot(*scene.gravity)
-        if gn > 0:
-            drop = _drop_along_gravity(scene, scene.positions)
-            dmax = float(drop[movable].max())
-            dv_g = min(gn * T, math.sqrt(2.0 * gn * dmax)) if math.isfinite(dmax) else gn * T
+    dv_g = _gravity_speedup(scene, movable)
     # gravity changes relative speeds only where something holds discs back
     dv_rel = dv_g if (scene.walls is not None or scene.fixed.any()) else 0.0
     ctx.v1, ctx.v2, ctx.dv_g, ctx.dv_rel = v1, v2, dv_g, dv_rel
     notes.update(max_speed=v1, gravity_speedup=dv_g)
     has_contact = scene.contact is not None
     r_min = ctx.r_min
-    lim = TUNNEL_FRACTION * r_min
+    lim = max(TUNNEL_FRACTION * r_min, 5e-324)      # (half the smallest subnormal is 0)
     if has_contact or ctx.wall_light is not None:
         v_app = (v1 + v2 + dv_rel) if has_contact else (v1 + dv_g)
         travel = v_app * scene.dt
         notes.update(approach_speed=v_app, travel_per_step=travel)
-        if travel > lim:
+        if travel > lim and v_app > 0:
             ctx.tunnel.append((
                 f"the fastest approach ({_g(v_app)} m/s{', gravity included' if dv_rel else ''}) "
                 f"covers {_g(travel)} per step, {_g(travel / r_min)} x the smallest radius "
@@ -312,31 +530,32 @@ def _measure_speeds(ctx: _Context) -> None:
         sp = speed[movable]
         other = np.where(sp >= v1, v2, v1)
         m_big = math.inf if scene.fixed.any() else float(mm.max())
-        m_eff = mm if math.isinf(m_big) else mm * m_big / (mm + m_big)
-        ov = (sp + other + dv_rel) * np.sqrt(m_eff / K)
+        m_eff = mm if math.isinf(m_big) else _harmonic_array(mm, m_big)
+        ov = _times(sp + other + dv_rel, np.sqrt(m_eff / K))
         k = int(np.argmax(ov))
         notes["impact_overlap_pair"] = float(ov[k])
         if ov[k] > lim:
-            need = K * (float(ov[k]) / lim) ** 2
+            need = K * _sq(float(ov[k]) / lim)
             ctx.tunnel.append((
                 f"contacts are too soft for the speeds: the fastest impact "
                 f"({_g(float(sp[k] + other[k] + dv_rel))} m/s, m_eff = {_g(float(m_eff[k]))}) "
                 f"overlaps by {_g(float(ov[k]))} = {_g(float(ov[k]) / r_min)} x the smallest "
                 f"radius at K = {_g(K)}: a disc can squeeze through others",
-                f"raise the contact K to >= {_g(need)} "
+                f"raise the contact K to >= {_finite_g(need)} "
                 f"(impact overlap <= {TUNNEL_FRACTION:g} r_min)"))
     if ctx.wall_light is not None:
         Kw = scene.walls.stiffness
-        ovw = (speed[movable] + dv_g) * np.sqrt(m[movable] / Kw)
+        ovw = _times(speed[movable] + dv_g, np.sqrt(m[movable] / Kw))
         k = int(np.argmax(ovw))
         notes["impact_overlap_wall"] = float(ovw[k])
-        if ovw[k] > TUNNEL_FRACTION * ctx.r_min_mov:
+        lim_w = max(TUNNEL_FRACTION * ctx.r_min_mov, 5e-324)
+        if ovw[k] > lim_w:
             ctx.tunnel.append((
                 f"the walls are too soft for the speeds: the fastest disc hits a wall "
                 f"{_g(float(ovw[k]))} deep = {_g(float(ovw[k]) / ctx.r_min_mov)} x the smallest "
                 f"radius at wall K = {_g(Kw)}",
                 f"raise the wall K to >= "
-                f"{_g(Kw * (float(ovw[k]) / (TUNNEL_FRACTION * ctx.r_min_mov)) ** 2)}"))
+                f"{_finite_g(Kw * _sq(float(ovw[k]) / lim_w))}"))
 
 
 def _measure_overlaps(ctx: _Context) -> None:
@@ -352,7 +571,15 @@ def _measure_overlaps(ctx: _Context) -> None:
 
         H = scene.contact.thickness
         box = tuple(scene.periodic) if scene.periodic is not None else None
-        pairs = find_pairs(x, r, H, box=box, threads=ctx.nthreads)
+        try:
+            if len(r) <= DIRECT_PAIRS_N and float(r.max()) > DIRECT_PAIRS_RATIO * float(r.min()):
+                pairs = _touching_pairs_direct(x, r, H, box)
+            else:
+                pairs = find_pairs(x, r, H, box=box, threads=ctx.nthreads)
+        except (FloatingPointError, MemoryError) as e:
+            # the hash cannot be built: 'extent' reports it, the run could not start
+            ctx.extent_error = str(e)
+            pairs = np.zeros((0, 2), dtype=np.int64)
         if len(pairs):
             pairs = pairs[~(scene.fixed[pairs[:, 0]] & scene.fixed[pairs[:, 1]])]
         if len(pairs):
@@ -363,6 +590,12 @@ def _measure_overlaps(ctx: _Context) -> None:
                 d = d - L * np.rint(d / L)
             delta = r[i] + r[j] + H - np.hypot(d[:, 0], d[:, 1])
             rel = delta / np.minimum(r[i], r[j])
+            energy = float(np.sum(0.5 * scene.contact.stiffness * delta * delta))
+            if not energy <= RANGE_LIMIT:
+                ctx.overflow.append((
+                    f"the initial contact energy sum K delta^2 / 2 = {_finite_g(energy)} is "
+                    f"out of float64's range (limit {_g(RANGE_LIMIT)})",
+                    "separate the overlapping discs or use a softer contact K"))
             n_pairs = len(pairs)
             n_deep += int(np.count_nonzero(rel > DEEP_OVERLAP))
             k = int(np.argmax(rel))
@@ -399,6 +632,8 @@ def _measure_hash(ctx: _Context) -> None:
         return
     notes = ctx.notes
     levels = _hash_levels(ctx.scene, ctx.nthreads, notes)
+    if not levels and notes.get("hash_error"):
+        ctx.extent_error = ctx.extent_error or notes["hash_error"]
     ctx.levels = levels
     if not levels:
         return
@@ -425,8 +660,8 @@ def _measure_precision(ctx: _Context) -> None:
         b = scene.periodic
         lo, hi = np.array([b.xmin, b.ymin]), np.array([b.xmax, b.ymax])
     else:
-        reach_run = ctx.v1 * T + (0.5 * math.hypot(*scene.gravity) * T * T
-                                  if scene.gravity else 0.0)
+        reach_run = (ctx.v1 * T if ctx.v1 > 0 else 0.0) + (
+            0.5 * math.hypot(*scene.gravity) * T * T if scene.gravity else 0.0)
         lo = lo - reach_run
         hi = hi + reach_run
         if scene.walls is not None:
@@ -435,7 +670,8 @@ def _measure_precision(ctx: _Context) -> None:
             hi = np.minimum(hi, [w.xmax, w.ymax])
     max_abs = float(max(np.abs(lo).max(), np.abs(hi).max()))
     ulp = float(np.spacing(max_abs)) if max_abs > 0 else 5e-324
-    v_typ = float(np.sqrt(np.mean(ctx.speed[movable] ** 2)))
+    sp = ctx.speed[movable]
+    v_typ = float(np.sqrt(np.mean(sp * sp)))
     v_source = "rms speed"
     if v_typ == 0.0 and ctx.dv_g > 0:
         v_typ = math.sqrt(2.0 * math.hypot(*scene.gravity) * ctx.r_min_mov)
@@ -460,7 +696,7 @@ def _measure_precision(ctx: _Context) -> None:
     if scales:
         label, smallest = min(scales.items(), key=lambda kv: kv[1])
         notes.update(smallest_scale=smallest, smallest_scale_kind=label,
-                     rounding=0.5 * ulp / smallest)
+                     rounding=0.5 * ulp / smallest if smallest > 0 else math.inf)
 
 
 # ----------------------------------------------------------------------------- the checks
@@ -497,8 +733,8 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
             # the explicit methods that are stable at some step on this spring
             others = [i.name for i in INTEGRATOR_RECORDS.values()
                       if i.explicit and stable_step(i.name, s.zeta) > 0.0]
-            best = min(stable_dt(name, s.omega, s.zeta) for name in others)
-            growth = _radius(integ, s.omega * dt, s.zeta) ** 2
+            best = min((stable_dt(name, s.omega, s.zeta) for name in others), default=0.0)
+            growth = _sq(_radius(integ, s.omega * dt, s.zeta))
             msg = (f"{integ} is unconditionally unstable for an undamped spring: the "
                    f"{what} (omega = {_g(s.omega)} rad/s) gains energy in every contact, "
                    f"by a factor {INTEGRATOR_RECORDS[integ].energy_growth} = {_g(growth)} "
@@ -517,7 +753,7 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
                    f"(omega dt = {_g(s.omega * dt)}; a contact lasts {_g(spc)} steps)")
             # the stiffness that gives MIN_STEPS_HARD steps per contact at this dt
             w_ok = min(math.pi / (MIN_STEPS_HARD * dt), stable_step(integ, s.zeta) / dt)
-            k_ok = _floor_sig(w_ok ** 2 * s.m_eff)
+            k_ok = _floor_sig(_sq(w_ok) * s.m_eff)
             fix = (f"use dt <= {good}{ctx.implicit_fix} (the stability limit is dt < "
                    f"{_floor_sig(bound * (1 - 1e-9))}, and a collision needs >= "
                    f"{MIN_STEPS_HARD:g} steps to keep its energy; {MIN_STEPS_PER_CONTACT:g} "
@@ -632,7 +868,7 @@ def _check_radius_ratio(scene: Scene, ctx: _Context) -> list:
     if notes.get("hash_levels", 1) == 1:
         why = (f"the hash cells are sized by the largest disc "
                f"({_g(notes.get('cell_size'))}), "
-               f"~{_g((notes.get('cell_size', 2 * r_max) / r_min) ** 2)} x the area of the "
+               f"~{_g(_sq(notes.get('cell_size', 2 * r_max) / r_min))} x the area of the "
                "smallest, so small discs crowd the cells; ")
     else:
         why = f"(the hash splits the discs into {notes['hash_levels']} radius classes) "
@@ -655,6 +891,14 @@ def _check_precision(scene: Scene, ctx: _Context) -> list:
         return []
     max_abs, ulp = notes["max_coordinate"], notes["ulp"]
     label, smallest = notes["smallest_scale_kind"], notes["smallest_scale"]
+    if not smallest >= SMALLEST_NORMAL:
+        # no shift helps: float64 cannot hold this length anywhere with 53 bits
+        return [Problem(
+            "precision",
+            f"the smallest {label} ({_g(smallest)}) is under the smallest normal float64 "
+            f"({_g(SMALLEST_NORMAL)}): float64 cannot resolve it at any coordinate",
+            "choose units in which the motion per step and the overlaps are normal numbers "
+            "(a larger dt, lengths in a smaller unit)")]
     # how near the origin the scene must sit: spacing(X)/2 <= limit * smallest
     x_ok = PRECISION_LIMIT * smallest * 2.0 / np.finfo(float).eps
     return [Problem(
@@ -666,6 +910,34 @@ def _check_precision(scene: Scene, ctx: _Context) -> list:
         "pycollide works in absolute coordinates")]
 
 
+def _check_overflow(scene: Scene, ctx: _Context) -> list:
+    """A quantity of the run out of float64's range (above RANGE_LIMIT)."""
+    return [Problem("overflow", m, f) for m, f in ctx.overflow]
+
+
+def _check_clock(scene: Scene, ctx: _Context) -> list:
+    """A dt that cannot advance time."""
+    return [Problem("clock", m, f) for m, f in ctx.clock]
+
+
+def _check_extent(scene: Scene, ctx: _Context) -> list:
+    """The spatial hash cannot be built for the initial positions."""
+    if not ctx.extent_error:
+        return []
+    x = scene.positions
+    span = float(np.max(x.max(axis=0) - x.min(axis=0))) if scene.n else 0.0
+    reach = scene.max_reach
+    return [Problem(
+        "extent",
+        f"the spatial hash cannot be built: {ctx.extent_error} (positions span "
+        f"{_finite_g(span)}, contact reach 2 r_max + H = {_g(reach)}): the run cannot start",
+        "bring the discs closer together (a span of at most ~1e15 contact reaches) or "
+        "drop the far ones")]
+
+
+#: the checks that still run when a quantity is out of float64's range
+RANGE_CHECKS = ("overflow", "clock", "extent")
+
 #: code -> check, in the order the report lists the problems
 CHECKS = {
     "stiffness": _check_stiffness,
@@ -675,6 +947,9 @@ CHECKS = {
     "crowding": _check_crowding,
     "radius-ratio": _check_radius_ratio,
     "precision": _check_precision,
+    "overflow": _check_overflow,
+    "clock": _check_clock,
+    "extent": _check_extent,
 }
 assert set(CHECKS) == set(CODES)
 
@@ -693,10 +968,17 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
     from ..core.threads import resolve_threads
 
     rep = CheckReport(scene=scene.source, integrator=scene.integrator, dt=scene.dt)
-    ctx = _measure(scene, resolve_threads(threads), rep.notes)
-    if ctx is None:
-        return rep
-    problems = [p for check in CHECKS.values() for p in check(scene, ctx)]
+    nthreads = resolve_threads(threads)
+    # float64 edge cases give inf / nan, never a warning on stderr or an exception
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ctx = _measure(scene, nthreads, rep.notes)
+        if ctx is None:
+            return rep
+        if ctx.overflow:
+            rep.notes["out_of_range"] = True
+        run = [code for code in CHECKS if code in RANGE_CHECKS or not ctx.overflow]
+        problems = [p for code in run for p in CHECKS[code](scene, ctx)]
     # stable: a spring's problem by its spring, the rest after them in table order
     problems.sort(key=lambda p: ctx.spring_of.get(id(p), len(ctx.springs)))
     rep.problems = problems
@@ -715,10 +997,31 @@ def _format(rep: CheckReport) -> str:
                    else "  every disc is fixed: nothing moves")
         out.append("result: SAFE")
         return "\n".join(out)
-    for section in (_format_springs, _format_speeds, _format_overlaps, _format_hash,
-                    _format_precision, _format_result):
+    if n.get("out_of_range"):
+        sections = (_format_range, _format_result)
+    else:
+        sections = (_format_springs, _format_speeds, _format_overlaps, _format_hash,
+                    _format_precision, _format_range, _format_result)
+    for section in sections:
         out += section(rep, n)
     return "\n".join(out)
+
+
+def _format_range(rep: CheckReport, n: dict) -> list:
+    """The float64 range section: only when something is out of it."""
+    if not (n.get("out_of_range") or not n.get("clock_ok", True)):
+        return []
+    out = [f"float64 range (limit {_g(RANGE_LIMIT)}; the other checks "
+           + ("are skipped):" if n.get("out_of_range") else "ran):")]
+    for key, label in (("largest_speed_after_one_step", "largest speed after one step"),
+                       ("largest_kinetic_energy", "largest kinetic energy"),
+                       ("largest_reach", "largest |x| reached"),
+                       ("largest_gravity_force", "largest gravity force"),
+                       ("largest_gravity_energy", "largest gravity energy")):
+        if key in n:
+            out.append(f"  {label} {_finite_g(n[key])}")
+    out.append(f"  duration {_finite_g(n['duration'])} s, dt {_g(rep.dt)}")
+    return out
 
 
 def _format_springs(rep: CheckReport, n: dict) -> list:
@@ -783,6 +1086,8 @@ def _format_overlaps(rep: CheckReport, n: dict) -> list:
 def _format_hash(rep: CheckReport, n: dict) -> list:
     if "cell_size" not in n:
         return [f"spatial hash: {n['hash_error']}"] if "hash_error" in n else []
+    if not n.get("levels"):
+        return []
     out = ["spatial hash (as find_pairs builds it; the simulator adds its skin to the cells):"]
     for k, lv in enumerate(n["levels"]):
         label = f"  class {k}: " if len(n["levels"]) > 1 else "  "

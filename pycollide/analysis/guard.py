@@ -148,8 +148,8 @@ class RunGuard:
             self.scale = max(em, 0.0) + self.work_gravity
             if self.periodic_gravity:
                 T = self.scene.steps * self.dt
-                self.scale = max(self.scale, (math.sqrt(max(em, 0.0))
-                                              + self.gn * T * math.sqrt(self.mass_total / 2)) ** 2)
+                root = math.sqrt(max(em, 0.0)) + self.gn * T * math.sqrt(self.mass_total / 2)
+                self.scale = max(self.scale, root * root)     # (inf, not OverflowError)
             # rounding of the summed energies (the gravity term can be large)
             self.floor = 1e-9 * (self.scale + abs(frame.total) + abs(pe_g)) + 1e-300
             return
@@ -157,10 +157,10 @@ class RunGuard:
         allowed = self.tol * self.scale + self.floor
         gain = INTEGRATOR_RECORDS[self.integrator].gravity_gain
         if gain and self.gn > 0:
-            allowed += gain * self.mass_total * self.dt * self.gn ** 2 * t
+            allowed += gain * self.mass_total * self.dt * self.gn * self.gn * t
         if self.periodic_gravity:
-            ref = (math.sqrt(max(self.em0, 0.0))
-                   + self.gn * t * math.sqrt(self.mass_total / 2)) ** 2
+            root = math.sqrt(max(self.em0, 0.0)) + self.gn * t * math.sqrt(self.mass_total / 2)
+            ref = root * root
             measured = frame.kinetic
             label = "kinetic energy"
             against = "the bound (sqrt(E0) + |g| t sqrt(M/2))^2"

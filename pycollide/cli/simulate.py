@@ -12,6 +12,8 @@ import os
 import signal
 import sys
 
+import numpy as np
+
 from ..analysis.check import RunGuard, check_scene
 from ..io.output import Output, OutputError, check_target, same_target
 from ..io.recording import (DEFAULT_CONNECT_URL, Recorder, ViewerNotListening, connect_url,
@@ -298,6 +300,11 @@ def _run(args, scene, sim, writers, overlays, guard, sig, reported) -> int:
     except InstabilityError as e:
         print_error(f"{args.scene}: {e}; stopped (every completed frame was kept)")
         return EXIT_UNSAFE
+    except (FloatingPointError, MemoryError) as e:
+        # a kernel's refusal mid-run (the hash's extent, a buffer that cannot grow)
+        print_error(f"{args.scene}: {e} at step {sim.timestep}; stopped (every completed "
+                    "frame was kept)")
+        return EXIT_UNSAFE
     except OutputError as e:
         print_error(str(e))
         reported.add(str(e))
@@ -308,7 +315,10 @@ def _run(args, scene, sim, writers, overlays, guard, sig, reported) -> int:
 
 
 def run(args) -> int:
-    with _signals() as sig:
+    # float64 edge cases of a forced scene (an energy that overflows, a mass ratio past
+    # the range) are caught by the guard and the kernels as values, one line each: no
+    # RuntimeWarning on stderr
+    with _signals() as sig, np.errstate(all="ignore"):
         return _simulate(args, sig)
 
 
@@ -323,6 +333,10 @@ def _simulate(args, sig) -> int:
                          cg_maxiter=args.cg_maxiter)
     except SceneError as e:
         raise CliError(f"{args.scene}: {e.message}") from None
+    except (FloatingPointError, MemoryError) as e:
+        # the hash cannot be built for these positions (check's 'extent'; only with --force)
+        print_error(f"{args.scene}: the run cannot start: {e}")
+        return EXIT_UNSAFE
     if sig.first is None:
         try:
             pairs = open_writers(args, scene, overlays)
