@@ -61,7 +61,6 @@ value float64 cannot hold is reported as ``overflow`` or ``clock``, never raised
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -970,8 +969,9 @@ def check_scene(scene: Scene, threads: Optional[int] = None) -> CheckReport:
     rep = CheckReport(scene=scene.source, integrator=scene.integrator, dt=scene.dt)
     nthreads = resolve_threads(threads)
     # float64 edge cases give inf / nan, never a warning on stderr or an exception
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
+    # (np.errstate, not warnings.catch_warnings: changing the warning filters would show
+    # the command line's once-only warnings again)
+    with np.errstate(all="ignore"):
         ctx = _measure(scene, nthreads, rep.notes)
         if ctx is None:
             return rep
