@@ -57,7 +57,8 @@ def _between(rng, lo: float, hi: float) -> float:
 
 
 def random_scene(seed: int) -> str:
-    """A scene file's text: 1 to 6 discs, extreme values in every field."""
+    """A scene file's text: 1 to 6 discs, extreme values in every field, sometimes
+    with friction, segment walls and initial angular velocities (section 7)."""
     rng = np.random.default_rng(seed)
     lines = ["pycollide 1", f"dt {_magnitude(rng)!r}",
              f"steps {int(rng.choice(STEPS))}", f"integrator {rng.choice(INTEGRATORS)}"]
@@ -93,12 +94,25 @@ def random_scene(seed: int) -> str:
         b = [-_magnitude(rng), -_magnitude(rng), _magnitude(rng), _magnitude(rng)]
         lines.append(f"periodic {b[0]!r} {b[1]!r} {b[2]!r} {b[3]!r}")
         lo, hi = b[:2], [np.nextafter(b[2], -np.inf), np.nextafter(b[3], -np.inf)]
+    # section 7's statements from a stream of their own, so that the scenes above
+    # stay what they were for the same seed
+    extra = np.random.default_rng([seed, 7])
+    if has_contact and extra.random() < 0.15:
+        mu = [_magnitude(extra), _magnitude(extra), _magnitude(extra)]
+        lines.append("friction " + " ".join(repr(v) for v in mu[:int(extra.integers(1, 4))]))
+    if space != "periodic" and extra.random() < 0.15:
+        for _ in range(int(extra.integers(1, 4))):
+            a = [_between(extra, lo[0], hi[0]), _between(extra, lo[1], hi[1]),
+                 _between(extra, lo[0], hi[0]), _between(extra, lo[1], hi[1])]
+            lines.append("segment " + " ".join(repr(v) for v in a) + f" {_magnitude(extra)!r}")
     lines.append(f"particles {n}")
     for k in range(n):
         x = _between(rng, lo[0], hi[0])
         y = _between(rng, lo[1], hi[1])
         vx, vy = _signed(rng, 0.4), _signed(rng, 0.4)
         fixed = " 1" if rng.random() < 0.2 else ""
+        if extra.random() < 0.2:         # the 8th column, initial angular velocity
+            fixed = (fixed or " 0") + f" {_signed(extra)!r}"
         lines.append(f"{x!r} {y!r} {vx!r} {vy!r} {_magnitude(rng)!r} {radii[k]!r}{fixed}")
     return "\n".join(lines) + "\n"
 

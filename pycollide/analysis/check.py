@@ -654,7 +654,13 @@ def _measure_overlaps(ctx: _Context) -> None:
         from ..core.segments import segment_contacts
 
         H = scene.contact.thickness if has_contact else 0.0
-        disc, which, delta, _ = segment_contacts(x, r, H, scene.segments)
+        try:
+            disc, which, delta, _ = segment_contacts(x, r, H, scene.segments)
+        except (FloatingPointError, MemoryError) as e:
+            # the segments' grid cannot be built: 'extent' reports it
+            ctx.extent_error = ctx.extent_error or str(e)
+            disc = which = np.zeros(0, np.int64)
+            delta = np.zeros(0)
         keep = movable[disc]              # fixed discs feel no segment
         disc, which, delta = disc[keep], which[keep], delta[keep]
         n_seg = len(disc)

@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import math
+
 import numpy as np
 
 MAX_CELLS = 1 << 22             # 32 MiB of int64 cell starts
@@ -72,6 +74,10 @@ def segment_grid(segments: np.ndarray, pad: float) -> SegmentGrid:
     oy = float(ylo.min()) - 2.0 * margin
     width = float(xhi.max()) + 2.0 * margin - ox
     height = float(yhi.max()) + 2.0 * margin - oy
+    if not all(math.isfinite(v) for v in (margin, ox, oy, width, height)):
+        # as the hash's "too far apart": the run cannot represent the grid
+        raise FloatingPointError(
+            f"the segment walls and the contact reach {pad!r} span more than float64 holds")
     max_entries = max(MAX_ENTRIES, ENTRIES_PER_SEGMENT * m)
     side = 2.0 * pad
     while True:
