@@ -70,7 +70,11 @@ class Simulation:
     the speed: results are bitwise the same for any skin.  ``reorder_every``: sort particles in memory by cell every
     that many list rebuilds (0: never); invisible in every output.
     ``cg_tol`` / ``cg_maxiter``: relative residual and iteration cap of the
-    conjugate-gradient solve of ``implicit-euler`` (see :meth:`cg_stats`).
+    conjugate-gradient solves of ``implicit-euler`` and ``implicit-linear``
+    (see :meth:`cg_stats`); ``newton_tol`` / ``newton_maxiter``: an
+    ``implicit-euler`` step has converged when the largest component of a
+    Newton step is at most ``newton_tol`` x the smallest radius, within at
+    most ``newton_maxiter`` iterations.
 
     One step, in order (``integrator`` as docs/format.md section 2; see
     ``pycollide.core._integrate`` for the exact formulas):
@@ -84,7 +88,8 @@ class Simulation:
     """
 
     def __init__(self, scene: Scene, threads: Optional[int] = None, skin: Optional[float] = None,
-                 cg_tol: float = 1e-10, cg_maxiter: int = 1000, reorder_every: int = 8):
+                 cg_tol: float = 1e-10, cg_maxiter: int = 1000, reorder_every: int = 8,
+                 newton_tol: float = 1e-9, newton_maxiter: int = 100):
         from .core import _integrate
 
         if not isinstance(scene, Scene):
@@ -103,6 +108,7 @@ class Simulation:
             gravity=scene.gravity, nthreads=resolve_threads(threads), skin=skin,
             reorder_every=reorder_every, law=laws.law_of(scene.contact).code if scene.contact else 0)
         self._engine.set_cg(cg_tol, cg_maxiter)
+        self._engine.set_newton(newton_tol, newton_maxiter)
         self.timestep = 0
 
     # -- state -----------------------------------------------------------
@@ -146,7 +152,12 @@ class Simulation:
         return self._engine.builds
 
     def cg_stats(self) -> dict:
-        """implicit-euler's CG iterations: last step, total, max, steps that hit the cap, last residual."""
+        """The implicit methods' Newton and CG iterations (``core._integrate.Engine.cg_stats``):
+        CG "last" (the last step's, all its solves), "total", "max" (one solve),
+        "max_step", "unconverged" (solves at the cap), "residual", "solves";
+        Newton (implicit-euler) "newton_last", "newton_total", "newton_max",
+        "newton_unconverged", "line_search_failures", "backtracks",
+        "inner_builds", "step_norm", "newton_tol" (length units); "steps"."""
         return self._engine.cg_stats()
 
     def timers(self) -> dict:

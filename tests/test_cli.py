@@ -154,6 +154,11 @@ def test_implicit_reports_cg_iterations(gas_file, tmp_path):
             "--cg-tol", "1e-8", "--cg-maxiter", "50")
     assert r.returncode == 0, r.stderr
     assert "CG iterations per step" in r.stdout and "tolerance 1e-08" in r.stdout
+    assert "Newton iterations per step mean" in r.stdout
+    r = run("simulate", gas_file, "--integrator", "implicit-linear", "--steps", "20", "--quiet",
+            "--force")
+    assert r.returncode == 0, r.stderr
+    assert "implicit-linear: CG iterations per step" in r.stdout and "Newton" not in r.stdout
 
 
 def test_empty_scene_writes_a_trajectory(tmp_path):

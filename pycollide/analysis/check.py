@@ -485,7 +485,22 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
     """dt at or past an explicit integrator's stable bound for the stiffest springs."""
     out = []
     dt, integ = scene.dt, scene.integrator
+    rec = INTEGRATOR_RECORDS[integ]
     for k, s in enumerate(ctx.springs):
+        if s.omega * dt > rec.contact_safe:
+            # implicit-linear: stable on the spring, unsafe where contacts start or end
+            what, _ = _spring_what(s)
+            p = Problem(
+                "stiffness",
+                f"{integ} is unsafe at dt = {_g(dt)} for the {what}: omega dt = "
+                f"{_g(s.omega * dt)} > {rec.contact_safe:g}; it takes one linearised step, so a "
+                "contact that forms or opens inside a step is integrated explicitly and gains "
+                "energy (released overlaps and impacts throw discs)",
+                "use implicit-euler (backward Euler solved to convergence: it never gains "
+                f"energy), or dt <= {_floor_sig(rec.contact_safe / s.omega * (1 - 1e-9))}")
+            ctx.spring_of[id(p)] = k
+            out.append(p)
+            continue
         if not _unstable(scene, s):
             continue
         what, kname = _spring_what(s)

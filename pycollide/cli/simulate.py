@@ -46,9 +46,16 @@ def add_arguments(s) -> None:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--force", action="store_true", help="run even when the stability check fails")
     s.add_argument("--cg-tol", type=positive_float, default=1e-10, metavar="TOL",
-                   help="implicit-euler: relative residual of the CG solve (default %(default)g)")
+                   help="implicit-euler, implicit-linear: relative residual of the CG solves "
+                        "(default %(default)g)")
     s.add_argument("--cg-maxiter", type=positive_int, default=1000, metavar="N",
-                   help="implicit-euler: CG iteration cap per step (default %(default)d)")
+                   help="implicit-euler, implicit-linear: CG iteration cap per solve "
+                        "(default %(default)d)")
+    s.add_argument("--newton-tol", type=positive_float, default=1e-9, metavar="TOL",
+                   help="implicit-euler: a step converges when the largest Newton step is at "
+                        "most TOL x the smallest radius (default %(default)g)")
+    s.add_argument("--newton-maxiter", type=positive_int, default=100, metavar="N",
+                   help="implicit-euler: Newton iteration cap per step (default %(default)d)")
     s.add_argument("--skin", type=float, default=None, help=argparse.SUPPRESS)
 
 
@@ -285,11 +292,19 @@ def _run(args, scene, sim, writers, overlays, guard, sig, reported) -> int:
             bar.close()
             bar = None
         print(stats.summary())
-        if scene.integrator == "implicit-euler" and stats.steps:
+        if scene.integrator in ("implicit-euler", "implicit-linear") and stats.steps:
             cg = sim.cg_stats()
-            capped = f", {cg['unconverged']} steps hit the cap" if cg["unconverged"] else ""
-            print(f"implicit-euler: CG iterations per step mean {cg['total'] / stats.steps:.1f}, "
-                  f"max {cg['max']}{capped} (tolerance {args.cg_tol:g})")
+            steps = max(cg["steps"], 1)
+            if scene.integrator == "implicit-euler":
+                missed = (f", {cg['newton_unconverged']} steps stopped short of it"
+                          if cg["newton_unconverged"] else "")
+                print(f"implicit-euler: Newton iterations per step mean "
+                      f"{cg['newton_total'] / steps:.2f}, max {cg['newton_max']} (converged at "
+                      f"max |dx| <= {cg['newton_tol']:g}{missed})")
+            capped = f", {cg['unconverged']} solves hit the cap" if cg["unconverged"] else ""
+            print(f"{scene.integrator}: CG iterations per step mean {cg['total'] / steps:.1f}, "
+                  f"max {cg['max_step']}; per solve max {cg['max']}{capped} "
+                  f"(tolerance {args.cg_tol:g})")
         return EXIT_OK
     except (KeyboardInterrupt, Terminated) as e:
         if sig.first is None:   # raised by other code than our handlers (a writer, a test)
@@ -320,7 +335,8 @@ def _simulate(args, sig) -> int:
     guard = RunGuard(scene)
     try:
         sim = Simulation(scene, threads=args.threads, skin=args.skin, cg_tol=args.cg_tol,
-                         cg_maxiter=args.cg_maxiter)
+                         cg_maxiter=args.cg_maxiter, newton_tol=args.newton_tol,
+                         newton_maxiter=args.newton_maxiter)
     except SceneError as e:
         raise CliError(f"{args.scene}: {e.message}") from None
     if sig.first is None:

@@ -8,7 +8,10 @@ Loop order of one step (a = F(x, v) / m, forces from pycollide._forces):
 * symplectic-euler: F(x, v);  v' = v + h a;  x' = x + h v'
 * velocity-verlet:  F(x, v) (reused from the previous step when no force
   depends on v);  v* = v + h/2 a;  x' = x + h v*;  F(x', v*);  v' = v* + h/2 a
-* implicit-euler:   F(x, v), then one linearised backward-Euler step solved by
+* implicit-euler:   x' minimises the incremental potential, by Newton
+  iterations with a line search, each system solved by PCG
+  (pycollide._implicit);  v' = (x' - x) / h
+* implicit-linear:  F(x, v), then one linearised backward-Euler step solved by
   PCG (pycollide._implicit);  v' = v + dv;  x' = x + h v'
 
 After every drift, positions in a periodic box are wrapped into [min, max).
@@ -31,7 +34,8 @@ from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFIN
 from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
                      grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
                      grid_snapshot)
-from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
+from ._implicit cimport (ImplicitWork, implicit_init, implicit_free, implicit_euler_step,
+                        implicit_newton_step)
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        contact_fill)
 from ._reorder cimport cell_order, apply_order
@@ -45,6 +49,7 @@ cdef enum:
     SYMPLECTIC_EULER = 1
     VELOCITY_VERLET = 2
     IMPLICIT_EULER = 3
+    IMPLICIT_LINEAR = 4
 
 # the automatic skin's starting point, x the contact reach of the smallest class
 DEFAULT_SKIN = 0.45
@@ -56,7 +61,8 @@ cdef enum:
     ENERGY_CHUNKS = 256 # fixed chunks of user ids the energy is summed in
 
 INTEGRATOR_CODES = {"explicit-euler": EXPLICIT_EULER, "symplectic-euler": SYMPLECTIC_EULER,
-                    "velocity-verlet": VELOCITY_VERLET, "implicit-euler": IMPLICIT_EULER}
+                    "velocity-verlet": VELOCITY_VERLET, "implicit-euler": IMPLICIT_EULER,
+                    "implicit-linear": IMPLICIT_LINEAR}
 
 
 cdef enum:
@@ -377,6 +383,9 @@ cdef class Engine:
     cdef int iw_ready
     cdef double cg_tol
     cdef int64_t cg_maxiter
+    cdef double newton_tol          # relative to the smallest radius
+    cdef double r_min
+    cdef int64_t newton_maxiter
     cdef readonly int nthreads
     cdef int nt_eff
     cdef readonly double skin
@@ -469,6 +478,8 @@ cdef class Engine:
         s.lvl = &lvv[0]
         s.nlev = nlev
         s.rmax = float(self.r.max()) if n > 0 else 0.0
+        # the length scale of implicit-euler's Newton tolerance
+        self.r_min = float(self.r[self.r > 0].min()) if n > 0 and (self.r > 0).any() else 1.0
         s.general = 0
         self.uniform_mass = n > 0 and bool(np.all(self.m == self.m[0]))
         s.uniform_r = n > 0 and bool(np.all(self.r == self.r[0]))
@@ -521,6 +532,8 @@ cdef class Engine:
         self.nl.skin = self.skin
         self.cg_tol = 1e-10
         self.cg_maxiter = 1000
+        self.newton_tol = 1e-9
+        self.newton_maxiter = 100
 
     def _set_nt_eff(self):
         # Fork/join costs microseconds and oversubscribed cores turn OpenMP
@@ -536,6 +549,15 @@ cdef class Engine:
             raise ValueError("cg tolerance must be > 0 and the iteration cap >= 1")
         self.cg_tol = tol
         self.cg_maxiter = maxiter
+
+    def set_newton(self, double tol, int64_t maxiter):
+        """Newton settings of implicit-euler: a step converges when the largest
+        component of a Newton step is at most tol x the smallest radius; at most
+        maxiter iterations per step."""
+        if not (tol > 0.0) or maxiter < 1:
+            raise ValueError("newton tolerance must be > 0 and the iteration cap >= 1")
+        self.newton_tol = tol
+        self.newton_maxiter = maxiter
 
     property threads:
         def __get__(self):
@@ -730,7 +752,11 @@ cdef class Engine:
         for it in range(nsteps):
             bad = 0
             if not self.forces_fresh:
-                err = self._forces()
+                if integrator == IMPLICIT_EULER:
+                    # Newton gathers the forces at each of its iterates
+                    err = self._ensure_list()
+                else:
+                    err = self._forces()
                 if err != PYC_OK:
                     return err
             t0 = omp_get_wtime()
@@ -742,6 +768,19 @@ cdef class Engine:
                 bad = self._drift_done(bad, &dr)
                 self.forces_fresh = 0
             elif integrator == IMPLICIT_EULER:
+                self.iw.tol = self.cg_tol
+                self.iw.maxiter = self.cg_maxiter
+                self.iw.newton_tol = self.newton_tol * self.r_min
+                self.iw.newton_maxiter = self.newton_maxiter
+                err = implicit_newton_step(s, &self.nl, &self.g, &self.climb, &self.iw, h, nt)
+                if err != PYC_OK:
+                    return err
+                self._drift_setup(&dr)   # the list may have been rebuilt at an iterate
+                for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
+                    bad |= _check_only(s, s.movable[ii], &dr)
+                bad = self._drift_done(bad, &dr)
+                self.forces_fresh = 0
+            elif integrator == IMPLICIT_LINEAR:
                 self.iw.tol = self.cg_tol
                 self.iw.maxiter = self.cg_maxiter
                 err = implicit_euler_step(s, &self.nl, &self.iw, h, nt)
@@ -808,7 +847,7 @@ cdef class Engine:
         if self.s.n == 0 or nsteps <= 0:
             return nsteps if nsteps > 0 else 0
         self.bad = 0
-        if code == IMPLICIT_EULER and not self.iw_ready:
+        if (code == IMPLICIT_EULER or code == IMPLICIT_LINEAR) and not self.iw_ready:
             if implicit_init(&self.iw, self.s.n) != PYC_OK:
                 implicit_free(&self.iw)
                 raise MemoryError("implicit-euler work buffers")
@@ -915,11 +954,34 @@ cdef class Engine:
             return self.nl.builds
 
     def cg_stats(self):
-        """Iterations of implicit-euler's CG: last step, total, worst, steps that hit the cap."""
+        """The implicit methods' iterations (implicit-euler and implicit-linear).
+
+        CG: "last" the iterations of the last step (all its solves), "total",
+        "max" the most in one solve, "max_step" the most in one step,
+        "unconverged" solves that hit the cap, "residual" the last solve's
+        relative residual, "solves".  Newton (implicit-euler; 0 for
+        implicit-linear): "newton_last", "newton_total", "newton_max"
+        (iterations: solves per step), "newton_unconverged" (steps that
+        stopped before the tolerance: the cap or a failed line search),
+        "line_search_failures", "backtracks" (halvings), "inner_builds" (list
+        rebuilds at iterates), "step_norm" (max |dx| of the last iteration,
+        length units), "newton_tol" (its bound, length units).  "steps": the
+        implicit steps taken."""
+        cdef ImplicitWork *w = &self.iw
+        keys = ("last", "total", "max", "max_step", "unconverged", "residual", "solves",
+                "newton_last", "newton_total", "newton_max", "newton_unconverged",
+                "line_search_failures", "backtracks", "inner_builds", "step_norm", "newton_tol",
+                "steps")
         if not self.iw_ready:
-            return {"last": 0, "total": 0, "max": 0, "unconverged": 0, "residual": 0.0}
-        return {"last": self.iw.last_iters, "total": self.iw.total_iters, "max": self.iw.max_iters,
-                "unconverged": self.iw.unconverged, "residual": self.iw.last_residual}
+            out = dict.fromkeys(keys, 0)
+            out["residual"] = out["step_norm"] = 0.0
+            out["newton_tol"] = self.newton_tol * self.r_min
+            return out
+        return dict(zip(keys, (w.step_cg, w.total_iters, w.max_iters, w.step_cg_max,
+                               w.unconverged, w.last_residual, w.solves, w.newton_last,
+                               w.newton_total, w.newton_max, w.newton_unconverged,
+                               w.ls_failures, w.backtracks, w.inner_builds, w.last_step,
+                               self.newton_tol * self.r_min, w.steps)))
 
     def timers(self):
         """Seconds spent so far (list: list checks and builds, reorders included;

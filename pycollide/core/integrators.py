@@ -84,6 +84,9 @@ class Integrator:
     energy_growth  the factor by which one step multiplies the energy of an
                 undamped spring, as text in omega dt, for a method that is
                 stable at no step there (``check``'s message); "" otherwise
+    contact_safe  omega dt of the stiffest spring above which a contact that
+                forms or opens inside a step may gain energy (``check``'s
+                "linearised" error); inf when no such bound applies
     plot        matplotlib keywords of its line in ``study``'s plot
     """
 
@@ -96,6 +99,7 @@ class Integrator:
     guard_tol: Callable[[float], float] = field(default=lambda omega_dt: 0.25)
     gravity_gain: float = 0.0
     energy_growth: str = ""
+    contact_safe: float = math.inf
     plot: dict = field(default_factory=dict)
 
     def one_step_matrix(self, s: float, zeta: float) -> np.ndarray:
@@ -123,9 +127,16 @@ INTEGRATORS = {i.name: i for i in (
     Integrator("velocity-verlet", 2, 2, True, _velocity_verlet, None,
                guard_tol=_growth_tol(lambda s: 1.0 / (1.0 - s * s / 4.0)),
                plot=dict(color="tab:green", marker="o", ms=4)),
-    # stable at every step; it only dissipates
+    # backward Euler solved to convergence (Newton on the incremental
+    # potential): stable at every step, and it only dissipates
     Integrator("implicit-euler", 3, 1, False, None, lambda zeta: math.inf,
                guard_tol=lambda omega_dt: 0.25, plot=dict(color="tab:purple", marker="o", ms=4)),
+    # one linearised Newton step per time step: stable on a persistent spring
+    # at every step, but a contact that forms or opens inside a step is taken
+    # explicitly, and gains energy once omega dt is past about 1
+    Integrator("implicit-linear", 4, 1, False, None, lambda zeta: math.inf,
+               guard_tol=lambda omega_dt: 0.25, contact_safe=1.0,
+               plot=dict(color="tab:pink", marker="v", ms=4)),
 )}
 
 NAMES = tuple(INTEGRATORS)
