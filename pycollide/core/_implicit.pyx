@@ -55,7 +55,7 @@ cdef extern from "_mem.h" nogil:
 cdef extern from "laws/laws.h" nogil:
     double pyc_law_energy(int law, double K, double delta)
 
-from libc.math cimport fabs
+from libc.math cimport fabs, floor
 from ._system cimport (Grid, NList, System, min_image, pair_overlap, wall_overlaps, PYC_OK,
                        PYC_ENOMEM)
 from ._forces cimport compute_forces
@@ -360,10 +360,21 @@ cdef double ROUNDING_SLACK = 1e-13
 cdef double FORCING = 1e-2
 
 
+cdef inline double _into(double x, double lo, double hi, double L) noexcept nogil:
+    """x wrapped into [lo, hi) however far out it is (an iterate may be far
+    off: the hash takes only positions in the box); NaN stays NaN."""
+    if lo <= x < hi:
+        return x
+    x = x - L * floor((x - lo) / L)
+    if x >= hi or x < lo:     # rounding at the edges
+        x = lo
+    return x
+
+
 cdef inline void _place(System *s, ImplicitWork *w, int64_t i, const double *u,
                         double inv_h) noexcept nogil:
-    """x_i = x_n + u_i (wrapped once into a periodic box; the image counters
-    are left to the step's end) and v_i = u_i / h, the velocity the dashpots
+    """x_i = x_n + u_i (wrapped into a periodic box; the image counters are
+    left to the step's end) and v_i = u_i / h, the velocity the dashpots
     see at the iterate.  Fixed discs stay."""
     cdef double x, y
     if s.fixed[i]:
@@ -371,14 +382,8 @@ cdef inline void _place(System *s, ImplicitWork *w, int64_t i, const double *u,
     x = w.xn[2 * i] + u[2 * i]
     y = w.xn[2 * i + 1] + u[2 * i + 1]
     if s.periodic:
-        if x >= s.bxmax:
-            x = x - s.Lx
-        elif x < s.bxmin:
-            x = x + s.Lx
-        if y >= s.bymax:
-            y = y - s.Ly
-        elif y < s.bymin:
-            y = y + s.Ly
+        x = _into(x, s.bxmin, s.bxmax, s.Lx)
+        y = _into(y, s.bymin, s.bymax, s.Ly)
     s.x[2 * i] = x
     s.x[2 * i + 1] = y
     s.v[2 * i] = u[2 * i] * inv_h
