@@ -373,9 +373,9 @@ def validate(scene: Scene, where=None) -> None:
                 fail(f"friction {what} must be finite and >= 0, got {v!r}", "friction")
         if scene.contact is None:
             fail("'friction' needs 'contact' (the normal force it is bounded by)", "friction")
-        if scene.integrator == "implicit-euler":
-            fail("'friction' is not available with implicit-euler (its linear system has no "
-                 "tangential terms); use velocity-verlet, symplectic-euler or explicit-euler",
+        if scene.integrator in ("implicit-euler", "implicit-linear"):
+            fail(f"'friction' is not available with {scene.integrator} (its linear system has "
+                 "no tangential terms); use velocity-verlet, symplectic-euler or explicit-euler",
                  "friction")
         if getattr(scene, "segments", None) is not None:
             fail("'friction' with 'segment' walls is not available yet (segments have no "
@@ -474,8 +474,8 @@ def _validate_segments(scene, fail) -> None:
         # the segment grid and the closest-point test are not minimum-image aware
         fail("'segment' and 'periodic' exclude each other (segment walls need an open or "
              "walled scene)", "segment", 0)
-    if scene.integrator == "implicit-euler":
-        # the implicit solver's Jacobian has no segment term (yet): refuse rather
-        # than integrate with a wrong, possibly unstable, linearisation
-        fail("segment walls are not supported with integrator implicit-euler; use "
+    if scene.integrator in ("implicit-euler", "implicit-linear"):
+        # the implicit solvers' Newton matrix has no segment term (yet): refuse
+        # rather than integrate with a wrong, possibly unstable, linearisation
+        fail(f"segment walls are not supported with integrator {scene.integrator}; use "
              "symplectic-euler or velocity-verlet", "segment", 0)

@@ -324,9 +324,9 @@ def _measure(scene: Scene, nthreads: int, notes: dict) -> Optional[_Context]:
     r_min, r_max = float(r.min()), float(r.max())
     notes.update(r_min=r_min, r_max=r_max, radius_ratio=r_max / r_min)
     ctx = _Context(scene, notes, nthreads, movable, speed, r_min, float(r[movable].min()),
-                   # (implicit-euler refuses segment walls: not a fix there)
+                   # (implicit-euler refuses segment walls and friction: not a fix there)
                    " or implicit-euler" if notes["implicit_available"]
-                   and scene.segments is None else "")
+                   and scene.segments is None and scene.friction is None else "")
     _measure_springs(ctx)
     _measure_clock(ctx)
     _measure_range(ctx)
@@ -499,6 +499,8 @@ def _measure_springs(ctx: _Context) -> None:
     ctx.segment_light, ctx.segment_heavy = _segment_springs(scene)
     if scene.segments is not None:
         notes["segments"] = int(len(scene.segments))
+    if scene.friction is not None:
+        notes["friction"] = True
     ctx.springs = [s for s in (ctx.pair_light, ctx.wall_light, ctx.segment_light)
                    if s is not None]
     dt = scene.dt
@@ -778,7 +780,22 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
     """dt at or past an explicit integrator's stable bound for the stiffest springs."""
     out = []
     dt, integ = scene.dt, scene.integrator
+    rec = INTEGRATOR_RECORDS[integ]
     for k, s in enumerate(ctx.springs):
+        if s.omega * dt > rec.contact_safe:
+            # implicit-linear: stable on the spring, unsafe where contacts start or end
+            what, _ = _spring_what(s)
+            p = Problem(
+                "stiffness",
+                f"{integ} is unsafe at dt = {_g(dt)} for the {what}: omega dt = "
+                f"{_g(s.omega * dt)} > {rec.contact_safe:g}; it takes one linearised step, so a "
+                "contact that forms or opens inside a step is integrated explicitly and gains "
+                "energy (released overlaps and impacts throw discs)",
+                "use implicit-euler (backward Euler solved to convergence: it never gains "
+                f"energy), or dt <= {_floor_sig(rec.contact_safe / s.omega * (1 - 1e-9))}")
+            ctx.spring_of[id(p)] = k
+            out.append(p)
+            continue
         if not _unstable(scene, s):
             continue
         what, kname = _spring_what(s)
@@ -1132,8 +1149,10 @@ def _format_springs(rep: CheckReport, n: dict) -> list:
         return out
     parts = []
     for name, b in n["stable_dt"].items():
-        if name == "implicit-euler" and n.get("segments"):
+        if name.startswith("implicit-") and n.get("segments"):
             parts.append(f"{name} refuses segment walls")
+        elif name.startswith("implicit-") and n.get("friction"):
+            parts.append(f"{name} refuses friction")
         elif math.isinf(b):
             parts.append(f"{name} any dt")
         elif b == 0:
