@@ -170,6 +170,11 @@ class Simulation:
         except NonFiniteState as err:
             self.timestep += err.steps_done
             raise InstabilityError(self.timestep, self._first_bad_particle(), err.reason) from None
+        except BaseException:
+            # Ctrl-C (a signal handler's exception) inside the kernels: the
+            # steps completed before it count
+            self.timestep += self._engine.steps_last_call
+            raise
         self.timestep += done
 
     def _first_bad_particle(self) -> int:

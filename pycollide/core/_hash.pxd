@@ -24,3 +24,8 @@ cdef int nlist_check_movers(NList *nl, Grid *g, System *s, const int32_t *movers
                             int64_t nmov, int nthreads) noexcept nogil
 cdef object hash_snapshot(Hash *h, const double *x)
 cdef object grid_snapshot(Grid *g, const double *x)
+cdef int interrupt_poll() noexcept nogil
+cdef int interrupt_stopped() noexcept nogil
+cdef void interrupt_arm() noexcept
+cdef void interrupt_disarm() noexcept
+cdef int raise_pending(int err) except -1

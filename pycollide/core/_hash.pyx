@@ -25,7 +25,8 @@ Design (see ARCHITECTURE.md "How contacts are found"):
   the skin or when the list was rebuilt.
 """
 from cython.parallel cimport prange
-from libc.math cimport floor, ceil, sqrt, isfinite, fabs
+from libc.math cimport floor, ceil, sqrt, isfinite, fabs, frexp, ldexp
+from cpython.exc cimport PyErr_Occurred
 from libc.stdint cimport int32_t, int64_t, uint64_t, INT64_MAX
 from libc.stdlib cimport qsort
 from libc.string cimport memcpy, memmove
@@ -45,6 +46,13 @@ cdef extern from "_rowscan.h" nogil:
                                   int32_t *out, int64_t cnt)
     int PYC_ROWSCAN_SSE2
 
+cdef extern from "_interrupt.h" nogil:
+    int pyc_interrupt_poll()
+    int pyc_interrupt_stopped()
+    void pyc_interrupt_arm()
+    void pyc_interrupt_disarm()
+    long pyc_poll_countdown
+
 cdef extern from "_mem.h" nogil:
     # malloc / calloc / realloc / free: big buffers mapped with advice for transparent huge pages
     void *pyc_malloc(size_t nbytes)
@@ -61,7 +69,7 @@ import numpy as np
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Entry, Hash, Grid, NList, System, MAXLEV, cell_hash, cutoff2, min_image,
                        moved_too_far, rebuild_lim2, PYC_OK, PYC_ENOMEM, PYC_EXTENT,
-                       PYC_NONFINITE, PREFETCH_MIN)
+                       PYC_NONFINITE, PYC_INTERRUPTED, PREFETCH_MIN)
 
 # Cells are (1 + CELL_MARGIN) larger than the reach, plus a term that grows with
 # the extent, so that rounding in (x - origin) / side can never put two touching
@@ -73,6 +81,84 @@ cdef double MAX_CELL_COORD = 4.0e18   # well inside int64
 cdef enum:
     NCHUNK = 64
     BSHIFT_MAX = 5
+
+
+# -- Ctrl-C in the kernels (_interrupt.h) ------------------------------------
+
+cdef int interrupt_poll() noexcept nogil:
+    """1 when the running kernel must stop: a signal handler raised (its
+    exception is pending on the caller's thread).  Cheap; the handlers run at
+    most every 0.05 s, on the thread that armed the poll."""
+    return pyc_interrupt_poll()
+
+
+cdef int interrupt_stopped() noexcept nogil:
+    return pyc_interrupt_stopped()
+
+
+cdef void interrupt_arm() noexcept:
+    """With the GIL, before a kernel call that polls: this thread runs the handlers."""
+    pyc_interrupt_arm()
+
+
+cdef void interrupt_disarm() noexcept:
+    pyc_interrupt_disarm()
+
+
+cdef int raise_pending(int err) except -1:
+    """err == PYC_INTERRUPTED: propagate the exception a signal handler
+    raised during the kernel call (KeyboardInterrupt if none is set).  Call it
+    straight after the nogil block, before any other Python call."""
+    if err != PYC_INTERRUPTED:
+        return 0
+    if PyErr_Occurred() != NULL:
+        return -1
+    raise KeyboardInterrupt()
+
+
+def _interrupt_at_poll(long k):
+    """For tests: the k-th interrupt poll from now (0: the next) of the
+    calling thread stops its kernel as Ctrl-C would (KeyboardInterrupt);
+    k < 0 switches it off."""
+    global pyc_poll_countdown
+    pyc_poll_countdown = k
+
+
+cdef enum:
+    POLL_ROWS = 64      # rows searched between two interrupt polls
+
+
+# -- the exact contact test at any magnitude ----------------------------------
+
+cdef double D2_LO = ldexp(1.0, -960)
+cdef double D2_HI = ldexp(1.0, 960)
+
+
+cdef inline int _closer_than(double dx, double dy, double reach) noexcept nogil:
+    """sqrt(dx^2 + dy^2) < reach, with the sum and the root rounded as in
+    float64 arithmetic of unbounded exponent range.  Where no square
+    overflows or underflows (d^2 in [2^-960, 2^960]) that is the plain
+    expression, bit for bit (the smaller square, if subnormal, is below half
+    an ulp of the larger either way).  Elsewhere everything is scaled by the
+    power of two 2^-e that brings max(|dx|, |dy|) into [0.5, 1): exact, so
+    the rounding is the same, and a reach that over- or underflows in the
+    scaling is far from d anyway."""
+    cdef double d2 = dx * dx + dy * dy, m
+    cdef int e
+    if d2 >= D2_LO and d2 <= D2_HI:
+        return sqrt(d2) < reach
+    m = fabs(dx) if fabs(dx) > fabs(dy) else fabs(dy)
+    if m == 0.0 or m != m:
+        return sqrt(d2) < reach
+    frexp(m, &e)
+    dx = ldexp(dx, -e)
+    dy = ldexp(dy, -e)
+    return sqrt(dx * dx + dy * dy) < ldexp(reach, -e)
+
+
+def closer_than(double dx, double dy, double reach):
+    """_closer_than for tests: the kernels' exact contact test d < reach."""
+    return bool(_closer_than(dx, dy, reach))
 
 
 cdef int hash_init(Hash *h) noexcept nogil:
@@ -695,7 +781,7 @@ cdef inline int _accept(const Entry *e, int64_t i, double xi, double yi, double 
     d2 = dx * dx + dy * dy
     reach = ri + e.r + H
     if mode == MODE_EXACT:
-        ok = sqrt(d2) < reach
+        ok = _closer_than(dx, dy, reach)
     else:
         ok = d2 <= cutoff2(ri, e.r, H, extra)
     ok = ok & (j != i)
@@ -766,20 +852,35 @@ cdef inline int64_t _search_level(const Hash *h, const double *x, const double *
     cdef int64_t qx, qy, ax, ay, bx, by, xlo, xhi, ylo, yhi, cnt = 0
     cdef int64_t a0, a1, run0, run1, c
     cdef int64_t hwx = 1, hwy = 1
-    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i], span
+    cdef double xi = x[2 * i], yi = x[2 * i + 1], ri = r[i], span, wx, wy
     if h.n == 0:
         return 0
     if ri > h.rmax:
         # a disc larger than this class: search as far as its reach, per axis
-        # (the cells of a periodic box need not be square)
+        # (the cells of a periodic box need not be square).  In floating
+        # point, clamped to the cells there are (plus one: see below) before
+        # the conversion: a reach of 1e20 in cells of 1 does not fit int64.
         span = (ri + h.rmax + H + extra) * (1.0 + 1e-12)
-        hwx = <int64_t>ceil(span * h.isx)
-        hwy = <int64_t>ceil(span * h.isy)
+        wx = ceil(span * h.isx)
+        wy = ceil(span * h.isy)
+        if not (wx <= <double>(h.ncx + 1)): wx = <double>(h.ncx + 1)
+        if not (wy <= <double>(h.ncy + 1)): wy = <double>(h.ncy + 1)
+        hwx = <int64_t>wx
+        hwy = <int64_t>wy
         if hwx < 1: hwx = 1
         if hwy < 1: hwy = 1
     _cell_of(h, x, i, &qx, &qy)
     xlo = qx - hwx; xhi = qx + hwx
     ylo = qy - hwy; yhi = qy + hwy
+    if not periodic and not h.linear and (hwx > 1 or hwy > 1):
+        # A wide block in a Teschner table: its cells outside the bounding
+        # box of all discs are empty.  Cells are counted from the box's
+        # corner, so they are >= 0, and one a rounding error past the far
+        # edge is ncx at most (the 3x3 blocks keep their old bounds).
+        if xlo < 0: xlo = 0
+        if ylo < 0: ylo = 0
+        if xhi > h.ncx: xhi = h.ncx
+        if yhi > h.ncy: yhi = h.ncy
     if periodic:
         # a block as wide as the box visits every column once
         if 2 * hwx + 1 >= h.ncx:
@@ -826,9 +927,15 @@ cdef inline int64_t _search_row(const Grid *g, const double *x, const double *r,
 
     Which j are returned depends only on the distances, never on the cells, so
     the rows are the same for any cell size, skin or level split."""
-    cdef int l
+    cdef int l, l0 = 0
     cdef int64_t cnt = 0
-    for l in range(g.nlev):
+    if g.nlev > 1 and g.lvl != NULL and g.uses_up[g.lvl[i]]:
+        # a large disc among small ones: levels 0..lvl[i] in one hash (grid_build)
+        l0 = g.lvl[i]
+        cnt = _search_level(&g.up[l0], x, r, i, H, extra, mode, half, periodic, Lx, Ly, fixed,
+                            out, room, visits)
+        l0 += 1
+    for l in range(l0, g.nlev):
         cnt += _search_level(&g.lev[l], x, r, i, H, extra, mode, half, periodic, Lx, Ly, fixed,
                              out + cnt if (out != NULL and cnt < room) else NULL,
                              room - cnt if room > cnt else 0, visits)
@@ -909,8 +1016,11 @@ cdef int grid_init(Grid *g) noexcept nogil:
     g.nlev = 0
     g.mem = NULL
     g.capacity = 0
+    g.lvl = NULL
     for l in range(MAXLEV):
         hash_init(&g.lev[l])
+        hash_init(&g.up[l])
+        g.uses_up[l] = 0
     return PYC_OK
 
 
@@ -918,6 +1028,8 @@ cdef void grid_free(Grid *g) noexcept nogil:
     cdef int l
     for l in range(MAXLEV):
         hash_free(&g.lev[l])
+        hash_free(&g.up[l])
+        g.uses_up[l] = 0
     pyc_free(g.mem)
     g.mem = NULL
     g.capacity = 0
@@ -967,6 +1079,9 @@ cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned ch
     if nlev < 1: nlev = 1
     if nlev > MAXLEV: nlev = MAXLEV
     g.nlev = nlev
+    g.lvl = lvl
+    for l in range(MAXLEV):
+        g.uses_up[l] = 0
     if not periodic:
         err = bounding_box(x, n, &ox, &oy, ext, nthreads)
         if err != PYC_OK:
@@ -1007,7 +1122,82 @@ cdef int grid_build(Grid *g, const double *x, const double *r, const unsigned ch
         if err != PYC_OK:
             return err
         k += cnt[l]
+        if interrupt_poll():
+            return PYC_INTERRUPTED
+    # Large discs among small ones.  A disc of level l searches a smaller
+    # class through a block as wide as its reach in that class's cells: at a
+    # radius ratio R/r that is (R/r)^2 cells, nearly all empty when the big
+    # discs are few.  Where that costs more than twice one 3x3 block of
+    # level l's cells over the discs of levels 0..l together, those levels
+    # are hashed again as one, in level l's cells (g.mem holds them level by
+    # level: a prefix), and level l's discs search that hash instead.  The
+    # candidates tested are then about 9 cells' worth of the smaller discs
+    # (their density times (6 R)^2), whatever the ratio.  Which way is taken
+    # changes no pair: both find every disc within reach.
+    k = cnt[0]
+    for l in range(1, nlev):
+        k += cnt[l]
+        if cnt[l] == 0 or not (_fine_cost(g, l, rmax, cnt, H, extra)
+                               > 2.0 * _union_cost(&g.lev[l], k)):
+            continue
+        g.up[l].rmax = rmax[l]
+        err = hash_build(&g.up[l], x, r, g.mem, k, 2.0 * rmax[l] + H + extra, 0,
+                         ox, oy, ext, periodic, bxmin, bymin, Lx, Ly, nthreads)
+        if err != PYC_OK:
+            return err
+        g.uses_up[l] = 1
+        if interrupt_poll():
+            return PYC_INTERRUPTED
     return PYC_OK
+
+
+cdef inline double _block_cells(const Hash *h, double span, double *wx, double *wy) noexcept nogil:
+    """The columns wx and rows wy of the block that a disc of reach span
+    searches in h (as _search_level clamps it), in floating point (no
+    overflow)."""
+    wx[0] = 2.0 * ceil(span * h.isx) + 1.0
+    wy[0] = 2.0 * ceil(span * h.isy) + 1.0
+    if not (wx[0] <= <double>(h.ncx + 1)): wx[0] = <double>(h.ncx + 1)
+    if not (wy[0] <= <double>(h.ncy + 1)): wy[0] = <double>(h.ncy + 1)
+    return wx[0] * wy[0]
+
+
+cdef inline double _block_work(const Hash *h, double wx, double wy) noexcept nogil:
+    """The expected work of searching a wx x wy block of h: its runs of
+    buckets (one per row of a row-major table, one per block of cells of a
+    Teschner table) plus the entries in it, at h's mean density over the
+    cells it spans."""
+    cdef double runs, frac
+    if h.linear:
+        runs = wy
+    else:
+        runs = wy * (wx / <double>((<int64_t>1) << h.bshift) + 1.0)
+    frac = (wx * wy) / (<double>h.ncx * <double>h.ncy)
+    if frac > 1.0: frac = 1.0
+    return runs + <double>h.n * frac
+
+
+cdef double _fine_cost(const Grid *g, int L, const double *rmax, const int64_t *cnt, double H,
+                       double extra) noexcept nogil:
+    """The expected work of a largest disc of level L searching levels 0..L
+    class by class (its own: one 3x3 block)."""
+    cdef double wx, wy, work = 0.0, span
+    cdef int l
+    for l in range(L):
+        if cnt[l] == 0:
+            continue
+        span = (rmax[L] + rmax[l] + H + extra) * (1.0 + 1e-12)
+        _block_cells(&g.lev[l], span, &wx, &wy)
+        work += _block_work(&g.lev[l], wx, wy)
+    return work + _block_work(&g.lev[L], 3.0, 3.0)
+
+
+cdef double _union_cost(const Hash *h, int64_t m) noexcept nogil:
+    """The expected work of one 3x3 block of h's cells over m discs (the
+    union of levels 0..L in level L's cells, of which h is the level-L hash)."""
+    cdef double frac = 9.0 / (<double>h.ncx * <double>h.ncy)
+    if frac > 1.0: frac = 1.0
+    return 3.0 + <double>m * frac
 
 
 cdef int nlist_init(NList *nl, int64_t n) noexcept nogil:
@@ -1077,6 +1267,8 @@ cdef int _build_chunk(NList *nl, Grid *g, System *s, int c, int64_t lo, int64_t 
     cdef int fast = _row_fast_ok(g, fixed) and not s.general
     cdef double cut2 = cutoff2(s.r0, s.r0, s.H, nl.skin) if s.uniform_r else 0.0
     for i in range(lo, hi):
+        if (i - lo) % POLL_ROWS == 0 and interrupt_poll():
+            return PYC_INTERRUPTED
         if in_region:
             out = reg + used
             room = regcap - used
@@ -1163,6 +1355,8 @@ cdef int nlist_build(NList *nl, Grid *g, System *s, int nthreads, int hashed=0) 
         # an OR-reduction: a failure in any chunk, on any thread, is seen
         bad |= _build_chunk(nl, g, s, c, min(c * per, n), min((c + 1) * per, n),
                             &creg[c], &ctot[c], &cwork[c]) != PYC_OK
+    if interrupt_stopped():
+        return PYC_INTERRUPTED
     if bad:
         return PYC_ENOMEM
     # chunk offsets (serial, nch of them); rows are scanned within each chunk below
@@ -1334,6 +1528,7 @@ def _error_message(int code):
         PYC_EXTENT: "particle positions span too many cells for 64-bit cell coordinates "
                     "(positions are too far apart for the contact reach)",
         PYC_NONFINITE: "a particle position is NaN or infinite",
+        PYC_INTERRUPTED: "interrupted",
     }.get(code, f"kernel error {code}")
 
 
@@ -1397,9 +1592,22 @@ def radius_levels(radii, double factor=4.0):
     r = np.asarray(radii, dtype=np.float64)
     if len(r) == 0:
         return np.zeros(0, dtype=np.uint8), 1
-    raw = np.floor(np.log(r / r.min()) / np.log(factor)).astype(np.int64)
-    raw = np.clip(raw, 0, MAXLEV - 1)
+    with np.errstate(over="ignore"):
+        ratio = r / r.min()
+    # (a ratio past float64, 1e300 / 1e-300: the difference of the logs)
+    logr = np.where(np.isfinite(ratio), np.log(ratio), np.log(r) - np.log(r.min()))
+    raw = np.maximum(np.floor(logr / np.log(factor)), 0).astype(np.int64)
     used, lvl = np.unique(raw, return_inverse=True)
+    if len(used) > MAXLEV:
+        # more classes than hashes: merge neighbours, keeping the MAXLEV - 1
+        # widest gaps between the classes used as the boundaries (a disc of
+        # 1e3 and one of 1e20 stay apart; the first of them kept on ties)
+        gaps = np.diff(used)
+        cut = np.sort(np.argsort(-gaps, kind="stable")[:MAXLEV - 1])
+        group = np.zeros(len(used), dtype=np.int64)
+        group[cut + 1] = 1
+        lvl = np.cumsum(group)[lvl]
+        return lvl.astype(np.uint8).reshape(-1), MAXLEV
     return lvl.astype(np.uint8).reshape(-1), int(len(used))
 
 
@@ -1407,7 +1615,9 @@ cdef tuple _grid_for(Grid *g, const double[:, ::1] positions, const double[::1] 
                      double thickness, box, int nthreads, bint classes=True):
     """Build g (grid_init'ed by the caller, who frees it) as find_pairs does:
     radius classes (or one class), cells of 2 r_max + thickness, open space or a
-    periodic box.  Returns (Lx, Ly), 0 in open space; raises on a kernel error."""
+    periodic box.  Returns (Lx, Ly, lvl): the box's sides (0 in open space)
+    and the level array g points to (keep it while g is used); raises on a
+    kernel error."""
     cdef int64_t n = positions.shape[0]
     cdef int periodic = box is not None
     cdef double bxmin = 0, bymin = 0, Lx = 0, Ly = 0
@@ -1422,8 +1632,27 @@ cdef tuple _grid_for(Grid *g, const double[:, ::1] positions, const double[::1] 
         err = grid_build(g, &positions[0, 0] if n > 0 else NULL,
                          &radii[0] if n > 0 else NULL, &lv[0], nlev, n, thickness, 0.0,
                          periodic, bxmin, bymin, Lx, Ly, nthreads)
+    raise_pending(err)
     _check(err)
-    return Lx, Ly
+    return Lx, Ly, lv
+
+
+cdef void _pairs_rows(const Grid *g, const double *x, const double *r, int64_t lo, int64_t hi,
+                      double H, int periodic, double Lx, double Ly, int64_t *start,
+                      int32_t *idx) noexcept nogil:
+    """find_pairs' rows lo..hi-1: idx NULL, their lengths to start[i + 1];
+    else the rows themselves, sorted, into idx[start[i]:start[i + 1]] (the
+    row's exact room: rows are adjacent, and the search writes rejected
+    candidates too, never past the room it is given)."""
+    cdef int64_t i
+    for i in range(lo, hi):
+        if idx == NULL:
+            start[i + 1] = _search_row(g, x, r, i, H, 0.0, MODE_EXACT, 1, periodic, Lx, Ly,
+                                       NULL, NULL)
+        else:
+            _search_row(g, x, r, i, H, 0.0, MODE_EXACT, 1, periodic, Lx, Ly, NULL,
+                        &idx[start[i]], start[i + 1] - start[i])
+            _sort_i32(&idx[start[i]], start[i + 1] - start[i])
 
 
 def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, double thickness,
@@ -1440,29 +1669,39 @@ def find_pairs_kernel(const double[:, ::1] positions, const double[::1] radii, d
     cdef int32_t[::1] idx
     if n == 0:
         return np.zeros((0, 2), dtype=np.int64)
+    cdef int64_t c, nchunk = (n + POLL_ROWS - 1) // POLL_ROWS
+    cdef int err = PYC_OK
     start_arr = np.zeros(n + 1, dtype=np.int64)
     start = start_arr
     grid_init(&g)
+    interrupt_arm()
     try:
-        Lx, Ly = _grid_for(&g, positions, radii, thickness, box, nthreads)
+        Lx, Ly, lvl_keep = _grid_for(&g, positions, radii, thickness, box, nthreads)
         with nogil:
-            for i in prange(n, num_threads=nthreads, schedule='static'):
-                start[i + 1] = _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0,
-                                           MODE_EXACT, 1, periodic, Lx, Ly, NULL, NULL)
-            for i in range(n):
-                start[i + 1] += start[i]
+            # rows in chunks of POLL_ROWS, each after a poll for Ctrl-C
+            for c in prange(nchunk, num_threads=nthreads, schedule='static'):
+                if not interrupt_poll():
+                    _pairs_rows(&g, &positions[0, 0], &radii[0], c * POLL_ROWS,
+                                min((c + 1) * POLL_ROWS, n), thickness, periodic, Lx, Ly,
+                                &start[0], NULL)
+            err = PYC_INTERRUPTED if interrupt_stopped() else PYC_OK
+            if err == PYC_OK:
+                for i in range(n):
+                    start[i + 1] += start[i]
+        raise_pending(err)
         total = start[n]
         idx_arr = np.empty(total + 1, dtype=np.int32)
         idx = idx_arr
         with nogil:
-            for i in prange(n, num_threads=nthreads, schedule='static'):
-                # the row's exact room: rows are adjacent, and the search
-                # writes rejected candidates too (never past the room it is given)
-                _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0,
-                            MODE_EXACT, 1, periodic, Lx, Ly, NULL, &idx[start[i]],
-                            start[i + 1] - start[i])
-                _sort_i32(&idx[start[i]], start[i + 1] - start[i])
+            for c in prange(nchunk, num_threads=nthreads, schedule='static'):
+                if not interrupt_poll():
+                    _pairs_rows(&g, &positions[0, 0], &radii[0], c * POLL_ROWS,
+                                min((c + 1) * POLL_ROWS, n), thickness, periodic, Lx, Ly,
+                                &start[0], &idx[0])
+            err = PYC_INTERRUPTED if interrupt_stopped() else PYC_OK
+        raise_pending(err)
     finally:
+        interrupt_disarm()
         grid_free(&g)
     out = np.empty((total, 2), dtype=np.int64)
     out[:, 0] = np.repeat(np.arange(n, dtype=np.int64), np.diff(start_arr))
@@ -1479,7 +1718,7 @@ def hash_cells(const double[:, ::1] positions, radii, double thickness, box, int
     r_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,)))
     grid_init(&g)
     try:
-        _grid_for(&g, positions, r_arr, thickness, box, nthreads)
+        lvl_keep = _grid_for(&g, positions, r_arr, thickness, box, nthreads)
         return grid_snapshot(&g, &positions[0, 0] if n > 0 else NULL)
     finally:
         grid_free(&g)
@@ -1529,7 +1768,7 @@ def search_work(const double[:, ::1] positions, const double[::1] radii, double 
         return work_arr[:0]
     grid_init(&g)
     try:
-        Lx, Ly = _grid_for(&g, positions, radii, thickness, box, nthreads, classes)
+        Lx, Ly, lvl_keep = _grid_for(&g, positions, radii, thickness, box, nthreads, classes)
         with nogil:
             for i in prange(n, num_threads=nthreads, schedule='static'):
                 _search_row(&g, &positions[0, 0], &radii[0], i, thickness, 0.0, MODE_EXACT, 1,

@@ -25,12 +25,14 @@ import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFINITE,
+                       PYC_INTERRUPTED,
                        PREFETCH_MIN,
                        kick_velocity, moved_too_far, rebuild_lim2, thread_span_start,
                        span_claim, CLAIM_PAD, MAXCLAIM)
 from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
                      grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
-                     grid_snapshot)
+                     grid_snapshot, interrupt_poll, interrupt_arm, interrupt_disarm,
+                     raise_pending)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        contact_fill)
@@ -386,6 +388,7 @@ cdef class Engine:
     cdef int64_t steps_run
     cdef readonly double t_list, t_force, t_integrate, t_reorder
     cdef readonly int64_t force_evals
+    cdef readonly int64_t steps_last_call   # steps the last step() completed (also when it raised)
 
     def __cinit__(self):
         grid_init(&self.g)
@@ -729,6 +732,10 @@ cdef class Engine:
         cdef int fuse
         for it in range(nsteps):
             bad = 0
+            # Ctrl-C between steps (a fused velocity-Verlet pass leaves the
+            # next step half done: no stop there)
+            if not self.vv_open and interrupt_poll():
+                return PYC_INTERRUPTED
             if not self.forces_fresh:
                 err = self._forces()
                 if err != PYC_OK:
@@ -768,6 +775,13 @@ cdef class Engine:
                     return PYC_TUNNEL
                 err = self._forces(half)
                 if err != PYC_OK:
+                    if err == PYC_INTERRUPTED:
+                        # stopped in the middle of the step, after its drift:
+                        # the next call picks it up where it stands (forces
+                        # at x', then the closing kick), so an interrupted
+                        # run continues bit for bit
+                        self.vv_open = 1
+                        self.forces_fresh = 0
                     return err
                 t0 = omp_get_wtime()
                 # F(x', v*) equals F(x', v') unless a force depends on velocity;
@@ -813,8 +827,13 @@ cdef class Engine:
                 implicit_free(&self.iw)
                 raise MemoryError("implicit-euler work buffers")
             self.iw_ready = 1
+        self.steps_last_call = 0
+        interrupt_arm()
         with nogil:
             err = self._run(nsteps, dt, code, &done)
+        interrupt_disarm()
+        self.steps_last_call = done
+        raise_pending(err)
         if err == PYC_TUNNEL:
             # the failing step was applied; report it as done so the caller's
             # step counter names the step that went bad
@@ -857,6 +876,7 @@ cdef class Engine:
         cdef int err
         if n == 0:
             return 0.0, 0.0, 0, 0.0
+        interrupt_arm()
         with nogil:
             err = self._ensure_list()
             if err == PYC_OK:
@@ -867,6 +887,8 @@ cdef class Engine:
                     nc += k[c]
                     if d[c] > mo:
                         mo = d[c]
+        interrupt_disarm()
+        raise_pending(err)
         _check(err)
         return ek, ep, int(nc), mo
 
@@ -876,8 +898,11 @@ cdef class Engine:
         cdef int err
         if n == 0 or not self.s.has_contact:
             return np.zeros((0, 2), dtype=np.int64)
+        interrupt_arm()
         with nogil:
             err = self._ensure_list()
+        interrupt_disarm()
+        raise_pending(err)
         _check(err)
         counts = np.zeros(n + 1, dtype=np.int64)
         cdef int64_t[::1] cv = counts
@@ -899,8 +924,11 @@ cdef class Engine:
         cdef int err
         if not self.s.has_contact or self.s.n == 0:
             return None
+        interrupt_arm()
         with nogil:
             err = self._ensure_list()
+        interrupt_disarm()
+        raise_pending(err)
         _check(err)
         # cells as hashed: from the positions of the last list build
         levels = grid_snapshot(&self.g, self.nl.xref)

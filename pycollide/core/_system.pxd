@@ -16,6 +16,7 @@ cdef enum:
     PYC_NONFINITE = 3       # a NaN/inf position showed up while hashing
     PYC_TUNNEL = 4          # the state went bad in a step (Engine.bad says how: a particle
                             # moved more than a periodic box length, or NaN/inf)
+    PYC_INTERRUPTED = 5     # a signal handler raised (Ctrl-C) while a kernel ran (_interrupt.h)
 
 
 ctypedef struct System:
@@ -117,6 +118,13 @@ ctypedef struct Grid:
     Hash lev[MAXLEV]
     int32_t *mem            # (n) members of all levels, level by level
     int64_t capacity
+    # Large discs among small ones: when level l's block in the smaller
+    # classes' fine cells would cost more than one 3x3 block over all of
+    # them (uses_up[l]), up[l] hashes levels 0..l together in level l's
+    # cells and l's discs search it instead (_hash.grid_build)
+    Hash up[MAXLEV]
+    unsigned char uses_up[MAXLEV]
+    const unsigned char *lvl    # (n) the level of each disc, as grid_build was given
 
 
 ctypedef struct NList:

@@ -23,7 +23,10 @@ def find_pairs(positions, radii, thickness: float = 0.0, box=None, threads=None)
     threads    OpenMP threads (default: OMP_NUM_THREADS, else all cores).
 
     Returns int64 (P, 2), rows sorted lexicographically; identical for every
-    thread count.
+    thread count.  Exact at every magnitude: any radius ratio, coordinates up
+    to +-1e300 (d is computed without over- or underflow); a reach or a
+    spread of positions that overflows float64 is a ValueError /
+    FloatingPointError.  Ctrl-C interrupts it (KeyboardInterrupt).
 
     >>> find_pairs([[0, 0], [0.9, 0], [5, 5]], [0.5, 0.5, 0.5]).tolist()
     [[0, 1]]
@@ -45,6 +48,10 @@ def find_pairs(positions, radii, thickness: float = 0.0, box=None, threads=None)
     thickness = float(thickness)
     if not (np.isfinite(thickness) and thickness >= 0):
         raise ValueError(f"thickness must be finite and >= 0, got {thickness}")
+    if len(r) and not np.isfinite(2.0 * float(r.max()) + thickness):
+        # the contact reach r_i + r_j + thickness must be a float64
+        raise ValueError(f"radii too large: 2 r_max + thickness = 2 * {float(r.max()):g} + "
+                         f"{thickness:g} overflows float64")
     if box is not None:
         xmin, ymin, xmax, ymax = (float(b) for b in box)
         if not (np.isfinite([xmin, ymin, xmax, ymax]).all() and xmin < xmax and ymin < ymax):
