@@ -300,3 +300,31 @@ def test_real_sigint_stops_a_long_step():
     assert 0 < sim.timestep < 10 ** 9
     assert sim._engine.steps_last_call == sim.timestep - 5
     sim.step(3)                          # and it steps on
+
+
+def test_a_recording_handler_still_stops_the_kernel():
+    """The CLI's handler only records the signal (it never raises); through
+    set_stop_check the running step() still stops at its next poll."""
+    sim = pc.Simulation(_gas(n=2000), threads=1)
+    seen = []
+    old = signal.signal(signal.SIGINT, lambda s, f: seen.append(s))
+    _hash.set_stop_check(lambda: bool(seen))
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sim.step(10 ** 9)
+    finally:
+        timer.cancel()
+        _hash.set_stop_check(None)
+        signal.signal(signal.SIGINT, old)
+    assert seen == [signal.SIGINT]
+    assert 0 < sim.timestep < 10 ** 9
+    # contacts() and energy() do not ask the check (the CLI's writers may
+    # still query the engine after the signal)
+    _hash.set_stop_check(lambda: True)
+    try:
+        sim.energy()
+        sim.contacts()
+    finally:
+        _hash.set_stop_check(None)

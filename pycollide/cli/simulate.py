@@ -13,6 +13,7 @@ import signal
 import sys
 
 from ..analysis.check import RunGuard, check_scene
+from ..core._hash import set_stop_check
 from ..io.output import Output, OutputError, check_target, same_target
 from ..io.recording import (DEFAULT_CONNECT_URL, Recorder, ViewerNotListening, connect_url,
                              parse_overlays, parse_viewer_url)
@@ -156,6 +157,9 @@ class _Signals:
         global LAST_SIGNALS
         self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
         LAST_SIGNALS = self
+        # a long kernel call (a step, a list build) stops at its next
+        # interrupt poll once a signal is recorded, rather than at its end
+        set_stop_check(lambda: self.first is not None)
         return self
 
     #: give the previous handlers back at the end (cli.main, run as the program,
@@ -163,6 +167,7 @@ class _Signals:
     restore = True
 
     def __exit__(self, *exc):
+        set_stop_check(None)
         if self.restore:
             for s, old in self._old.items():
                 signal.signal(s, old)

@@ -26,6 +26,6 @@ cdef object hash_snapshot(Hash *h, const double *x)
 cdef object grid_snapshot(Grid *g, const double *x)
 cdef int interrupt_poll() noexcept nogil
 cdef int interrupt_stopped() noexcept nogil
-cdef void interrupt_arm() noexcept
+cdef void interrupt_arm(int use_hook=*) noexcept
 cdef void interrupt_disarm() noexcept
 cdef int raise_pending(int err) except -1

@@ -49,9 +49,10 @@ cdef extern from "_rowscan.h" nogil:
 cdef extern from "_interrupt.h" nogil:
     int pyc_interrupt_poll()
     int pyc_interrupt_stopped()
-    void pyc_interrupt_arm()
+    void pyc_interrupt_arm(int use_hook)
     void pyc_interrupt_disarm()
     long pyc_poll_countdown
+    int (*pyc_stop_hook)()
 
 cdef extern from "_mem.h" nogil:
     # malloc / calloc / realloc / free: big buffers mapped with advice for transparent huge pages
@@ -96,9 +97,12 @@ cdef int interrupt_stopped() noexcept nogil:
     return pyc_interrupt_stopped()
 
 
-cdef void interrupt_arm() noexcept:
-    """With the GIL, before a kernel call that polls: this thread runs the handlers."""
-    pyc_interrupt_arm()
+cdef void interrupt_arm(int use_hook=0) noexcept:
+    """With the GIL, before a kernel call that polls: this thread runs the
+    handlers.  use_hook: the call also asks set_stop_check's function
+    (Engine.step only: the CLI's writers may still query the engine while
+    they close, after the signal)."""
+    pyc_interrupt_arm(use_hook)
 
 
 cdef void interrupt_disarm() noexcept:
@@ -122,6 +126,32 @@ def _interrupt_at_poll(long k):
     k < 0 switches it off."""
     global pyc_poll_countdown
     pyc_poll_countdown = k
+
+
+_stop_check = None
+
+
+cdef int _call_stop_check() noexcept nogil:
+    # (called by the poll, which holds the GIL: taking it again is a no-op)
+    with gil:
+        try:
+            return 1 if _stop_check is not None and _stop_check() else 0
+        except BaseException:
+            return 1
+
+
+def set_stop_check(fn):
+    """fn() -> bool, or None: asked by the kernels' interrupt polls (with
+    the GIL, at most every 0.05 s) after the signal handlers ran; True stops
+    the running kernel call with KeyboardInterrupt.  For signal handlers that
+    only record the signal (the CLI's _Signals): the kernel then stops
+    instead of running to its end."""
+    global _stop_check, pyc_stop_hook
+    _stop_check = fn
+    if fn is not None:
+        pyc_stop_hook = _call_stop_check
+    else:
+        pyc_stop_hook = NULL
 
 
 cdef enum:

@@ -828,7 +828,7 @@ cdef class Engine:
                 raise MemoryError("implicit-euler work buffers")
             self.iw_ready = 1
         self.steps_last_call = 0
-        interrupt_arm()
+        interrupt_arm(1)
         with nogil:
             err = self._run(nsteps, dt, code, &done)
         interrupt_disarm()

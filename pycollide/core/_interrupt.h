@@ -26,6 +26,12 @@ static double pyc_next_poll = 0.0;
 /* tests: >= 0, the owner's polls left before one stops the kernel as if a
  * handler had raised (no exception set: the caller raises KeyboardInterrupt) */
 static long pyc_poll_countdown = -1;
+/* called with the GIL when no handler raised: 1 asks the kernel to stop (no
+ * exception set: the caller raises KeyboardInterrupt).  For handlers that
+ * only record a signal (the CLI's), so that the kernel still stops. */
+static int (*pyc_stop_hook)(void) = NULL;
+static int pyc_arm_depth = 0;   /* arms minus disarms (with the GIL) */
+static int pyc_use_hook = 0;    /* this call asks pyc_stop_hook (Engine.step) */
 
 static inline double pyc_poll_clock(void) {
     struct timespec ts;
@@ -33,8 +39,13 @@ static inline double pyc_poll_clock(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* With the GIL, before a kernel call: this thread polls from now on. */
-static inline void pyc_interrupt_arm(void) {
+/* With the GIL, before a kernel call: this thread polls from now on.  A
+ * kernel call from another Python thread meanwhile does not take the poll
+ * over (it stops when the first one is stopped). */
+static inline void pyc_interrupt_arm(int use_hook) {
+    if (pyc_arm_depth++ > 0)
+        return;
+    pyc_use_hook = use_hook;
     pyc_owner = pthread_self();
     pyc_stop_flag = 0;
     pyc_next_poll = pyc_poll_clock() + PYC_POLL_S;
@@ -43,6 +54,9 @@ static inline void pyc_interrupt_arm(void) {
 
 /* With the GIL, after the kernel call. */
 static inline void pyc_interrupt_disarm(void) {
+    if (--pyc_arm_depth > 0)
+        return;
+    pyc_arm_depth = 0;
     pyc_armed = 0;
     pyc_stop_flag = 0;
 }
@@ -66,6 +80,8 @@ static inline int pyc_interrupt_poll(void) {
     st = PyGILState_Ensure();
     if (PyErr_CheckSignals() < 0)
         pyc_stop_flag = 1;      /* the handler's exception stays set */
+    else if (pyc_use_hook && pyc_stop_hook != NULL && pyc_stop_hook())
+        pyc_stop_flag = 1;
     PyGILState_Release(st);
     return pyc_stop_flag;
 }
