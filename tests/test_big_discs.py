@@ -190,6 +190,7 @@ def test_few_large_discs_cost_bounded_search_work():
         return rng.uniform(0, L, (n, 2)), r
 
     x, r = scene(20_000, 3)
+    assert _hash.union_classes(x, r, 0.0, None, 1) == [1]
     mono = np.full(len(r), float(np.sqrt((r ** 2).mean())))     # same N, same area fraction
     w_mono = _hash.search_work(x, mono, 0.0, None, 1).sum()
     w_big = _hash.search_work(x, r, 0.0, None, 1).sum()
@@ -200,21 +201,37 @@ def test_few_large_discs_cost_bounded_search_work():
 
 
 def _gas(n=3000, seed=1, big=False):
+    """A periodic gas; big: 1 % of the discs 400x larger (heavier by area),
+    the small ones placed outside them (sparse: the large discs search the
+    union hash)."""
     rng = np.random.default_rng(seed)
     r = np.full(n, 0.5)
     if big:
-        r[rng.choice(n, 5, replace=False)] = 60.0
+        r[rng.choice(n, n // 100, replace=False)] = 200.0
     L = float(np.sqrt((np.pi * r ** 2).sum() / 0.35))
-    return pc.Scene(positions=rng.uniform(0, L, (n, 2)), velocities=rng.normal(size=(n, 2)),
-                    masses=np.ones(n), radii=r, dt=1e-3, steps=10, integrator="velocity-verlet",
+    x = rng.uniform(0, L, (n, 2))
+    small = r < r.max()
+    for _ in range(100 if big else 0):
+        p = pc.find_pairs(x, r, box=(0, 0, L, L))
+        mixed = small[p[:, 0]] != small[p[:, 1]]
+        bad = np.unique(np.where(small[p[mixed, 0]], p[mixed, 0], p[mixed, 1]))
+        if len(bad) == 0:
+            break
+        x[bad] = rng.uniform(0, L, (len(bad), 2))
+    return pc.Scene(positions=x, velocities=rng.normal(size=(n, 2)) * 10, masses=r ** 2 * 4,
+                    radii=r, dt=1e-3, steps=10, integrator="velocity-verlet",
                     contact=pc.Contact(1e3), periodic=pc.Box(0, 0, L, L))
 
 
 def test_big_discs_simulation_bitwise_across_threads():
-    """A periodic gas with a few discs 120x larger (they search the union
-    hash): the same bits on 1, 2 and 3 threads, and contacts() exact."""
+    """A periodic gas with 1 % of the discs 400x larger (they search the
+    union hash): the same bits on 1, 2 and 3 threads, and contacts() exact."""
     from _reference import brute_force_pairs
 
+    scene = _gas(big=True)
+    b = scene.periodic
+    assert _hash.union_classes(np.ascontiguousarray(scene.positions), scene.radii, 0.0,
+                               (b.xmin, b.ymin, b.xmax, b.ymax), 1) == [1]
     ref = None
     for t in (1, 2, 3):
         sim = pc.Simulation(_gas(big=True), threads=t)
@@ -328,3 +345,14 @@ def test_a_recording_handler_still_stops_the_kernel():
         sim.contacts()
     finally:
         _hash.set_stop_check(None)
+
+
+def test_dense_polydisperse_scenes_keep_the_fine_search():
+    """At 1:100 with 0.5 % large discs (test_extreme's scene) the small
+    discs are dense: one run of buckets per row of the wide block beats 9
+    large cells' worth of them, and the cost model keeps the fine search."""
+    from test_extreme import bidisperse
+
+    x, r, _, L = bidisperse()
+    assert _hash.union_classes(x, r, 0.0, None, 1) == []
+    assert _hash.union_classes(x, r, 0.0, (0, 0, L, L), 1) == []

@@ -1808,6 +1808,21 @@ def search_work(const double[:, ::1] positions, const double[::1] radii, double 
     return work_arr
 
 
+def union_classes(const double[:, ::1] positions, radii, double thickness, box, int nthreads):
+    """For tests: the radius classes whose discs search the union hash of
+    every class up to theirs (Grid.uses_up), as find_pairs builds the grid."""
+    cdef Grid g
+    cdef int64_t n = positions.shape[0]
+    cdef int l
+    r_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,)))
+    grid_init(&g)
+    try:
+        lvl_keep = _grid_for(&g, positions, r_arr, thickness, box, nthreads)
+        return [l for l in range(g.nlev) if g.uses_up[l]]
+    finally:
+        grid_free(&g)
+
+
 def rowscan_paths_agree(const double[::1] ex, const double[::1] ey, const double[::1] er,
                         const int32_t[::1] ej, int64_t i, double xi, double yi, double ri,
                         double H, double extra, int periodic, double Lx, double Ly,
