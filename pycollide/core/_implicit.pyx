@@ -57,7 +57,7 @@ cdef extern from "laws/laws.h" nogil:
 
 from libc.math cimport fabs, floor
 from ._system cimport (Grid, NList, System, min_image, pair_overlap, wall_overlaps, PYC_OK,
-                       PYC_ENOMEM)
+                       PYC_ENOMEM, PYC_INTERRUPTED)
 from ._forces cimport compute_forces
 from ._hash cimport nlist_build, nlist_needs_rebuild
 from ._skin cimport SkinClimb, climb_add_build
@@ -542,7 +542,24 @@ cdef int implicit_newton_step(System *s, NList *nl, Grid *g, SkinClimb *climb, I
                               double h, int nthreads) noexcept nogil:
     """One backward-Euler step by Newton's method on the incremental potential
     (the module's docstring).  nl must be valid for x; s.f is used as scratch.
-    On return x = x_n + u (not wrapped: the caller does it) and v = u / h."""
+    On return x = x_n + u (not wrapped: the caller does it) and v = u / h.
+    Interrupted (Ctrl-C in a list rebuild at an iterate), the step is undone:
+    x and v are those of its start, so the state is the last completed step."""
+    cdef int err = _newton_step(s, nl, g, climb, w, h, nthreads)
+    cdef int64_t i
+    if err == PYC_INTERRUPTED:
+        for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+            if not s.fixed[i]:
+                s.x[2 * i] = w.xn[2 * i]
+                s.x[2 * i + 1] = w.xn[2 * i + 1]
+                s.v[2 * i] = w.vn[2 * i]
+                s.v[2 * i + 1] = w.vn[2 * i + 1]
+    return err
+
+
+cdef int _newton_step(System *s, NList *nl, Grid *g, SkinClimb *climb, ImplicitWork *w,
+                      double h, int nthreads) noexcept nogil:
+    # implicit_newton_step's work
     cdef int64_t n = s.n, m = 2 * n, i, k, it, halvings, cg_step = 0, nb, blk
     cdef int nt = nthreads, err, accepted, converged = 0
     cdef double kk, kw, ck, cw, e_cur, e_try, lam2, alpha, step, inv_h = 1.0 / h

@@ -28,12 +28,14 @@ import numpy as np
 
 from ._openmp_helpers cimport omp_get_wtime
 from ._system cimport (Hash, Grid, NList, System, PYC_OK, PYC_TUNNEL, PYC_NONFINITE,
+                       PYC_INTERRUPTED,
                        PREFETCH_MIN,
                        kick_velocity, moved_too_far, rebuild_lim2, thread_span_start,
                        span_claim, CLAIM_PAD, MAXCLAIM)
 from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
                      grid_renumbered, nlist_init, nlist_free, nlist_build, nlist_needs_rebuild, nlist_check_movers,
-                     grid_snapshot)
+                     grid_snapshot, interrupt_poll, interrupt_arm, interrupt_disarm,
+                     raise_pending)
 from ._implicit cimport (ImplicitWork, implicit_init, implicit_free, implicit_euler_step,
                         implicit_newton_step)
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
@@ -418,6 +420,7 @@ cdef class Engine:
     cdef int hist_ready
     cdef object _spin_arrays   # friction: w, th, tq, 1/I, the wall slots, the f and tq saver
     cdef double *fsave      # (3n) f and the torque across a reorder (friction only)
+    cdef readonly int64_t steps_last_call   # steps the last step() completed (also when it raised)
 
     def __cinit__(self):
         grid_init(&self.g)
@@ -900,6 +903,10 @@ cdef class Engine:
         cdef int spin = s.has_friction
         for it in range(nsteps):
             bad = 0
+            # Ctrl-C between steps (a fused velocity-Verlet pass leaves the
+            # next step half done: no stop there)
+            if not self.vv_open and interrupt_poll():
+                return PYC_INTERRUPTED
             if spin and integrator != VELOCITY_VERLET:
                 # the Euler methods' one evaluation per step, at its start,
                 # advances the contact histories
@@ -933,6 +940,7 @@ cdef class Engine:
                 self.iw.newton_maxiter = self.newton_maxiter
                 err = implicit_newton_step(s, &self.nl, &self.g, &self.climb, &self.iw, h, nt)
                 if err != PYC_OK:
+                    self.forces_fresh = 0       # (s.f held the iterates' forces)
                     return err
                 self._drift_setup(&dr)   # the list may have been rebuilt at an iterate
                 for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
@@ -970,6 +978,13 @@ cdef class Engine:
                     return PYC_TUNNEL
                 err = self._forces(half, h)
                 if err != PYC_OK:
+                    if err == PYC_INTERRUPTED:
+                        # stopped in the middle of the step, after its drift:
+                        # the next call picks it up where it stands (forces
+                        # at x', then the closing kick), so an interrupted
+                        # run continues bit for bit
+                        self.vv_open = 1
+                        self.forces_fresh = 0
                     return err
                 t0 = omp_get_wtime()
                 # F(x', v*) equals F(x', v') unless a force depends on velocity;
@@ -1023,8 +1038,13 @@ cdef class Engine:
                 implicit_free(&self.iw)
                 raise MemoryError("implicit-euler work buffers")
             self.iw_ready = 1
+        self.steps_last_call = 0
+        interrupt_arm(1)
         with nogil:
             err = self._run(nsteps, dt, code, &done)
+        interrupt_disarm()
+        self.steps_last_call = done
+        raise_pending(err)
         if err == PYC_TUNNEL:
             # the failing step was applied; report it as done so the caller's
             # step counter names the step that went bad
@@ -1136,6 +1156,7 @@ cdef class Engine:
         cdef int err
         if n == 0:
             return 0.0, 0.0, 0, 0.0
+        interrupt_arm()
         with nogil:
             err = self._ensure_list()
             if err == PYC_OK:
@@ -1146,6 +1167,8 @@ cdef class Engine:
                     nc += k[c]
                     if d[c] > mo:
                         mo = d[c]
+        interrupt_disarm()
+        raise_pending(err)
         _check(err)
         if self.s.has_friction:
             er, et = self.friction_energy()
@@ -1159,8 +1182,11 @@ cdef class Engine:
         cdef int err
         if n == 0 or not self.s.has_contact:
             return np.zeros((0, 2), dtype=np.int64)
+        interrupt_arm()
         with nogil:
             err = self._ensure_list()
+        interrupt_disarm()
+        raise_pending(err)
         _check(err)
         counts = np.zeros(n + 1, dtype=np.int64)
         cdef int64_t[::1] cv = counts
@@ -1182,8 +1208,11 @@ cdef class Engine:
         cdef int err
         if not self.s.has_contact or self.s.n == 0:
             return None
+        interrupt_arm()
         with nogil:
             err = self._ensure_list()
+        interrupt_disarm()
+        raise_pending(err)
         _check(err)
         # cells as hashed: from the positions of the last list build
         levels = grid_snapshot(&self.g, self.nl.xref)
