@@ -608,8 +608,10 @@ def _measure_overlaps(ctx: _Context) -> None:
                 pairs = _touching_pairs_direct(x, r, H, box)
             else:
                 pairs = find_pairs(x, r, H, box=box, threads=ctx.nthreads)
-        except (FloatingPointError, MemoryError) as e:
-            # the hash cannot be built: 'extent' reports it, the run could not start
+        except (FloatingPointError, MemoryError, ValueError) as e:
+            # the hash cannot be built (find_pairs refuses a reach 2 r_max + H that
+            # overflows float64 with a ValueError): 'extent' reports it, the run
+            # could not start
             ctx.extent_error = str(e)
             pairs = np.zeros((0, 2), dtype=np.int64)
         if len(pairs):
