@@ -58,6 +58,9 @@ class Frame:
                 None outside a periodic box
     angles      float64 (N,) disc angles [rad] (scenes with ``friction``, else None)
     angular_velocities  float64 (N,) [rad/s, counter-clockwise] (``friction``, else None)
+    rotational  sum I w^2 / 2, the part of ``kinetic`` that is spin (``friction``, else None)
+    tangential  sum KT |xi|^2 / 2, the part of ``potential`` in the tangential springs
+                (``friction``, else None)
     With friction, kinetic includes sum I w^2 / 2 and potential the tangential
     springs' sum KT |xi|^2 / 2 (docs/format.md section 7).
     """
@@ -77,3 +80,5 @@ class Frame:
     images: Optional[np.ndarray] = None
     angles: Optional[np.ndarray] = None
     angular_velocities: Optional[np.ndarray] = None
+    rotational: Optional[float] = None
+    tangential: Optional[float] = None

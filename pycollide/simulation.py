@@ -255,6 +255,8 @@ class Simulation:
         """A snapshot of the current state for the writers (copies); ``cells``: the
         hash of the current positions (:meth:`frame_cells`)."""
         e = self.energy()
+        spin = ({} if self.scene.friction is None
+                else {"rotational": e.rotational, "tangential": e.tangential})
         return Frame(step=self.timestep, time=self.time,
                      positions=self._engine.positions(), velocities=self._engine.velocities(),
                      kinetic=e.kinetic, potential=e.potential, total=e.total,
@@ -262,7 +264,8 @@ class Simulation:
                      pairs=self.contacts() if pairs else None,
                      cells=self.frame_cells() if cells else None,
                      images=self._engine.images() if self.scene.periodic is not None else None,
-                     angles=self._engine.angles(), angular_velocities=self._engine.angular_velocities())
+                     angles=self._engine.angles(), angular_velocities=self._engine.angular_velocities(),
+                     **spin)
 
     def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
             cells: bool = False, progress: Optional[Callable[[int, float], None]] = None,

@@ -285,6 +285,11 @@ def _run(args, scene, sim, writers, overlays, guard, sig, reported) -> int:
             bar.close()
             bar = None
         print(stats.summary())
+        if scene.friction is not None:
+            e = sim.energy()
+            print(f"friction: at the end kinetic {e.kinetic:.6g} (rotational {e.rotational:.6g}), "
+                  f"potential {e.potential:.6g} (tangential springs {e.tangential:.6g}), "
+                  f"total {e.total:.6g}")
         if scene.integrator == "implicit-euler" and stats.steps:
             cg = sim.cg_stats()
             capped = f", {cg['unconverged']} steps hit the cap" if cg["unconverged"] else ""

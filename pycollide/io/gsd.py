@@ -14,6 +14,15 @@ is the initial state):
     particles/velocity        float32 (N, 3), z = 0
     particles/image           int32 (N, 3), periodic box only: box lengths crossed
                               (unwrapped = position + image * L), z = 0
+    particles/orientation     float32 (N, 4), ``friction`` only: the unit quaternion
+                              (cos(theta/2), 0, 0, sin(theta/2)) of a turn theta about z
+    particles/angmom          float32 (N, 4), ``friction`` only: HOOMD's angular momentum
+                              quaternion P = 2 q x (0, S), S the body-frame angular momentum
+                              (0, 0, I omega): P = (-2 I omega sin(theta/2), 0, 0,
+                              2 I omega cos(theta/2))
+    particles/moment_inertia  float32 (N, 3), ``friction`` only: (0, 0, m r^2 / 2), the
+                              principal moments; only z, as a 2-D disc turns about z only
+                              (frame 0 only)
     log/pycollide/origin      float64 (2,): the world position of the box centre
                               (frame 0 only; readers fall back to frame 0)
     log/pycollide/dt          float64 (1,) (frame 0 only)
@@ -21,6 +30,12 @@ is the initial state):
     log/pycollide/time        float64 (1,) per frame: step * dt
     log/pycollide/kinetic_energy, potential_energy, total_energy  float64 (1,) per frame
     log/pycollide/contacts    int64 (1,) per frame
+    log/pycollide/rotational_energy, tangential_energy  float64 (1,) per frame
+                              (``friction`` only): the parts of kinetic and potential energy
+                              in the spin and in the tangential springs
+    log/pycollide/angle       float64 (N,) per frame (``friction`` only): the unwrapped
+                              angle theta [rad] (the orientation's float32 quaternion
+                              holds theta only modulo 2 pi, and coarsely)
 
 GSD boxes are centred on the origin, so positions are written relative to
 the box centre ``log/pycollide/origin``: world = position[:, :2] + origin.
@@ -102,6 +117,9 @@ class GSDWriter(TrajectoryFile):
         self.n = scene.n
         self.origin, self.lengths = gsd_box(scene)
         self._periodic = scene.periodic is not None
+        self._spin = scene.friction is not None
+        # HOOMD's principal moments of a disc spinning about z: (0, 0, m r^2 / 2)
+        self._inertia = 0.5 * scene.masses * scene.radii ** 2
         self._scene = scene
         self._last_flush = time.monotonic()
         self._file = gsd.hoomd.open(self.path, "w" if overwrite else "x")
@@ -140,11 +158,35 @@ class GSDWriter(TrajectoryFile):
         g.log[LOG + "potential_energy"] = np.array([fr.potential], np.float64)
         g.log[LOG + "total_energy"] = np.array([fr.total], np.float64)
         g.log[LOG + "contacts"] = np.array([fr.contacts], np.int64)
+        if self._spin:
+            self._spin_fields(g, fr)
         if self.frames == 0:
             g.log[LOG + "origin"] = np.asarray(self.origin, np.float64)
             g.log[LOG + "dt"] = np.array([self._scene.dt], np.float64)
             g.log[LOG + "periodic"] = np.array([int(self._periodic)], np.int8)
         return g
+
+    def _spin_fields(self, g, fr: Frame) -> None:
+        """orientation, angmom, moment_inertia and the spin logs of a frame with friction."""
+        if fr.angles is None or fr.angular_velocities is None or fr.rotational is None:
+            raise ValueError(f"frame {fr.step}: the scene has friction, the frame lacks its "
+                             "angles, angular velocities or spin energies")
+        half = 0.5 * np.asarray(fr.angles, np.float64)
+        c, s = np.cos(half), np.sin(half)
+        q = np.zeros((self.n, 4), np.float64)
+        q[:, 0], q[:, 3] = c, s
+        g.particles.orientation = q.astype(np.float32)
+        # P = 2 q x (0, 0, 0, L): q = (c, 0, 0, s) gives (-2 L s, 0, 0, 2 L c)
+        L = self._inertia * np.asarray(fr.angular_velocities, np.float64)
+        p = np.zeros((self.n, 4), np.float64)
+        p[:, 0], p[:, 3] = -2.0 * L * s, 2.0 * L * c
+        g.particles.angmom = p.astype(np.float32)
+        inertia = np.zeros((self.n, 3), np.float32)
+        inertia[:, 2] = self._inertia
+        g.particles.moment_inertia = inertia
+        g.log[LOG + "rotational_energy"] = np.array([fr.rotational], np.float64)
+        g.log[LOG + "tangential_energy"] = np.array([fr.tangential], np.float64)
+        g.log[LOG + "angle"] = np.asarray(fr.angles, np.float64).copy()
 
     def log_frame(self, frame: Frame) -> None:
         """Append one frame (flushed to disk at least every second)."""
@@ -190,8 +232,11 @@ def read_gsd(path: str) -> dict:
     Returns the keys of :func:`~pycollide.io.trajectory.read_trajectory` that GSD
     holds: step, time, position (float64, origin added back), velocity
     ([frames, N, 2]), image (periodic), mass, radius, fixed and the four
-    observables; plus origin and box ((Lx, Ly)).  A file without frames is a
-    ValueError.
+    observables; plus origin and box ((Lx, Ly)).  A file of a scene with
+    ``friction`` also gives angle (float64 [frames, N]: the unwrapped angle logged
+    in float64), angular_velocity (float64 [frames, N]: omega = S_z / I from
+    angmom, so float32's precision), rotational_energy and tangential_energy
+    ([frames]).  A file without frames is a ValueError.
     """
     import gsd.hoomd
 
@@ -217,4 +262,22 @@ def read_gsd(path: str) -> dict:
         out[name] = np.array([f.log[LOG + name][0] for f in frames])
     if int(f0.log[LOG + "periodic"][0]):
         out["image"] = np.stack([f.particles.image[:, :2].astype(np.int64) for f in frames])
+    if LOG + "angle" in f0.log:
+        out["angle"] = np.stack([np.asarray(f.log[LOG + "angle"], np.float64) for f in frames])
+        inertia = np.asarray(f0.particles.moment_inertia, np.float64)[:, 2]
+        out["angular_velocity"] = np.stack([_omega(f.particles.orientation,
+                                                   f.particles.angmom, inertia)
+                                            for f in frames])
+        for name in ("rotational_energy", "tangential_energy"):
+            out[name] = np.array([f.log[LOG + name][0] for f in frames])
     return out
+
+
+def _omega(q: np.ndarray, p: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """float64 (N,): omega = S_z / I from HOOMD's quaternions, S = im(q* x P) / 2
+    (q, P float32 (N, 4); for a turn about z S_z = (q_w P_z - q_z P_w) / 2)."""
+    q = np.asarray(q, np.float64)
+    p = np.asarray(p, np.float64)
+    s_z = 0.5 * (q[:, 0] * p[:, 3] - q[:, 3] * p[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(inertia > 0, s_z / np.where(inertia > 0, inertia, 1.0), 0.0)

@@ -10,11 +10,18 @@ Layout (float64, 2-D, frames along the first axis; frame 0 is the initial state)
     /particles/all/velocity/   value [frames, N, 2], step, time (hard links to position's)
     /particles/all/image/      value [frames, N, 2] int64 (periodic box only): box lengths
                                crossed, unwrapped position = position + image * edges
+    /particles/all/angle/      value [frames, N] (``friction`` only): the disc angle [rad],
+                               counter-clockwise, unwrapped (continuous, not reduced
+                               to [-pi, pi)), 0 at the start; step, time linked
+    /particles/all/angular_velocity/  value [frames, N] (``friction`` only) [rad/s]
     /particles/all/mass        [N]      (time-independent)
     /particles/all/species     [N] int32: 0 mobile, 1 fixed (time-independent)
     /particles/all/radius      [N]      (pycollide extension)
     /particles/all/fixed       [N] int8 (pycollide extension)
     /observables/{kinetic_energy, potential_energy, total_energy, contacts}/{value, step, time}
+    /observables/{rotational_energy, tangential_energy}/{value, step, time}  (``friction``
+                               only): the spin's part of kinetic_energy, sum I w^2 / 2, and
+                               the tangential springs' part of potential_energy
     /parameters/pycollide      attributes: dt, integrator, steps, contact, walls, periodic,
                                gravity, units = "scene" (no element has a unit attribute: the
                                numbers are in the scene's own consistent units); dataset
@@ -59,6 +66,10 @@ from ..scene import Scene
 from .output import OutputError, TrajectoryFile
 
 OBSERVABLES = ("kinetic_energy", "potential_energy", "total_energy", "contacts")
+#: written only for a scene with ``friction``: (observable, Frame field)
+SPIN_OBSERVABLES = (("rotational_energy", "rotational"), ("tangential_energy", "tangential"))
+#: the per-disc spin elements of ``friction``: (element, Frame field)
+SPIN_ELEMENTS = (("angle", "angles"), ("angular_velocity", "angular_velocities"))
 
 #: files whose h5py calls failed (a write error HDF5 itself ran into): they are
 #: never closed through HDF5 again (closing them can crash the interpreter); the
@@ -106,6 +117,7 @@ class TrajectoryWriter(TrajectoryFile):
         super().__init__(path, name)
         self.author = default_author() if author is None else str(author)
         self.n = scene.n
+        self._spin = scene.friction is not None
         self._buf = []
         self._buf_bytes = 0
         self._last_flush = time.monotonic()
@@ -179,11 +191,22 @@ class TrajectoryWriter(TrajectoryFile):
         self._img = (self._time_series(part, "image", (n, 2), np.int64, frames_per_chunk,
                                        share=part["position"])
                      if scene.periodic is not None else None)
+        # friction: the spin, per disc (a frictionless file has no such element)
+        self._spin_series = {}
+        if self._spin:
+            for name, attr in SPIN_ELEMENTS:
+                self._spin_series[attr] = self._time_series(part, name, (n,), np.float64,
+                                                            2 * frames_per_chunk,
+                                                            share=part["position"])
         obs = f.create_group("observables")
         self._obs = {}
         for name in OBSERVABLES:
             dtype = np.int64 if name == "contacts" else np.float64
             self._obs[name] = self._time_series(obs, name, (), dtype, 1024, share=part["position"])
+        if self._spin:
+            for name, _ in SPIN_OBSERVABLES:
+                self._obs[name] = self._time_series(obs, name, (), np.float64, 1024,
+                                                    share=part["position"])
 
         par = f.create_group("parameters/pycollide")
         par.attrs["dt"] = scene.dt
@@ -220,8 +243,14 @@ class TrajectoryWriter(TrajectoryFile):
         """Queue one frame; frames go to disk in blocks (<= ~1 s or 8 MiB apart)."""
         if self.error is not None:
             raise self.error
+        if self._spin and any(getattr(frame, attr) is None for _, attr in
+                              SPIN_ELEMENTS + SPIN_OBSERVABLES):
+            raise ValueError(f"frame {frame.step}: the scene has friction, the frame lacks "
+                             "its angles, angular velocities or spin energies")
         self._buf.append(frame)
         self._buf_bytes += frame.positions.nbytes + frame.velocities.nbytes
+        if self._spin:
+            self._buf_bytes += 2 * 8 * self.n
         now = time.monotonic()
         if self._buf_bytes >= (8 << 20) or now - self._last_flush >= 1.0 or len(self._buf) >= 4096:
             self.flush()
@@ -232,7 +261,9 @@ class TrajectoryWriter(TrajectoryFile):
             return -(-(k + m) // per_chunk) - -(-k // per_chunk)
         big = new_chunks(self._fpc) * self._fpc * max(1, 2 * self.n) * 8
         small = new_chunks(1024) * 1024 * 8
-        return (2 + (self._img is not None)) * big + 6 * small
+        # the spin elements: chunks of 2 * fpc frames of N float64, each as big as `big`'s
+        spin = len(self._spin_series) * new_chunks(2 * self._fpc) * 2 * self._fpc * max(1, self.n) * 8
+        return (2 + (self._img is not None)) * big + spin + (6 + 2 * self._spin) * small
 
     def _frames_that_fit(self, m: int) -> int:
         """How many of the m queued frames the file system has room for, whole
@@ -286,12 +317,16 @@ class TrajectoryWriter(TrajectoryFile):
         series = [(self._pos, "positions"), (self._vel, "velocities")]
         if self._img is not None:
             series.append((self._img, "images"))
+        series += [(grp, attr) for attr, grp in self._spin_series.items()]
         for grp, attr in series:
             ds = grp["value"]
             ds.resize(k + m, axis=0)
             ds[k:k + m] = np.stack([getattr(fr, attr) for fr in frames])
-        for name, attr in (("kinetic_energy", "kinetic"), ("potential_energy", "potential"),
-                           ("total_energy", "total"), ("contacts", "contacts")):
+        scalars = (("kinetic_energy", "kinetic"), ("potential_energy", "potential"),
+                   ("total_energy", "total"), ("contacts", "contacts"))
+        if self._spin:
+            scalars += SPIN_OBSERVABLES
+        for name, attr in scalars:
             ds = self._obs[name]["value"]
             ds.resize(k + m, axis=0)
             ds[k:k + m] = [getattr(fr, attr) for fr in frames]
@@ -307,7 +342,8 @@ class TrajectoryWriter(TrajectoryFile):
         """HDF5 failed a write: stop calling it; keep its objects alive (their
         deallocation would try to write again) until the process ends."""
         if self._file is not None:
-            BROKEN.append((self.path, self._file, self._pos, self._vel, self._img, self._obs))
+            BROKEN.append((self.path, self._file, self._pos, self._vel, self._img, self._obs,
+                           self._spin_series))
             self._file = None
 
     def close(self) -> None:
@@ -339,8 +375,24 @@ def read_trajectory(path: str) -> dict:
 
     Returns dict with position, velocity ([frames, N, 2]), step, time ([frames]),
     mass, radius, fixed, species ([N]; species only in files that have it), the
-    observables ([frames]) and image ([frames, N, 2], periodic box only).  Frames are
+    observables ([frames]) and image ([frames, N, 2], periodic box only).  Files of a
+    scene with ``friction`` also give angle and angular_velocity (float64 [frames, N]:
+    the unwrapped angle [rad] and omega [rad/s], counter-clockwise) and the
+    observables rotational_energy and tangential_energy ([frames]).  Frames are
     counted by the step dataset, which is written last for each frame.
+
+    >>> import pycollide as pc, tempfile, os
+    >>> spin = pc.Scene(positions=[[0, 0]], velocities=[[0, 0]], masses=[1], radii=[0.5],
+    ...                 dt=0.01, steps=100, contact=pc.Contact(1e3), friction=pc.Friction(0.5),
+    ...                 angular_velocities=[2.0])
+    >>> path = os.path.join(tempfile.mkdtemp(), "spin.h5")
+    >>> with TrajectoryWriter(path, spin) as w:
+    ...     _ = pc.Simulation(spin, threads=1).run(100, every=50, writers=[w])
+    >>> t = read_trajectory(path)
+    >>> t["angle"].round(12), t["angular_velocity"]      # theta = omega t, unwrapped
+    (array([[0.], [1.], [2.]]), array([[2.], [2.], [2.]]))
+    >>> t["rotational_energy"]                           # I w^2 / 2, I = m r^2 / 2
+    array([0.25, 0.25, 0.25])
     """
     with h5py.File(path, "r", locking=False) as f:
         pos = f["particles/all/position"]
@@ -360,6 +412,12 @@ def read_trajectory(path: str) -> dict:
             out[name] = f[f"observables/{name}/value"][:nframes]
         if "image" in f["particles/all"]:
             out["image"] = f["particles/all/image/value"][:nframes]
+        for name, _ in SPIN_ELEMENTS:
+            if name in f["particles/all"]:
+                out[name] = f[f"particles/all/{name}/value"][:nframes]
+        for name, _ in SPIN_OBSERVABLES:
+            if name in f["observables"]:
+                out[name] = f[f"observables/{name}/value"][:nframes]
         return out
 
 

@@ -7,7 +7,7 @@ a running viewer (``connect``), or both.
 Modules: ``recorder`` (the :class:`Recorder`: open, ``log_frame``, close),
 ``batching`` (a frame's logged arrays; buffered ``send_columns`` or one
 ``rr.log`` per frame), ``arrow`` (numpy -> Arrow component arrays),
-``overlays`` (cells, contacts, velocity arrows), ``colours`` (the speed scale,
+``overlays`` (cells, contacts, velocity arrows; the spin's radius lines), ``colours`` (the speed scale,
 ``v_ref``, the fixed colours), ``box`` (the view's extent, the box outline),
 ``blueprint`` (the default layout), ``connect`` (the live viewer's URL).
 
@@ -51,11 +51,17 @@ Entities (all in world units; the 2-D view shows ``+y`` up, see below):
                       moving disc, ``tau = 2 * median(radius) / v_ref`` fixed at
                       the start: a disc moving at ``v_ref`` gets an arrow one
                       (median) diameter long.
+``world/angles``      scenes with ``friction`` only: every moving disc's angle, a dark
+                      radius line from x to x + r (cos theta, sin theta) (one
+                      ``LineStrips2D`` strip per disc and frame) that turns with it.
 ``plots/energy/{kinetic,potential,total}``, ``plots/contacts``,
 ``plots/max_overlap``, ``plots/wall_per_step``
                       time series (``Scalars``).  ``wall_per_step`` is the mean
                       wall-clock seconds per step since the previous written
                       frame; it is not logged for frame 0.
+``plots/energy/{rotational,tangential}``
+                      ``friction`` only: the spin's part of the kinetic energy and the
+                      tangential springs' part of the potential.
 ``legend``            a short text: this colour scale with its numbers.
 
 Colour scale (fixed for the whole recording, never rescaled per frame)

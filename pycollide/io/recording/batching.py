@@ -26,6 +26,12 @@ SERIES = (
 )
 # frame 0 has no wall time per step (nothing ran before it): its series skips step 0
 WALL = [field for field, _, _ in SERIES].index("wall_per_step")
+# with friction: the spin's and the tangential springs' shares of the energy, in the
+# order of FrameRecord.spin (parts of kinetic and potential, in the same energy plot)
+SPIN_SERIES = (
+    ("rotational", "plots/energy/rotational", "rotational (in kinetic)"),
+    ("tangential", "plots/energy/tangential", "tangential springs (in potential)"),
+)
 
 
 @dataclass
@@ -42,6 +48,9 @@ class FrameRecord:
     strips   float32 (P, 2, 2) contact segments (overlay ``contacts``), else None
     cells    (centers float32 (C, 2), half sizes float32 (C, 2), colours uint32 (C,))
              (overlay ``cells``), else None
+    spokes   float32 (n, 2, 2) the moving discs' radius lines at their angles
+             (``friction``), else None
+    spin     the values of :data:`SPIN_SERIES` (``friction``), else None
     """
 
     step: int
@@ -53,11 +62,13 @@ class FrameRecord:
     vec: Optional[np.ndarray] = None
     strips: Optional[np.ndarray] = None
     cells: Optional[tuple] = None
+    spokes: Optional[np.ndarray] = None
+    spin: Optional[tuple] = None
 
     def nbytes(self) -> int:
         """Bytes of its arrays (what a batch's size limit counts)."""
         n = self.pos.nbytes + self.col.nbytes
-        for a in (self.fixed, self.vec, self.strips):
+        for a in (self.fixed, self.vec, self.strips, self.spokes):
             if a is not None:
                 n += a.nbytes
         if self.cells is not None:
@@ -164,6 +175,10 @@ class ColumnBatcher:
             off = _offsets([len(b.strips) for b in buf])
             sends.append(("world/contacts", idx, [
                 ar.column("strips", ar.strips(cat([b.strips for b in buf], (2, 2))), off)]))
+        if first.spokes is not None:
+            off = _offsets([len(b.spokes) for b in buf])
+            sends.append(("world/angles", idx, [
+                ar.column("strips", ar.strips(cat([b.spokes for b in buf], (2, 2))), off)]))
         if first.cells is not None:
             off = _offsets([len(b.cells[0]) for b in buf])
             sends.append(("world/cells", idx, [
@@ -180,6 +195,10 @@ class ColumnBatcher:
                                   [ar.column("scalar", ar.f64(S[1:, k]), unit[:-1])]))
                 continue
             sends.append((path, idx, [ar.column("scalar", ar.f64(S[:, k]), unit)]))
+        if first.spin is not None:
+            W = np.array([b.spin for b in buf], np.float64).reshape(nframes, len(SPIN_SERIES))
+            for k, (_, path, _) in enumerate(SPIN_SERIES):
+                sends.append((path, idx, [ar.column("scalar", ar.f64(W[:, k]), unit)]))
         return sends
 
 
@@ -208,6 +227,8 @@ class FrameLogger:
                                             ar.batch("vectors", ar.vec2(it.vec))])
         if it.strips is not None:
             stream.log("world/contacts", [ar.batch("strips", ar.strips(it.strips))])
+        if it.spokes is not None:
+            stream.log("world/angles", [ar.batch("strips", ar.strips(it.spokes))])
         if it.cells is not None:
             c, h, col = it.cells
             stream.log("world/cells", [ar.batch("centers", ar.vec2(c)),
@@ -217,6 +238,9 @@ class FrameLogger:
             if k == WALL and it.step == 0:
                 continue
             stream.log(path, [ar.batch("scalar", ar.f64([value]))])
+        if it.spin is not None:
+            for (_, path, _), value in zip(SPIN_SERIES, it.spin):
+                stream.log(path, [ar.batch("scalar", ar.f64([value]))])
 
     def flush(self) -> None:
         """Nothing is held: every record was logged by :meth:`add`."""

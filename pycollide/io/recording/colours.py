@@ -24,10 +24,13 @@ CELL_COLOR = (90, 110, 140, 255)
 ALIASED_CELL_COLOR = (255, 40, 40, 255)
 CONTACT_COLOR = (255, 255, 255, 255)
 ARROW_COLOR = (255, 96, 208, 255)
+# the radius line that shows a disc's angle (friction): dark, over the disc's speed colour
+SPOKE_COLOR = (16, 16, 24, 255)
 # the time series' lines, by the Frame field they plot
 SERIES_COLORS = {"kinetic": (230, 80, 80, 255), "potential": (80, 140, 240, 255),
                  "total": (240, 240, 240, 255), "contacts": (240, 200, 60, 255),
-                 "max_overlap": (240, 120, 200, 255), "wall_per_step": (120, 220, 120, 255)}
+                 "max_overlap": (240, 120, 200, 255), "wall_per_step": (120, 220, 120, 255),
+                 "rotational": (250, 160, 60, 255), "tangential": (150, 110, 240, 255)}
 
 
 def ui_points(points: float) -> float:

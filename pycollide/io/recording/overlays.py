@@ -11,7 +11,7 @@ from typing import Iterable, Optional, Union
 
 import numpy as np
 
-from .colours import ARROW_COLOR, CELL_RGBA, CONTACT_COLOR, ui_points
+from .colours import ARROW_COLOR, CELL_RGBA, CONTACT_COLOR, SPOKE_COLOR, ui_points
 
 OVERLAYS = ("cells", "contacts", "velocities")
 
@@ -106,6 +106,23 @@ def contact_segments(pos: np.ndarray, pairs: Optional[np.ndarray],
     return seg
 
 
+def angle_spokes(pos: np.ndarray, radii: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """float32 (n, 2, 2): each disc's radius line, from its centre x to
+    x + r (cos theta, sin theta), turning with the disc (``world/angles``, friction only).
+
+    pos float64 (n, 2), radii float64 (n,), angles float64 (n,) [rad, counter-clockwise].
+    """
+    seg = np.empty((len(pos), 2, 2), np.float32)
+    seg[:, 0] = pos
+    end = np.empty((len(pos), 2), np.float64)
+    np.cos(angles, out=end[:, 0])
+    np.sin(angles, out=end[:, 1])
+    end *= radii[:, None]
+    end += pos
+    seg[:, 1] = end
+    return seg
+
+
 def cell_boxes(info):
     """``(centers, half_sizes, colours)`` of the occupied cells of a :class:`~pycollide.frames.CellInfo`.
 
@@ -141,6 +158,12 @@ def log_overlay_styles(rr, stream, overlays) -> None:
     if "velocities" in overlays:
         stream.log("world/velocities", rr.Arrows2D.from_fields(colors=[ARROW_COLOR], draw_order=45.0),
                    static=True)
+
+
+def log_spoke_style(rr, stream) -> None:
+    """Log (static) the radius lines' colour, width and draw order (above the discs, 30)."""
+    stream.log("world/angles", rr.LineStrips2D.from_fields(
+        colors=[SPOKE_COLOR], radii=ui_points(1.0), draw_order=35.0), static=True)
 
 
 def legend_lines(overlays, tau: float) -> list:

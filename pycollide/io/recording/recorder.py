@@ -11,14 +11,14 @@ import numpy as np
 from ...frames import Frame
 from ..output import OutputError
 from .arrow import ArrowComponents
-from .batching import SERIES, ColumnBatcher, FrameLogger, FrameRecord
+from .batching import SERIES, SPIN_SERIES, ColumnBatcher, FrameLogger, FrameRecord
 from .blueprint import default_blueprint
 from ..box import box_outline, segment_strips
 from .colours import (FIXED_COLOR, PERIODIC_COLOR, SERIES_COLORS, WALL_COLOR, SpeedColours,
                       reference_speed, ui_points)
 from .connect import check_listening, connect_url
-from .overlays import (arrow_tau, cell_boxes, contact_segments, legend_lines,
-                       log_overlay_styles, parse_overlays, velocity_arrows)
+from .overlays import (angle_spokes, arrow_tau, cell_boxes, contact_segments, legend_lines,
+                       log_overlay_styles, log_spoke_style, parse_overlays, velocity_arrows)
 
 
 class Recorder:
@@ -77,6 +77,9 @@ class Recorder:
         self._n_moving = int(self._moving.sum())
         self._fixed_pos0 = scene.positions[self._fixed].copy()
         self._fixed_temporal = False   # True from the first frame where a fixed disc moved
+        # friction: every moving disc's angle as a radius line, and the spin energies
+        self._spin = getattr(scene, "friction", None) is not None
+        self._moving_radii = np.ascontiguousarray(scene.radii[self._moving], np.float64)
         self.v_ref = float(speed_scale) if speed_scale else reference_speed(scene)
         if not (np.isfinite(self.v_ref) and self.v_ref > 0):
             raise ValueError(f"speed_scale must be finite and > 0, got {speed_scale!r}")
@@ -135,7 +138,9 @@ class Recorder:
                                                radii=scene.radii[self._fixed].astype(np.float32),
                                                colors=[FIXED_COLOR], draw_order=29.0), static=True)
         log_overlay_styles(rr, rec, self.overlays)
-        for field, path, name in SERIES:
+        if self._spin:
+            log_spoke_style(rr, rec)
+        for field, path, name in SERIES + (SPIN_SERIES if self._spin else ()):
             rec.log(path, rr.SeriesLines(names=name, colors=[SERIES_COLORS[field]]), static=True)
         rec.log("legend", rr.TextDocument(self._legend(), media_type=rr.MediaType.MARKDOWN), static=True)
 
@@ -150,6 +155,10 @@ class Recorder:
             f"integrator {s.integrator}.",
             f"overlays: {ov}.",
         ]
+        if self._spin:
+            lines.append("friction: a dark radius line on every moving disc turns with its angle; "
+                         "the energy plot also shows the rotational part of the kinetic energy "
+                         "and the tangential springs' part of the potential.")
         lines += legend_lines(self.overlays, self.arrow_tau)
         return "\n\n".join(lines)
 
@@ -185,6 +194,18 @@ class Recorder:
                 self._fixed_temporal = True
         if self._fixed_temporal:
             record.fixed = pos[self._fixed].astype(np.float32)
+        if self._spin:
+            if frame.angles is None or frame.rotational is None:
+                raise ValueError(f"frame {frame.step}: the scene has friction, the frame lacks "
+                                 "its angles or spin energies")
+            th = np.asarray(frame.angles, np.float64)
+            record.spokes = angle_spokes(p, self._moving_radii,
+                                         th if self._all_moving else th[self._moving])
+            record.spin = (float(frame.rotational), float(frame.tangential))
+            for (_, path, _), value in zip(SPIN_SERIES, record.spin):
+                if np.isfinite(value):
+                    r = self._ranges.setdefault("/plots/energy", [value, value])
+                    r[0], r[1] = min(r[0], value), max(r[1], value)
         if "velocities" in self.overlays:
             record.vec = velocity_arrows(v, self.arrow_tau)
         if "contacts" in self.overlays:
