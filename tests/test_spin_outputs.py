@@ -221,7 +221,8 @@ def test_a_frame_without_its_spin_is_refused(tmp_path):
                 w.log_frame(bare)
 
 
-def test_recording_draws_each_angle(tmp_path):
+@pytest.mark.parametrize("mode", ["columns", "log"])
+def test_recording_draws_each_angle(tmp_path, mode):
     pytest.importorskip("rerun")
     from test_recording import _np, read_rrd, rrd_verify
 
@@ -230,7 +231,7 @@ def test_recording_draws_each_angle(tmp_path):
     scene = frictional(n=150)
     keep = Keep()
     path = tmp_path / "spin.rrd"
-    with Recorder(scene, path) as rec:
+    with Recorder(scene, path, mode=mode) as rec:
         pc.Simulation(scene, threads=1).run(60, every=20, writers=[rec, keep])
     assert rrd_verify(path).returncode == 0
     temporal, static = read_rrd(path)

@@ -237,7 +237,8 @@ class Recorder:
         except OSError:
             return
         free = st.f_bavail * st.f_frsize
-        need = 2 * (getattr(self._sender, "_buf_bytes", 0) + 12 * self.scene.n) + (256 << 10)
+        per_disc = 12 + (20 if self._spin else 0)      # the angle lines: 2 points + an offset
+        need = 2 * (getattr(self._sender, "_buf_bytes", 0) + per_disc * self.scene.n) + (256 << 10)
         if free < need:
             raise self._fail(f"no space left on device ({free / 2**20:.1f} MiB free, "
                              f"{need / 2**20:.1f} MiB needed to go on)")
