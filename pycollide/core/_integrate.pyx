@@ -390,6 +390,7 @@ cdef class Engine:
     cdef int64_t movers_cap
     cdef object _movers_arr
     cdef int vel_dependent
+    cdef int reuse_mid      # velocity Verlet: the mid-step forces open the next step
     cdef int has_forces
     cdef int bad
     cdef ImplicitWork iw
@@ -528,10 +529,15 @@ cdef class Engine:
         if friction is not None:
             self._init_friction(friction, angular_velocities, fixed)
         # (friction: the tangential damping, and the history's advance by
-        # h v_t, make the forces depend on v; without tangential damping the
-        # forces of the mid-step evaluation serve the next opening kick, as
-        # in LAMMPS)
+        # h v_t, make the forces depend on v)
         self.vel_dependent = s.C != 0.0 or (s.has_friction and s.CT != 0.0)
+        # velocity Verlet: the forces of the mid-step evaluation, F(x', v*),
+        # open the next step -- exact when no force depends on v; with
+        # friction always, as LAMMPS (fix nve/sphere around the pair force)
+        # does, so that the history advances once per step from the state
+        # LAMMPS's does (docs/format.md section 7).  A frictionless damped
+        # scene keeps F(x, v) at the start of each step, as it always did.
+        self.reuse_mid = not self.vel_dependent or s.has_friction
         self.has_forces = s.has_contact or s.has_walls or s.has_gravity or s.has_segments
         self.forces_fresh = 0
         self.nthreads = max(1, nthreads)
@@ -671,6 +677,13 @@ cdef class Engine:
         self.s.uniform_r = 0
         self.s.uniform_m = 0
         self.uniform_mass = 0
+
+    def use_midstep_forces(self):
+        """Velocity Verlet opens each step with the forces of the last one's
+        mid-step evaluation, F(x', v*), as it does with friction, also when the
+        forces depend on v without friction.  For tests: a frictionless scene
+        then runs the step order of its MU = 0 twin bit for bit."""
+        self.reuse_mid = 1
 
     def set_skin(self, double skin):
         """A fixed skin from now on (the automatic choice is switched off),
@@ -885,8 +898,10 @@ cdef class Engine:
                 if err != PYC_OK:
                     return err
             elif not self.forces_fresh:
-                # (velocity Verlet with friction: only read the histories; the
-                # mid-step evaluation below advances them)
+                # (velocity Verlet with friction: the first step of a run, or
+                # after invalidate(); it only reads the histories, as LAMMPS's
+                # setup evaluation does; the mid-step evaluation below advances
+                # them and opens the next step)
                 err = self._forces()
                 if err != PYC_OK:
                     return err
@@ -934,11 +949,11 @@ cdef class Engine:
                     return err
                 t0 = omp_get_wtime()
                 # F(x', v*) equals F(x', v') unless a force depends on velocity;
-                # then the closing kick of this step and the opening kick and
+                # when it serves the next step (reuse_mid), the closing kick of this step and the opening kick and
                 # drift of the next go in one pass -- unless some closing kick
                 # will not be finite: then this step fails in the plain kick
                 # below, leaving the state as it always did
-                fuse = it + 1 < nsteps and not self.vel_dependent and self.kick_ok
+                fuse = it + 1 < nsteps and self.reuse_mid and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)
                     bad = self._drift_done(self._vv_pass(2, half, h, &dr), &dr)
@@ -958,7 +973,7 @@ cdef class Engine:
                     bad |= _kick(s, s.movable[ii], half)
                 if spin:
                     bad |= self._spin_pass(half, 0.0, 0)
-                self.forces_fresh = not self.vel_dependent
+                self.forces_fresh = self.reuse_mid
             self.t_integrate += omp_get_wtime() - t0
             if bad:
                 self.bad = bad

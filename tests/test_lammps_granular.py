@@ -1,0 +1,58 @@
+"""Friction against LAMMPS (docs/format.md section 7): a 200-disc damped
+frictional pile, 200 velocity-Verlet steps, against the state LAMMPS
+2025.7.22's pair_style granular + fix wall/gran + fix nve/sphere disc left
+(tests/data/lammps_granular_pile_200x200.npz, written by
+tests/data/make_lammps_granular_pile.py; see data/lammps_reference_README.md).
+
+Run: PYTHONPATH=. python -m pytest tests/test_lammps_granular.py -q
+"""
+import os
+
+import numpy as np
+
+import pycollide as pc
+
+PATH = os.path.join(os.path.dirname(__file__), "data", "lammps_granular_pile_200x200.npz")
+
+# what this build achieves is bitwise positions and velocities within 1e-15
+# (tools/compare_lammps_granular.py); the tolerances leave room for a
+# summation order that changes the last bits, and are 4 orders of magnitude
+# below what a difference in the step order gives (6.3e-5 in x when each
+# step opens with F(x, v), the frictionless damped engine's order)
+TOL_X = 1e-12       # [m], absolute (the box is 17.3 m wide)
+TOL_V = 1e-10       # [m/s]
+TOL_W = 1e-10       # [rad/s]
+
+
+def pile_scene(ref):
+    xmin, ymin, xmax, ymax, kw = (float(c) for c in ref["walls"])
+    scene = pc.Scene(positions=ref["x0"], velocities=ref["v0"], masses=ref["mass"],
+                     radii=ref["radius"], dt=float(ref["dt"]), steps=int(ref["steps"]),
+                     integrator="velocity-verlet",
+                     contact=pc.Contact(float(ref["K"]), float(ref["C"])),
+                     walls=pc.Walls(xmin, ymin, xmax, ymax, kw),
+                     gravity=tuple(float(g) for g in ref["gravity"]),
+                     friction=pc.Friction(float(ref["MU"]), None, float(ref["CT"])),
+                     angular_velocities=ref["omega0"])
+    # the defaults give the floats LAMMPS was given
+    assert scene.friction.resolved(scene.contact, kw) == (
+        float(ref["MU"]), float(ref["KT"]), float(ref["CT"]), float(ref["KTW"]))
+    return scene
+
+
+def test_damped_frictional_pile_is_lammps_granular(engine_variant):
+    ref = np.load(PATH)
+    scene = pile_scene(ref)
+    assert scene.contact.damping > 0 and scene.friction.mu == 0.5
+    sim = engine_variant.simulation(scene)
+    # in contact from the start, and still moving
+    assert sim.energy().contacts > 200 and np.abs(scene.velocities).max() > 1.0
+    sim.step(scene.steps // 2)
+    sim.step(scene.steps - scene.steps // 2)
+    dx = np.abs(sim.positions - ref["x"]).max()
+    dv = np.abs(sim.velocities - ref["v"]).max()
+    dw = np.abs(sim.angular_velocities - ref["omega"]).max()
+    print(f"{engine_variant.id}: max |dx| {dx:.2e}, |dv| {dv:.2e}, |dw| {dw:.2e}")
+    assert dx < TOL_X and dv < TOL_V and dw < TOL_W
+    e = sim.energy()
+    assert e.tangential > 0 and e.rotational > 0
