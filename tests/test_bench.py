@@ -35,6 +35,28 @@ def test_bench_runs_and_prints_its_table():
     assert all(r[10] == "1" for r in timing), out       # runs: the default --repeat 1
 
 
+def test_bench_friction_scenes_run_and_print_their_table():
+    """--scenes friction: the frictional gas and pile at every T, the frictionless
+    gas with the same steps, the friction/plain column; LAMMPS granular where the
+    lammps module is importable (not in the project's venv: listed as missing)."""
+    cmd = [sys.executable, str(ROOT / "tools" / "bench.py"), "--scenes", "friction", "--n",
+           "1500", "--steps", "4", "--threads", "1,2", "--check-n", "1200", "--check-steps", "5"]
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = proc.stdout
+    assert "Friction agreement after 5 steps, N = 1200" in out and "Friction timings" in out
+    rows = [ln.split() for ln in out.splitlines()]
+    timing = [r for r in rows if len(r) == 9 and r[1] == "pycollide" and r[2] == "1500"]
+    assert {(r[0], r[3]) for r in timing} == {(sc, t) for sc in ("friction-gas", "friction-pile")
+                                              for t in ("1", "2")}, out
+    assert all(float(r[8]) > 0 for r in timing if r[0] == "friction-gas"), out
+    checks = [r for r in rows if len(r) == 6 and r[1] == "pycollide" and r[-1] == "ok"]
+    # every T gives pycollide's T = 1 state bitwise
+    assert len(checks) == 4 and all(r[3] == r[4] == "0.0e+00" for r in checks), out
+    assert "Summary" not in out                 # the gas tables are not printed
+
+
 @pytest.mark.parametrize("under,runs", [("1e9", "3"), ("0", "1")])
 def test_bench_repeat_under(under, runs):
     """--repeat R makes R runs of each measurement, unless --repeat-under S

@@ -9,6 +9,7 @@ Run: PYTHONPATH=. python -m pytest tests/test_lammps_granular.py -q
 import os
 
 import numpy as np
+import pytest
 
 import pycollide as pc
 
@@ -40,6 +41,7 @@ def pile_scene(ref):
     return scene
 
 
+@pytest.mark.kernels
 def test_damped_frictional_pile_is_lammps_granular(engine_variant):
     ref = np.load(PATH)
     scene = pile_scene(ref)

@@ -57,6 +57,30 @@ a run takes under S seconds.  This host's load comes in bursts of seconds
 that a long run averages over itself; a short run is at their mercy, and
 best-of-R is what evens that out.  The "runs" column says how many were made.
 
+Friction (``--scenes gas,friction`` or ``--scenes friction``; the default
+``gas`` is the benchmark gas alone, as above): two more scenes per N, each
+pycollide at every thread count against LAMMPS ``pair_style granular``
+(``tools/peers/lammps_granular.py``, the law of docs/format.md section 7:
+``hooke K C tangential linear_history KT CT/C MU damping velocity``, ``fix
+nve/sphere disc``; one thread: ``granular`` has no ``/omp`` variant, and
+``gran/hooke/history/omp`` is another law) in the same run:
+
+* ``friction-gas``: the benchmark gas (the same x0, v0) with ``friction 0.5``
+  (KT = 2K/7; CT = C/2 = 0);
+* ``friction-pile``: ``friction_pile(N)``: discs of radius 0.5 x [0.9, 1.1]
+  (mass ~ r^2) on a hexagonal lattice of spacing 2 r_max in a walled box
+  about 2 sqrt(N) columns wide and N / cols rows high, at rest, falling
+  under gravity 9.81 into contact from the start (K = 1e5 for pairs and
+  walls, C for restitution 0.5, CT = C/2, ``friction 0.5``, dt = 2e-4).
+
+Steps per N: calibrated on pycollide's frictional gas (``--target``); the
+frictionless gas is run again with the same steps, and ``friction / plain``
+is pycollide's cost per step of the frictional gas over the frictionless one
+at the same N and T (issue 20's target: at most 1.6).  Agreement (at
+``--check-n``): the largest position difference (minimum image) between
+pycollide and LAMMPS after ``--check-steps`` steps, which must stay under
+``--friction-tol`` (1e-6: the pile agrees to rounding, the gas is chaotic).
+
 Exit status: 0; 1 when an agreement check failed or a run failed.  Ratios are
 an implementation's particle-steps per second divided by pycollide's at the
 same N and thread count (< 1: slower than pycollide).  Run it on a quiet
@@ -98,11 +122,12 @@ IMPLS = {
     "taichi": "taichi_cells",
     "warp": "warp_cells",
     "jax-md": "jaxmd_gas",
+    "lammps-granular": "lammps_granular",     # the friction scenes' peer
 }
 PEERS = ["lammps", "numba", "taichi", "warp", "jax-md"]
 ALIASES = {"warp-lang": "warp", "jaxmd": "jax-md", "jax_md": "jax-md", "ckdtree": "cKDTree",
            "scipy": "cKDTree"}
-INSTALL = {"lammps": "lammps[mpi]", "numba": "numba", "taichi": "taichi", "warp": "warp-lang",
+INSTALL = {"lammps": "lammps[mpi]", "lammps-granular": "lammps[mpi]", "numba": "numba", "taichi": "taichi", "warp": "warp-lang",
            "jax-md": "jax-md", "cKDTree": "scipy"}
 
 
@@ -190,7 +215,10 @@ def _impl_version(name, mod) -> str:
 
 def worker(args) -> int:
     if args.worker == "make-state":
-        make_state(args.n[0], args.seed, Path(args.state))
+        if args.scene == "gas":
+            make_state(args.n[0], args.seed, Path(args.state))
+        else:
+            make_friction_state(args.scene, args.n[0], args.seed, Path(args.state))
         return 0
     out = {"impl": args.worker, "threads": args.threads, "steps": args.steps,
            "load_avg": os.getloadavg()[0]}
@@ -208,6 +236,8 @@ def worker(args) -> int:
         out["status"] = "ok"
         Path(args.result).write_text(json.dumps(out))
         return 0
+    if args.scene != "gas":
+        return friction_worker(args, out, run, mod)
     st = np.load(args.state)
     x0, v0, L = st["x0"], st["v0"], float(st["L"])
     out["n"] = len(x0)
@@ -256,10 +286,12 @@ def _env(threads: int) -> dict:
 
 
 def call_worker(impl, threads, tmp, state=None, steps=0, probe=False, check=False, profile=False,
-                timeout=1800.0) -> dict:
+                timeout=1800.0, scene="gas") -> dict:
     result = Path(tempfile.mkstemp(prefix="result-", suffix=".json", dir=tmp)[1])
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", impl,
            "--threads", str(threads), "--steps", str(steps), "--result", str(result)]
+    if scene != "gas":
+        cmd += ["--scene", scene]
     if state is not None:
         cmd += ["--state", str(state)]
     if probe:
@@ -306,10 +338,12 @@ def make_state(n: int, seed: int, path: Path) -> None:
     np.savez(path, x0=scene.positions, v0=scene.velocities, L=b.xmax)
 
 
-def new_state(n: int, seed: int, tmp: Path, timeout: float) -> Path:
-    path = tmp / f"gas-{n}.npz"
+def new_state(n: int, seed: int, tmp: Path, timeout: float, scene: str = "gas") -> Path:
+    path = tmp / f"{scene}-{n}.npz"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "make-state", "--n", str(n),
            "--seed", str(seed), "--state", str(path)]
+    if scene != "gas":
+        cmd += ["--scene", scene]
     proc = subprocess.run(cmd, env=_env(1), capture_output=True, text=True, timeout=timeout)
     if proc.returncode != 0 or not path.exists():
         raise RuntimeError(f"could not make the N = {n} state:\n{proc.stdout}{proc.stderr}")
@@ -317,7 +351,7 @@ def new_state(n: int, seed: int, tmp: Path, timeout: float) -> Path:
 
 
 def calibrate_steps(n: int, state: Path, threads: int, target: float, tmp: Path,
-                    timeout: float) -> int:
+                    timeout: float, scene: str = "gas") -> int:
     """Steps for ~target seconds of pycollide at this N, from the marginal cost
     per step of two short runs (k and 4k steps, each in a worker).
 
@@ -330,7 +364,8 @@ def calibrate_steps(n: int, state: Path, threads: int, target: float, tmp: Path,
     k = max(3, int(math.ceil(1e6 / n)))
     secs = []
     for steps in (k, 4 * k):
-        r = call_worker("pycollide", threads, tmp, state=state, steps=steps, timeout=timeout)
+        r = call_worker("pycollide", threads, tmp, state=state, steps=steps, timeout=timeout,
+                        scene=scene)
         if r.get("status") != "ok":
             raise RuntimeError(f"calibration run failed: {r.get('error')}")
         secs.append(r["seconds"])
@@ -374,6 +409,301 @@ def parse_peers(text: str) -> list[str]:
             raise argparse.ArgumentTypeError(f"unknown peer {p!r} (known: {', '.join(PEERS)})")
         out.append(p)
     return out
+
+
+SCENES = ("gas", "friction")
+FRICTION_SCENES = ("friction-gas", "friction-pile")
+FRICTION_MU = 0.5
+
+
+def parse_scenes(text: str) -> list[str]:
+    out = [p.strip() for p in text.split(",") if p.strip()]
+    if text.strip() == "all":
+        out = list(SCENES)
+    bad = [p for p in out if p not in SCENES]
+    if not out or bad:
+        raise argparse.ArgumentTypeError(f"bad scene list {text!r} (known: {', '.join(SCENES)})")
+    return out
+
+
+# --------------------------------------------------------------------------- friction scenes
+
+def friction_pile(n: int, seed: int):
+    """The frictional pile of N discs (see the module docstring): a pycollide
+    Scene, at rest on a hexagonal lattice in a walled box, under gravity."""
+    import pycollide as pc
+    from pycollide.core import laws
+
+    rng = np.random.default_rng(seed)
+    radii = 0.5 * (1.0 + 0.1 * rng.uniform(-1.0, 1.0, size=n))
+    masses = (radii / 0.5) ** 2
+    a = 2.0 * 0.55 * (1.0 + 1e-9)          # 2 r_max: no two discs touch at the start
+    cols = max(1, int(math.ceil(2.0 * math.sqrt(n))))
+    rows = int(math.ceil(n / cols))
+    k = np.arange(n)
+    row, col = k // cols, k % cols
+    x = (col + 0.5 + 0.5 * (row % 2)) * a
+    y = 0.55 * (1.0 + 1e-9) + row * (a * math.sqrt(3.0) / 2.0)
+    K = 1e5
+    C = laws.LinearSpringDashpot.damping_for_restitution(0.5, 0.5, K)
+    top = float(y.max()) + 2.0 * a
+    return pc.Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)),
+                    masses=masses, radii=radii, dt=2e-4, steps=0, integrator="velocity-verlet",
+                    contact=pc.Contact(K, C), walls=pc.Walls(0.0, 0.0, (cols + 0.5) * a, top, K),
+                    gravity=(0.0, -9.81), friction=pc.Friction(FRICTION_MU),
+                    angular_velocities=np.zeros(n))
+
+
+def make_friction_state(scene: str, n: int, seed: int, path: Path) -> None:
+    """A friction scene's initial state and constants, written to ``path``
+    (what both pycollide's and LAMMPS's workers read)."""
+    import pycollide as pc
+    from pycollide import generate
+
+    if scene == "friction-gas":
+        sc = generate.gas(n, seed=seed, overlaps=True).replace(friction=pc.Friction(FRICTION_MU))
+    elif scene == "friction-pile":
+        sc = friction_pile(n, seed)
+    else:
+        raise ValueError(f"unknown friction scene {scene!r}")
+    wk = sc.walls.stiffness if sc.walls is not None else None
+    mu, kt, ct, wkt = sc.friction.resolved(sc.contact, wk)
+    d = dict(x=sc.positions, v=sc.velocities, omega=np.zeros(n), mass=sc.masses,
+             radius=sc.radii, K=sc.contact.stiffness, C=sc.contact.damping, MU=mu, KT=kt, CT=ct,
+             dt=sc.dt, gravity=np.array(sc.gravity if sc.gravity is not None else (0.0, 0.0)))
+    if sc.walls is not None:
+        w = sc.walls
+        d.update(walls=np.array([w.xmin, w.ymin, w.xmax, w.ymax, w.stiffness]), KTW=wkt)
+    if sc.periodic is not None:
+        b = sc.periodic
+        d.update(periodic=np.array([b.xmin, b.ymin, b.xmax, b.ymax]))
+    np.savez(path, **d)
+
+
+def friction_scene(d):
+    """pycollide's Scene of a friction state (make_friction_state's keys)."""
+    import pycollide as pc
+
+    walls = pc.Walls(*(float(c) for c in d["walls"])) if "walls" in d else None
+    box = pc.Box(*(float(c) for c in d["periodic"])) if "periodic" in d else None
+    g = tuple(float(c) for c in d["gravity"])
+    scene = pc.Scene(positions=d["x"], velocities=d["v"], masses=d["mass"], radii=d["radius"],
+                     dt=float(d["dt"]), steps=0, integrator="velocity-verlet",
+                     contact=pc.Contact(float(d["K"]), float(d["C"])), walls=walls,
+                     periodic=box, gravity=g if any(g) else None,
+                     friction=pc.Friction(float(d["MU"]), None, float(d["CT"])),
+                     angular_velocities=d["omega"])
+    mu, kt, ct, wkt = scene.friction.resolved(scene.contact, walls.stiffness if walls else None)
+    # the defaults give the constants LAMMPS is given
+    assert (mu, kt, ct) == (float(d["MU"]), float(d["KT"]), float(d["CT"]))
+    assert walls is None or wkt == float(d["KTW"])
+    return scene
+
+
+def run_pycollide_friction(d, steps, threads, profile=None):
+    """pycollide on a friction scene: (x, v, omega, seconds).  Timed: the one
+    ``sim.step(steps)`` call; a warm-up (2 steps of a 4096-disc frictional
+    gas, same threads) is outside."""
+    import pycollide as pc
+    from pycollide import generate
+
+    warm = pc.Simulation(generate.gas(4096, seed=1, overlaps=True).replace(
+        friction=pc.Friction(FRICTION_MU)), threads=int(threads))
+    warm.step(2)
+    del warm
+    sim = pc.Simulation(friction_scene(d), threads=int(threads))
+    t0 = time.perf_counter()
+    sim.step(int(steps))
+    seconds = time.perf_counter() - t0
+    if profile is not None:
+        profile.update({k: (float(v) if isinstance(v, float) else v)
+                        for k, v in sim.timers().items()})
+        profile["neighbour_builds"] = sim.neighbour_builds
+    return sim.positions.copy(), sim.velocities.copy(), sim.angular_velocities.copy(), seconds
+
+
+def friction_worker(args, out, run, mod) -> int:
+    """One friction measurement in this process (the --scene worker)."""
+    d = dict(np.load(args.state))
+    out["n"] = len(d["x"])
+    out["scene"] = args.scene
+    base, base_hwm = _maxrss_kib(), _vmhwm_kib()
+    try:
+        if mod is None:
+            prof = {} if args.profile else None
+            x, v, w, seconds = run_pycollide_friction(d, args.steps, args.threads, prof)
+            if prof is not None:
+                out["timers"] = prof
+        else:
+            r = run(d["x"], d["v"], d["omega"], d["mass"], d["radius"], K=float(d["K"]),
+                    C=float(d["C"]), MU=float(d["MU"]), KT=float(d["KT"]), CT=float(d["CT"]),
+                    dt=float(d["dt"]), steps=args.steps,
+                    walls=tuple(float(c) for c in d["walls"]) if "walls" in d else None,
+                    KTW=float(d["KTW"]) if "KTW" in d else None,
+                    periodic=tuple(float(c) for c in d["periodic"]) if "periodic" in d else None,
+                    gravity=tuple(float(c) for c in d["gravity"]), threads=args.threads)
+            x, v, w, seconds = r["x"], r["v"], r["omega"], r["seconds"]
+    except Exception as e:  # noqa: BLE001
+        import traceback
+
+        out.update(status="error", error=f"{type(e).__name__}: {e}",
+                   traceback=traceback.format_exc())
+        Path(args.result).write_text(json.dumps(out))
+        return 0
+    peak, peak_hwm = _maxrss_kib(), _vmhwm_kib()
+    out.update(status="ok", seconds=seconds, rss_base_kib=base, rss_peak_kib=peak,
+               hwm_base_kib=base_hwm, hwm_peak_kib=peak_hwm,
+               rate=len(d["x"]) * args.steps / seconds if seconds > 0 else math.inf)
+    if args.check:
+        np.savez(args.result + ".state.npz", x=x, v=v, omega=w)
+        out["state"] = args.result + ".state.npz"
+    Path(args.result).write_text(json.dumps(out))
+    return 0
+
+
+def friction_main(args, say) -> int:
+    """The friction scenes (--scenes friction): agreement at --check-n, then
+    timings per N; prints their tables.  Returns 1 when a run or check failed."""
+    failed = False
+    results, checks = [], []
+    with tempfile.TemporaryDirectory(prefix="pycollide-bench-friction-") as tmpdir:
+        tmp = Path(tmpdir)
+        available, versions = [], {}
+        for name in ("pycollide", "lammps-granular"):
+            r = call_worker(name, 1, tmp, probe=True, timeout=args.timeout)
+            if r.get("status") == "ok":
+                available.append(name)
+                versions[name] = r.get("version", "")
+                print(f"  {name:16s} {versions[name]}"
+                      + ("" if r.get("threads_knob", True) else "  [one thread only]"))
+            else:
+                err = r.get("error", "?").strip().splitlines()
+                print(f"  {name:16s} not available (pip install {INSTALL.get(name, name)}): "
+                      f"{err[-1] if err else '?'}")
+                if name == "pycollide":
+                    return 1
+        states = {}
+
+        def state_for(scene, n):
+            if (scene, n) not in states:
+                states[(scene, n)] = new_state(n, args.seed, tmp, args.timeout, scene=scene)
+            return states[(scene, n)]
+
+        def threads_of(name):
+            return args.threads if name == "pycollide" else [1]
+
+        def measure(name, scene, n, threads, steps, check=False):
+            best, runs = None, 0
+            for i in range(max(1, args.repeat)):
+                st = state_for("gas" if scene == "gas" else scene, n)
+                r = call_worker(name, threads, tmp, state=st, steps=steps, check=check,
+                                timeout=args.timeout, scene=scene)
+                r.update(n=n, threads=threads, steps=steps, scene=scene)
+                if r.get("status") != "ok":
+                    return r
+                runs += 1
+                if best is None or r["seconds"] < best["seconds"]:
+                    best = r
+                if r["seconds"] >= args.repeat_under:
+                    break
+            best["repeats"] = runs
+            return best
+
+        # ---- agreement: pycollide (every T) and LAMMPS from the same state
+        check_n = min(args.n) if args.check_n is None else int(args.check_n)
+        if check_n > 0:
+            for scene in FRICTION_SCENES:
+                say(f"friction agreement: {scene}, N = {check_n}, {args.check_steps} steps ...")
+                got = {}
+                for name in available:
+                    for t in threads_of(name):
+                        r = measure(name, scene, check_n, t, args.check_steps, check=True)
+                        if r.get("status") == "ok":
+                            got[(name, t)] = dict(np.load(r["state"]))
+                        else:
+                            failed = True
+                            checks.append([scene, name, t, "FAILED: " + r.get("error", "?")
+                                           .strip().splitlines()[-1][:60], "-", "-"])
+                ref = got.get(("pycollide", min(args.threads)))
+                if ref is None:
+                    continue
+                d = dict(np.load(state_for(scene, check_n)))
+                for (name, t), st in got.items():
+                    dx = st["x"] - ref["x"]
+                    if "periodic" in d:
+                        L = np.array([d["periodic"][2] - d["periodic"][0],
+                                      d["periodic"][3] - d["periodic"][1]])
+                        dx -= L * np.rint(dx / L)
+                    ex = float(np.abs(dx).max())
+                    ev = float(np.abs(st["v"] - ref["v"]).max())
+                    ok = ex <= args.friction_tol
+                    failed |= not ok
+                    checks.append([scene, name, t, f"{ex:.1e}", f"{ev:.1e}",
+                                   "ok" if ok else f"FAILED (tol {args.friction_tol:g})"])
+        # ---- timings
+        for n in args.n:
+            if args.steps is not None:
+                steps = int(args.steps)
+            else:
+                say(f"friction N = {n}: calibrating steps ...")
+                steps = calibrate_steps(n, state_for("friction-gas", n), min(args.threads),
+                                        args.target, tmp, args.timeout, scene="friction-gas")
+            for scene in ("gas",) + FRICTION_SCENES:
+                for name in (["pycollide"] if scene == "gas" else available):
+                    for t in threads_of(name):
+                        say(f"friction N = {n}, {steps} steps: {scene} {name} T={t} ...")
+                        r = measure(name, scene, n, t, steps)
+                        results.append(r)
+                        if r.get("status") != "ok":
+                            failed = True
+                            say(f"    FAILED: {r.get('error')}")
+            for key in [k for k in states if k[1] == n]:
+                states.pop(key)
+
+    if checks:
+        print()
+        print(f"Friction agreement after {args.check_steps} steps, N = {check_n}: largest "
+              f"|x - x_pycollide| (minimum image) and |v - v_pycollide| against pycollide at "
+              f"T = {min(args.threads)}")
+        print(_fmt_table(["scene", "impl", "T", "max |dx|", "max |dv|", "check"], checks))
+    by = {(r["scene"], r["impl"], r["n"], r["threads"]): r for r in results
+          if r.get("status") == "ok"}
+    rows = []
+    for r in results:
+        if r["scene"] == "gas":
+            continue
+        if r.get("status") != "ok":
+            rows.append([r["scene"], r["impl"], r["n"], r["threads"], r["steps"], "-", "-", "-",
+                         "FAILED: " + r.get("error", "?").strip().splitlines()[-1][:60]])
+            continue
+        per = r["seconds"] / r["steps"]
+        p = by.get((r["scene"], "pycollide", r["n"], r["threads"]))
+        if r["impl"] != "pycollide" and p is None:
+            p = by.get((r["scene"], "pycollide", r["n"], 1))
+        plain = by.get(("gas", "pycollide", r["n"], r["threads"]))
+        ratio = (f"{r['rate'] / p['rate']:.2f}" if p and r["impl"] != "pycollide" else "-")
+        fric = (f"{per / (plain['seconds'] / plain['steps']):.2f}"
+                if plain and r["impl"] == "pycollide" and r["scene"] == "friction-gas" else "-")
+        rows.append([r["scene"], r["impl"], r["n"], r["threads"], r["steps"],
+                     f"{per * 1e3:.3f}", f"{r['rate'] / 1e6:.3f}", ratio, fric])
+    print()
+    print("Friction timings (ms/step; Mps/s = million particle-steps per second; ratio = rate / "
+          "pycollide's at the same N and T (LAMMPS: one thread); friction/plain = pycollide's "
+          "frictional gas per step / the frictionless gas per step, same N, T and steps)")
+    print(_fmt_table(["scene", "impl", "N", "T", "steps", "ms/step", "Mps/s", "ratio",
+                      "friction/plain"], rows))
+    plain_rows = [[r["n"], r["threads"], r["steps"], f"{r['seconds'] / r['steps'] * 1e3:.3f}",
+                   f"{r['rate'] / 1e6:.3f}"] for r in results
+                  if r["scene"] == "gas" and r.get("status") == "ok"]
+    print("frictionless gas, the same steps (pycollide):")
+    print(_fmt_table(["N", "T", "steps", "ms/step", "Mps/s"], plain_rows))
+    if args.json:
+        path = Path(args.json)
+        if "gas" in args.scenes:
+            path = path.with_name(path.stem + "-friction" + path.suffix)
+        path.write_text(json.dumps({"machine": machine_line(), "versions": versions,
+                                    "checks": checks, "results": results}, indent=1))
+    return 1 if failed else 0
 
 
 def _mib(kib) -> str:
@@ -436,12 +766,18 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=2024, help="seed of the initial state (2024)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per run (1800)")
     ap.add_argument("--json", default=None, metavar="FILE", help="also write every result here")
+    ap.add_argument("--scenes", type=parse_scenes, default=["gas"],
+                    help="gas (the benchmark gas, default), friction (the frictional gas and "
+                         "pile against LAMMPS granular), or gas,friction")
+    ap.add_argument("--friction-tol", type=float, default=1e-6,
+                    help="friction scenes: largest position difference to LAMMPS at the check")
     # internal: one measurement in this (fresh) process
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--state", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--result", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--check", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--scene", default="gas", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker is None:
         # the driver hands the choice to its workers through the environment
@@ -459,6 +795,10 @@ def main(argv=None) -> int:
 
     sys.stdout.reconfigure(line_buffering=True)
     print(f"machine: {machine_line()}")
+    if "gas" not in args.scenes:
+        status = friction_main(args, say)
+        print(f"\nload average at the end: {os.getloadavg()[0]:.2f}")
+        return status
     impls = ["pycollide"] + ([] if args.no_ckdtree else ["cKDTree"]) + args.peers
     failed = False
     with tempfile.TemporaryDirectory(prefix="pycollide-bench-") as tmpdir:
@@ -655,6 +995,8 @@ def main(argv=None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"machine": machine_line(), "versions": versions,
                                                "checks": checks, "results": results}, indent=1))
+    if "friction" in args.scenes:
+        failed |= friction_main(args, say) != 0
     print(f"\nload average at the end: {os.getloadavg()[0]:.2f}")
     return 1 if failed else 0
 

@@ -949,10 +949,11 @@ cdef class Engine:
                     return err
                 t0 = omp_get_wtime()
                 # F(x', v*) equals F(x', v') unless a force depends on velocity;
-                # when it serves the next step (reuse_mid), the closing kick of this step and the opening kick and
-                # drift of the next go in one pass -- unless some closing kick
-                # will not be finite: then this step fails in the plain kick
-                # below, leaving the state as it always did
+                # when it serves the next step (reuse_mid), the closing kick of
+                # this step and the opening kick and drift of the next go in
+                # one pass -- unless some closing kick will not be finite: then
+                # this step fails in the plain kick below, leaving the state as
+                # it always did
                 fuse = it + 1 < nsteps and self.reuse_mid and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)

@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 NAME = "lammps-granular"
+THREADS_KNOB = False     # pair_style granular has no /omp variant
 
 try:
     import lammps as _lammps_pkg
@@ -69,14 +70,21 @@ def _damping_ratio(C: float, CT: float) -> float:
 
 def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
         walls=None, KTW=None, gravity=(0.0, 0.0), fixed=None, skin=None,
-        threads=1) -> dict:
+        threads=1, periodic=None) -> dict:
     """Run the scene in LAMMPS.
 
     x, v: (N, 2) float64; omega, mass, radius: (N,) float64; fixed: (N,) bool
     or None.  walls: (XMIN, YMIN, XMAX, YMAX, KW) or None (open space).
     KTW: the walls' tangential stiffness (default 2/7 KW, as docs/format.md).
+    periodic: (XMIN, YMIN, XMAX, YMAX) a periodic box (``boundary p p p``;
+    not with walls), positions wrapped into it on return.
     skin: neighbour skin (default 0.3 x the largest diameter).
+    threads: must be 1 (``pair_style granular`` has no OpenMP variant).
     """
+    if int(threads) != 1:
+        raise ValueError("pair_style granular runs on one thread (no /omp variant)")
+    if walls is not None and periodic is not None:
+        raise ValueError("walls and a periodic box together are not supported")
     x = np.asarray(x, dtype=np.float64)
     n = len(x)
     v = np.asarray(v, dtype=np.float64)
@@ -87,7 +95,10 @@ def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
     xgt = _damping_ratio(float(C), float(CT))
     rmax = float(radius.max())
     skin = 0.3 * 2.0 * rmax if skin is None else float(skin)
-    if walls is not None:
+    if periodic is not None:
+        box = tuple(float(b) for b in (periodic[0], periodic[2], periodic[1], periodic[3]))
+        boundary = "p p p"
+    elif walls is not None:
         xmin, ymin, xmax, ymax, KW = (float(w) for w in walls)
         pad = 2.0 * rmax + skin
         box = (xmin - pad, xmax + pad, ymin - pad, ymax + pad)
