@@ -156,7 +156,7 @@ def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
     lines.append("fix move mobile nve/sphere disc")
     lines.append("fix flat all enforce2d")
     if walls is not None:
-        ktw = 2.0 / 7.0 * KW if KTW is None else float(KTW)
+        ktw = 2.0 * KW / 7.0 if KTW is None else float(KTW)     # (pycollide's rounding)
         wlaw = (f"hooke {KW!r} {float(C)!r} tangential linear_history {ktw!r} {xgt!r} "
                 f"{float(MU)!r} damping velocity")
         lines.append(f"fix wx mobile wall/gran granular {wlaw} xplane {xmin!r} {xmax!r}")
