@@ -566,6 +566,8 @@ def friction_main(args, say) -> int:
     timings per N; prints their tables.  Returns 1 when a run or check failed."""
     failed = False
     results, checks = [], []
+    print()
+    print("Friction scenes (friction-gas, friction-pile) against LAMMPS pair_style granular:")
     with tempfile.TemporaryDirectory(prefix="pycollide-bench-friction-") as tmpdir:
         tmp = Path(tmpdir)
         available, versions = [], {}
