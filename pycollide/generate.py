@@ -10,7 +10,8 @@ N s/m) by convention.
 * :func:`two_body` -- two discs in a head-on collision (see :func:`pycollide.analysis.analytic.two_body`).
 * :func:`rest`     -- one disc oscillating in contact with the floor (see
   :func:`pycollide.analysis.analytic.rest`).
-* :func:`incline`  -- a row of discs resting on a slope made of one segment wall.
+* :func:`incline`  -- a row of discs resting on a slope made of one segment wall
+  (optionally with friction: they roll).
 * :func:`hopper`   -- a bed of polydisperse discs above a funnel of two segment walls
   with an opening, a floor segment far below.
 
@@ -24,7 +25,7 @@ from typing import Optional
 import numpy as np
 
 from .core import laws
-from .scene import Box, Contact, Scene, Walls
+from .scene import Box, Contact, Friction, Scene, Walls
 
 __all__ = ["gas", "pile", "two_body", "rest", "incline", "hopper", "KINDS"]
 
@@ -203,7 +204,8 @@ def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 
             stiffness: float = 1e5, wall_stiffness: Optional[float] = None,
             restitution: float = 0.5, damping: Optional[float] = None,
             length: Optional[float] = None, gravity: float = 9.81, dt: float = 2e-4,
-            steps: int = 10000, integrator: str = "velocity-verlet") -> Scene:
+            steps: int = 10000, integrator: str = "velocity-verlet",
+            friction: Optional[float] = None) -> Scene:
     """A row of ``n`` discs resting on a slope of ``angle`` degrees (0 < angle < 90).
 
     The slope is one segment wall from (0, h) down to (length cos a, 0),
@@ -215,8 +217,14 @@ def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 
     slope.  ``length`` defaults to 4.2 r (n + 2) + 10 r.  The segments' K_s
     is ``wall_stiffness`` (default ``stiffness``); the damping C defaults to
     the value giving ``restitution`` for two discs of mass ``mass``.
+    ``friction`` MU (>= 0) adds the statement ``friction MU`` (docs/format.md
+    section 7, default KT and CT): then each disc rolls without slipping, at
+    (2/3) g sin(a), while tan(a) < 3 MU, and slides at g (sin(a) - MU cos(a))
+    beyond.
     """
     n = _count(n)
+    if friction is not None and not (math.isfinite(friction) and friction >= 0.0):
+        raise ValueError(f"friction must be finite and >= 0, got {friction!r}")
     if not 0.0 < angle < 90.0:
         raise ValueError(f"angle must be in (0, 90) degrees, got {angle!r}")
     if not radius > 0:
@@ -241,7 +249,8 @@ def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 
     return Scene(positions=pos, velocities=np.zeros((n, 2)), masses=np.full(n, float(mass)),
                  radii=np.full(n, float(radius)), dt=dt, steps=steps, integrator=integrator,
                  gravity=(0.0, -gravity), contact=Contact(stiffness, damping),
-                 segments=segments)
+                 segments=segments,
+                 friction=Friction(float(friction)) if friction is not None else None)
 
 
 def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: float = 0.2,

@@ -58,8 +58,9 @@ class Walls(NamedTuple):
 class Friction(NamedTuple):
     """Tangential contact (docs/format.md section 7): Coulomb coefficient MU >= 0,
     tangential stiffness KT >= 0 and damping CT >= 0 for every contact.  KT and
-    CT None take the defaults: KT = 2K/7 (a wall: 2/7 of the wall's K), CT = C/2
-    (:meth:`resolved`)."""
+    CT None take the defaults: KT = 2K/7 (a box wall or a segment: 2/7 of its own
+    K), CT = C/2 (:meth:`resolved`, :meth:`segment_stiffnesses`).  An explicit
+    KT is every contact's: disc pairs, box walls and segments alike."""
 
     mu: float
     tangential_stiffness: Optional[float] = None
@@ -77,6 +78,16 @@ class Friction(NamedTuple):
         if ct is None:
             ct = 0.5 * contact.damping
         return float(self.mu), float(kt), float(ct), float(wkt)
+
+    def segment_stiffnesses(self, segments) -> np.ndarray:
+        """float64 (M,) the tangential stiffness KT of each segment wall of
+        ``segments`` (float64 (M, 5), rows x1 y1 x2 y2 K): the explicit KT
+        for every one, else 2/7 of each segment's own K (as a box wall takes
+        2/7 of the walls' K)."""
+        seg = np.asarray(segments, dtype=np.float64).reshape(-1, 5)
+        if self.tangential_stiffness is not None:
+            return np.full(len(seg), float(self.tangential_stiffness))
+        return 2.0 * seg[:, 4] / 7.0
 
 
 class Box(NamedTuple):
@@ -377,9 +388,6 @@ def validate(scene: Scene, where=None) -> None:
             fail("'friction' is not available with implicit-euler (its linear system has no "
                  "tangential terms); use velocity-verlet, symplectic-euler or explicit-euler",
                  "friction")
-        if getattr(scene, "segments", None) is not None:
-            fail("'friction' with 'segment' walls is not available yet (segments have no "
-                 "tangential history); drop one of them", "friction")
     if scene.walls is not None and scene.periodic is not None:
         fail("'walls' and 'periodic' exclude each other", "periodic")
     if scene.walls is not None:

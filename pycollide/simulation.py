@@ -112,7 +112,9 @@ class Simulation:
             segments=scene.segments,
             friction=(scene.friction.resolved(scene.contact, scene.walls.stiffness if scene.walls
                                               else None) if scene.friction is not None else None),
-            angular_velocities=scene.angular_velocities)
+            angular_velocities=scene.angular_velocities,
+            segment_kt=(scene.friction.segment_stiffnesses(scene.segments)
+                        if scene.friction is not None and scene.segments is not None else None))
         self._engine.set_cg(cg_tol, cg_maxiter)
         self.timestep = 0
 

@@ -41,8 +41,6 @@ BAD = [
      ["implicit-euler", "symplectic-euler"]),
     ("huge-span", H + "segment 0 0 1 0 1\nsegment -1e200 0 1e200 0 1\n" + P1, 5,
      ["float64"]),
-    ("with-friction", H + "contact 1e3\nfriction 0.5\nsegment 0 0 1 0 1\n" + P1, 5,
-     ["'friction' with 'segment'", "not available"]),
 ]
 
 

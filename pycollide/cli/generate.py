@@ -37,6 +37,8 @@ _OPTIONS = {
     "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
     "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
                                        "of the equilibrium overlap, |a| < 1 (rest)"),
+    "friction": ("--friction", float, "Coulomb coefficient MU: adds 'friction MU' with the "
+                 "default KT and CT (incline)"),
     "dt": ("--dt", float, "time step [s]"),
     "steps": ("--steps", int, "number of steps"),
 }

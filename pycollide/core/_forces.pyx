@@ -50,8 +50,9 @@ cdef extern from "_screen.h" nogil:
 from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, may_touch,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
                        segment_cell, segment_overlap,
-                       CLAIM_PAD, MAXCLAIM)
-from ._friction cimport pair_friction, static_friction, pyc_tangential_energy
+                       CLAIM_PAD, MAXCLAIM, PYC_OK, pyc_fetch_add)
+from ._friction cimport (pair_friction, static_friction, pyc_tangential_energy,
+                         seg_history_restride, seg_history_swap)
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -177,11 +178,11 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
 # A scene with `friction` takes these row-by-row gathers instead of the
 # flat ones: each disc sums, per neighbour in ascending user id, the normal
 # term (the very operations of _pair_term) plus the tangential one, and its
-# torque; then its walls, then gravity.  The tangential term is computed
-# from both sides, each row advancing its own copy of the contact's
-# history; the copies and the forces are bitwise opposites (the law is odd
-# in n, v_c and xi), so momentum is exchanged exactly and no pass over
-# pairs is needed.
+# torque; then its walls, then its segments (file order), then gravity.
+# The tangential term is computed from both sides, each row advancing its
+# own copy of the contact's history; the copies and the forces are bitwise
+# opposites (the law is odd in n, v_c and xi), so momentum is exchanged
+# exactly and no pass over pairs is needed.
 
 cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx, double dy,
                                double d2, double reach, double *slot, double *tx, double *ty,
@@ -286,14 +287,95 @@ cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, do
             slots[2 * k + 1] = 0.0
 
 
+cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, double *fy,
+                                         double *tq) noexcept nogil:
+    """_segment_force's normal terms, then each segment's tangential one
+    (static_friction with the segment's KT), in file order.  The xi of a
+    contact is read from the user's current slots (s.sidx, s.sxi: ascending
+    segment index, so one forward merge finds them; a new contact starts at
+    zero); an advancing pass writes the contacts it found, in file order, to
+    the user's spare slots (s.sidx_w, s.sxi_w), so a contact that ended is
+    gone.  More contacts than slots: the forces are still every contact's,
+    the slots hold the first sslots, sn_w the true count, and s.sfull says
+    so (segment_history_commit grows the slots and calls this again)."""
+    cdef int64_t c = segment_cell(s, i), q, k
+    cdef int64_t u = s.ids[i], nslot = s.sslots, base = u * nslot
+    cdef int64_t o = 0, old = s.sn[u], cnt = 0
+    cdef double delta, fn, nx = 0.0, ny = 0.0
+    cdef double xi[2]
+    cdef double ft[2]
+    if c >= 0:
+        for q in range(s.sg_start[c], s.sg_start[c + 1]):
+            k = s.sg_idx[q]
+            delta = segment_overlap(s, i, k, &nx, &ny)
+            if not (delta > 0.0):
+                continue
+            fn = _segment_normal(s, i, k, delta, nx, ny)
+            fx[0] = fx[0] + fn * nx
+            fy[0] = fy[0] + fn * ny
+            while o < old and s.sidx[base + o] < k:
+                o += 1
+            if o < old and s.sidx[base + o] == k:
+                xi[0] = s.sxi[2 * (base + o)]
+                xi[1] = s.sxi[2 * (base + o) + 1]
+                o += 1
+            else:
+                xi[0] = 0.0
+                xi[1] = 0.0
+            tq[0] = tq[0] + static_friction(s, i, nx, ny, delta, fn, s.sKT[k], xi, ft)
+            if ft[0] != 0.0 or ft[1] != 0.0:
+                fx[0] = fx[0] + ft[0]
+                fy[0] = fy[0] + ft[1]
+            if s.hupdate:
+                if cnt < nslot:
+                    s.sidx_w[base + cnt] = <int32_t>k
+                    s.sxi_w[2 * (base + cnt)] = xi[0]
+                    s.sxi_w[2 * (base + cnt) + 1] = xi[1]
+                cnt += 1
+    if s.hupdate:
+        s.sn_w[u] = <int32_t>cnt
+        if cnt > nslot:
+            pyc_fetch_add(&s.sfull, 1)
+
+
+cdef int segment_history_commit(System *s, int nthreads) noexcept nogil:
+    """After a force pass that advanced the histories of a scene with
+    segments and friction: when some disc ran out of segment slots, grow
+    them (to the largest count found, at least doubled) and redo those
+    discs' segment terms (the same inputs: the same xi, now all stored);
+    then the spare slots become the current ones.  PYC_OK, or PYC_ENOMEM
+    with the current slots as they were before the pass."""
+    cdef int64_t u, i, need = 0, old = s.sslots
+    cdef double fx, fy, t
+    cdef int err
+    if s.sfull:
+        for u in range(s.n):
+            if s.sn_w[u] > need:
+                need = s.sn_w[u]
+        err = seg_history_restride(s, max(need, 2 * old), nthreads)
+        if err != PYC_OK:
+            return err
+        for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+            if not s.fixed[i] and s.sn_w[s.ids[i]] > old:
+                fx = 0.0
+                fy = 0.0
+                t = 0.0
+                _segment_force_friction(s, i, &fx, &fy, &t)
+        s.sfull = 0
+    seg_history_swap(s)
+    return PYC_OK
+
+
 cdef inline void _friction_rest(System *s, int64_t i, double fx, double fy, double t) noexcept nogil:
-    # after the contacts (fx, fy, torque t): walls, gravity, store.  A fixed
-    # disc's row only advanced its copies of the histories (its partners'
-    # rows are their own): it feels no force and no wall
+    # after the contacts (fx, fy, torque t): walls, segments, gravity, store.
+    # A fixed disc's row only advanced its copies of the histories (its
+    # partners' rows are their own): it feels no force, no wall, no segment
     if s.fixed[i]:
         return
     if s.has_walls:
         _wall_force_friction(s, i, &fx, &fy, &t)
+    if s.has_segments:
+        _segment_force_friction(s, i, &fx, &fy, &t)
     if s.has_gravity:
         fx = fx + s.m[i] * s.gx
         fy = fy + s.m[i] * s.gy
@@ -733,6 +815,26 @@ cdef void compute_energy(System *s, NList *nl, int64_t nchunks, double *ekin, do
                       &ekin[c], &epot[c], &ncont[c], &maxov[c])
 
 
+cdef inline double _segment_tangential_energy(const System *s, int64_t i) noexcept nogil:
+    # KT_k |xi|^2 / 2 of each segment k touching disc i now, in file order,
+    # xi from the user's current slots (as _segment_force_friction reads them)
+    cdef int64_t c = segment_cell(s, i), q, k
+    cdef int64_t u = s.ids[i], base = u * s.sslots, o = 0, old = s.sn[u]
+    cdef double nx = 0.0, ny = 0.0, e = 0.0
+    if c < 0:
+        return 0.0
+    for q in range(s.sg_start[c], s.sg_start[c + 1]):
+        k = s.sg_idx[q]
+        if not (segment_overlap(s, i, k, &nx, &ny) > 0.0):
+            continue
+        while o < old and s.sidx[base + o] < k:
+            o += 1
+        if o < old and s.sidx[base + o] == k:
+            e = e + pyc_tangential_energy(s.sKT[k], &s.sxi[2 * (base + o)])
+            o += 1
+    return e
+
+
 cdef inline void _friction_energy(const System *s, const NList *nl, int64_t i, double *erot,
                                   double *etan) noexcept nogil:
     # disc i's I w^2 / 2 (I = m r^2 / 2) and its share of the tangential
@@ -752,6 +854,8 @@ cdef inline void _friction_energy(const System *s, const NList *nl, int64_t i, d
         for w in range(4):
             if d[w] > 0.0:
                 e = e + pyc_tangential_energy(s.wKT, &s.wxi[8 * <int64_t>s.ids[i] + 2 * w])
+    if s.has_segments and not s.fixed[i]:
+        e = e + _segment_tangential_energy(s, i)
     erot[0] = 0.5 * (0.5 * s.m[i] * s.r[i] * s.r[i]) * (s.w[i] * s.w[i])
     etan[0] = e
 

@@ -7,7 +7,8 @@
 # pair history of user u is one row of (partner user id, xi) in ascending
 # partner id, found by u (History.ubeg, uend); it is stored aligned with the
 # neighbour list (entry k's xi at xi[2k]) so that the force pass reads it in
-# order.  The wall slots are 4 per user.  A reorder moves discs in memory
+# order.  The wall slots are 4 per user; the segment slots sslots per user
+# (segment index and xi, in file order: seg_history_* below).  A reorder moves discs in memory
 # and changes no key, so the history needs nothing then (the rebuild that
 # follows every reorder merges it); a list rebuild changes the rows, and
 # history_merge carries every (u, partner) entry over by a merge of u's old
@@ -196,3 +197,108 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
     h.cap2 = cap
     s.hxi = h.xi
     return PYC_OK
+
+
+# -- the segment walls' histories (System.sn, sidx, sxi and their _w set) ----
+# A disc can touch several segments at once (a hopper's corner, the joint of
+# a polyline), so each user has sslots slots of (segment index, xi), its
+# contacts in file order.  The advancing pass reads the current set and
+# writes the spare one, each disc its own slots (no merge in place: a new
+# contact may come before a kept one); segment_history_commit (_forces)
+# swaps them, and grows sslots first when some disc found more contacts
+# than slots (then that disc's slots are rewritten by the same
+# computation: nothing is dropped).
+
+cdef enum:
+    SEG_SLOTS_START = 2     # slots per disc to begin with (a polyline's joint)
+
+
+cdef inline int seg_history_init(System *s, int64_t slots) noexcept nogil:
+    """Empty segment histories with slots per user (both sets zeroed);
+    PYC_ENOMEM when they cannot be allocated (the caller frees)."""
+    cdef int64_t n = s.n if s.n > 0 else 1
+    s.sslots = slots
+    s.sfull = 0
+    s.sn = <int32_t *>pyc_calloc(n, sizeof(int32_t))
+    s.sn_w = <int32_t *>pyc_calloc(n, sizeof(int32_t))
+    s.sidx = <int32_t *>pyc_calloc(n * slots, sizeof(int32_t))
+    s.sidx_w = <int32_t *>pyc_calloc(n * slots, sizeof(int32_t))
+    s.sxi = <double *>pyc_calloc(2 * n * slots, sizeof(double))
+    s.sxi_w = <double *>pyc_calloc(2 * n * slots, sizeof(double))
+    return PYC_OK if (s.sn != NULL and s.sn_w != NULL and s.sidx != NULL and s.sidx_w != NULL
+                      and s.sxi != NULL and s.sxi_w != NULL) else PYC_ENOMEM
+
+
+cdef inline void seg_history_free(System *s) noexcept nogil:
+    pyc_free(s.sn)
+    pyc_free(s.sn_w)
+    pyc_free(s.sidx)
+    pyc_free(s.sidx_w)
+    pyc_free(s.sxi)
+    pyc_free(s.sxi_w)
+    s.sn = s.sn_w = s.sidx = s.sidx_w = NULL
+    s.sxi = s.sxi_w = NULL
+    s.sslots = 0
+
+
+cdef inline void _seg_copy(int64_t u, int64_t cnt, int64_t old, int64_t slots,
+                           const int32_t *idx, const double *xi, int32_t *nidx,
+                           double *nxi) noexcept nogil:
+    # user u's first cnt slots from stride old to stride slots
+    cdef int64_t q
+    for q in range(cnt):
+        nidx[u * slots + q] = idx[u * old + q]
+        nxi[2 * (u * slots + q)] = xi[2 * (u * old + q)]
+        nxi[2 * (u * slots + q) + 1] = xi[2 * (u * old + q) + 1]
+
+
+cdef inline int seg_history_restride(System *s, int64_t slots, int nt) noexcept nogil:
+    """Both sets of slots at slots per user (> sslots), every user's entries
+    kept (the spare set's first min(sn_w, sslots), which is what a pass that
+    ran out of slots wrote).  PYC_ENOMEM leaves everything as it was."""
+    cdef int64_t n = s.n if s.n > 0 else 1, old = s.sslots, u, cw
+    cdef int32_t *a
+    cdef int32_t *b
+    cdef double *xa
+    cdef double *xb
+    if slots > (<int64_t>1 << 36) // n:
+        return PYC_ENOMEM
+    a = <int32_t *>pyc_malloc(<size_t>(n * slots) * sizeof(int32_t))
+    b = <int32_t *>pyc_malloc(<size_t>(n * slots) * sizeof(int32_t))
+    xa = <double *>pyc_malloc(<size_t>(2 * n * slots) * sizeof(double))
+    xb = <double *>pyc_malloc(<size_t>(2 * n * slots) * sizeof(double))
+    if a == NULL or b == NULL or xa == NULL or xb == NULL:
+        pyc_free(a)
+        pyc_free(b)
+        pyc_free(xa)
+        pyc_free(xb)
+        return PYC_ENOMEM
+    for u in prange(s.n, nogil=True, num_threads=nt, schedule='static'):
+        _seg_copy(u, s.sn[u], old, slots, s.sidx, s.sxi, a, xa)
+        cw = s.sn_w[u]
+        _seg_copy(u, cw if cw < old else old, old, slots, s.sidx_w, s.sxi_w, b, xb)
+    pyc_free(s.sidx)
+    pyc_free(s.sidx_w)
+    pyc_free(s.sxi)
+    pyc_free(s.sxi_w)
+    s.sidx = a
+    s.sidx_w = b
+    s.sxi = xa
+    s.sxi_w = xb
+    s.sslots = slots
+    return PYC_OK
+
+
+cdef inline void seg_history_swap(System *s) noexcept nogil:
+    """The spare set, just written by an advancing pass, becomes the current one."""
+    cdef int32_t *t
+    cdef double *x
+    t = s.sn
+    s.sn = s.sn_w
+    s.sn_w = t
+    t = s.sidx
+    s.sidx = s.sidx_w
+    s.sidx_w = t
+    x = s.sxi
+    s.sxi = s.sxi_w
+    s.sxi_w = x

@@ -33,8 +33,9 @@ from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
                      grid_snapshot)
 from ._implicit cimport ImplicitWork, implicit_init, implicit_free, implicit_euler_step
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
-                       contact_fill, compute_friction_energy)
-from ._friction cimport History, history_init, history_free, history_merge
+                       contact_fill, compute_friction_energy, segment_history_commit)
+from ._friction cimport (History, history_init, history_free, history_merge, seg_history_init,
+                         seg_history_free, SEG_SLOTS_START)
 from ._reorder cimport cell_order, apply_order
 from ._skin cimport (SkinClimb, AUTO_WINDOW, AUTO_RUNGS, AUTO_FORGET, COST_ENTRY,
                      COST_VISIT, COST_BUILD, climb_init, climb_rung_skin, climb_add_build, climb_due,
@@ -377,7 +378,7 @@ cdef class Engine:
     cdef int uniform_mass   # every m the same
     cdef readonly int64_t reorders
     cdef readonly object x, v, f, m, r, fixed_arr
-    cdef object _invm, _movable, _keep, _segments_keep
+    cdef object _invm, _movable, _keep, _segments_keep, _segment_kt
     cdef double[:, ::1] _xv, _vv, _fv
     cdef int forces_fresh
     cdef int vv_open        # within _run: this velocity-Verlet step's kick and drift are done
@@ -407,6 +408,7 @@ cdef class Engine:
     cdef readonly int64_t force_evals
     cdef History hist       # the pair contact history (friction only: _friction.pxd)
     cdef int hist_ready
+    cdef int seg_hist_ready # the segment slots are allocated (friction with segments)
     cdef object _spin_arrays   # friction: w, th, tq, 1/I, the wall slots, the f and tq saver
     cdef double *fsave      # (3n) f and the torque across a reorder (friction only)
 
@@ -424,16 +426,21 @@ cdef class Engine:
         nlist_free(&self.nl)
         if self.hist_ready:
             history_free(&self.hist)
+        if self.seg_hist_ready:
+            seg_history_free(&self.s)
         if self.iw_ready:
             implicit_free(&self.iw)
 
     def __init__(self, positions, velocities, masses, radii, fixed, *, contact=None, walls=None,
                  periodic=None, gravity=None, int nthreads=1, skin=None, int reorder_every=8,
-                 int law=0, segments=None, friction=None, angular_velocities=None):
+                 int law=0, segments=None, friction=None, angular_velocities=None,
+                 segment_kt=None):
         """segments: None or float64 (M, 5) rows x1 y1 x2 y2 K; friction: None,
         or (MU, KT, CT, the walls' KT) resolved (docs/format.md section 7: the
         defaults are the caller's), with angular_velocities float64 (n,)
-        [rad/s] or None (zeros)."""
+        [rad/s] or None (zeros), and segment_kt float64 (M,) the segments'
+        tangential stiffnesses [N/m] (None: 2/7 of each segment's K, the
+        default of Friction.segment_stiffnesses)."""
         cdef int64_t n = len(positions)
         check_particle_count(n)
         self.x = np.array(positions, dtype=np.float64, order="C").reshape(n, 2)
@@ -521,12 +528,17 @@ cdef class Engine:
         self._set_segments(segments)
         s.has_friction = friction is not None
         s.w = s.th = s.tq = s.invI = s.wxi = s.hxi = NULL
+        s.sKT = NULL
+        s.sn = s.sn_w = s.sidx = s.sidx_w = NULL
+        s.sxi = s.sxi_w = NULL
+        s.sslots = 0
+        s.sfull = 0
         s.hstep = 0.0
         s.hupdate = 0
         s.mu = s.KT = s.CT = s.wKT = 0.0
         self.fsave = NULL
         if friction is not None:
-            self._init_friction(friction, angular_velocities, fixed)
+            self._init_friction(friction, angular_velocities, fixed, segment_kt)
         # (friction: the tangential damping, and the history's advance by
         # h v_t, make the forces depend on v; without tangential damping the
         # forces of the mid-step evaluation serve the next opening kick, as
@@ -603,7 +615,7 @@ cdef class Engine:
             return None
         return (self.s.sg_side, int(self.s.sg_ncx), int(self.s.sg_ncy),
                 int(self.s.sg_start[self.s.sg_ncx * self.s.sg_ncy]))
-    def _init_friction(self, friction, angular_velocities, fixed):
+    def _init_friction(self, friction, angular_velocities, fixed, segment_kt=None):
         cdef System *s = &self.s
         cdef int64_t n = s.n
         s.mu, s.KT, s.CT, s.wKT = (float(v) for v in friction)
@@ -632,6 +644,28 @@ cdef class Engine:
             raise MemoryError("contact history")
         self.hist_ready = 1
         s.hxi = self.hist.xi
+        if s.has_segments:
+            self._init_segment_friction(segment_kt)
+
+    def _init_segment_friction(self, segment_kt):
+        # each segment's KT, and the segment slots: SEG_SLOTS_START per disc,
+        # or fewer when no grid cell lists that many segments (a disc touches
+        # only segments its cell lists); more are added when needed
+        cdef System *s = &self.s
+        seg, grid = self._segments_keep[0], self._segments_keep[1]
+        kt = (2.0 * seg[:, 4] / 7.0 if segment_kt is None
+              else np.array(segment_kt, dtype=np.float64).reshape(-1))
+        if kt.shape != (len(seg),) or not np.all(np.isfinite(kt) & (kt >= 0.0)):
+            raise ValueError(f"segment_kt must be {len(seg)} finite values >= 0")
+        kt = np.ascontiguousarray(kt)
+        cdef double[::1] ktv = kt
+        self._segment_kt = (kt, ktv)
+        s.sKT = &ktv[0]
+        most = int(np.diff(grid.start).max())
+        err = seg_history_init(s, max(1, min(<int64_t>SEG_SLOTS_START, most)))
+        self.seg_hist_ready = 1
+        if err != PYC_OK:
+            raise MemoryError("segment contact history")
 
     def _set_nt_eff(self):
         # Fork/join costs microseconds and oversubscribed cores turn OpenMP
@@ -794,6 +828,11 @@ cdef class Engine:
             self.kick_ok = compute_forces_kick_ok(&self.s, &self.nl, half, self.nt_eff)
         else:
             compute_forces(&self.s, &self.nl, self.nt_eff)
+        if self.s.hupdate and self.seg_hist_ready:
+            # the segment slots this pass wrote become the current ones
+            err = segment_history_commit(&self.s, self.nt_eff)
+            if err != PYC_OK:
+                return err
         self.t_force += omp_get_wtime() - t0
         self.force_evals += 1
         return PYC_OK
@@ -1034,6 +1073,32 @@ cdef class Engine:
         if not self.s.has_friction:
             return None
         return self._spin_arrays[4][:8 * self.s.n].reshape(self.s.n, 4, 2).copy()
+
+    def segment_history(self):
+        """The segment contacts' history by user ids: (start int64 (n+1,),
+        segment int32 (E,), xi float64 (E, 2)), user u's contacts at
+        start[u]:start[u+1] in file order, as of the last force pass that
+        advanced them; None without friction or segments.  (For tests.)"""
+        cdef int64_t n = self.s.n, u, q, e = 0, S = self.s.sslots
+        if not self.seg_hist_ready:
+            return None
+        start = np.zeros(n + 1, dtype=np.int64)
+        for u in range(n):
+            start[u + 1] = start[u] + self.s.sn[u]
+        seg = np.zeros(start[n], dtype=np.int32)
+        xi = np.zeros((start[n], 2), dtype=np.float64)
+        for u in range(n):
+            for q in range(self.s.sn[u]):
+                seg[e] = self.s.sidx[u * S + q]
+                xi[e, 0] = self.s.sxi[2 * (u * S + q)]
+                xi[e, 1] = self.s.sxi[2 * (u * S + q) + 1]
+                e += 1
+        return start, seg, xi
+
+    @property
+    def segment_slots(self):
+        """The segment contacts each disc has room for (0 without friction or segments)."""
+        return int(self.s.sslots)
 
     def pair_history(self):
         """The pair contact history by user ids: (start int64 (n+1,), partner int32 (E,),

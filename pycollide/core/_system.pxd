@@ -84,6 +84,21 @@ ctypedef struct System:
     double *invI            # (n) 1/I = 2 / (m r^2), 0 for fixed discs
     double *hxi             # (2 * list entries) tangential displacement of each entry
     double *wxi             # (8 n) by user id
+    # segment walls with friction (_friction.pxd, segment_history_commit in
+    # _forces): user u's contacts with segments, sn[u] of them in file order,
+    # at slots u * sslots ...: the segment's index sidx[.] and its xi sxi[2 .].
+    # A pass that advances the histories reads this set and writes the _w set
+    # (its own user's slots only), which is swapped in after the pass; sslots
+    # grows when a disc finds more contacts than it (sfull counts them)
+    const double *sKT       # (nseg) each segment's tangential stiffness
+    int64_t sslots
+    int32_t *sn             # (n) by user id
+    int32_t *sidx           # (n * sslots)
+    double *sxi             # (2 * n * sslots)
+    int32_t *sn_w
+    int32_t *sidx_w
+    double *sxi_w
+    long long sfull
     double hstep            # the force pass's history advance: the step h, or 0 (evaluate only)
     int hupdate             # 1: the force pass advances and stores the histories
 
