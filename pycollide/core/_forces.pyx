@@ -287,8 +287,8 @@ cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, do
             slots[2 * k + 1] = 0.0
 
 
-cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, double *fy,
-                                         double *tq) noexcept nogil:
+cdef void _segment_force_friction(System *s, int64_t i, double *fx, double *fy,
+                                  double *tq) noexcept nogil:
     """_segment_force's normal terms, then each segment's tangential one
     (static_friction with the segment's KT), in file order.  The xi of a
     contact is read from the user's current slots (s.sidx, s.sxi: ascending
@@ -375,7 +375,21 @@ cdef inline void _friction_rest(System *s, int64_t i, double fx, double fy, doub
     if s.has_walls:
         _wall_force_friction(s, i, &fx, &fy, &t)
     if s.has_segments:
-        _segment_force_friction(s, i, &fx, &fy, &t)
+        # (a call of its own, by value: the sums here stay in registers)
+        _friction_rest_segments(s, i, fx, fy, t)
+        return
+    if s.has_gravity:
+        fx = fx + s.m[i] * s.gx
+        fy = fy + s.m[i] * s.gy
+    s.f[2 * i] = fx
+    s.f[2 * i + 1] = fy
+    s.tq[i] = t
+
+
+cdef void _friction_rest_segments(System *s, int64_t i, double fx, double fy,
+                                  double t) noexcept nogil:
+    # _friction_rest's tail with segments: segments, gravity, store
+    _segment_force_friction(s, i, &fx, &fy, &t)
     if s.has_gravity:
         fx = fx + s.m[i] * s.gx
         fy = fy + s.m[i] * s.gy
