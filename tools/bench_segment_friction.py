@@ -9,9 +9,10 @@ Two scenes, each with and without ``friction 0.5`` (velocity Verlet):
   horizontal segment of its own under gravity (N segments, every disc in
   one segment contact, no disc-disc contact): the per-contact cost of the
   segment term, frictionless against frictional.
-* ``pile``: generate.pile(N) after 2000 steps of settling, its floor either
-  the box wall or a segment on the wall's line (the same K): segment
-  friction against box-wall friction where only the bottom layer touches.
+* ``pile``: generate.pile(N) after 2000 steps of settling (with friction),
+  its floor either the box wall or a segment on the wall's line (the same
+  K), with and without friction: the segment floor against the wall floor
+  where only the bottom layer touches.
 
 Each variant is a fresh Simulation, 20 steps of warm-up, then
 ``step(steps)``; the best of the rounds in milliseconds per step is printed
@@ -52,7 +53,9 @@ def piles(n: int, threads: int) -> dict:
     w = scene.walls
     seg_floor = settled.replace(walls=pc.Walls(w.xmin, -np.inf, w.xmax, w.ymax, w.stiffness),
                                 segments=[[w.xmin, w.ymin, w.xmax, w.ymin, w.stiffness]])
-    return {"pile wall floor, friction": settled, "pile segment floor, friction": seg_floor}
+    return {"pile wall floor, friction": settled, "pile segment floor, friction": seg_floor,
+            "pile wall floor": settled.replace(friction=None, angular_velocities=None),
+            "pile segment floor": seg_floor.replace(friction=None, angular_velocities=None)}
 
 
 def main() -> None:
@@ -79,8 +82,9 @@ def main() -> None:
     for name, ms in best.items():
         print(f"{name:32s} {ms:8.3f} ms/step")
     print(f"shelves friction / frictionless: {best['shelves, friction'] / best['shelves']:.3f}")
-    print(f"pile segment floor / wall floor (friction): "
-          f"{best['pile segment floor, friction'] / best['pile wall floor, friction']:.3f}")
+    print(f"pile segment floor / wall floor: with friction "
+          f"{best['pile segment floor, friction'] / best['pile wall floor, friction']:.3f}, "
+          f"without {best['pile segment floor'] / best['pile wall floor']:.3f}")
 
 
 if __name__ == "__main__":

@@ -287,8 +287,8 @@ cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, do
             slots[2 * k + 1] = 0.0
 
 
-cdef void _segment_force_friction(System *s, int64_t i, double *fx, double *fy,
-                                  double *tq) noexcept nogil:
+cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, double *fy,
+                                         double *tq) noexcept nogil:
     """_segment_force's normal terms, then each segment's tangential one
     (static_friction with the segment's KT), in file order.  The xi of a
     contact is read from the user's current slots (s.sidx, s.sxi: ascending
@@ -300,11 +300,12 @@ cdef void _segment_force_friction(System *s, int64_t i, double *fx, double *fy,
     so (segment_history_commit grows the slots and calls this again)."""
     cdef int64_t c = segment_cell(s, i), q, k
     cdef int64_t u = s.ids[i], nslot = s.sslots, base = u * nslot
-    cdef int64_t o = 0, old = s.sn[u], cnt = 0
+    cdef int64_t o = 0, old = 0, cnt = 0
     cdef double delta, fn, nx = 0.0, ny = 0.0
     cdef double xi[2]
     cdef double ft[2]
-    if c >= 0:
+    if c >= 0 and s.sg_start[c] < s.sg_start[c + 1]:
+        old = s.sn[u]
         for q in range(s.sg_start[c], s.sg_start[c + 1]):
             k = s.sg_idx[q]
             delta = segment_overlap(s, i, k, &nx, &ny)
