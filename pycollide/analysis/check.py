@@ -79,6 +79,7 @@ from ._text import _floor_sig, _g
 from .guard import RunGuard, _drop_along_gravity
 from .stability import Spring as _Spring, _radius, _two, stable_dt, stable_step
 from .stability import segment_springs as _segment_springs
+from .stability import tangential_springs as _tangential_springs
 from .stability import springs as _springs
 
 __all__ = ["Problem", "CheckReport", "check_scene", "stable_dt", "stable_step", "RunGuard",
@@ -492,6 +493,27 @@ def _measure_range(ctx: _Context) -> None:
                     f"use dt <= {_floor_sig(math.sqrt(lim) / s.omega)}"))
 
 
+def _restitution(zeta: float) -> float:
+    # the linear spring-dashpot's normal restitution (0 when overdamped)
+    return math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta * zeta)) if zeta < 1.0 else 0.0
+
+
+def _friction_regimes(scene: Scene, ctx: _Context) -> dict:
+    """Where friction sticks and where it slides, in closed form (a disc, I = m r^2 / 2):
+    on a slope of angle theta a disc rolls without slipping while tan(theta) < 3 MU and
+    slides above; an impact at normal speed v_n with restitution e slides throughout
+    (gross sliding: tangential speed after v_t - MU (1 + e) v_n) when v_t / v_n > 3 MU (1 + e),
+    else it ends rolling."""
+    wall_k = scene.walls.stiffness if scene.walls is not None else None
+    mu, kt, ct, wkt = scene.friction.resolved(scene.contact, wall_k)
+    normal = ctx.wall_light or ctx.segment_light or ctx.pair_light
+    e = _restitution(normal.zeta) if normal is not None else 1.0
+    return {"mu": mu, "KT": kt, "CT": ct, "wall_KT": wkt,
+            "roll_below_deg": math.degrees(math.atan(3.0 * mu)),
+            "restitution": e, "gross_sliding_above": 3.0 * mu * (1.0 + e),
+            "restitution_of": normal.name if normal is not None else None}
+
+
 def _measure_springs(ctx: _Context) -> None:
     """The stiffest springs and each integrator's stable dt against them."""
     scene, notes = ctx.scene, ctx.notes
@@ -500,10 +522,18 @@ def _measure_springs(ctx: _Context) -> None:
     if scene.segments is not None:
         notes["segments"] = int(len(scene.segments))
     if scene.friction is not None:
-        notes["friction"] = True
+        notes["friction"] = _friction_regimes(scene, ctx)
     ctx.springs = [s for s in (ctx.pair_light, ctx.wall_light, ctx.segment_light)
                    if s is not None]
+    # friction: the sticking contacts' tangential-rotational modes join the
+    # stability and steps-per-contact checks (stability.tangential_springs)
+    tangential = _tangential_springs(scene)
+    ctx.springs += tangential
     dt = scene.dt
+    for s in tangential:
+        notes[s.name.replace(" ", "_")] = {
+            "K": s.K, "m_eff": s.m_eff, "omega": s.omega, "zeta": s.zeta,
+            "contact_time": s.contact_time, "steps_per_contact": s.contact_time / dt}
     for key, s in (("pair", ctx.pair_light), ("pair_heaviest", ctx.pair_heavy),
                    ("wall", ctx.wall_light), ("wall_heaviest", ctx.wall_heavy),
                    ("segment", ctx.segment_light), ("segment_heaviest", ctx.segment_heavy)):
@@ -775,6 +805,11 @@ def _spring_what(s: _Spring) -> tuple:
         return "contact (lightest pair, m_eff = %s)" % _g(s.m_eff), "K"
     if s.name == "segment":
         return "stiffest segment wall (lightest disc, m = %s)" % _g(s.m_eff), "segment K"
+    if s.name.startswith("tangential"):
+        body = s.name.split()[1]
+        return ("sticking %s contact's tangential-rotational mode (m_eff = %s; K here is "
+                "3 KT: the spin makes the mode 3 times lighter)" % (body, _g(s.m_eff)),
+                "3 KT")
     return "wall (lightest disc, m = %s)" % _g(s.m_eff), "wall K"
 
 
@@ -1105,11 +1140,26 @@ def _format(rep: CheckReport) -> str:
     if n.get("out_of_range"):
         sections = (_format_range, _format_result)
     else:
-        sections = (_format_springs, _format_speeds, _format_overlaps, _format_hash,
+        sections = (_format_springs, _format_friction, _format_speeds, _format_overlaps,
+                    _format_hash,
                     _format_precision, _format_range, _format_result)
     for section in sections:
         out += section(rep, n)
     return "\n".join(out)
+
+
+def _format_friction(rep: CheckReport, n: dict) -> list:
+    """Where the scene's friction sticks and where it slides (closed forms for a disc)."""
+    f = n.get("friction")
+    if not f:
+        return []
+    kts = f"KT = {_g(f['KT'])}" + (f", walls' KT = {_g(f['wall_KT'])}" if f["wall_KT"] else "")
+    return [f"friction: MU = {_g(f['mu'])}, {kts}, CT = {_g(f['CT'])}",
+            f"  sticking while |F_t| < MU |F_n|; a disc on a slope rolls without slipping "
+            f"below atan(3 MU) = {_g(f['roll_below_deg'])} deg and slides above",
+            f"  an impact slides throughout (gross sliding) when v_t / v_n > 3 MU (1 + e) = "
+            f"{_g(f['gross_sliding_above'])} (e = {_g(f['restitution'], 3)}, the "
+            f"{f['restitution_of'] or 'undamped'} contact's), else it ends rolling"]
 
 
 def _format_range(rep: CheckReport, n: dict) -> list:
@@ -1134,7 +1184,9 @@ def _format_springs(rep: CheckReport, n: dict) -> list:
     any_spring = False
     for key, label in (("pair", "lightest pair"), ("pair_heaviest", "heaviest pair"),
                        ("wall", "wall, lightest disc"), ("wall_heaviest", "wall, heaviest disc"),
-                       ("segment", "segment, lightest"), ("segment_heaviest", "segment, heaviest")):
+                       ("segment", "segment, lightest"), ("segment_heaviest", "segment, heaviest"),
+                       ("tangential_pair", "tangential pair"), ("tangential_wall", "tangential wall"),
+                       ("tangential_segment", "tangential segment")):
         # (a pair with a fixed disc has m_eff = the movable mass)
         s = n.get(key)
         if s is None:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
-from ..core.laws import law_of
+from ..core.laws import LinearSpringDashpot, law_of
 from ..scene import Scene
 
 __all__ = ["stable_step", "stable_dt", "Spring", "springs", "segment_springs"]
@@ -233,3 +233,45 @@ def segment_springs(scene: Scene):
         return None, None
     law = law_of(scene.contact, stiffness=float(scene.segments[:, 4].max()))
     return Spring.make("segment", law, float(m.min())), Spring.make("segment", law, float(m.max()))
+
+
+def tangential_springs(scene: Scene) -> list:
+    """The sticking contacts' tangential springs with friction (docs/format.md
+    section 7): [] without ``friction``, else one Spring per kind of contact the
+    scene has ("tangential pair", "tangential wall", "tangential segment", the
+    stiffest KT and lightest disc of each).
+
+    A sticking contact's slip s at the contact point obeys
+    m_t s'' + CT s' + KT s = 0 with 1/m_t = 1/m_i + 1/m_j + r_i^2/I_i + r_j^2/I_j
+    = 3/m_eff for discs (I = m r^2 / 2), 3/m against a wall: the spin makes the
+    tangential mode 3 times lighter.  The Spring carries that mode as
+    K = 3 KT, C = 3 CT on the normal spring's m_eff, so its omega is the
+    tangential-rotational mode's, sqrt(3 KT / m_eff)."""
+    fr = getattr(scene, "friction", None)
+    if fr is None or scene.contact is None:
+        return []
+    movable = ~scene.fixed
+    m = scene.masses[movable]
+    if len(m) == 0:
+        return []
+    wall_k = scene.walls.stiffness if scene.walls is not None else None
+    _, kt, ct, wkt = fr.resolved(scene.contact, wall_k)
+    out = []
+    light = []
+    if len(m) >= 2:
+        a, b = _two(m, largest=False)
+        light.append(_harmonic(a, b))
+    if scene.fixed.any():
+        light.append(float(m.min()))
+    if light and kt > 0:
+        out.append(Spring.make("tangential pair", LinearSpringDashpot(3.0 * kt, 3.0 * ct),
+                               min(light)))
+    if scene.walls is not None and any(math.isfinite(b) for b in scene.walls[:4]) and wkt > 0:
+        out.append(Spring.make("tangential wall", LinearSpringDashpot(3.0 * wkt, 3.0 * ct),
+                               float(m.min())))
+    if scene.segments is not None:
+        skt = float(fr.segment_stiffnesses(scene.segments).max())
+        if skt > 0:
+            out.append(Spring.make("tangential segment",
+                                   LinearSpringDashpot(3.0 * skt, 3.0 * ct), float(m.min())))
+    return out
