@@ -251,3 +251,15 @@ def test_bad_arguments(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pycollide", "study", str(tmp_path / "nope.txt")],
                        capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert r.returncode == 2 and "nope.txt" in r.stderr
+
+
+def test_friction_scene_studies_the_methods_it_can_run(tmp_path):
+    """implicit Euler refuses friction: left out by default, a StudyError when named."""
+    scene = pc.load_scene(os.path.join(os.path.dirname(__file__), "..", "examples", "incline.txt"))
+    assert scene.friction is not None
+    with pytest.raises(study.StudyError, match="'friction' is not available with implicit-euler"):
+        study.study(scene, integrators=["velocity-verlet", "implicit-euler"],
+                    out=str(tmp_path / "a"), **FAST)
+    res = study.study(scene, dts=[2e-4, 1e-4], horizon=2e-3, out=str(tmp_path / "b"), **FAST)
+    studied = {r["integrator"] for r in res.runs}
+    assert studied == {"explicit-euler", "symplectic-euler", "velocity-verlet"}, studied

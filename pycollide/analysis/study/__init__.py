@@ -72,7 +72,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ...scene import INTEGRATORS, Scene
+from ...scene import INTEGRATORS, Scene, SceneError
 from .fit import EPS, MEASURES, SATURATION, classify_runs, fit_order, fit_runs, growth_time
 from .plan import (DEFAULT_DTS, GRID_TOLERANCE, MAX_GRID, MAX_SAMPLES, Plan, StudyError,
                    parse_dts, plan_analytic, plan_grid)
@@ -108,6 +108,15 @@ class StudyResult:
     ref_meta: dict = field(default_factory=dict)
 
 
+def _refusal(scene: Scene, integrator: str) -> Optional[str]:
+    """Why ``scene`` cannot run with ``integrator`` (validation's message), or None."""
+    try:
+        scene.replace(integrator=integrator)
+    except SceneError as e:
+        return str(e)
+    return None
+
+
 def study(scene: Scene, name: Optional[str] = None,
           integrators: Optional[Sequence[str]] = None,
           dts: Optional[Sequence[float]] = None, horizon: Optional[float] = None,
@@ -133,7 +142,8 @@ def study(scene: Scene, name: Optional[str] = None,
         raise StudyError(f"{name}: the scene has no particles")
     avail = available_integrators()
     if integrators is None:
-        integrators = avail
+        # the methods this scene can run (implicit Euler refuses friction and segment walls)
+        integrators = [i for i in avail if _refusal(scene, i) is None]
     integrators = list(dict.fromkeys(integrators))
     for integ in integrators:
         if integ not in INTEGRATORS:
@@ -142,6 +152,9 @@ def study(scene: Scene, name: Optional[str] = None,
         if integ not in avail:
             raise StudyError(f"integrator {integ!r} is not available in this build "
                              f"(available: {', '.join(avail)})")
+        why = _refusal(scene, integ)
+        if why is not None:
+            raise StudyError(f"{name}: {why}")
     if not integrators:
         raise StudyError("no integrators to study")
     if horizon is None:
