@@ -6,7 +6,8 @@ seed) triple always gives the same scene, bitwise.  Units: SI (m, s, kg, N/m,
 N s/m) by convention.
 
 * :func:`gas`      -- periodic square box at a given area fraction, Maxwellian velocities.
-* :func:`pile`     -- slightly polydisperse discs dropped into a walled box under gravity.
+* :func:`pile`     -- slightly polydisperse discs dropped into a walled box under gravity,
+  optionally with friction.
 * :func:`two_body` -- two discs in a head-on collision (see :func:`pycollide.analysis.analytic.two_body`).
 * :func:`rest`     -- one disc oscillating in contact with the floor (see
   :func:`pycollide.analysis.analytic.rest`).
@@ -24,7 +25,7 @@ from typing import Optional
 import numpy as np
 
 from .core import laws
-from .scene import Box, Contact, Scene, Walls
+from .scene import Box, Contact, Friction, Scene, Walls
 
 __all__ = ["gas", "pile", "two_body", "rest", "incline", "hopper", "KINDS"]
 
@@ -90,7 +91,9 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
          mass: float = 1.0, stiffness: float = 1e5, restitution: float = 0.5,
          damping: Optional[float] = None, wall_stiffness: Optional[float] = None,
          width: Optional[float] = None, closed_top: bool = False, gravity: float = 9.81,
-         dt: float = 2e-4, steps: int = 20000, integrator: str = "velocity-verlet") -> Scene:
+         dt: float = 2e-4, steps: int = 20000, integrator: str = "velocity-verlet",
+         friction: Optional[float] = None, tangential_stiffness: Optional[float] = None,
+         tangential_damping: Optional[float] = None) -> Scene:
     """Discs dropped into a walled box, falling under gravity (0, -gravity) onto the floor.
 
     Radii are uniform in radius * [1 - polydispersity, 1 + polydispersity];
@@ -103,10 +106,23 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
     Contact damping C defaults to the value giving ``restitution`` for two discs
     of mass ``mass`` (the walls use the same C, docs/format.md section 2); the wall
     stiffness defaults to ``stiffness``.
+
+    ``friction`` MU (None: frictionless) adds the statement ``friction MU [KT
+    [CT]]`` (docs/format.md section 7) for every disc-disc and disc-wall
+    contact; ``tangential_stiffness`` KT [N/m] and ``tangential_damping`` CT
+    [N s/m] default to the statement's defaults (KT = 2K/7, CT = C/2) and need
+    ``friction``.  Friction draws no random numbers: the positions and radii
+    are those of the same call without it.
     """
     n = _count(n)
     if not 0.0 <= polydispersity < 1.0:
         raise ValueError(f"polydispersity must be in [0, 1), got {polydispersity!r}")
+    if friction is None and (tangential_stiffness is not None or tangential_damping is not None):
+        raise ValueError("tangential_stiffness and tangential_damping need friction (MU)")
+    if tangential_damping is not None and tangential_stiffness is None:
+        # the statement's order is MU [KT [CT]]: CT cannot be written without KT
+        raise ValueError("tangential_damping needs tangential_stiffness too "
+                         "(the statement is 'friction MU [KT [CT]]')")
     rng = np.random.default_rng(seed)
     radii = radius * (1.0 + polydispersity * rng.uniform(-1.0, 1.0, size=n))
     masses = mass * (radii / radius) ** 2
@@ -126,9 +142,11 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
     if damping is None:
         damping = laws.LinearSpringDashpot.damping_for_restitution(restitution, mass / 2.0, stiffness)
     walls = Walls(0.0, 0.0, box_w, top, stiffness if wall_stiffness is None else wall_stiffness)
+    tangential = None if friction is None else Friction(friction, tangential_stiffness,
+                                                        tangential_damping)
     return Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)), masses=masses,
                  radii=radii, dt=dt, steps=steps, integrator=integrator, gravity=(0.0, -gravity),
-                 contact=Contact(stiffness, damping), walls=walls)
+                 contact=Contact(stiffness, damping), walls=walls, friction=tangential)
 
 
 def two_body(v: float = 1.0, radius: float = 0.5, mass: float = 1.0,

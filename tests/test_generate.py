@@ -127,6 +127,57 @@ def test_pile_deterministic():
     assert not same(generate.pile(n=50, seed=2), generate.pile(n=50, seed=3))
 
 
+def test_pile_friction_adds_the_statement_only(tmp_path):
+    """--friction MU is the friction statement and nothing else: the discs, walls and
+    contact are bitwise those of the frictionless pile; KT and CT stay unwritten
+    (the section 7 defaults) unless given, and survive a round trip through a file."""
+    plain = generate.pile(n=60, seed=4)
+    assert plain.friction is None
+    rough = generate.pile(n=60, seed=4, friction=0.5)
+    assert rough.friction == pc.Friction(0.5, None, None)
+    assert format_scene(rough) == format_scene(plain.replace(friction=pc.Friction(0.5)))
+    assert "\nfriction 0.5\n" in format_scene(rough)
+    mu, kt, ct, wkt = rough.friction.resolved(rough.contact, rough.walls.stiffness)
+    assert (kt, ct, wkt) == (2 * 1e5 / 7, rough.contact.damping / 2, 2 * 1e5 / 7)
+    full = generate.pile(n=60, seed=4, friction=0.3, tangential_stiffness=2e4,
+                         tangential_damping=1.5)
+    assert full.friction == pc.Friction(0.3, 2e4, 1.5)
+    assert "\nfriction 0.3 20000.0 1.5\n" in format_scene(full)
+    (tmp_path / "full.txt").write_text(format_scene(full))
+    assert pc.load_scene(tmp_path / "full.txt").friction == full.friction
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(tangential_stiffness=1e4), "need friction"),
+    (dict(tangential_damping=1.0), "need friction"),
+    (dict(friction=0.5, tangential_damping=1.0), "needs tangential_stiffness"),
+    (dict(friction=-0.1), "friction"),
+    (dict(friction=0.5, integrator="implicit-euler"), "implicit-euler"),
+])
+def test_pile_friction_refusals(kw, match):
+    with pytest.raises((ValueError, pc.SceneError), match=match):
+        generate.pile(n=10, **kw)
+
+
+def test_cli_pile_friction(tmp_path, capsys):
+    out = tmp_path / "rough.txt"
+    assert cli(["pile", "--n", "30", "--friction", "0.5", "--tangential-stiffness", "3e4",
+                "--out", str(out)]) == 0
+    text = out.read_text()
+    assert text.splitlines()[0] == ("# made by: pycollide generate pile --n 30 --friction 0.5 "
+                                    "--tangential-stiffness 30000.0")
+    assert pc.load_scene(out).friction == pc.Friction(0.5, 3e4, None)
+    assert text.endswith(format_scene(generate.pile(n=30, friction=0.5,
+                                                    tangential_stiffness=3e4)))
+    # the friction options are pile's only, and CT alone is refused in one line
+    assert cli(["gas", "--friction", "0.5"]) == 2
+    assert capsys.readouterr().err == "pycollide: error: --friction does not apply to 'gas'\n"
+    assert cli(["pile", "--tangential-damping", "1", "--friction", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pycollide: error: generate pile: tangential_damping needs "
+                          "tangential_stiffness") and err.count("\n") == 1
+
+
 # --------------------------------------------------------------------------- two bodies
 
 def two_body_energy(scene, pos, vel):

@@ -33,6 +33,12 @@ _OPTIONS = {
     "damping": ("--damping", float, "contact damping C [N s/m]"),
     "restitution": ("--restitution", float, "restitution setting the damping (pile, incline, "
                     "hopper)"),
+    "friction": ("--friction", float, "Coulomb coefficient MU: adds 'friction MU [KT [CT]]' "
+                 "(pile)"),
+    "tangential_stiffness": ("--tangential-stiffness", float, "friction's KT [N/m] (pile; "
+                             "default 2K/7)"),
+    "tangential_damping": ("--tangential-damping", float, "friction's CT [N s/m] (pile; "
+                           "default C/2; needs --tangential-stiffness)"),
     "v": ("--v", float, "approach speed of each disc [m/s] (two-body)"),
     "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
     "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
