@@ -1,0 +1,91 @@
+"""The angle of repose (issue 20): tools/repose.py's pour, with and without friction.
+
+The slow test is the issue's: 5,000 discs with MU = 0.5 settle to a heap whose flanks
+lie between 15 and 35 degrees, the same pour without friction under 5 degrees.  The
+default suite runs the same pour with 400 discs (a heap about 12 discs high, some 20 s on
+two threads), too small for the issue's band (its flanks are short), but enough to show
+that friction is what makes a heap: see test_friction_makes_a_steeper_heap for its
+thresholds.  No time is asserted.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+import repose  # noqa: E402
+
+
+def run_pour(n, mu):
+    scene, geom = repose.pour_scene(n, mu=mu, seed=0)
+    p = repose.pour(scene, geom, n, threads=2)
+    left, right = repose.repose_angles(p.positions, p.radii, geom.box_width)
+    print(f"n={n} mu={mu}: {p.steps} steps, settled {p.settled}, kinetic {p.kinetic:.3g} J "
+          f"(threshold {p.threshold:.3g} J), flanks {left.angle:.2f} {right.angle:.2f} degrees")
+    return p, left, right
+
+
+def test_profile_and_angles_of_a_drawn_triangle():
+    """The measurement itself: discs laid on a triangle of known flanks (20 degrees on the
+    left, 30 on the right) give those angles back within a degree."""
+    rng = np.random.default_rng(1)
+    xs, ys, rs = [], [], []
+    for x in np.arange(-120.0, 120.0, 0.5):
+        h = (120.0 + x) * math.tan(math.radians(20.0)) if x < 0 else \
+            (120.0 - x) * math.tan(math.radians(30.0))
+        h = min(h, 120.0 * math.tan(math.radians(20.0)))      # a flat top, left out
+        for y in np.arange(0.5, h, 1.0):
+            xs.append(x)
+            ys.append(y)
+            rs.append(rng.uniform(0.4, 0.6))
+    pos = np.stack([xs, ys], axis=1)
+    r = np.array(rs)
+    left, right = repose.repose_angles(pos, r, 300.0)
+    assert left.angle == pytest.approx(20.0, abs=1.0)
+    assert right.angle == pytest.approx(30.0, abs=1.0)
+    assert left.x_to < 0 < right.x_from
+
+
+def test_pour_scene_is_safe_and_settles_nothing_at_first():
+    from pycollide.analysis.check import check_scene
+
+    scene, geom = repose.pour_scene(400, mu=0.5)
+    rep = check_scene(scene)
+    assert rep.problems == []
+    assert scene.friction.mu == 0.5 and scene.fixed[400:].all() and not scene.fixed[:400].any()
+    assert np.all(scene.positions[:400, 1] > geom.y_opening)
+    assert np.all(np.abs(scene.positions[:, 0]) + scene.radii <= 0.5 * geom.box_width)
+
+
+def test_friction_makes_a_steeper_heap():
+    """400 discs, both pours (seed 0).  Measured (tools/repose.py --n 400): with friction
+    flanks of 18.1 and 15.1 degrees, without 1.4 and 2.5 degrees (an earlier variant of
+    the pour, the gap above the heap 8 m instead of 10, gave 15.8 / 16.6 and 2.1 / 5.8).
+    The thresholds sit several degrees from every value seen: with friction both flanks
+    above 10 degrees, without both under 8, and the mean flank with friction at least 6
+    degrees above the mean without (measured: 14.6).  A heap 12 discs high has short
+    flanks, so the issue's own band (15 to 35 degrees) is the slow test's, at 5,000 discs."""
+    rough, rl, rr = run_pour(400, 0.5)
+    smooth, sl, sr = run_pour(400, None)
+    assert rough.settled and smooth.settled
+    assert rough.in_funnel == 0 and smooth.in_funnel == 0
+    assert rl.angle > 10.0 and rr.angle > 10.0
+    assert abs(sl.angle) < 8.0 and abs(sr.angle) < 8.0
+    assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 6.0
+
+
+@pytest.mark.slow
+def test_angle_of_repose_5000():
+    """The issue's pour: 5,000 discs, MU = 0.5: both flanks between 15 and 35 degrees;
+    without friction both under 5 degrees."""
+    rough, rl, rr = run_pour(5000, 0.5)
+    smooth, sl, sr = run_pour(5000, None)
+    assert rough.settled and smooth.settled
+    assert 15.0 <= rl.angle <= 35.0 and 15.0 <= rr.angle <= 35.0
+    assert abs(sl.angle) < 5.0 and abs(sr.angle) < 5.0

@@ -1,0 +1,414 @@
+#!/usr/bin/env python3
+"""The angle of repose: polydisperse discs poured from a funnel onto the floor of a wide box,
+once with friction and once without; the heaps' flank angles and a picture.
+
+    PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2]
+                                        [--out docs/repose.png] [--seed 0]
+
+The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (a narrow spread,
+so that they do not crystallise), masses by area (1 kg at r = 0.5), start at rest on a
+jittered lattice in a silo above a wedge funnel (walls at 60 degrees) of fixed discs whose
+opening D (0.23 sqrt(heap area), at least 10 m) is centred on x = 0.  They drain through
+the opening and fall onto a rough floor -- fixed discs of the same sizes side by side on
+the floor of the box ``walls -W/2 0 W/2 inf K``, as experiments glue grains to the base,
+so that nothing rolls away along a flat wall -- with W wide enough that a heap of 15
+degrees does not touch the side walls.  Contact K = 1e5 N/m, the damping for restitution
+0.4 (two 1 kg discs), velocity Verlet, dt = 2.8e-4 s (``pycollide check``: safe, 21 steps
+per contact for the lightest pair); ``friction MU`` (KT = 2K/7, CT = C/2) or none.
+
+The pour (:func:`pour`) runs in chunks of 2000 steps.  The opening starts one opening
+width D above the floor; whenever the heap's top under it (:func:`apex_height`) comes
+within D/2, the funnel, the silo and every disc in them are lifted to put the opening D
+above the top again, so that the discs land on the heap at no more than sqrt(2 g D)
+(14 m/s for 5000 discs, D = 16 m) wherever its top is (a funnel fixed above the final
+apex blasts a crater into the heap instead; a smaller gap throttles the flow).  A lift starts a new :class:`pycollide.Simulation` from the state
+(positions, velocities, spins), which starts every contact's tangential history again;
+it happens only while the pour goes on, the last one well before the heap settles.
+The heap has settled when no moving disc is left above the opening and the kinetic
+energy, rotation included, is below 1e-6 N m g d (N moving discs of mean mass m and
+diameter d, g = 9.81: a typical speed of sqrt(2e-6 g d) ~ 4 mm/s) at two checks in a row.
+
+The angle (:func:`repose_angles`): the surface profile is the top (y + r) of the highest
+moving disc in each column bin of one mean diameter along x; bins without a disc, and the
+few discs bounced far out alone, are ignored by taking as the toe of each flank the
+outermost bin whose top is at least 3 mean diameters above the floor.  Between the pour axis x = 0
+(the apex) and the toe, the middle 60 % of the horizontal extent is fitted with a straight
+line (least squares), which leaves out the rounded top and the toe; the angle is the
+arctangent of its slope, in degrees, one per flank.
+
+The tool prints both pours' settle steps, kinetic energies and angles, and draws both
+heaps, discs to scale, with the fitted lines, to ``--out`` (matplotlib, PNG).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import NamedTuple, Optional
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import pycollide as pc  # noqa: E402
+from pycollide.core import laws  # noqa: E402
+
+R_MIN, R_MAX = 0.4, 0.6         # disc radii [m]
+R_FIXED = 0.5                   # the funnel's and silo's fixed discs [m]
+PACKING = 0.8                   # the heap's area fraction, for its size estimates
+FUNNEL_ANGLE = 60.0             # funnel walls from the horizontal [degrees]
+KE_PER_DISC = 1e-6              # settled: kinetic energy below this x N m g d
+GAP_TARGET = 1.0                # the opening is raised to this x D above the apex
+GAP_MIN = 0.5                   # ... whenever the apex comes closer than this x D
+APEX_CLEAR = 2.5                # discs this close below the opening are not the heap [m]
+
+
+class Geometry(NamedTuple):
+    """The pour's lengths [m]: box width, funnel opening, funnel top width, the opening's
+    height, the funnel's top, the silo's top."""
+
+    box_width: float
+    opening: float
+    top_width: float
+    y_opening: float
+    y_funnel_top: float
+    y_silo_top: float
+
+
+def _chain(p, q, spacing):
+    """Centres of fixed discs from p to q, at most ``spacing`` apart, float64 (K, 2)."""
+    p, q = np.asarray(p, float), np.asarray(q, float)
+    k = max(1, math.ceil(np.hypot(*(q - p)) / spacing))
+    t = np.linspace(0.0, 1.0, k + 1)[:, None]
+    return p + t * (q - p)
+
+
+def geometry(n: int) -> Geometry:
+    """The box and funnel for ``n`` discs (module docstring), the opening at its first
+    height GAP_TARGET above the floor; lengths scale with sqrt(n)."""
+    mean_area = math.pi * (R_MIN ** 2 + R_MIN * R_MAX + R_MAX ** 2) / 3.0   # E[pi r^2]
+    heap_area = n * mean_area / PACKING
+    # a triangular heap of flank angle a has area h^2 / tan a and half base h / tan a
+    half_base_15 = math.sqrt(heap_area / math.tan(math.radians(15.0)))
+    opening = max(10.0, 0.23 * math.sqrt(heap_area))       # >= 10 diameters: no clogging
+    top_width = 3.5 * opening
+    y_opening = GAP_TARGET * opening
+    funnel_h = 0.5 * (top_width - opening) * math.tan(math.radians(FUNNEL_ANGLE))
+    return Geometry(box_width=2.2 * half_base_15, opening=opening, top_width=top_width,
+                    y_opening=y_opening, y_funnel_top=y_opening + funnel_h,
+                    y_silo_top=math.nan)
+
+
+def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0,
+               stiffness: float = 1e5, restitution: float = 0.4, dt: float = 2.8e-4):
+    """The pour of ``n`` discs (module docstring); ``mu`` None or 0: no friction statement.
+
+    Returns (scene, geometry): the scene's first ``n`` discs move (user ids 0..n-1), the
+    rest are the fixed discs of the funnel and the silo.
+    """
+    g = geometry(n)
+    rng = np.random.default_rng(seed)
+    radii = rng.uniform(R_MIN, R_MAX, size=n)
+    a = 2.1 * R_MAX                                   # lattice spacing: no initial contact
+    clear = R_FIXED + R_MAX + 0.05                    # site to wall-line distance
+    # lattice sites inside the funnel and the silo above it, lowest rows first
+    half_open, half_top = 0.5 * g.opening, 0.5 * g.top_width
+    slope = math.tan(math.radians(FUNNEL_ANGLE))
+    cols = np.arange(-half_top + clear + 0.5 * a, half_top - clear, a)
+    sites = []
+    y = g.y_opening + a
+    while sum(len(s) for s in sites) < n:
+        if y < g.y_funnel_top:
+            # distance from (x, y) to the funnel wall line, measured perpendicular to it
+            half = half_open + (y - g.y_opening) / slope
+            ok = (half - np.abs(cols)) * math.sin(math.radians(FUNNEL_ANGLE)) > clear
+        else:
+            ok = np.abs(cols) < half_top - clear
+        sites.append(np.stack([cols[ok], np.full(ok.sum(), y)], axis=1))
+        y += a
+    sites = np.concatenate(sites)[:n]
+    jitter = 0.5 * (0.5 * a - radii)[:, None]
+    moving = sites + rng.uniform(-1.0, 1.0, size=(n, 2)) * jitter
+    y_silo_top = float(moving[:, 1].max()) + 2.0 * a
+    g = g._replace(y_silo_top=y_silo_top)
+    # the funnel's two walls and the silo's two walls, chains of overlapping fixed discs
+    # (spacing R_FIXED: no disc of radius >= 0.4 passes between two of them)
+    fixed = np.concatenate([
+        _chain((-half_open - R_FIXED, g.y_opening), (-half_top - R_FIXED, g.y_funnel_top), R_FIXED),
+        _chain((half_open + R_FIXED, g.y_opening), (half_top + R_FIXED, g.y_funnel_top), R_FIXED),
+        _chain((-half_top - R_FIXED, g.y_funnel_top + R_FIXED), (-half_top - R_FIXED, y_silo_top),
+               R_FIXED),
+        _chain((half_top + R_FIXED, g.y_funnel_top + R_FIXED), (half_top + R_FIXED, y_silo_top),
+               R_FIXED)])
+    # a rough floor (as experiments glue grains to the base): fixed discs of the moving
+    # discs' sizes side by side on y = 0, 0.02 m apart, so that no disc rolls along it
+    floor_r = rng.uniform(R_MIN, R_MAX, size=int(g.box_width / (2.0 * R_MIN)) + 2)
+    floor_x = -0.5 * g.box_width + np.cumsum(2.0 * floor_r + 0.02) - floor_r - 0.01
+    keep = floor_x + floor_r < 0.5 * g.box_width
+    floor = np.stack([floor_x[keep], floor_r[keep]], axis=1)
+    fixed = np.concatenate([fixed, floor])
+    fixed_r = np.concatenate([np.full(len(fixed) - len(floor), R_FIXED), floor_r[keep]])
+    nf = len(fixed)
+    all_radii = np.concatenate([radii, fixed_r])
+    masses = (all_radii / 0.5) ** 2
+    damping = laws.LinearSpringDashpot.damping_for_restitution(restitution, 0.5, stiffness)
+    scene = pc.Scene(
+        positions=np.concatenate([moving, fixed]), velocities=np.zeros((n + nf, 2)),
+        masses=masses, radii=all_radii, fixed=np.concatenate([np.zeros(n, bool), np.ones(nf, bool)]),
+        dt=dt, steps=1, integrator="velocity-verlet", gravity=(0.0, -9.81),
+        contact=pc.Contact(stiffness, damping),
+        walls=pc.Walls(-0.5 * g.box_width, 0.0, 0.5 * g.box_width, math.inf, stiffness),
+        friction=pc.Friction(mu) if mu else None)
+    return scene, g
+
+
+class Pour(NamedTuple):
+    """A finished pour: the moving discs' final positions float64 (n, 2) [m] and radii (n,),
+    the steps run, whether it settled, the kinetic energy [J] and its threshold, the
+    number of moving discs still above the funnel's opening, the wall time [s], the
+    funnel's lifts, the final geometry, and the fixed discs' positions and radii."""
+
+    positions: np.ndarray
+    radii: np.ndarray
+    steps: int
+    settled: bool
+    kinetic: float
+    threshold: float
+    in_funnel: int
+    seconds: float
+    raises: int
+    geometry: Geometry
+    fixed_positions: np.ndarray
+    fixed_radii: np.ndarray
+
+
+def apex_height(positions, radii, velocities, n: int, geom: Geometry) -> float:
+    """The heap's top [m] under the opening: the median, over bins of 1 m across the
+    opening, of the highest y + r of the first ``n`` (moving) discs in the bin that are
+    slower than 3 m/s and more than APEX_CLEAR below the opening (0 for an empty bin).
+
+    The falling stream is faster (a disc leaving the opening has 7 m/s once it has fallen
+    APEX_CLEAR) while the heap's top under the opening may flow slowly (a speed limit of
+    0.5 m/s misses it, and the heap chokes the opening); the median ignores the few discs
+    at the top of a bounce and a momentary arch across the opening."""
+    x, y = positions[:n, 0], positions[:n, 1]
+    speed = np.hypot(velocities[:n, 0], velocities[:n, 1])
+    near = (np.abs(x) < 0.5 * geom.opening) & (y < geom.y_opening - APEX_CLEAR) & (speed < 3.0)
+    centres, top = surface_profile(positions[:n][near], radii[:n][near], -0.5 * geom.opening,
+                                   0.5 * geom.opening, 1.0)
+    return float(np.median(np.nan_to_num(top, nan=0.0)))
+
+
+def raised(scene, sim, n: int, geom: Geometry, lift: float):
+    """``sim``'s state as a new scene with the funnel, the silo and every disc above the
+    opening ``lift`` higher, and the geometry to match; the discs below keep their
+    places, velocities and spins (the contacts' tangential history starts again)."""
+    pos = sim.positions.copy()
+    # the funnel's lowest fixed discs sit on y_opening; the rough floor stays
+    up = pos[:, 1] > geom.y_opening - 1e-9
+    pos[up, 1] += lift
+    spin = sim.angular_velocities.copy() if scene.friction is not None else None
+    g = geom._replace(y_opening=geom.y_opening + lift, y_funnel_top=geom.y_funnel_top + lift,
+                      y_silo_top=geom.y_silo_top + lift)
+    return scene.replace(positions=pos, velocities=sim.velocities.copy(),
+                         angular_velocities=spin), g
+
+
+def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
+         max_steps: int = 400_000, progress=None) -> Pour:
+    """Run ``scene`` (from :func:`pour_scene`) until it settles (module docstring) or
+    ``max_steps``, raising the funnel to keep its opening GAP_TARGET above the heap;
+    ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk."""
+    sim = pc.Simulation(scene, threads=threads)
+    m_mean = float(scene.masses[:n].mean())
+    d_mean = 2.0 * float(scene.radii[:n].mean())
+    threshold = KE_PER_DISC * n * m_mean * 9.81 * d_mean
+    below = 0
+    t0 = time.perf_counter()
+    steps = 0
+    kinetic = math.inf
+    in_funnel = n
+    raises = 0
+    while steps < max_steps:
+        sim.step(chunk)
+        steps += chunk
+        kinetic = sim.energy().kinetic
+        in_funnel = int(np.count_nonzero(sim.positions[:n, 1] > geom.y_opening))
+        if progress is not None:
+            progress(steps, kinetic, in_funnel, geom.y_opening)
+        if in_funnel:
+            apex = apex_height(sim.positions, scene.radii, sim.velocities, n, geom)
+            if geom.y_opening - apex < GAP_MIN * geom.opening:
+                scene, geom = raised(scene, sim, n, geom,
+                                     apex + GAP_TARGET * geom.opening - geom.y_opening)
+                sim = pc.Simulation(scene, threads=threads)
+                raises += 1
+        below = below + 1 if (in_funnel == 0 and kinetic < threshold) else 0
+        if below == 2:
+            break
+    return Pour(positions=sim.positions[:n].copy(), radii=scene.radii[:n].copy(), steps=steps,
+                settled=below == 2, kinetic=kinetic, threshold=threshold, in_funnel=in_funnel,
+                seconds=time.perf_counter() - t0, raises=raises, geometry=geom,
+                fixed_positions=sim.positions[n:].copy(), fixed_radii=scene.radii[n:].copy())
+
+
+class Flank(NamedTuple):
+    """One flank's fit: the angle [degrees] (> 0: the heap falls away from the axis), the
+    line y = intercept + slope x over [x_from, x_to] [m], and the bins used."""
+
+    angle: float
+    slope: float
+    intercept: float
+    x_from: float
+    x_to: float
+    bins: int
+
+
+def surface_profile(positions, radii, x_min: float, x_max: float, bin_width: float):
+    """The heap's top per column bin: (bin centres float64 (B,), top y + r of the highest
+    disc whose centre lies in the bin, float64 (B,), NaN where none)."""
+    edges = np.arange(x_min, x_max + bin_width, bin_width)
+    k = np.clip(np.searchsorted(edges, positions[:, 0], side="right") - 1, 0, len(edges) - 2)
+    top = np.full(len(edges) - 1, -np.inf)
+    np.maximum.at(top, k, positions[:, 1] + radii)
+    top[~np.isfinite(top)] = np.nan
+    return 0.5 * (edges[:-1] + edges[1:]), top
+
+
+def repose_angles(positions, radii, box_width: float, axis: float = 0.0):
+    """Both flanks' :class:`Flank` (left, right) of the heap ``positions``/``radii`` (float64
+    (n, 2) and (n,), m) on the floor y = 0 of a box of ``box_width`` centred on ``axis``."""
+    d = 2.0 * float(np.mean(radii))
+    centres, top = surface_profile(positions, radii, axis - 0.5 * box_width,
+                                   axis + 0.5 * box_width, d)
+    flanks = []
+    for side in (-1.0, 1.0):
+        outward = side * (centres - axis)
+        tall = (outward >= 0) & (top >= 3.0 * d)
+        toe = float(outward[tall].max()) if tall.any() else 0.0
+        use = tall & (outward >= 0.2 * toe) & (outward <= 0.8 * toe)
+        if use.sum() < 3:
+            flanks.append(Flank(math.nan, math.nan, math.nan, math.nan, math.nan, int(use.sum())))
+            continue
+        slope, intercept = np.polyfit(centres[use], top[use], 1)
+        lo, hi = axis + side * 0.2 * toe, axis + side * 0.8 * toe
+        flanks.append(Flank(math.degrees(math.atan(-side * slope)), float(slope),
+                            float(intercept), min(lo, hi), max(lo, hi), int(use.sum())))
+    return tuple(flanks)
+
+
+def draw(results, geom: Geometry, path: Path) -> None:
+    """Both heaps, discs to scale (the rough floor's fixed discs grey), with the fitted
+    flank lines, as a PNG at ``path``.
+    ``results``: [(title, Pour, (left, right))]."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import EllipseCollection
+
+    height = max(float((p.positions[:, 1] + p.radii).max()) for _, p, _ in results) + 3.0
+    w = geom.box_width
+    fig, axes = plt.subplots(len(results), 1, figsize=(12, 1.0 + len(results) * 12 * height / w),
+                             squeeze=False)
+    for ax, (title, p, flanks) in zip(axes[:, 0], results):
+        low = p.fixed_positions[:, 1] < height + 1.0              # the floor, not the funnel
+        ax.add_collection(EllipseCollection(2 * p.fixed_radii[low], 2 * p.fixed_radii[low], 0.0,
+                                            units="xy", offsets=p.fixed_positions[low],
+                                            offset_transform=ax.transData, facecolors="#9a9a9a",
+                                            edgecolors="#555555", linewidths=0.2))
+        ax.add_collection(EllipseCollection(2 * p.radii, 2 * p.radii, 0.0, units="xy",
+                                            offsets=p.positions, offset_transform=ax.transData,
+                                            facecolors="#c8a165", edgecolors="#6b4f2a",
+                                            linewidths=0.2))
+        for f in flanks:
+            if math.isfinite(f.angle):
+                xs = np.array([f.x_from, f.x_to])
+                ax.plot(xs, f.intercept + f.slope * xs, color="#1f4e9c", lw=1.5)
+        angles = ", ".join(f"{f.angle:.1f}" for f in flanks)
+        ax.set_title(f"{title}: flanks {angles} degrees", fontsize=10)
+        ax.plot([-w / 2, -w / 2, w / 2, w / 2], [height, 0, 0, height], color="k", lw=1)
+        ax.set_xlim(-w / 2 - 1, w / 2 + 1)
+        ax.set_ylim(-1, height)
+        ax.set_aspect("equal")
+        ax.set_yticks([0, 10 * math.floor(height / 10)])
+        ax.tick_params(labelsize=8)
+    axes[-1, 0].set_xlabel("x [m]", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+CASES = ("friction", "none")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=5000, help="moving discs (default 5000)")
+    ap.add_argument("--mu", type=float, default=0.5, help="friction coefficient (default 0.5)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--max-steps", type=int, default=400_000)
+    ap.add_argument("--case", choices=CASES + ("both",), default="both",
+                    help="which pour to run (default both)")
+    ap.add_argument("--save", type=Path, default=None, metavar="PREFIX",
+                    help="save each pour's final state to PREFIX-CASE.npz")
+    ap.add_argument("--draw", type=Path, nargs=2, default=None, metavar="NPZ",
+                    help="run nothing: draw the two saved pours (friction, none)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "repose.png",
+                    help="picture (PNG); 'none': no picture")
+    a = ap.parse_args(argv)
+    results = []
+    if a.draw is not None:
+        for path in a.draw:
+            z = np.load(path, allow_pickle=False)
+            geom = Geometry(*z["geometry"])
+            p = Pour(z["positions"], z["radii"], int(z["steps"]), bool(z["settled"]),
+                     float(z["kinetic"]), float(z["threshold"]), int(z["in_funnel"]),
+                     float(z["seconds"]), int(z["raises"]), geom, z["fixed_positions"],
+                     z["fixed_radii"])
+            results.append((str(z["title"]), p, _report(str(z["title"]), p, geom, float(z["dt"]))))
+    cases = CASES if a.case == "both" else (a.case,)
+    for case in (cases if a.draw is None else ()):
+        mu = a.mu if case == "friction" else None
+        title = f"friction MU = {a.mu:g}" if mu else "no friction"
+        scene, geom = pour_scene(a.n, mu=mu, seed=a.seed)
+        print(f"{title}: {a.n} discs (+{scene.n - a.n} fixed), box width {geom.box_width:.1f} m, "
+              f"opening {geom.opening:.1f} m at y = {geom.y_opening:.1f} m, dt = {scene.dt:g} s",
+              flush=True)
+
+        def progress(steps, kinetic, in_funnel, y_opening):
+            print(f"  step {steps:7d}  t = {steps * scene.dt:6.1f} s  kinetic {kinetic:10.4g} J  "
+                  f"in the funnel {in_funnel}  opening at y = {y_opening:.1f} m", flush=True)
+
+        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress)
+        results.append((title, p, _report(title, p, p.geometry, scene.dt)))
+        if a.save is not None:
+            np.savez(f"{a.save}-{case}.npz", title=title, dt=scene.dt,
+                     geometry=np.array(p.geometry), **{k: v for k, v in p._asdict().items()
+                                                       if k != "geometry"})
+    if str(a.out) != "none" and len(results) == 2:
+        draw(results, results[0][1].geometry, a.out)
+        print(f"picture: {a.out}")
+    return 0
+
+
+def _report(title, p: Pour, geom: Geometry, dt: float):
+    """Print one pour's settle numbers and flank angles; returns the flanks."""
+    flanks = repose_angles(p.positions, p.radii, geom.box_width)
+    state = "settled" if p.settled else "NOT settled"
+    print(f"{title}: {state} after {p.steps} steps ({p.steps * dt:.1f} s, wall {p.seconds:.0f} s): "
+          f"kinetic {p.kinetic:.3g} J < {p.threshold:.3g} J = {KE_PER_DISC:g} N m g d "
+          f"({p.in_funnel} discs above the opening; the funnel lifted {p.raises} times, "
+          f"to y = {geom.y_opening:.1f} m)")
+    for name, f in zip(("left", "right"), flanks):
+        print(f"  {name} flank: {f.angle:.2f} degrees (slope {f.slope:+.4f}, "
+              f"x {f.x_from:.1f} .. {f.x_to:.1f} m, {f.bins} bins)", flush=True)
+    return flanks
+
+
+if __name__ == "__main__":
+    sys.exit(main())
