@@ -2,8 +2,14 @@
 """The angle of repose: polydisperse discs poured from a funnel onto the floor of a wide box,
 once with friction and once without; the heaps' flank angles and a picture.
 
-    PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2]
-                                        [--out docs/repose.png] [--seed 0]
+    PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2] [--seed 0]
+                                        [--restitution 0.4] [--out docs/repose.png]
+                                        [--case friction|none|both] [--save PREFIX]
+    PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
+
+The two pours of docs/repose.png ran as two processes side by side (``--threads 1
+--case friction --save /tmp/r5000`` and ``--case none``), about 9 and 6 minutes on a
+loaded 2-core host, then ``--draw`` made the picture from the saved states.
 
 The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (a narrow spread,
 so that they do not crystallise), masses by area (1 kg at r = 0.5), start at rest on a
@@ -338,7 +344,7 @@ def draw(results, geom: Geometry, path: Path) -> None:
         ax.tick_params(labelsize=8)
     axes[-1, 0].set_xlabel("x [m]", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
@@ -350,6 +356,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=5000, help="moving discs (default 5000)")
     ap.add_argument("--mu", type=float, default=0.5, help="friction coefficient (default 0.5)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--restitution", type=float, default=0.4,
+                    help="restitution setting the normal damping (default 0.4)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
@@ -375,7 +383,7 @@ def main(argv=None) -> int:
     for case in (cases if a.draw is None else ()):
         mu = a.mu if case == "friction" else None
         title = f"friction MU = {a.mu:g}" if mu else "no friction"
-        scene, geom = pour_scene(a.n, mu=mu, seed=a.seed)
+        scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, restitution=a.restitution)
         print(f"{title}: {a.n} discs (+{scene.n - a.n} fixed), box width {geom.box_width:.1f} m, "
               f"opening {geom.opening:.1f} m at y = {geom.y_opening:.1f} m, dt = {scene.dt:g} s",
               flush=True)
