@@ -465,3 +465,21 @@ def test_examples_are_reproducible(name):
     loaded = pc.load_scene(path)
     assert min_gap(loaded) > 0.0
     assert 150 <= loaded.n <= 500 and loaded.integrator == "velocity-verlet"
+
+
+def test_cli_option_table_names_each_option_once():
+    # a repeated key in the _OPTIONS literal silently drops the first entry's help
+    import ast
+    import pathlib
+
+    import pycollide.cli.generate as cg
+
+    tree = ast.parse(pathlib.Path(cg.__file__).read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "_OPTIONS"
+                                                for t in node.targets):
+            keys = [k.value for k in node.value.keys]
+            assert len(keys) == len(set(keys)), sorted(k for k in keys if keys.count(k) > 1)
+            assert "pile" in cg._OPTIONS["friction"][2] and "incline" in cg._OPTIONS["friction"][2]
+            return
+    raise AssertionError("no _OPTIONS table in cli/generate.py")

@@ -34,7 +34,7 @@ _OPTIONS = {
     "restitution": ("--restitution", float, "restitution setting the damping (pile, incline, "
                     "hopper)"),
     "friction": ("--friction", float, "Coulomb coefficient MU: adds 'friction MU [KT [CT]]' "
-                 "(pile)"),
+                 "(pile, incline)"),
     "tangential_stiffness": ("--tangential-stiffness", float, "friction's KT [N/m] (pile; "
                              "default 2K/7)"),
     "tangential_damping": ("--tangential-damping", float, "friction's CT [N s/m] (pile; "
@@ -43,8 +43,6 @@ _OPTIONS = {
     "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
     "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
                                        "of the equilibrium overlap, |a| < 1 (rest)"),
-    "friction": ("--friction", float, "Coulomb coefficient MU: adds 'friction MU' with the "
-                 "default KT and CT (incline)"),
     "dt": ("--dt", float, "time step [s]"),
     "steps": ("--steps", int, "number of steps"),
 }

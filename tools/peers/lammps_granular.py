@@ -25,9 +25,6 @@ The wheel's liblammps links libmpi.so.12 from the ``mpich`` wheel in
 from __future__ import annotations
 
 import ctypes
-import glob
-import os
-import sys
 import time
 
 import numpy as np
@@ -35,20 +32,7 @@ import numpy as np
 NAME = "lammps-granular"
 THREADS_KNOB = False     # pair_style granular has no /omp variant
 
-try:
-    import lammps as _lammps_pkg
-except ImportError as _err:
-    raise ImportError(f"lammps is not installed ({_err})") from None
-
-
-def _preload_mpi() -> None:
-    for d in (os.path.join(sys.prefix, "lib"), *os.environ.get("LD_LIBRARY_PATH", "").split(":")):
-        for lib in sorted(glob.glob(os.path.join(d, "libmpi.so.12*"))):
-            try:
-                ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
-                return
-            except OSError:
-                pass
+from .lammps_gas import _lammps_pkg, _preload_mpi   # (ImportError without the wheel)
 
 
 def version() -> str:
