@@ -184,11 +184,12 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
 # pairs is needed.
 
 cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx, double dy,
-                               double d2, double reach, double *slot, double *tx, double *ty,
-                               double *tq) noexcept nogil:
+                               double d2, double reach, double neg_inv_KT, double *slot,
+                               double *tx, double *ty, double *tq) noexcept nogil:
     """The force (tx, ty) and torque tq on disc i from j, (dx, dy) = x_i - x_j
     (minimum image), d2 its square, reach = (r_i + r_j) + H, slot the
-    contact's history (2); 0 when they do not touch (nothing to add: a pair
+    contact's history (2), neg_inv_KT = -1.0 / s.KT (divided once per row
+    or flush, not per contact); 0 when they do not touch (nothing to add: a pair
     out of reach would add an exact zero, and the sums are never -0.0; the
     history ends).  The normal part is _pair_term's operations in its order
     (the same bits), the tangential part pair_friction's."""
@@ -216,7 +217,7 @@ cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx,
         fn = pyc_law_dashpot(s.law, fn, s.C, vn) * <double>(delta > 0.0)
     tx[0] = fn * nx
     ty[0] = fn * ny
-    tq[0] = pair_friction(s, i, j, nx, ny, delta, fn, slot, ft)
+    tq[0] = pair_friction(s, i, j, nx, ny, delta, fn, neg_inv_KT, slot, ft)
     if ft[0] != 0.0 or ft[1] != 0.0:
         # (MU = 0: nothing added, the frictionless bits)
         tx[0] = tx[0] + ft[0]
@@ -241,11 +242,11 @@ cdef inline void _contact_gather_friction(const System *s, const NList *nl, int6
     # row by row: the sums _friction_rows forms from its screened pairs
     cdef int64_t k, j
     cdef double dx, dy, d2, reach, tx, ty, t
-    cdef double ax = 0.0, ay = 0.0, at = 0.0
+    cdef double ax = 0.0, ay = 0.0, at = 0.0, neg_inv_KT = -1.0 / s.KT
     for k in range(nl.start[i], nl.start[i + 1]):
         j = nl.idx[k]
         _separation(s, i, j, &dx, &dy, &d2, &reach)
-        if _friction_term(s, i, j, dx, dy, d2, reach, &s.hxi[2 * k], &tx, &ty, &t):
+        if _friction_term(s, i, j, dx, dy, d2, reach, neg_inv_KT, &s.hxi[2 * k], &tx, &ty, &t):
             ax = ax + tx
             ay = ay + ty
             at = at + t
@@ -313,11 +314,11 @@ cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
     # the terms of c screened entries (entry ck, row cr), summed into their
     # rows in entry order, each row from 0.0: _contact_gather_friction's sums
     cdef int64_t t, i
-    cdef double tx, ty, tq
+    cdef double tx, ty, tq, neg_inv_KT = -1.0 / s.KT
     for t in range(c):
         i = cr[t]
-        if _friction_term(s, i, nl.idx[ck[t]], sx[t], sy[t], s2[t], sr[t], &s.hxi[2 * ck[t]],
-                          &tx, &ty, &tq):
+        if _friction_term(s, i, nl.idx[ck[t]], sx[t], sy[t], s2[t], sr[t], neg_inv_KT,
+                          &s.hxi[2 * ck[t]], &tx, &ty, &tq):
             ax_[i - lo] = ax_[i - lo] + tx
             ay_[i - lo] = ay_[i - lo] + ty
             at_[i - lo] = at_[i - lo] + tq

@@ -24,6 +24,9 @@ cdef extern from "laws/tangential.h" nogil:
     void pyc_tangential_linear_history(double nx, double ny, double vcx, double vcy,
                                        double fscrit, double KT, double CT, double h,
                                        int update, double *xi, double *ft)
+    void pyc_tangential_linear_history_k(double nx, double ny, double vcx, double vcy,
+                                         double fscrit, double KT, double neg_inv_KT, double CT,
+                                         double h, int update, double *xi, double *ft)
     double pyc_tangential_energy(double KT, const double *xi)
 
 cdef extern from "_mem.h" nogil:
@@ -33,7 +36,7 @@ cdef extern from "_mem.h" nogil:
 
 
 cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double nx, double ny,
-                                 double delta, double fn, double *slot,
+                                 double delta, double fn, double neg_inv_KT, double *slot,
                                  double *ft) noexcept nogil:
     """The tangential force ft (2) on disc i from disc j in contact (unit
     normal n from j to i, overlap delta, total normal force fn), advancing
@@ -42,7 +45,8 @@ cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double n
     the contact point.  The contact point moves at
     v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t, t = (-n_y, n_x): the full radii,
     as LAMMPS's pair granular (2025.7.22) computes the relative rotational
-    velocity; the torque arms a_i + a_j = d - H keep the angular momentum."""
+    velocity; the torque arms a_i + a_j = d - H keep the angular momentum.
+    neg_inv_KT: -1.0 / s.KT, which the caller divides once per pass."""
     cdef double ai = s.r[i] - 0.5 * delta
     cdef double wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
     cdef double vcx = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
@@ -50,8 +54,8 @@ cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double n
     cdef double xi[2]
     xi[0] = slot[0]
     xi[1] = slot[1]
-    pyc_tangential_linear_history(nx, ny, vcx, vcy, s.mu * fabs(fn), s.KT, s.CT, s.hstep,
-                                  s.hupdate, xi, ft)
+    pyc_tangential_linear_history_k(nx, ny, vcx, vcy, s.mu * fabs(fn), s.KT, neg_inv_KT, s.CT,
+                                    s.hstep, s.hupdate, xi, ft)
     if s.hupdate:
         slot[0] = xi[0]
         slot[1] = xi[1]

@@ -25,9 +25,25 @@
 
 #define PYC_TANGENTIAL_EPSILON 1e-10
 
-static inline void pyc_tangential_linear_history(double nx, double ny, double vcx, double vcy,
-                                                 double fscrit, double KT, double CT, double h,
-                                                 int update, double *xi, double *ft) {
+/* a when pick, else b: a choice of bits, no branch and no rounding (a union
+ * mask, which gcc keeps branch-free where it would turn `pick ? a : b` on
+ * doubles into a jump) */
+static inline double pyc_tangential_pick(double a, double b, int pick) {
+    union { double d; unsigned long long u; } ua, ub;
+    unsigned long long m = -(unsigned long long)(pick != 0);
+    ua.d = a;
+    ub.d = b;
+    ua.u = (ua.u & m) | (ub.u & ~m);
+    return ua.d;
+}
+
+/* pyc_tangential_linear_history with neg_inv_KT = -1.0 / KT given: a pass
+ * over many contacts of one KT divides once, not per contact (the same
+ * quotient, so the same bits) */
+static inline void pyc_tangential_linear_history_k(double nx, double ny, double vcx, double vcy,
+                                                   double fscrit, double KT, double neg_inv_KT,
+                                                   double CT, double h, int update, double *xi,
+                                                   double *ft) {
     double vn = vcx * nx + vcy * ny;
     double vtx = vcx - vn * nx, vty = vcy - vn * ny;
     double x = xi[0], y = xi[1];
@@ -50,32 +66,46 @@ static inline void pyc_tangential_linear_history(double nx, double ny, double vc
     fx = -KT * x - CT * vtx;
     fy = -KT * y - CT * vty;
     mag = sqrt(fx * fx + fy * fy);
-    if (mag > fscrit) {
-        if (x != 0.0 || y != 0.0) {
-            /* sliding: the force on the cone, the spring stretched to match
-             * (a spring that can carry no force, KT = 0 or MU |F_n| = 0, holds
-             * none: xi = 0 where LAMMPS leaves -CT v_t / KT, so that MU = 0
-             * stores no tangential energy) */
-            sc = fscrit * (1.0 / mag);
-            fx = sc * fx;
-            fy = sc * fy;
-            if (KT > 0.0 && fscrit > 0.0) {
-                x = (fx + CT * vtx) * (-1.0 / KT);
-                y = (fy + CT * vty) * (-1.0 / KT);
-            } else {
-                x = 0.0;
-                y = 0.0;
-            }
-        } else {
-            /* LAMMPS: no history yet (a fresh contact seen without update) */
-            fx = 0.0;
-            fy = 0.0;
-        }
+    /* The Coulomb cap, without a branch: whether a contact slides is a coin
+     * toss to the branch predictor, and a miss here discards the square
+     * roots of the contacts after it.  Both outcomes are computed and the
+     * result picked bit by bit (the operations each branch took before,
+     * so the same bits; a pick never rounds).  A quotient that is not
+     * picked may be inf or NaN (mag == 0, KT == 0): it is discarded.
+     *   mag > fscrit, xi != 0 (sliding): the force on the cone,
+     *     sc = fscrit (1 / mag), F = sc F, and the spring stretched to
+     *     match, xi = (F + CT v_t) (-1 / KT) (a spring that can carry no
+     *     force, KT = 0 or MU |F_n| = 0, holds none: xi = 0 where LAMMPS
+     *     leaves -CT v_t / KT, so that MU = 0 stores no tangential energy);
+     *   mag > fscrit, xi == 0 (LAMMPS: no history yet, a fresh contact
+     *     seen without update): F = 0;
+     *   else (sticking): F and xi as they are. */
+    {
+        int slide = mag > fscrit;
+        int held = x != 0.0 || y != 0.0;
+        int spring = KT > 0.0 && fscrit > 0.0;
+        double gx, gy, zx, zy;
+        sc = fscrit * (1.0 / mag);
+        gx = sc * fx;
+        gy = sc * fy;
+        zx = pyc_tangential_pick((gx + CT * vtx) * neg_inv_KT, 0.0, spring);
+        zy = pyc_tangential_pick((gy + CT * vty) * neg_inv_KT, 0.0, spring);
+        fx = pyc_tangential_pick(pyc_tangential_pick(gx, 0.0, held), fx, slide);
+        fy = pyc_tangential_pick(pyc_tangential_pick(gy, 0.0, held), fy, slide);
+        x = pyc_tangential_pick(zx, x, slide && held);
+        y = pyc_tangential_pick(zy, y, slide && held);
     }
     xi[0] = x;
     xi[1] = y;
     ft[0] = fx;
     ft[1] = fy;
+}
+
+static inline void pyc_tangential_linear_history(double nx, double ny, double vcx, double vcy,
+                                                 double fscrit, double KT, double CT, double h,
+                                                 int update, double *xi, double *ft) {
+    pyc_tangential_linear_history_k(nx, ny, vcx, vcy, fscrit, KT, -1.0 / KT, CT, h, update,
+                                    xi, ft);
 }
 
 /* the energy KT |xi|^2 / 2 of one tangential spring */
