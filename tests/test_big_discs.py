@@ -7,7 +7,6 @@ import sys
 import threading
 import time
 from fractions import Fraction
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,6 @@ from pycollide.core import _hash
 
 pytestmark = pytest.mark.kernels
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def exact_pairs(x, r, thickness=0.0):
@@ -167,13 +165,14 @@ print("elapsed", time.perf_counter() - t0)
 """
 
 
-def test_issue_hang_cases_finish():
+def test_issue_hang_cases_finish(tmp_path):
     """Two touching discs of radius ratio up to 3e20: find_pairs, step and
     contacts.  Before, 3e4 took a minute and 1e20 hung in step(); the guard is
-    generous (a hang, not a timing)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.run([sys.executable, "-c", HANG_CASES], env=env, capture_output=True,
-                       text=True, timeout=120)
+    generous (a hang, not a timing).  The child imports the pycollide under
+    test (conftest.py sets PYTHONPATH) and runs outside the source tree, which
+    `-c` would otherwise put first on sys.path."""
+    p = subprocess.run([sys.executable, "-c", HANG_CASES], env=dict(os.environ), cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     print(p.stdout.strip())
 
