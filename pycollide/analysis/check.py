@@ -546,6 +546,24 @@ def _measure_springs(ctx: _Context) -> None:
                           for name in INTEGRATORS}
 
 
+def _static_tunnel(ctx: _Context, K: float, speed, m, key: str, bodies: str, body: str,
+                   kname: str) -> None:
+    """The tunnelling estimate against a static body of stiffness K (a wall, a
+    segment): each movable disc (speed, gravity's gain included, and mass m)
+    hits it undamped and overlaps speed sqrt(m / K); notes["impact_overlap_KEY"]
+    is the largest, and one past TUNNEL_FRACTION r_min joins ctx.tunnel."""
+    ov = _times(speed, np.sqrt(m / K))
+    k = int(np.argmax(ov))
+    ctx.notes[f"impact_overlap_{key}"] = float(ov[k])
+    lim = max(TUNNEL_FRACTION * ctx.r_min_mov, 5e-324)
+    if ov[k] > lim:
+        ctx.tunnel.append((
+            f"{bodies} are too soft for the speeds: the fastest disc hits {body} "
+            f"{_g(float(ov[k]))} deep = {_g(float(ov[k]) / ctx.r_min_mov)} x the smallest "
+            f"radius at {kname} = {_g(K)}",
+            f"raise the {kname} to >= {_finite_g(K * _sq(float(ov[k]) / lim))}"))
+
+
 def _measure_speeds(ctx: _Context) -> None:
     """The largest speeds, gravity's share, and the travel and impact overlaps they give."""
     scene, notes, movable, speed = ctx.scene, ctx.notes, ctx.movable, ctx.speed
@@ -593,31 +611,13 @@ def _measure_speeds(ctx: _Context) -> None:
                 f"raise the contact K to >= {_finite_g(need)} "
                 f"(impact overlap <= {TUNNEL_FRACTION:g} r_min)"))
     if ctx.wall_light is not None:
-        Kw = scene.walls.stiffness
-        ovw = _times(speed[movable] + dv_g, np.sqrt(m[movable] / Kw))
-        k = int(np.argmax(ovw))
-        notes["impact_overlap_wall"] = float(ovw[k])
-        lim_w = max(TUNNEL_FRACTION * ctx.r_min_mov, 5e-324)
-        if ovw[k] > lim_w:
-            ctx.tunnel.append((
-                f"the walls are too soft for the speeds: the fastest disc hits a wall "
-                f"{_g(float(ovw[k]))} deep = {_g(float(ovw[k]) / ctx.r_min_mov)} x the smallest "
-                f"radius at wall K = {_g(Kw)}",
-                f"raise the wall K to >= "
-                f"{_finite_g(Kw * _sq(float(ovw[k]) / lim_w))}"))
+        _static_tunnel(ctx, scene.walls.stiffness, speed[movable] + dv_g, m[movable], "wall",
+                       "the walls", "a wall", "wall K")
     if ctx.segment_light is not None:
-        Ks = float(scene.segments[:, 4].min())      # the softest segment lets a disc deepest
-        ovs = _times(speed[movable] + dv_g, np.sqrt(m[movable] / Ks))
-        k = int(np.argmax(ovs))
-        notes["impact_overlap_segment"] = float(ovs[k])
-        lim_s = max(TUNNEL_FRACTION * ctx.r_min_mov, 5e-324)
-        if ovs[k] > lim_s:
-            ctx.tunnel.append((
-                f"the segment walls are too soft for the speeds: the fastest disc hits the "
-                f"softest segment {_g(float(ovs[k]))} deep = "
-                f"{_g(float(ovs[k]) / ctx.r_min_mov)} x the smallest radius at segment K = "
-                f"{_g(Ks)}",
-                f"raise the segment K to >= {_finite_g(Ks * _sq(float(ovs[k]) / lim_s))}"))
+        # the softest segment lets a disc deepest
+        _static_tunnel(ctx, float(scene.segments[:, 4].min()), speed[movable] + dv_g,
+                       m[movable], "segment", "the segment walls", "the softest segment",
+                       "segment K")
 
 
 def _measure_overlaps(ctx: _Context) -> None:
