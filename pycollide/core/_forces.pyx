@@ -46,6 +46,38 @@ cdef extern from "_screen.h" nogil:
                                     double *s2, double *sr, int32_t *ci2, int32_t *cj2,
                                     double *sx2, double *sy2, double *s22, double *sr2,
                                     int64_t *c_out)
+    int64_t pyc_screen_friction(int64_t m, const int32_t *ti, const int32_t *idx, int64_t k0,
+                                const int32_t *pf, int64_t npf, const double *x,
+                                const double *r, const double *hxi, int upd,
+                                const pyc_screen_geom *g, int64_t *ck, int32_t *cr,
+                                int32_t *cj, double *sx, double *sy, double *s2, double *sr)
+    int64_t pyc_screen_friction_paths_differ(int64_t m, const int32_t *ti, const int32_t *idx,
+                                             const double *x, const double *r,
+                                             const double *hxi, int upd,
+                                             const pyc_screen_geom *g, int64_t *ck,
+                                             int32_t *cr, int32_t *cj, double *sv,
+                                             int64_t *ck2, int32_t *cr2, int32_t *cj2,
+                                             double *sv2, int64_t *c_out)
+
+cdef extern from "_friction_terms.h" nogil:
+    ctypedef struct pyc_friction_consts:
+        int law
+        double K, C
+        double mu, KT, neg_inv_KT, CT
+        double h
+        int update
+    int pyc_friction_width()
+    int64_t pyc_friction_terms(int64_t c, const int32_t *ci, const int32_t *cj,
+                               const int64_t *ck, const double *sx, const double *sy,
+                               const double *s2, const double *sr, const double *v,
+                               const double *w, const double *r, const double *hxi,
+                               const pyc_friction_consts *k, double *tx, double *ty,
+                               double *tq, double *xa, double *xb)
+    int64_t pyc_friction_paths_differ(int width, int64_t c, const int32_t *ci, const int32_t *cj,
+                                      const int64_t *ck, const double *sx, const double *sy,
+                                      const double *s2, const double *sr, const double *v,
+                                      const double *w, const double *r, const double *hxi,
+                                      const pyc_friction_consts *k, double *o1, double *o2)
 
 from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, may_touch,
                        pair_overlap, thread_span_start, span_claim, wall_overlaps,
@@ -405,20 +437,68 @@ cdef enum:
 
 
 cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
-                                 const int64_t *ck, const int32_t *cr, const double *sx,
-                                 const double *sy, const double *s2, const double *sr,
-                                 int64_t lo, double *ax_, double *ay_, double *at_) noexcept nogil:
-    # the terms of c screened entries (entry ck, row cr), summed into their
-    # rows in entry order, each row from 0.0: _contact_gather_friction's sums
-    cdef int64_t t, i
-    cdef double tx, ty, tq, neg_inv_KT = -1.0 / s.KT
+                                 const int64_t *ck, const int32_t *cr, const int32_t *cj,
+                                 const double *sx, const double *sy, const double *s2,
+                                 const double *sr, int64_t lo, double *ax_, double *ay_,
+                                 double *at_) noexcept nogil:
+    # the terms of c screened entries (entry ck, row cr, neighbour cj) by
+    # _friction_terms.h, an entry at zero separation redone by
+    # _friction_term, then summed into their rows in entry order, each row
+    # from 0.0 (an entry not in contact adds +0.0: the sums are never -0.0,
+    # so that changes no bit), and the histories stored: _contact_gather_friction's values
+    cdef double tx[FRICTION_ROOM]
+    cdef double ty[FRICTION_ROOM]
+    cdef double tq[FRICTION_ROOM]
+    cdef double xa[FRICTION_ROOM]
+    cdef double xb[FRICTION_ROOM]
+    cdef double slot[2]
+    cdef int64_t t, i, prev
+    cdef double ax, ay, at
+    cdef double *hxi = s.hxi
+    cdef pyc_friction_consts kc
+    if c == 0:
+        return
+    kc.law = s.law
+    kc.K = s.K
+    kc.C = s.C
+    kc.mu = s.mu
+    kc.KT = s.KT
+    kc.neg_inv_KT = -1.0 / s.KT
+    kc.CT = s.CT
+    kc.h = s.hstep
+    kc.update = s.hupdate
+    if pyc_friction_terms(c, cr, cj, ck, sx, sy, s2, sr, s.v, s.w, s.r, hxi, &kc,
+                          tx, ty, tq, xa, xb):
+        for t in range(c):
+            if s2[t] == 0.0:
+                slot[0] = hxi[2 * ck[t]]
+                slot[1] = hxi[2 * ck[t] + 1]
+                if not _friction_term(s, cr[t], cj[t], sx[t], sy[t], s2[t], sr[t],
+                                      kc.neg_inv_KT, slot, &tx[t], &ty[t], &tq[t]):
+                    tx[t] = 0.0
+                    ty[t] = 0.0
+                    tq[t] = 0.0
+                xa[t] = slot[0]
+                xb[t] = slot[1]
+    # rows ascend and each row's entries are together: a running sum, which
+    # a new row restarts from its own sum so far (a select, no branch)
+    ax = 0.0
+    ay = 0.0
+    at = 0.0
+    prev = -1
     for t in range(c):
         i = cr[t]
-        if _friction_term(s, i, nl.idx[ck[t]], sx[t], sy[t], s2[t], sr[t], neg_inv_KT,
-                          &s.hxi[2 * ck[t]], &tx, &ty, &tq):
-            ax_[i - lo] = ax_[i - lo] + tx
-            ay_[i - lo] = ay_[i - lo] + ty
-            at_[i - lo] = at_[i - lo] + tq
+        ax = pyc_select_keep(ax, i == prev) + tx[t]
+        ay = pyc_select_keep(ay, i == prev) + ty[t]
+        at = pyc_select_keep(at, i == prev) + tq[t]
+        ax_[i - lo] = ax
+        ay_[i - lo] = ay
+        at_[i - lo] = at
+        prev = i
+    if kc.update:
+        for t in range(c):
+            hxi[2 * ck[t]] = xa[t]
+            hxi[2 * ck[t] + 1] = xb[t]
 
 
 cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
@@ -427,12 +507,17 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
     GATHER_ROWS): the bits of _contact_gather_friction row by row (which the
     general paths take, and a row too long for the buffers).  About half the
     list entries are in the skin, not in contact, and a branch on that is a
-    coin toss: a branch-free screen (pair_overlap's pre-test; every entry is
-    appended and the count advances by the outcome) lists the entries that
-    may touch and ends the history of the others, then their terms are
-    computed in one loop and summed into their rows in entry order."""
+    coin toss (so is a short row's end): runs of whole rows with at most
+    FRICTION_ROOM entries go through a flat, branch-free screen
+    (_screen.h's pyc_screen_friction) that lists the entries that may touch
+    or hold a history to end, then their terms are computed two at a time
+    (_friction_flush) and summed into their rows in entry order.  An entry
+    screened out holds no history (or keeps it: an evaluation that does not
+    advance), so nothing of it is written.  Each row starts from 0.0."""
     cdef int64_t ck[FRICTION_ROOM]
+    cdef int32_t ti[FRICTION_ROOM]
     cdef int32_t cr[FRICTION_ROOM]
+    cdef int32_t cj[FRICTION_ROOM]
     cdef double sx[FRICTION_ROOM]
     cdef double sy[FRICTION_ROOM]
     cdef double s2[FRICTION_ROOM]
@@ -440,12 +525,15 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
     cdef double ax_[GATHER_ROWS]
     cdef double ay_[GATHER_ROWS]
     cdef double at_[GATHER_ROWS]
-    cdef int64_t i, k, j, c = 0
+    cdef const int64_t *start = nl.start
     cdef const int32_t *idx = nl.idx
-    cdef double *hxi = s.hxi
-    cdef int upd = s.hupdate, cand
-    cdef double dx, dy, d2, reach
+    cdef int64_t i, e, t, c, m, k0, k1, npf
+    cdef int64_t nn = s.n
+    # the entries whose neighbours the screen may prefetch (0: none)
+    cdef int64_t kpf = start[nn] if nn >= PREFETCH_MIN else 0
     cdef int bad = 0
+    cdef pyc_screen_geom g = pyc_screen_geom_make(s.periodic, s.Lx, s.Ly, s.uniform_r,
+                                                  (s.r0 + s.r0) + s.H, s.H)
     for i in range(lo, hi):
         ax_[i - lo] = 0.0
         ay_[i - lo] = 0.0
@@ -454,29 +542,34 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
         for i in range(lo, hi):
             _contact_gather_friction(s, nl, i, &ax_[i - lo], &ay_[i - lo], &at_[i - lo])
     elif s.has_contact:
-        for i in range(lo, hi):
-            if nl.start[i + 1] - nl.start[i] > FRICTION_ROOM - c:
-                _friction_flush(s, nl, c, ck, cr, sx, sy, s2, sr, lo, ax_, ay_, at_)
-                c = 0
-                if nl.start[i + 1] - nl.start[i] > FRICTION_ROOM:
-                    _contact_gather_friction(s, nl, i, &ax_[i - lo], &ay_[i - lo], &at_[i - lo])
-                    continue
-            for k in range(nl.start[i], nl.start[i + 1]):
-                j = idx[k]
-                _separation(s, i, j, &dx, &dy, &d2, &reach)
-                cand = may_touch(d2, reach)
-                ck[c] = k
-                cr[c] = <int32_t>i
-                sx[c] = dx
-                sy[c] = dy
-                s2[c] = d2
-                sr[c] = reach
-                c += cand
-                if upd:
-                    # out of reach: the history ends (a select, no branch)
-                    hxi[2 * k] = pyc_select_keep(hxi[2 * k], cand)
-                    hxi[2 * k + 1] = pyc_select_keep(hxi[2 * k + 1], cand)
-        _friction_flush(s, nl, c, ck, cr, sx, sy, s2, sr, lo, ax_, ay_, at_)
+        i = lo
+        while i < hi:
+            k0 = start[i]
+            if start[i + 1] - k0 > FRICTION_ROOM:
+                _contact_gather_friction(s, nl, i, &ax_[i - lo], &ay_[i - lo], &at_[i - lo])
+                i += 1
+                continue
+            # rows i..e-1: as many whole rows as fit
+            e = i + 1
+            while e < hi and start[e + 1] - k0 <= FRICTION_ROOM:
+                e += 1
+            k1 = start[e]
+            m = k1 - k0
+            if m == 0:
+                i = e
+                continue
+            # the row of each entry: the last row starting at its position
+            # (an empty row is overwritten by the next), carried forward
+            for t in range(m):
+                ti[t] = -1
+            for t in range(i, e):
+                if start[t] - k0 < m:
+                    ti[start[t] - k0] = <int32_t>t
+            npf = min(max(kpf - k1, 0), m)
+            c = pyc_screen_friction(m, ti, &idx[k0], k0, &idx[k1], npf, s.x, s.r,
+                                    &s.hxi[2 * k0], s.hupdate, &g, ck, cr, cj, sx, sy, s2, sr)
+            _friction_flush(s, nl, c, ck, cr, cj, sx, sy, s2, sr, lo, ax_, ay_, at_)
+            i = e
     for i in range(lo, hi):
         _friction_rest(s, i, ax_[i - lo], ay_[i - lo], at_[i - lo])
         if check and not s.fixed[i]:
@@ -994,3 +1087,92 @@ def screen_paths_agree(const int32_t[::1] ti, const int32_t[::1] idx, const doub
                                   &sx[0], &sy[0], &s2[0], &sr[0], &ci2[0], &cj2[0], &sx2[0],
                                   &sy2[0], &s22[0], &sr2[0], &c)
     return res == 0, int(c), bool(PYC_SCREEN_SSE2)
+
+
+def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int64_t[::1] ck,
+                         const double[::1] sx, const double[::1] sy, const double[::1] s2,
+                         const double[::1] sr, const double[::1] v, const double[::1] w,
+                         const double[::1] r, const double[::1] hxi, double K, double C,
+                         double mu, double KT, double CT, double h, int update, int width=0):
+    """For tests of _friction_terms.h: the terms of c = len(ci) screened
+    entries by a SIMD path and by the scalar loop (ci,
+    cj: int32 (c,) row and neighbour discs; ck: int64 (c,) entries; sx, sy,
+    s2, sr: float64 (c,) separation, its square, reach; v: float64 (2n,);
+    w, r: float64 (n,); hxi: float64 (2 entries,)).  Returns (same, terms,
+    width): whether both gave the same bits for every entry with s2 != 0,
+    the terms (float64 (5, c): tx, ty, tq, xa, xb; xa, xb NaN unless
+    update) and the width that ran: 4 (AVX), 2 (SSE2) or 1 (scalar).  width
+    picks the path that is compared with the scalar loop (0: the widest this
+    build and CPU have, the one the force pass takes; a width they lack:
+    the scalar loop)."""
+    import numpy as np
+    cdef int64_t c = ci.shape[0], t, n = r.shape[0]
+    if not (cj.shape[0] == ck.shape[0] == sx.shape[0] == sy.shape[0] == s2.shape[0]
+            == sr.shape[0] == c) or c < 1:
+        raise ValueError("need len(ci) == len(cj) == ... == len(sr) >= 1")
+    if v.shape[0] != 2 * n or w.shape[0] != n:
+        raise ValueError("need len(v) == 2 len(r) == 2 len(w)")
+    for t in range(c):
+        if not (0 <= ci[t] < n and 0 <= cj[t] < n and 0 <= 2 * ck[t] < hxi.shape[0] - 1):
+            raise ValueError("indices out of range")
+    cdef pyc_friction_consts kc
+    kc.law = 0
+    kc.K = K
+    kc.C = C
+    kc.mu = mu
+    kc.KT = KT
+    kc.neg_inv_KT = -1.0 / KT if KT != 0.0 else -float("inf")
+    kc.CT = CT
+    kc.h = h
+    kc.update = update
+    a1 = np.full(5 * c, np.nan)
+    a2 = np.full(5 * c, np.nan)
+    cdef double[::1] o1 = a1, o2 = a2
+    cdef int ran = pyc_friction_width() if width == 0 else width
+    if ran not in (1, 2, 4) or ran > pyc_friction_width():
+        ran = 1
+    cdef int64_t res = pyc_friction_paths_differ(ran, c, &ci[0], &cj[0], &ck[0], &sx[0], &sy[0],
+                                                 &s2[0], &sr[0], &v[0], &w[0], &r[0], &hxi[0],
+                                                 &kc, &o1[0], &o2[0])
+    return res == 0, a1.reshape(5, c), ran
+
+
+def screen_friction_paths_agree(const int32_t[::1] ti, const int32_t[::1] idx,
+                                const double[::1] x, const double[::1] r,
+                                const double[::1] hxi, int upd, int periodic, double Lx,
+                                double Ly, int uniform, double reach0, double H):
+    """For tests of _screen.h's frictional screen: pyc_screen_friction with
+    SSE2 (where built with it) and its scalar twin over one block of
+    m = len(idx) entries (ti: int32 (m,), the row starting at each entry or
+    -1; idx: int32 (m,); x: float64 (2n,); r: float64 (n,); hxi: float64
+    (2m,), the entries' histories; upd: whether they are read).  Returns
+    (same, c): whether both kept the same entries with the same bits, and
+    how many they kept."""
+    import numpy as np
+    cdef int64_t m = idx.shape[0], k
+    if ti.shape[0] != m or m < 1 or hxi.shape[0] != 2 * m:
+        raise ValueError("need len(ti) == len(idx) == len(hxi) / 2 >= 1")
+    for k in range(m):
+        if not (0 <= idx[k] < r.shape[0] and -1 <= ti[k] < r.shape[0]) or 2 * r.shape[0] != x.shape[0]:
+            raise ValueError("indices out of range")
+    if ti[0] < 0:
+        raise ValueError("ti[0] must name a row")
+    cdef pyc_screen_geom g = pyc_screen_geom_make(periodic, Lx, Ly, uniform, reach0, H)
+    a64 = [np.zeros(m, dtype=np.int64) for _ in range(2)]
+    a32 = [np.zeros(m, dtype=np.int32) for _ in range(4)]
+    f64 = [np.full(4 * m, np.nan) for _ in range(2)]
+    cdef int64_t[::1] ck = a64[0], ck2 = a64[1]
+    cdef int32_t[::1] cr = a32[0], cj = a32[1], cr2 = a32[2], cj2 = a32[3]
+    cdef double[::1] sv = f64[0], sv2 = f64[1]
+    cdef int64_t c = 0, res
+    res = pyc_screen_friction_paths_differ(m, &ti[0], &idx[0], &x[0], &r[0], &hxi[0], upd, &g,
+                                           &ck[0], &cr[0], &cj[0], &sv[0], &ck2[0], &cr2[0],
+                                           &cj2[0], &sv2[0], &c)
+    return res == 0, int(c)
+
+
+def friction_width():
+    """The lanes the frictional force pass computes its contacts in: 4 (AVX,
+    where the CPU has it), 2 (SSE2) or 1 (the scalar loop: a build without
+    SIMD)."""
+    return int(pyc_friction_width())

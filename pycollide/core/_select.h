@@ -62,6 +62,14 @@ static inline long long pyc_fetch_add(long long *p, long long v) {
  * host's hardware prefetch does not keep up with the streaming passes at
  * large N (a hash pass over 1e6 discs: 12.5 -> 4.4 ns per disc with a
  * prefetch 64 discs ahead), so the hot loops ask for their next lines. */
+/* A helper whose constant arguments must reach its body (a loop's variants):
+ * inlined whatever the compiler's size heuristics say. */
+#if defined(__GNUC__)
+#define PYC_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define PYC_ALWAYS_INLINE inline
+#endif
+
 #if defined(__GNUC__)
 static inline void pyc_prefetch(const void *p) { __builtin_prefetch(p, 0, 3); }
 static inline void pyc_prefetch_w(const void *p) { __builtin_prefetch(p, 1, 3); }

@@ -18,4 +18,11 @@ static inline double pyc_linear_energy(double K, double delta) { return 0.5 * K 
 
 /* dF_n / d delta: the implicit Jacobian's and check's stiffness */
 static inline double pyc_linear_stiffness(double K, double delta) { (void)delta; return K; }
+
+/* the spring and the dashpot of several contacts at once, for the SIMD
+ * loops (_friction_lanes.h), from the vector operations MUL and SUB of
+ * their width: each lane the operation above, so the same bits */
+#define PYC_LAW_LINEAR_LANES 1
+#define PYC_LINEAR_SPRING_V(MUL, K, delta) MUL(K, delta)
+#define PYC_LINEAR_DASHPOT_V(MUL, SUB, fs, C, vn) SUB(fs, MUL(C, vn))
 #endif
