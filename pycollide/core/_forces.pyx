@@ -577,13 +577,44 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
     return bad
 
 
+cdef inline int _friction_span(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
+                               int check) noexcept nogil:
+    """_friction_rows over discs lo..hi-1, GATHER_ROWS at a time."""
+    cdef int64_t b = lo
+    cdef int bad = 0
+    while b < hi:
+        bad |= _friction_rows(s, nl, b, min(b + GATHER_ROWS, hi), half, check)
+        b += GATHER_ROWS
+    return bad
+
+
+cdef inline int _friction_claims(System *s, const NList *nl, long long *q, int t, int nthreads,
+                                 double half, int check) noexcept nogil:
+    """_friction_span over the blocks thread t claims (span_claim)."""
+    cdef int k = 0, bad = 0
+    cdef int64_t lo, hi
+    while span_claim(q, t, nthreads, s.n, CLAIM_DISCS, &k, &lo, &hi):
+        bad |= _friction_span(s, nl, lo, hi, half, check)
+    return bad
+
+
 cdef int _friction_pass(System *s, NList *nl, double half, int check, int nthreads) noexcept nogil:
     """f and the torque of every movable disc, and the histories of every
     disc's rows (fixed ones too: their copies are read by the energy), in
-    blocks of GATHER_ROWS over memory order, guided (each disc's values
-    are its own: who computes them changes no bit)."""
+    blocks of GATHER_ROWS over memory order (each disc's values are its
+    own: who computes them changes no bit).  As _force_pass's flat gather:
+    thread t its own span first (the discs the velocity-Verlet pass just
+    moved on its core), then blocks claimed from the far end of the others'."""
     cdef int64_t b, nb = (s.n + GATHER_ROWS - 1) // GATHER_ROWS
+    cdef int t
     cdef int bad = 0
+    cdef long long q[MAXCLAIM * CLAIM_PAD]
+    if nthreads <= MAXCLAIM:
+        for t in range(nthreads):
+            q[t * CLAIM_PAD] = 0
+        for t in prange(nthreads, nogil=True, num_threads=nthreads, schedule='static'):
+            bad |= _friction_claims(s, nl, &q[0], t, nthreads, half, check)
+        return bad
     for b in prange(nb, nogil=True, num_threads=nthreads, schedule='guided'):
         bad |= _friction_rows(s, nl, b * GATHER_ROWS, min((b + 1) * GATHER_ROWS, s.n), half,
                               check)

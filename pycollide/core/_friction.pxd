@@ -30,6 +30,9 @@ cdef extern from "laws/tangential.h" nogil:
                                          double h, int update, double *xi, double *ft)
     double pyc_tangential_energy(double KT, const double *xi)
 
+cdef extern from "_select.h" nogil:
+    void pyc_prefetch(const void *p)
+
 cdef extern from "_mem.h" nogil:
     void *pyc_malloc(size_t nbytes)
     void *pyc_calloc(size_t count, size_t size)
@@ -159,6 +162,16 @@ cdef inline void _merge_row(History *h, const NList *nl, const System *s, int64_
     h.uend2[u] = nl.start[i + 1]
 
 
+cdef enum:
+    MERGE_AHEAD = 16        # rows between a prefetch of old offsets and their use
+
+
+cdef inline void _merge_prefetch(const History *h, const System *s, int64_t i) noexcept nogil:
+    cdef int64_t u = s.ids[i]
+    pyc_prefetch(&h.ubeg[u])
+    pyc_prefetch(&h.uend[u])
+
+
 cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) noexcept nogil:
     """After a list build: the history for the new list's entries, carried
     over from the old rows by user ids, and s.hxi pointed at it.  Each row
@@ -183,6 +196,10 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
             return PYC_ENOMEM
         h.cap2 = cap
     for i in prange(n, nogil=True, num_threads=nt, schedule='static'):
+        # a row's old offsets are found by its user id, which memory order
+        # scatters (a cache miss a row): asked for MERGE_AHEAD rows ahead
+        if i + MERGE_AHEAD < n:
+            _merge_prefetch(h, s, i + MERGE_AHEAD)
         _merge_row(h, nl, s, i)
     t64 = h.ubeg
     h.ubeg = h.ubeg2

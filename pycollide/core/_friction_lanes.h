@@ -9,6 +9,8 @@
  *   ADD SUB MUL DIV SQRT MAX AND OR ANDN(a, b) = ~a & b, XOR
  *   GT LT LE NEQ   comparisons with C's meaning for NaN (ordered, except
  *                  NEQ: true for NaN), giving all-ones lanes
+ *   PICK(m, a, b)  (optional) a where the mask m is all ones, else b: by
+ *                  default and / andnot / or; a blend where the width has one
  * Every lane does the scalar definition's operations in its order
  * (pyc_friction_term1: _forces._friction_term, laws/tangential.h,
  * _friction.pair_friction), and every choice is a mask, so the bits are
@@ -17,7 +19,9 @@
  * hx, hy of each entry with the scalar code's operations.  damped and
  * update are constants where the function is inlined. */
 
+#ifndef PICK
 #define PICK(m, a, b) OR(AND(m, a), ANDN(m, b))
+#endif
 
 static PYC_FL_ATTR void PYC_FL_FN(
         int64_t t, const double *sx, const double *sy, const double *s2, const double *sr,

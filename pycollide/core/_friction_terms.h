@@ -130,11 +130,12 @@ typedef struct {
     double ri[PYC_FRICTION_RUN], hx[PYC_FRICTION_RUN], hy[PYC_FRICTION_RUN];
 } pyc_friction_gathered;
 
-static inline void pyc_friction_gather(int64_t t0, int64_t n, const int32_t *ci,
-                                       const int32_t *cj, const int64_t *ck, const double *v,
-                                       const double *w, const double *r, const double *hxi,
-                                       pyc_friction_gathered *gd) {
-    int64_t t, i, j;
+/* (returns how many of the run have s2 == 0) */
+static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *ci,
+                                          const int32_t *cj, const int64_t *ck, const double *s2,
+                                          const double *v, const double *w, const double *r,
+                                          const double *hxi, pyc_friction_gathered *gd) {
+    int64_t t, i, j, zero = 0;
     for (t = 0; t < n; t++) {
         i = ci[t0 + t];
         j = cj[t0 + t];
@@ -144,7 +145,9 @@ static inline void pyc_friction_gather(int64_t t0, int64_t n, const int32_t *ci,
         gd->ri[t] = r[i];
         gd->hx[t] = hxi[2 * ck[t0 + t]];
         gd->hy[t] = hxi[2 * ck[t0 + t] + 1];
+        zero += s2[t0 + t] == 0.0;
     }
+    return zero;
 }
 
 #define PYC_FL_FN pyc_friction_lanes2
@@ -220,7 +223,7 @@ static ATTR int64_t NAME(                                                       
     int64_t t0, t, n, zero = 0;                                                           \
     for (t0 = 0; t0 < c; t0 += PYC_FRICTION_RUN) {                                        \
         n = c - t0 < PYC_FRICTION_RUN ? c - t0 : PYC_FRICTION_RUN;                        \
-        pyc_friction_gather(t0, n, ci, cj, ck, v, w, r, hxi, &gd);                        \
+        zero += pyc_friction_gather(t0, n, ci, cj, ck, s2, v, w, r, hxi, &gd);            \
         if (k->C != 0.0) {                                                                \
             if (k->update) { PYC_FRICTION_RUN_LOOP(FN, W, 1, 1) }                         \
             else { PYC_FRICTION_RUN_LOOP(FN, W, 1, 0) }                                   \
@@ -238,8 +241,6 @@ static ATTR int64_t NAME(                                                       
             }                                                                             \
         }                                                                                 \
     }                                                                                     \
-    for (t = 0; t < c; t++)                                                               \
-        zero += s2[t] == 0.0;                                                             \
     return zero;                                                                          \
 }
 

@@ -75,6 +75,8 @@ cdef enum:
     MOVED = 4            # (not bad) some particle moved more than skin/2 since the list build
     FAR = 8              # (not bad) some particle moved more than skin since the list build
     BAD_ANY = 3
+    SPIN_SHIFT = 4       # _vv_pass: the rotation's bad bits, kept apart from the drift's
+
 
 
 ctypedef struct Drift:
@@ -308,24 +310,42 @@ cdef int _vv_block(System *s, int64_t lo, int64_t hi, int kicks, double half, do
     return bad
 
 
+cdef inline int _vv_spin_block(System *s, int64_t lo, int64_t hi, int kicks, double half,
+                               double h) noexcept nogil:
+    # the rotation of discs lo..hi-1 (all movable) with their translation:
+    # kicks = 1, _spin mode 0; 2, mode 2 (the fused kicks); its bad bits
+    # shifted by SPIN_SHIFT
+    cdef int64_t i
+    cdef int bad = 0, mode = 0 if kicks == 1 else 2
+    for i in range(lo, hi):
+        bad |= _spin(s, i, half, h, mode)
+    return bad << SPIN_SHIFT
+
+
 cdef inline int _vv_span(System *s, int64_t lo, int64_t hi, int kicks, double half, double h,
                          const Drift *dr) noexcept nogil:
-    """_vv_block over discs lo..hi-1, VV_BLOCK at a time."""
+    """_vv_block over discs lo..hi-1, VV_BLOCK at a time (and with friction
+    the rotation of each block)."""
     cdef int64_t b = lo
     cdef int bad = 0
     while b < hi:
         bad |= _vv_block(s, b, min(b + VV_BLOCK, hi), kicks, half, h, dr)
+        if s.has_friction:
+            bad |= _vv_spin_block(s, b, min(b + VV_BLOCK, hi), kicks, half, h)
         b += VV_BLOCK
     return bad
 
 
 cdef inline int _vv_claims(System *s, long long *q, int t, int nt, int kicks, double half,
                            double h, const Drift *dr) noexcept nogil:
-    """_vv_block over the blocks of VV_BLOCK discs thread t claims (span_claim)."""
+    """_vv_block over the blocks of VV_BLOCK discs thread t claims
+    (span_claim), and with friction the rotation of each block."""
     cdef int k = 0, bad = 0
     cdef int64_t lo, hi
     while span_claim(q, t, nt, s.nmovable, VV_BLOCK, &k, &lo, &hi):
         bad |= _vv_block(s, lo, hi, kicks, half, h, dr)
+        if s.has_friction:
+            bad |= _vv_spin_block(s, lo, hi, kicks, half, h)
     return bad
 
 
@@ -728,6 +748,35 @@ cdef class Engine:
         self.forces_fresh = 0
         self.moved_known = 0
 
+    def translate(self, idx, double dx, double dy):
+        """Move the discs of user numbers idx (int64 (k,), in range, unique)
+        by (dx, dy) [m] between steps, fixed discs too; in a periodic box
+        they are wrapped back into it and their images counted.  Velocities,
+        spins and every contact history stay as they are (keyed by user ids:
+        the next list build carries over each pair still in range).  The list
+        and the forces are stale afterwards (invalidate)."""
+        import numpy as np
+        cdef System *s = &self.s
+        mem = self.inv_arr[np.asarray(idx, dtype=np.int64)]
+        x = self.x
+        x[mem, 0] += dx
+        x[mem, 1] += dy
+        if s.periodic:
+            for axis, lo, L in ((0, s.bxmin, s.Lx), (1, s.bymin, s.Ly)):
+                col = x[mem, axis]
+                k = np.floor((col - lo) / L)
+                col = col - k * L
+                # (rounding can leave a position on the far edge or just below the near one)
+                up = col >= lo + L
+                col[up] -= L
+                k[up] += 1
+                down = col < lo
+                col[down] += L
+                k[down] -= 1
+                x[mem, axis] = col
+                self.img_arr[mem, axis] += k.astype(np.int64)
+        self.invalidate()
+
     def use_general_paths(self):
         """Run only the general kernels from now on: no uniform-radius or
         uniform-mass shortcuts, no specialised row search, the force gathered
@@ -908,7 +957,11 @@ cdef class Engine:
         """Velocity Verlet's kick(s) and drift over every movable disc:
         kicks = 1, _kick_drift; 2, _kick_kick_drift.  Every disc movable and
         the specialised paths on: each thread its span (thread_span_start), by
-        blocks of VV_BLOCK (_vv_block).  Returns the OR of the bad bits."""
+        blocks of VV_BLOCK (_vv_block).  With friction the rotation too
+        (_spin: kicks = 1, mode 0; 2, mode 2), block by block with the
+        translation where the blocks run (its discs' values are its own, so
+        the order changes no bit), else in a pass of its own.  Returns the
+        OR of the drift's bad bits, and the rotation's shifted by SPIN_SHIFT."""
         cdef System *s = &self.s
         cdef int64_t ii, nm = s.nmovable
         cdef int nt = self.nt_eff
@@ -932,7 +985,13 @@ cdef class Engine:
         else:
             for ii in prange(nm, nogil=True, num_threads=nt, schedule='guided', chunksize=4096):
                 bad |= _kick_kick_drift(s, s.movable[ii], half, h, dr)
+        if s.has_friction and not (nm == s.n and not s.general):
+            bad |= self._spin_pass(half, h, 0 if kicks == 1 else 2) << SPIN_SHIFT
         return bad
+
+    cdef int _vv_done(self, int bad, const Drift *dr) noexcept nogil:
+        """_drift_done of a _vv_pass's drift bits, with its rotation's bad bits."""
+        return self._drift_done(bad & ((1 << SPIN_SHIFT) - 1), dr) | (bad >> SPIN_SHIFT)
 
     cdef int _spin_pass(self, double kick, double drift, int mode) noexcept nogil:
         """_spin over every movable disc (friction only); the OR of the bad bits."""
@@ -1022,9 +1081,7 @@ cdef class Engine:
                 # velocity Verlet.  Unless the step opened with a fused pass
                 # (below), kick and drift here.
                 if not self.vv_open:
-                    bad = self._drift_done(self._vv_pass(1, half, h, &dr), &dr)
-                    if spin:
-                        bad |= self._spin_pass(half, h, 0)
+                    bad = self._vv_done(self._vv_pass(1, half, h, &dr), &dr)
                 self.vv_open = 0
                 self.t_integrate += omp_get_wtime() - t0
                 if bad:
@@ -1050,9 +1107,7 @@ cdef class Engine:
                 fuse = it + 1 < nsteps and self.reuse_mid and self.kick_ok
                 if fuse:
                     self._drift_setup(&dr)
-                    bad = self._drift_done(self._vv_pass(2, half, h, &dr), &dr)
-                    if spin:
-                        bad |= self._spin_pass(half, h, 2)
+                    bad = self._vv_done(self._vv_pass(2, half, h, &dr), &dr)
                     self.forces_fresh = 1
                     self.t_integrate += omp_get_wtime() - t0
                     done[0] += 1
