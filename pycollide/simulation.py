@@ -200,6 +200,61 @@ class Simulation:
         reorders, the current skin, search work); every key the engine returns."""
         return self._engine.timers()
 
+    def translate(self, indices, shift) -> None:
+        """Move discs rigidly between steps, fixed ones included: a kinematic
+        obstacle, a funnel lifted as its heap grows (tools/repose.py).
+
+        ``indices``: the discs' numbers (int array-like (k,), each in 0..n-1,
+        no repeats) or a bool mask (n,); ``shift``: (dx, dy) [m], finite.
+        Velocities, spins and every contact's tangential history are kept (a
+        new Simulation from the moved state would start every history again);
+        a contact the move ends, ends at the next step.  In a periodic box the
+        moved discs are wrapped back into it; in a walled box a move that
+        would take a disc outside the walls is refused.  Nothing moves when
+        the arguments are refused (IndexError, ValueError, TypeError).
+
+        >>> import pycollide as pc
+        >>> scene = pc.Scene(positions=[[0.0, 0.0], [3.0, 0.0]], velocities=[[0, 0], [0, 0]],
+        ...                  masses=[1, 1], radii=[0.5, 0.5], dt=1e-3, steps=1,
+        ...                  fixed=[False, True])
+        >>> sim = pc.Simulation(scene, threads=1)
+        >>> sim.translate([1], (0.0, 2.0))
+        >>> sim.positions[1].tolist()
+        [3.0, 2.0]
+        """
+        idx = np.asarray(indices)
+        if idx.dtype == bool:
+            if idx.shape != (self.n,):
+                raise ValueError(f"a mask of indices must have shape ({self.n},), got {idx.shape}")
+            idx = np.flatnonzero(idx)
+        elif idx.size == 0:
+            idx = np.zeros(0, dtype=np.int64)
+        elif idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
+            raise TypeError("indices must be a 1-d sequence of integers or a bool mask")
+        idx = idx.astype(np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= self.n):
+            bad = int(idx[(idx < 0) | (idx >= self.n)][0])
+            raise IndexError(f"disc {bad} out of range 0..{self.n - 1}")
+        if np.unique(idx).size != idx.size:
+            raise ValueError("indices name a disc more than once")
+        try:
+            d = np.asarray(shift, dtype=np.float64)
+        except (TypeError, ValueError):
+            d = np.full(3, np.nan)
+        if d.shape != (2,) or not np.isfinite(d).all():
+            raise ValueError(f"shift must be two finite numbers (dx, dy), got {shift!r}")
+        w = self.scene.walls
+        if w is not None and idx.size:
+            to = self.positions[idx] + d
+            out = ((to[:, 0] < w.xmin) | (to[:, 0] > w.xmax) | (to[:, 1] < w.ymin)
+                   | (to[:, 1] > w.ymax))
+            if out.any():
+                i = int(idx[np.flatnonzero(out)[0]])
+                raise ValueError(f"disc {i} would move to {to[np.flatnonzero(out)[0]].tolist()}, "
+                                 f"outside the walled box ({w.xmin}, {w.ymin}, {w.xmax}, {w.ymax})")
+        if idx.size:
+            self._engine.translate(idx, float(d[0]), float(d[1]))
+
     # -- stepping --------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance n steps (one call into the extension, GIL released).

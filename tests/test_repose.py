@@ -1,8 +1,8 @@
 """The angle of repose (issue 20): tools/repose.py's pour, with and without friction.
 
 The slow test is the issue's pour: 5,000 discs with MU = 0.5 against the same pour
-without friction (the issue asks for 15 to 35 degrees and under 5; measured: 13.3 / 14.1
-and 5.6 / 5.8, see test_angle_of_repose_5000).  The
+without friction (the issue asks for 15 to 35 degrees and under 5; measured: 17.6 / 18.4
+and 6.3 / 6.2, see test_angle_of_repose_5000).  The
 default suite runs the same pour with 400 discs (a heap about 12 discs high, some 20 s on
 two threads), too small for the issue's band (its flanks are short), but enough to show
 that friction is what makes a heap: see test_friction_makes_a_steeper_heap for its
@@ -64,14 +64,15 @@ def test_pour_scene_is_safe_and_settles_nothing_at_first():
 
 
 def test_friction_makes_a_steeper_heap():
-    """400 discs, both pours (seed 0).  Measured (tools/repose.py --n 400): with friction
-    flanks of 10.6 and 14.3 degrees, without 2.4 and 2.9 degrees; two earlier variants of
-    the pour (other gaps above the heap) gave 15.8 / 16.6 against 2.1 / 5.8 and 18.1 / 15.1
-    against 1.4 / 2.5, so one flank of a heap 12 discs high varies by several degrees.
-    The thresholds leave at least 3 degrees to every value seen: with friction each flank
-    above 7 degrees and their mean above 9, without friction each under 8, and the mean
-    with friction at least 6 degrees above the mean without (measured 9.8; 12.2 and
-    14.6 in the variants).  The issue's band (15 to 35 degrees) is for 5,000 discs."""
+    """400 discs, both pours (seed 0).  Measured (tools/repose.py --n 400, an 8 m
+    opening): with friction flanks of 14.2 and 10.6 degrees, without 3.1 and 4.2 degrees;
+    earlier variants of the pour (a 10 m opening, other gaps above the heap) gave 10.6 /
+    14.3 against 2.4 / 2.9, 15.8 / 16.6 against 2.1 / 5.8 and 18.1 / 15.1 against 1.4 /
+    2.5, so one flank of a heap 12 discs high varies by several degrees.  The thresholds
+    leave at least 3 degrees to every value seen: with friction each flank above 7
+    degrees and their mean above 9, without friction each under 8, and the mean with
+    friction at least 6 degrees above the mean without (measured 8.8; 9.8, 12.2 and 14.6
+    in the variants).  The issue's band (15 to 35 degrees) is for 5,000 discs."""
     rough, rl, rr = run_pour(400, 0.5)
     smooth, sl, sr = run_pour(400, None)
     assert rough.settled and smooth.settled
@@ -83,18 +84,18 @@ def test_friction_makes_a_steeper_heap():
 
 @pytest.mark.slow
 def test_angle_of_repose_5000():
-    """The issue's pour: 5,000 discs, MU = 0.5 against none (about 10 minutes on two
-    loaded cores).  Measured (seed 0, tools/repose.py): with friction flanks of 13.3 and
-    14.1 degrees, without 5.6 and 5.8 degrees -- both a little outside the issue's band
-    (15 to 35 with friction, under 5 without): these discs roll without resistance, which
-    keeps a frictional heap low, and frictionless polydisperse packings keep a small
-    geometric friction of their own (about 0.1, 5.7 degrees).  The test asserts what the
-    measurement shows with a margin: friction both flanks within 10 to 35 degrees, none
-    both under 8, and friction at least 5 degrees steeper on average."""
+    """The issue's pour: 5,000 discs, MU = 0.5 against none (about 3 and 5 minutes on
+    one core each).  Measured (seed 0, tools/repose.py, an 8 m opening): with friction
+    flanks of 17.6 and 18.4 degrees, inside the issue's band (15 to 35; the same pour in
+    a box twice as wide gave 15.2 / 16.3, the toe being clear of the walls in both);
+    without friction 6.3 and 6.2 degrees (6.0 / 6.7 in the wider box), above the issue's
+    5: a frictionless polydisperse packing keeps a geometric friction of its own, about
+    0.1 (5.7 degrees).  The test asserts the issue's band with friction, under 8 degrees
+    without, and friction at least 8 degrees steeper on average (measured 11.7)."""
     rough, rl, rr = run_pour(5000, 0.5)
     smooth, sl, sr = run_pour(5000, None)
     assert rough.settled and smooth.settled
     assert rough.in_funnel == 0 and smooth.in_funnel == 0
-    assert 10.0 <= rl.angle <= 35.0 and 10.0 <= rr.angle <= 35.0
+    assert 15.0 <= rl.angle <= 35.0 and 15.0 <= rr.angle <= 35.0
     assert abs(sl.angle) < 8.0 and abs(sr.angle) < 8.0
-    assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 5.0
+    assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 8.0

@@ -8,13 +8,13 @@ once with friction and once without; the heaps' flank angles and a picture.
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
 
 The two pours of docs/repose.png ran as two processes side by side (``--threads 1
---case friction --save /tmp/r5000`` and ``--case none``), about 9 and 6 minutes on a
-loaded 2-core host, then ``--draw`` made the picture from the saved states.
+--case friction --save /tmp/r5000`` and ``--case none``), about 3 and 5 minutes on a
+2-core host, then ``--draw`` made the picture from the saved states.
 
 The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (a narrow spread,
 so that they do not crystallise), masses by area (1 kg at r = 0.5), start at rest on a
 jittered lattice in a silo above a wedge funnel (walls at 60 degrees) of fixed discs whose
-opening D (0.23 sqrt(heap area), at least 10 m) is centred on x = 0.  They drain through
+opening D (0.113 sqrt(heap area), at least 8 m: 8 m for 5000 discs) is centred on x = 0.  They drain through
 the opening and fall onto a rough floor -- fixed discs of the same sizes side by side on
 the floor of the box ``walls -W/2 0 W/2 inf K``, as experiments glue grains to the base,
 so that nothing rolls away along a flat wall -- with W wide enough that a heap of 15
@@ -26,10 +26,11 @@ The pour (:func:`pour`) runs in chunks of 2000 steps.  The opening starts one op
 width D above the floor; whenever the heap's top under it (:func:`apex_height`) comes
 within D/2, the funnel, the silo and every disc in them are lifted to put the opening D
 above the top again, so that the discs land on the heap at no more than sqrt(2 g D)
-(14 m/s for 5000 discs, D = 16 m) wherever its top is (a funnel fixed above the final
-apex blasts a crater into the heap instead; a smaller gap throttles the flow).  A lift starts a new :class:`pycollide.Simulation` from the state
-(positions, velocities, spins), which starts every contact's tangential history again;
-it happens only while the pour goes on, the last one well before the heap settles.
+(12.5 m/s for 5000 discs, D = 8 m) wherever its top is (a funnel fixed above the final
+apex blasts a crater into the heap instead; a smaller gap throttles the flow).  A lift
+moves the discs in the running simulation (:meth:`pycollide.Simulation.translate`), so
+every contact keeps its tangential history: a restart from the state would start them all
+again, and the heap would slump a little at each lift.
 The heap has settled when no moving disc is left above the opening and the kinetic
 energy, rotation included, is below 1e-6 N m g d (N moving discs of mean mass m and
 diameter d, g = 9.81: a typical speed of sqrt(2e-6 g d) ~ 4 mm/s) at two checks in a row.
@@ -100,7 +101,10 @@ def geometry(n: int) -> Geometry:
     heap_area = n * mean_area / PACKING
     # a triangular heap of flank angle a has area h^2 / tan a and half base h / tan a
     half_base_15 = math.sqrt(heap_area / math.tan(math.radians(15.0)))
-    opening = max(10.0, 0.23 * math.sqrt(heap_area))       # >= 10 diameters: no clogging
+    # a slow stream: a wider opening (0.23 sqrt(area), 16 m for 5000 discs) pours so fast
+    # that the heap's flanks flow as avalanches and settle some 3 degrees flatter; 8 mean
+    # diameters still drain without arching
+    opening = max(8.0, 0.113 * math.sqrt(heap_area))
     top_width = 3.5 * opening
     y_opening = GAP_TARGET * opening
     funnel_h = 0.5 * (top_width - opening) * math.tan(math.radians(FUNNEL_ANGLE))
@@ -209,19 +213,16 @@ def apex_height(positions, radii, velocities, n: int, geom: Geometry) -> float:
     return float(np.median(np.nan_to_num(top, nan=0.0)))
 
 
-def raised(scene, sim, n: int, geom: Geometry, lift: float):
-    """``sim``'s state as a new scene with the funnel, the silo and every disc above the
-    opening ``lift`` higher, and the geometry to match; the discs below keep their
-    places, velocities and spins (the contacts' tangential history starts again)."""
-    pos = sim.positions.copy()
+def raise_funnel(sim, geom: Geometry, lift: float) -> Geometry:
+    """Lift the funnel, the silo and every disc above the opening by ``lift`` in ``sim``
+    (:meth:`pycollide.Simulation.translate`: velocities, spins and every contact's
+    tangential history are kept, in the heap as in the funnel); the discs below keep their
+    places.  Returns the geometry to match."""
     # the funnel's lowest fixed discs sit on y_opening; the rough floor stays
-    up = pos[:, 1] > geom.y_opening - 1e-9
-    pos[up, 1] += lift
-    spin = sim.angular_velocities.copy() if scene.friction is not None else None
-    g = geom._replace(y_opening=geom.y_opening + lift, y_funnel_top=geom.y_funnel_top + lift,
-                      y_silo_top=geom.y_silo_top + lift)
-    return scene.replace(positions=pos, velocities=sim.velocities.copy(),
-                         angular_velocities=spin), g
+    up = sim.positions[:, 1] > geom.y_opening - 1e-9
+    sim.translate(up, (0.0, lift))
+    return geom._replace(y_opening=geom.y_opening + lift, y_funnel_top=geom.y_funnel_top + lift,
+                         y_silo_top=geom.y_silo_top + lift)
 
 
 def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
@@ -249,9 +250,7 @@ def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
         if in_funnel:
             apex = apex_height(sim.positions, scene.radii, sim.velocities, n, geom)
             if geom.y_opening - apex < GAP_MIN * geom.opening:
-                scene, geom = raised(scene, sim, n, geom,
-                                     apex + GAP_TARGET * geom.opening - geom.y_opening)
-                sim = pc.Simulation(scene, threads=threads)
+                geom = raise_funnel(sim, geom, apex + GAP_TARGET * geom.opening - geom.y_opening)
                 raises += 1
         below = below + 1 if (in_funnel == 0 and kinetic < threshold) else 0
         if below == 2:
