@@ -295,6 +295,19 @@ class Simulation:
         er, et = self._engine.friction_energy()
         return Energy(ek, ep, ek + ep, nc, mo, er, et)
 
+    def tangential_forces(self):
+        """The tangential contact forces now (scenes with ``friction``; else a
+        SceneError): ``(pairs, forces, points)``, ``pairs`` int64 (P, 2) as
+        :meth:`contacts` gives them, ``forces`` float64 (P, 2) [N] the tangential
+        force on disc ``pairs[:, 0]`` from ``pairs[:, 1]`` (the other disc feels
+        its negative), ``points`` float64 (P, 2) [m] the contact point, at
+        r_i - delta/2 from disc i's centre.  Each force is the law's value from
+        the contact's history as the last step left it, at the current
+        velocities and spins (evaluated, not advanced)."""
+        if self.scene.friction is None:
+            raise SceneError("tangential_forces: the scene has no friction statement")
+        return self._engine.tangential_forces()
+
     def contacts(self) -> np.ndarray:
         """int64 (P, 2): the pairs i < j in contact now: find_pairs on the current
         positions, less pairs of two fixed discs (they never interact)."""
@@ -324,24 +337,35 @@ class Simulation:
                                   box, self._engine.threads)
         return _cell_info(levels)
 
-    def frame(self, pairs: bool = False, cells: bool = False, wall_per_step: float = 0.0) -> Frame:
+    def frame(self, pairs: bool = False, cells: bool = False, wall_per_step: float = 0.0,
+              tangential: bool = False) -> Frame:
         """A snapshot of the current state for the writers (copies); ``cells``: the
-        hash of the current positions (:meth:`frame_cells`)."""
+        hash of the current positions (:meth:`frame_cells`); ``tangential`` (scenes
+        with ``friction``): the touching pairs with their tangential forces
+        (:meth:`tangential_forces`), which also fills ``pairs``."""
         e = self.energy()
+        tf = None
+        if tangential and self.scene.friction is not None:
+            tp, tfor, tpt = self.tangential_forces()
+            tf = (tpt, tfor)
+            pairs_now = tp
+        else:
+            pairs_now = self.contacts() if pairs else None
         spin = ({} if self.scene.friction is None
                 else {"rotational": e.rotational, "tangential": e.tangential})
         return Frame(step=self.timestep, time=self.time,
                      positions=self._engine.positions(), velocities=self._engine.velocities(),
                      kinetic=e.kinetic, potential=e.potential, total=e.total,
                      contacts=e.contacts, max_overlap=e.max_overlap, wall_per_step=wall_per_step,
-                     pairs=self.contacts() if pairs else None,
+                     pairs=pairs_now, tangential_forces=tf,
                      cells=self.frame_cells() if cells else None,
                      images=self._engine.images() if self.scene.periodic is not None else None,
                      angles=self._engine.angles(), angular_velocities=self._engine.angular_velocities(),
                      **spin)
 
     def run(self, steps: int, every: int = 1, writers: Iterable = (), pairs: bool = False,
-            cells: bool = False, progress: Optional[Callable[[int, float], None]] = None,
+            cells: bool = False, tangential: bool = False,
+            progress: Optional[Callable[[int, float], None]] = None,
             guard: Optional[Callable[[Frame], None]] = None,
             guard_every: Optional[int] = None,
             check: Optional[Callable[[], None]] = None) -> "RunStats":
@@ -373,7 +397,8 @@ class Simulation:
         e0 = None
 
         def emit(wall_per_step):
-            frame = self.frame(pairs=pairs, cells=cells, wall_per_step=wall_per_step)
+            frame = self.frame(pairs=pairs, cells=cells, wall_per_step=wall_per_step,
+                               tangential=tangential)
             for w in writers:
                 w.log_frame(frame)
             if guard is not None:

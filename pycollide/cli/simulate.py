@@ -44,7 +44,8 @@ def add_arguments(s) -> None:
     s.add_argument("--dt", type=positive_float, metavar="H", help="override the scene's dt")
     s.add_argument("--integrator", choices=INTEGRATORS, help="override the scene's integrator")
     s.add_argument("--overlay", default="", metavar="LIST",
-                   help="recording overlays, comma separated: cells,contacts,velocities")
+                   help="recording overlays, comma separated: cells,contacts,velocities,"
+                        "tangential (friction only), or all")
     s.add_argument("--overwrite", action="store_true", help="replace existing output files")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--force", action="store_true", help="run even when the stability check fails")
@@ -293,6 +294,7 @@ def _run(args, scene, sim, writers, overlays, guard, sig, reported) -> int:
         # caught by the kernels at the step it appears, whatever the cadence)
         stats = sim.run(scene.steps, every=args.every, writers=writers,
                         pairs="contacts" in overlays, cells="cells" in overlays,
+                        tangential="tangential" in overlays,
                         progress=progress, guard=guard.check_frame,
                         guard_every=max(args.every, 100), check=sig.check)
         if bar is not None:
@@ -350,6 +352,11 @@ def run(args) -> int:
 def _simulate(args, sig) -> int:
     scene = scene_from_args(args)
     overlays = _outputs_and_overlays(args)
+    if "tangential" in overlays and scene.friction is None:
+        if args.overlay.strip() == "all":
+            overlays = overlays - {"tangential"}      # (all: every overlay the scene has)
+        else:
+            raise CliError(f"--overlay tangential: {args.scene} has no friction statement")
     if not _preflight(args, scene):
         return EXIT_UNSAFE
     guard = RunGuard(scene)

@@ -11,3 +11,5 @@ cdef void compute_friction_energy(System *s, NList *nl, int64_t nchunks, double 
 cdef void contact_counts(System *s, NList *nl, int64_t *cnt, int nthreads) noexcept nogil
 cdef void contact_fill(System *s, NList *nl, const int64_t *start, int64_t *pairs,
                        int nthreads) noexcept nogil
+cdef void tangential_fill(System *s, NList *nl, const int64_t *start, int64_t *pairs,
+                          double *out, int nthreads) noexcept nogil

@@ -13,7 +13,7 @@ Only what the scene names runs: the System flags skip contacts, walls and
 gravity entirely when absent.
 """
 from cython.parallel cimport prange
-from libc.math cimport sqrt, isfinite
+from libc.math cimport sqrt, isfinite, fabs
 from libc.stdint cimport int32_t, int64_t
 
 cdef extern from "_select.h" nogil:
@@ -84,6 +84,7 @@ from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, ma
                        segment_cell, segment_overlap,
                        CLAIM_PAD, MAXCLAIM, PYC_OK, pyc_fetch_add)
 from ._friction cimport (pair_friction, static_friction, pyc_tangential_energy,
+                         pyc_tangential_linear_history_k,
                          seg_history_restride, seg_history_swap)
 
 
@@ -577,6 +578,9 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
     return bad
 
 
+# (_gather_span and _gather_claims with _friction_rows: a copy of their own,
+# since one span loop calling either kind of block slows the frictionless
+# gather by half -- its blocks are no longer inlined where they run)
 cdef inline int _friction_span(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
                                int check) noexcept nogil:
     """_friction_rows over discs lo..hi-1, GATHER_ROWS at a time."""
@@ -1051,6 +1055,53 @@ cdef void contact_fill(System *s, NList *nl, const int64_t *start, int64_t *pair
     cdef int64_t i
     for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
         _contact_row(s, nl, i, pairs + 2 * start[i])
+
+
+cdef inline void _tangential_row(const System *s, const NList *nl, int64_t i, int64_t *pairs,
+                                 double *out) noexcept nogil:
+    # _contact_row's pairs, each with the tangential force on its first disc
+    # (out[4c], out[4c+1]) and its contact point (out[4c+2], out[4c+3]):
+    # pair_friction's force from the stored history, evaluated, not advanced
+    cdef int64_t k, j, cnt = 0
+    cdef double nx = 0.0, ny = 0.0, delta, fn, vn, ai, wsum, vcx, vcy
+    cdef double xi[2]
+    cdef double ft[2]
+    for k in range(nl.start[i], nl.start[i + 1]):
+        j = nl.idx[k]
+        if s.ids[j] <= s.ids[i]:
+            continue
+        delta = pair_overlap(s, i, j, &nx, &ny)
+        if not (delta > 0.0):
+            continue
+        fn = pyc_law_spring(s.law, s.K, delta)
+        if s.C != 0.0:
+            vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
+            fn = pyc_law_dashpot(s.law, fn, s.C, vn)
+        ai = s.r[i] - 0.5 * delta
+        wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
+        vcx = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
+        vcy = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
+        xi[0] = s.hxi[2 * k]
+        xi[1] = s.hxi[2 * k + 1]
+        pyc_tangential_linear_history_k(nx, ny, vcx, vcy, s.mu * fabs(fn), s.KT, -1.0 / s.KT,
+                                        s.CT, 0.0, 0, xi, ft)
+        pairs[2 * cnt] = s.ids[i]
+        pairs[2 * cnt + 1] = s.ids[j]
+        out[4 * cnt] = ft[0]
+        out[4 * cnt + 1] = ft[1]
+        out[4 * cnt + 2] = s.x[2 * i] - ai * nx
+        out[4 * cnt + 3] = s.x[2 * i + 1] - ai * ny
+        cnt += 1
+
+
+cdef void tangential_fill(System *s, NList *nl, const int64_t *start, int64_t *pairs,
+                          double *out, int nthreads) noexcept nogil:
+    """contact_fill's pairs with their tangential forces and contact points
+    (out: 4 doubles a pair: F_t on the first disc [N], the contact point [m]);
+    friction only, after a force pass (the histories it stored)."""
+    cdef int64_t i
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+        _tangential_row(s, nl, i, pairs + 2 * start[i], out + 4 * start[i])
 
 
 def claimed_blocks(int64_t n, int nthreads, int64_t blk, int64_t stall=0):

@@ -39,6 +39,7 @@ from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
 from ._implicit cimport (ImplicitWork, implicit_init, implicit_free, implicit_euler_step,
                         implicit_newton_step)
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
+                       tangential_fill,
                        contact_fill, compute_friction_energy, segment_history_commit)
 from ._friction cimport (History, history_init, history_free, history_merge, seg_history_init,
                          seg_history_free, SEG_SLOTS_START)
@@ -1312,12 +1313,36 @@ cdef class Engine:
             ep += et
         return ek, ep, int(nc), mo
 
-    def contact_pairs(self):
-        """int64 (P, 2): pairs i < j in contact now, rows sorted lexicographically."""
+    def tangential_forces(self):
+        """The tangential forces of the touching pairs (friction only, else
+        None): (pairs int64 (P, 2) i < j as contact_pairs gives them, force
+        float64 (P, 2) [N] the tangential force on disc i from j, point
+        float64 (P, 2) [m] the contact point x_i - (r_i - delta/2) n), the
+        force from each contact's stored history at the current state,
+        evaluated without advancing it."""
+        if not self.s.has_friction:
+            return None
+        if self.s.n == 0 or not self.s.has_contact:
+            return np.zeros((0, 2), np.int64), np.zeros((0, 2)), np.zeros((0, 2))
+        counts = self._contact_starts()
+        cdef int64_t[::1] cv = counts
+        cdef int64_t n = self.s.n
+        pairs = np.empty((cv[n] + 1, 2), dtype=np.int64)
+        vals = np.empty((cv[n] + 1, 4), dtype=np.float64)
+        cdef int64_t[:, ::1] o = pairs
+        cdef double[:, ::1] ov = vals
+        with nogil:
+            tangential_fill(&self.s, &self.nl, &cv[0], &o[0, 0], &ov[0, 0], self.nt_eff)
+        pairs, vals = pairs[:cv[n]], vals[:cv[n]]
+        order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+        return pairs[order], vals[order, :2].copy(), vals[order, 2:].copy()
+
+    def _contact_starts(self):
+        """int64 (n + 1,): where each memory row's contacts (j > i by user id)
+        start in the pair list (an exclusive scan of the counts), the list
+        brought up to date first."""
         cdef int64_t n = self.s.n, i
         cdef int err
-        if n == 0 or not self.s.has_contact:
-            return np.zeros((0, 2), dtype=np.int64)
         interrupt_arm()
         with nogil:
             err = self._ensure_list()
@@ -1330,6 +1355,15 @@ cdef class Engine:
             contact_counts(&self.s, &self.nl, &cv[1], self.nt_eff)
             for i in range(n):
                 cv[i + 1] += cv[i]
+        return counts
+
+    def contact_pairs(self):
+        """int64 (P, 2): pairs i < j in contact now, rows sorted lexicographically."""
+        cdef int64_t n = self.s.n
+        if n == 0 or not self.s.has_contact:
+            return np.zeros((0, 2), dtype=np.int64)
+        counts = self._contact_starts()
+        cdef int64_t[::1] cv = counts
         out = np.empty((cv[n] + 1, 2), dtype=np.int64)
         cdef int64_t[:, ::1] o = out
         with nogil:

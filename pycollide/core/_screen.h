@@ -47,6 +47,21 @@ static inline pyc_screen_geom pyc_screen_geom_make(int periodic, double Lx, doub
     return g;
 }
 
+/* x_i - x_j (minimum image in a periodic box) and its square: the scalar
+ * loops' separation (the SSE2 loops' pyc_min_image2 and pyc_norm2 give these bits) */
+static inline double pyc_screen_separation(const double *x, int32_t i, int32_t j,
+                                           const pyc_screen_geom *g, double *dx, double *dy) {
+    double ax = x[2 * (int64_t)i] - x[2 * (int64_t)j];
+    double ay = x[2 * (int64_t)i + 1] - x[2 * (int64_t)j + 1];
+    if (g->periodic) {
+        ax = pyc_min_image1(ax, g->Lx);
+        ay = pyc_min_image1(ay, g->Ly);
+    }
+    *dx = ax;
+    *dy = ay;
+    return ax * ax + ay * ay;
+}
+
 static inline int64_t pyc_screen_scalar(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
         const double *x, const double *r, const pyc_screen_geom *g,
@@ -59,13 +74,7 @@ static inline int64_t pyc_screen_scalar(
         cur = ti[t] > cur ? ti[t] : cur;
         i = cur;
         j = idx[t];
-        dx = x[2 * (int64_t)i] - x[2 * (int64_t)j];
-        dy = x[2 * (int64_t)i + 1] - x[2 * (int64_t)j + 1];
-        if (g->periodic) {
-            dx = pyc_min_image1(dx, g->Lx);
-            dy = pyc_min_image1(dy, g->Ly);
-        }
-        d2 = dx * dx + dy * dy;
+        d2 = pyc_screen_separation(x, i, j, g, &dx, &dy);
         reach = g->uniform ? g->reach0 : r[i] + r[j] + g->H;
         ci[c] = i;
         cj[c] = j;
@@ -174,13 +183,7 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_scalar(
         cur = ti[t] > cur ? ti[t] : cur;
         i = cur;
         j = idx[t];
-        dx = x[2 * (int64_t)i] - x[2 * (int64_t)j];
-        dy = x[2 * (int64_t)i + 1] - x[2 * (int64_t)j + 1];
-        if (g->periodic) {
-            dx = pyc_min_image1(dx, g->Lx);
-            dy = pyc_min_image1(dy, g->Ly);
-        }
-        d2 = dx * dx + dy * dy;
+        d2 = pyc_screen_separation(x, i, j, g, &dx, &dy);
         reach = g->uniform ? g->reach0 : r[i] + r[j] + g->H;
         ck[c] = k0 + t;
         cr[c] = i;

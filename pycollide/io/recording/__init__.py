@@ -51,6 +51,10 @@ Entities (all in world units; the 2-D view shows ``+y`` up, see below):
                       moving disc, ``tau = 2 * median(radius) / v_ref`` fixed at
                       the start: a disc moving at ``v_ref`` gets an arrow one
                       (median) diameter long.
+``world/tangential``  overlay ``tangential`` (``friction`` only): an amber arrow
+                      ``F_t * sigma`` at the contact point of every touching pair
+                      ``i < j``, ``F_t`` the tangential force on disc ``i``,
+                      ``sigma = r_med / (MU K r_med / 10)`` metres per newton.
 ``world/angles``      scenes with ``friction`` only: every moving disc's angle, a dark
                       radius line from x to x + r (cos theta, sin theta) (one
                       ``LineStrips2D`` strip per disc and frame) that turns with it.

@@ -51,6 +51,8 @@ class FrameRecord:
     spokes   float32 (n, 2, 2) the moving discs' radius lines at their angles
              (``friction``), else None
     spin     the values of :data:`SPIN_SERIES` (``friction``), else None
+    tpos     float32 (P, 2) contact points and
+    tvec     float32 (P, 2) tangential-force arrows (overlay ``tangential``), else None
     """
 
     step: int
@@ -64,11 +66,13 @@ class FrameRecord:
     cells: Optional[tuple] = None
     spokes: Optional[np.ndarray] = None
     spin: Optional[tuple] = None
+    tpos: Optional[np.ndarray] = None
+    tvec: Optional[np.ndarray] = None
 
     def nbytes(self) -> int:
         """Bytes of its arrays (what a batch's size limit counts)."""
         n = self.pos.nbytes + self.col.nbytes
-        for a in (self.fixed, self.vec, self.strips, self.spokes):
+        for a in (self.fixed, self.vec, self.strips, self.spokes, self.tpos, self.tvec):
             if a is not None:
                 n += a.nbytes
         if self.cells is not None:
@@ -175,6 +179,11 @@ class ColumnBatcher:
             off = _offsets([len(b.strips) for b in buf])
             sends.append(("world/contacts", idx, [
                 ar.column("strips", ar.strips(cat([b.strips for b in buf], (2, 2))), off)]))
+        if first.tvec is not None:
+            off = _offsets([len(b.tvec) for b in buf])
+            sends.append(("world/tangential", idx, [
+                ar.column("origins", ar.vec2(cat([b.tpos for b in buf], (2,))), off),
+                ar.column("vectors", ar.vec2(cat([b.tvec for b in buf], (2,))), off)]))
         if first.spokes is not None:
             off = _offsets([len(b.spokes) for b in buf])
             sends.append(("world/angles", idx, [
@@ -227,6 +236,9 @@ class FrameLogger:
                                             ar.batch("vectors", ar.vec2(it.vec))])
         if it.strips is not None:
             stream.log("world/contacts", [ar.batch("strips", ar.strips(it.strips))])
+        if it.tvec is not None:
+            stream.log("world/tangential", [ar.batch("origins", ar.vec2(it.tpos)),
+                                            ar.batch("vectors", ar.vec2(it.tvec))])
         if it.spokes is not None:
             stream.log("world/angles", [ar.batch("strips", ar.strips(it.spokes))])
         if it.cells is not None:

@@ -26,6 +26,8 @@ CONTACT_COLOR = (255, 255, 255, 255)
 ARROW_COLOR = (255, 96, 208, 255)
 # the radius line that shows a disc's angle (friction): dark, over the disc's speed colour
 SPOKE_COLOR = (16, 16, 24, 255)
+# the tangential-force arrows (overlay tangential): amber, apart from the pink velocities
+TANGENT_COLOR = (255, 200, 40, 255)
 # the time series' lines, by the Frame field they plot
 SERIES_COLORS = {"kinetic": (230, 80, 80, 255), "potential": (80, 140, 240, 255),
                  "total": (240, 240, 240, 255), "contacts": (240, 200, 60, 255),

@@ -1,8 +1,8 @@
-"""The optional overlays: hash cells, contacts and velocity arrows.
+"""The optional overlays: hash cells, contacts, velocity arrows and tangential forces.
 
 Each turns a :class:`~pycollide.frames.Frame`'s data into the arrays of one
 Rerun archetype (``world/cells``: Boxes2D, ``world/contacts``: LineStrips2D,
-``world/velocities``: Arrows2D); the components that never change (colours,
+``world/velocities`` and ``world/tangential``: Arrows2D); the components that never change (colours,
 line widths, draw order) are logged once, by :func:`log_overlay_styles`.
 """
 from __future__ import annotations
@@ -11,9 +11,9 @@ from typing import Iterable, Optional, Union
 
 import numpy as np
 
-from .colours import ARROW_COLOR, CELL_RGBA, CONTACT_COLOR, SPOKE_COLOR, ui_points
+from .colours import ARROW_COLOR, CELL_RGBA, CONTACT_COLOR, SPOKE_COLOR, TANGENT_COLOR, ui_points
 
-OVERLAYS = ("cells", "contacts", "velocities")
+OVERLAYS = ("cells", "contacts", "velocities", "tangential")
 
 
 def parse_overlays(text: Union[str, Iterable[str], None]) -> frozenset:
@@ -46,6 +46,24 @@ def arrow_tau(moving_radii: np.ndarray, v_ref: float) -> float:
 def velocity_arrows(v: np.ndarray, tau: float) -> np.ndarray:
     """float32 (n, 2): the arrows ``v * tau`` (world units) of float64 (n, 2) velocities."""
     return (v * tau).astype(np.float32)
+
+
+def tangential_sigma(scene) -> float:
+    """Metres per newton of the tangential-force arrows, fixed for a recording: an arrow
+    one median radius long is the Coulomb limit MU K delta of a contact whose overlap
+    delta is a tenth of the median radius (the disc-disc K), so a typical sliding contact
+    draws about a radius.  0 without friction, contacts or moving discs."""
+    f = getattr(scene, "friction", None)
+    if f is None or scene.contact is None or scene.n == 0:
+        return 0.0
+    r = float(np.median(scene.radii))
+    f_ref = float(f.mu) * float(scene.contact.stiffness) * 0.1 * r
+    return r / f_ref if f_ref > 0 else 0.0
+
+
+def tangential_arrows(forces: np.ndarray, sigma: float) -> np.ndarray:
+    """float32 (P, 2): the arrows ``F_t * sigma`` (world units) of float64 (P, 2) forces."""
+    return (np.asarray(forces, np.float64) * sigma).astype(np.float32)
 
 
 def contact_segments(pos: np.ndarray, pairs: Optional[np.ndarray],
@@ -158,6 +176,9 @@ def log_overlay_styles(rr, stream, overlays) -> None:
     if "velocities" in overlays:
         stream.log("world/velocities", rr.Arrows2D.from_fields(colors=[ARROW_COLOR], draw_order=45.0),
                    static=True)
+    if "tangential" in overlays:
+        stream.log("world/tangential", rr.Arrows2D.from_fields(colors=[TANGENT_COLOR],
+                                                               draw_order=55.0), static=True)
 
 
 def log_spoke_style(rr, stream) -> None:
@@ -166,8 +187,9 @@ def log_spoke_style(rr, stream) -> None:
         colors=[SPOKE_COLOR], radii=ui_points(1.0), draw_order=35.0), static=True)
 
 
-def legend_lines(overlays, tau: float) -> list:
-    """The legend's sentences (markdown) for the overlays in ``overlays``; ``tau`` in seconds."""
+def legend_lines(overlays, tau: float, sigma: float = 0.0) -> list:
+    """The legend's sentences (markdown) for the overlays in ``overlays``; ``tau`` in
+    seconds, ``sigma`` (the tangential arrows) in metres per newton."""
     lines = []
     if "cells" in overlays:
         lines.append("cells: slate outlines; aliased (shared hash bucket): red.")
@@ -175,4 +197,7 @@ def legend_lines(overlays, tau: float) -> list:
         lines.append("contacts: white segments between touching discs.")
     if "velocities" in overlays:
         lines.append(f"arrows (pink): v * {tau:.4g} s (a disc at v_ref gets one diameter).")
+    if "tangential" in overlays:
+        lines.append(f"arrows (amber) at the contact points: the tangential force on the "
+                     f"first disc of each pair, F_t * {sigma:.4g} m/N.")
     return lines

@@ -18,6 +18,7 @@ from .colours import (FIXED_COLOR, PERIODIC_COLOR, SERIES_COLORS, WALL_COLOR, Sp
                       reference_speed, ui_points)
 from .connect import check_listening, connect_url
 from .overlays import (angle_spokes, arrow_tau, cell_boxes, contact_segments, legend_lines,
+                       tangential_arrows, tangential_sigma,
                        log_overlay_styles, log_spoke_style, parse_overlays, velocity_arrows)
 
 
@@ -27,7 +28,8 @@ class Recorder:
     scene           the :class:`~pycollide.scene.Scene` being run (radii, fixed
                     discs, box and the colour scale are taken from it)
     path            ``.rrd`` file to write (overwritten), or None
-    overlays        subset of :data:`OVERLAYS` (see :func:`parse_overlays`)
+    overlays        subset of :data:`OVERLAYS` (see :func:`parse_overlays`); ``tangential``
+                    is left out for a scene without friction
     connect         stream live to a running viewer: a ``rerun+http://HOST:PORT/proxy``
                     URL, a port number, or True for ``rerun+http://127.0.0.1:9876/proxy``.
                     Raises :class:`ViewerNotListening` at once if nothing listens there.
@@ -41,7 +43,8 @@ class Recorder:
     ``rr.log`` per entity and frame, kept for the benchmark).
 
     Attributes: ``v_ref`` (speed of the last colour, world units/s), ``arrow_tau``
-    (seconds: an arrow is ``v * arrow_tau``), ``frames_logged``.
+    (seconds: an arrow is ``v * arrow_tau``), ``tangential_sigma`` (metres per newton
+    of the tangential-force arrows), ``frames_logged``.
 
     At least one of ``path`` and ``connect`` is required.  Always :meth:`close`
     it (a ``finally``, or ``with Recorder(...) as rec:``): a default SIGTERM
@@ -85,6 +88,11 @@ class Recorder:
             raise ValueError(f"speed_scale must be finite and > 0, got {speed_scale!r}")
         self._colours = SpeedColours(self.v_ref)
         self.arrow_tau = arrow_tau(scene.radii[self._moving], self.v_ref)
+        if "tangential" in self.overlays and not self._spin:
+            # (a scene without friction has no tangential forces: "all" means the others;
+            # the command line refuses the overlay asked for by name)
+            self.overlays = self.overlays - {"tangential"}
+        self.tangential_sigma = tangential_sigma(scene)
         self._period = None if scene.periodic is None else np.asarray(scene.periodic.lengths, float)
         self._box_lo = (None if scene.periodic is None
                         else np.array([scene.periodic.xmin, scene.periodic.ymin], float))
@@ -159,7 +167,7 @@ class Recorder:
             lines.append("friction: a dark radius line on every moving disc turns with its angle; "
                          "the energy plot also shows the rotational part of the kinetic energy "
                          "and the tangential springs' part of the potential.")
-        lines += legend_lines(self.overlays, self.arrow_tau)
+        lines += legend_lines(self.overlays, self.arrow_tau, self.tangential_sigma)
         return "\n\n".join(lines)
 
     # ---------------------------------------------------------------- per frame
@@ -212,6 +220,13 @@ class Recorder:
             record.strips = contact_segments(pos, frame.pairs, self._period, self._box_lo)
         if "cells" in self.overlays:
             record.cells = cell_boxes(frame.cells)
+        if "tangential" in self.overlays:
+            if frame.tangential_forces is None:
+                raise ValueError(f"frame {frame.step}: overlay 'tangential' needs the frame's "
+                                 "tangential forces (Simulation.frame(tangential=True))")
+            points, forces = frame.tangential_forces
+            record.tpos = np.asarray(points, np.float32)
+            record.tvec = tangential_arrows(forces, self.tangential_sigma)
         self._sender.add(record)
         self.frames_logged += 1
 

@@ -1,0 +1,134 @@
+"""The tangential forces of the contacts (Simulation.tangential_forces) and the
+recording overlay that draws them (``--overlay tangential``)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pycollide as pc
+from pycollide import generate
+from pycollide.core import laws
+
+rr = pytest.importorskip("rerun")
+from test_recording import read_rrd  # noqa: E402
+
+
+def _pile(n=150, steps=12000):
+    scene = generate.pile(n, seed=3, friction=0.5)
+    sim = pc.Simulation(scene, threads=2)
+    sim.step(steps)
+    return scene, sim
+
+
+def test_tangential_forces_are_the_law_from_the_history():
+    """Each pair's force is laws.LinearHistoryTangential's evaluation (not
+    advanced) from the contact's stored xi, the current normal, the contact
+    velocity v_i - v_j + (r_i w_i + r_j w_j) (n_y, -n_x) and the total
+    normal force; the contact point lies r_i - delta/2 from x_i along -n."""
+    scene, sim = _pile()
+    pairs, ft, pts = sim.tangential_forces()
+    assert len(pairs) > 100 and np.array_equal(pairs, sim.contacts())
+    start, pid, xi_all = sim._engine.pair_history()
+    x, v, w, r = sim.positions, sim.velocities, sim.angular_velocities, scene.radii
+    i, j = pairs[:, 0], pairs[:, 1]
+    xi = np.array([xi_all[start[a]:start[a + 1]][pid[start[a]:start[a + 1]] == b][0]
+                   for a, b in pairs])
+    d = x[i] - x[j]
+    dist = np.sqrt((d * d).sum(1))
+    n = d * (1.0 / dist)[:, None]
+    delta = r[i] + r[j] + scene.contact.thickness - dist
+    mu, kt, ct, _ = scene.friction.resolved(scene.contact, scene.walls.stiffness)
+    fn = scene.contact.stiffness * delta - scene.contact.damping * ((v[i] - v[j]) * n).sum(1)
+    wsum = r[i] * w[i] + r[j] * w[j]
+    vc = (v[i] - v[j]) + wsum[:, None] * np.stack([n[:, 1], -n[:, 0]], 1)
+    _, want = laws.LinearHistoryTangential(mu, kt, ct).step(xi, n, vc, fn, scene.dt, update=False)
+    np.testing.assert_allclose(ft, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    assert np.count_nonzero(np.abs(ft).sum(1)) > 0.8 * len(pairs)
+    np.testing.assert_allclose(pts, x[i] - (r[i] - 0.5 * delta)[:, None] * n, rtol=0, atol=1e-12)
+
+
+def test_tangential_forces_need_friction():
+    sim = pc.Simulation(generate.pile(30, seed=1), threads=1)
+    with pytest.raises(pc.SceneError, match="no friction"):
+        sim.tangential_forces()
+    f = sim.frame(tangential=True)
+    assert f.tangential_forces is None
+
+
+def test_frame_carries_the_pairs_with_their_forces():
+    scene, sim = _pile(80, 8000)
+    f = sim.frame(tangential=True)
+    pairs, ft, pts = sim.tangential_forces()
+    assert np.array_equal(f.pairs, pairs)
+    assert np.array_equal(f.tangential_forces[0], pts) and np.array_equal(f.tangential_forces[1], ft)
+
+
+@pytest.mark.parametrize("mode", ["columns", "log"])
+def test_recording_draws_the_tangential_arrows(tmp_path, mode):
+    from pycollide.io.recording import Recorder
+
+    scene = generate.pile(80, seed=3, friction=0.5).replace(steps=300)
+    sim = pc.Simulation(scene, threads=1)
+    sim.step(8000)                                   # (the pile falls into contact first)
+    path = tmp_path / "t.rrd"
+    rec = Recorder(scene, path, overlays="tangential", mode=mode)
+    want = {}
+
+    class Keep:
+        def log_frame(self, frame):
+            want[frame.step] = frame.tangential_forces
+
+    try:
+        sim.run(300, every=100, writers=[rec, Keep()], tangential=True)
+    finally:
+        rec.close()
+    temporal, static = read_rrd(path)
+    got = temporal["/world/tangential"]
+    assert sorted(got) == sorted(want) == [8000, 8100, 8200, 8300]
+    sigma = rec.tangential_sigma
+    assert sigma > 0
+    for step, (pts, ft) in want.items():
+        row = got[step]
+        origins = np.asarray(row["Arrows2D:origins"].values.flatten().to_numpy()).reshape(-1, 2)
+        vectors = np.asarray(row["Arrows2D:vectors"].values.flatten().to_numpy()).reshape(-1, 2)
+        np.testing.assert_array_equal(origins, pts.astype(np.float32))
+        np.testing.assert_array_equal(vectors, (ft * sigma).astype(np.float32))
+    assert len(got[8300]["Arrows2D:vectors"].values) > 50
+
+
+def test_recorder_leaves_the_overlay_out_without_friction(tmp_path):
+    from pycollide.io.recording import Recorder, parse_overlays
+
+    scene = generate.pile(20, seed=1).replace(steps=20)
+    with Recorder(scene, tmp_path / "x.rrd", overlays=parse_overlays("all")) as rec:
+        assert rec.overlays == parse_overlays("all") - {"tangential"}
+        pc.Simulation(scene, threads=1).run(20, every=10, writers=[rec], pairs=True, cells=True)
+    temporal, _ = read_rrd(tmp_path / "x.rrd")
+    assert "/world/tangential" not in temporal and sorted(temporal["/world/contacts"]) == [0, 10, 20]
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "pycollide", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def test_cli_overlay_tangential(tmp_path):
+    frictionless = tmp_path / "pile.txt"
+    frictional = tmp_path / "pile-mu.txt"
+    pc.write_scene(generate.pile(40, seed=1).replace(steps=200), str(frictionless))
+    pc.write_scene(generate.pile(40, seed=1, friction=0.5).replace(steps=200), str(frictional))
+    bad = _cli("simulate", str(frictionless), "--rrd", "a.rrd", "--overlay", "tangential",
+               "--quiet", cwd=tmp_path)
+    assert bad.returncode == 2 and "no friction" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "a.rrd").exists()
+    ok = _cli("simulate", str(frictionless), "--rrd", "b.rrd", "--overlay", "all", "--quiet",
+              cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    ok = _cli("simulate", str(frictional), "--rrd", "c.rrd", "--overlay", "tangential",
+              "--every", "50", "--quiet", cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    temporal, _ = read_rrd(tmp_path / "c.rrd")
+    assert sorted(temporal["/world/tangential"]) == [0, 50, 100, 150, 200]
