@@ -5,12 +5,14 @@
 #
 # The history is keyed by the user's numbering, never by memory slots: the
 # pair history of user u is one row of (partner user id, xi) in ascending
-# partner id, found by u (History.ubeg, uend); it is stored aligned with the
-# neighbour list (entry k's xi at xi[2k]) so that the force pass reads it in
-# order.  The wall slots are 4 per user; the segment slots sslots per user
-# (segment index and xi, in file order: seg_history_* below).  A reorder moves discs in memory
-# and changes no key, so the history needs nothing then (the rebuild that
-# follows every reorder merges it); a list rebuild changes the rows, and
+# partner id; it is stored aligned with the neighbour list (entry k's xi at
+# xi[2k]) so that the force pass reads it in order, and u's row is found by
+# u's memory row (History.mstart) or, across a reorder, by u itself
+# (History.ubeg, uend).  The wall slots are 4 per user; the segment slots
+# sslots per user (segment index and xi, in file order: seg_history_*
+# below).  A reorder moves discs in memory and changes no key, so the
+# history needs only its rows indexed by user then (history_index_by_user;
+# the rebuild that follows every reorder merges it); a list rebuild changes the rows, and
 # history_merge carries every (u, partner) entry over by a merge of u's old
 # row and its new one (both ascend by user id).  Each row of a pair keeps
 # its own copy of xi; the two copies are bitwise opposites because every
@@ -94,19 +96,26 @@ cdef inline double static_friction(const System *s, int64_t i, double nx, double
 ctypedef struct History:
     # the pair history, aligned with the neighbour list: entry k of the list
     # has its xi at xi[2k] and its partner's user id at pid[k] (so the force
-    # pass reads it in the list's order); ubeg[u] .. uend[u] is user u's row.
-    # A spare set of buffers that the next merge writes; swapped after it.
+    # pass reads it in the list's order); ubeg[u] .. uend[u] is user u's row
+    # while same_order == 0 (below).  A spare set of buffers (pid2, xi2)
+    # that the next merge writes; swapped after it.
     int64_t n
     int64_t *ubeg           # (n) by user id
     int64_t *uend           # (n)
     int32_t *pid            # (cap)
     double *xi              # (2 cap)
     int64_t cap
-    int64_t *ubeg2
-    int64_t *uend2
     int32_t *pid2
     double *xi2
     int64_t cap2
+    # the list's row starts (by memory row) at the last merge, and whether
+    # the memory order is still the one they index: then row i's entries
+    # are mstart[i]..mstart[i+1], read in order.  Only a reorder changes the
+    # order, and before it history_index_by_user writes ubeg/uend (the same
+    # rows by user id, scattered) and clears same_order; the merge after it
+    # reads those.  ubeg/uend are the rows only while same_order == 0.
+    int64_t *mstart         # (n + 1)
+    int same_order
 
 
 cdef inline int history_init(History *h, int64_t n) noexcept nogil:
@@ -114,28 +123,27 @@ cdef inline int history_init(History *h, int64_t n) noexcept nogil:
     h.n = n
     h.ubeg = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
     h.uend = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
-    h.ubeg2 = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
-    h.uend2 = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
     h.pid = NULL
     h.xi = NULL
     h.pid2 = NULL
     h.xi2 = NULL
     h.cap = 0
     h.cap2 = 0
-    return PYC_OK if (h.ubeg != NULL and h.uend != NULL and h.ubeg2 != NULL
-                      and h.uend2 != NULL) else PYC_ENOMEM
+    h.mstart = <int64_t *>pyc_calloc(n + 1, sizeof(int64_t))
+    h.same_order = 0
+    return PYC_OK if (h.ubeg != NULL and h.uend != NULL and h.mstart != NULL) else PYC_ENOMEM
 
 
 cdef inline void history_free(History *h) noexcept nogil:
     pyc_free(h.ubeg)
     pyc_free(h.uend)
-    pyc_free(h.ubeg2)
-    pyc_free(h.uend2)
     pyc_free(h.pid)
     pyc_free(h.xi)
     pyc_free(h.pid2)
     pyc_free(h.xi2)
-    h.ubeg = h.uend = h.ubeg2 = h.uend2 = NULL
+    pyc_free(h.mstart)
+    h.mstart = NULL
+    h.ubeg = h.uend = NULL
     h.pid = h.pid2 = NULL
     h.xi = h.xi2 = NULL
     h.cap = h.cap2 = 0
@@ -144,8 +152,14 @@ cdef inline void history_free(History *h) noexcept nogil:
 cdef inline void _merge_row(History *h, const NList *nl, const System *s, int64_t i) noexcept nogil:
     # the new row of memory row i (user u, partners in ascending user id)
     # from u's old row (also ascending): a partner in both keeps its xi
-    cdef int64_t u = s.ids[i], k, o = h.ubeg[u], o1 = h.uend[u]
+    cdef int64_t u = s.ids[i], k, o, o1
     cdef int32_t pj
+    if h.same_order:
+        o = h.mstart[i]
+        o1 = h.mstart[i + 1]
+    else:
+        o = h.ubeg[u]
+        o1 = h.uend[u]
     for k in range(nl.start[i], nl.start[i + 1]):
         pj = s.ids[nl.idx[k]]
         while o < o1 and h.pid[o] < pj:
@@ -158,8 +172,6 @@ cdef inline void _merge_row(History *h, const NList *nl, const System *s, int64_
             h.xi2[2 * k] = 0.0
             h.xi2[2 * k + 1] = 0.0
         h.pid2[k] = pj
-    h.ubeg2[u] = nl.start[i]
-    h.uend2[u] = nl.start[i + 1]
 
 
 cdef enum:
@@ -178,7 +190,6 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
     is its own work, so the result is the same for any thread count.
     Returns PYC_OK or PYC_ENOMEM (the old history intact)."""
     cdef int64_t n = s.n, i, total = nl.start[s.n], cap
-    cdef int64_t *t64
     cdef int32_t *tpid
     cdef double *txi
     if total > h.cap2:
@@ -198,15 +209,9 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
     for i in prange(n, nogil=True, num_threads=nt, schedule='static'):
         # a row's old offsets are found by its user id, which memory order
         # scatters (a cache miss a row): asked for MERGE_AHEAD rows ahead
-        if i + MERGE_AHEAD < n:
+        if not h.same_order and i + MERGE_AHEAD < n:
             _merge_prefetch(h, s, i + MERGE_AHEAD)
         _merge_row(h, nl, s, i)
-    t64 = h.ubeg
-    h.ubeg = h.ubeg2
-    h.ubeg2 = t64
-    t64 = h.uend
-    h.uend = h.uend2
-    h.uend2 = t64
     tpid = h.pid
     h.pid = h.pid2
     h.pid2 = tpid
@@ -216,8 +221,26 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
     cap = h.cap
     h.cap = h.cap2
     h.cap2 = cap
+    for i in prange(n + 1, nogil=True, num_threads=nt, schedule='static'):
+        h.mstart[i] = nl.start[i]
+    h.same_order = 1
     s.hxi = h.xi
     return PYC_OK
+
+
+cdef inline void history_index_by_user(History *h, const System *s, int nt) noexcept nogil:
+    """Before a reorder: ubeg/uend by user id from the rows' starts by
+    memory row (mstart and the ids of the order they index), so that the
+    merge after it finds each user's old row; a no-op when they are so
+    already (same_order == 0)."""
+    cdef int64_t i, u
+    if not h.same_order:
+        return
+    for i in prange(s.n, nogil=True, num_threads=nt, schedule='static'):
+        u = s.ids[i]
+        h.ubeg[u] = h.mstart[i]
+        h.uend[u] = h.mstart[i + 1]
+    h.same_order = 0
 
 
 # -- the segment walls' histories (System.sn, sidx, sxi and their _w set) ----

@@ -41,7 +41,8 @@ from ._implicit cimport (ImplicitWork, implicit_init, implicit_free, implicit_eu
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
                        tangential_fill,
                        contact_fill, compute_friction_energy, segment_history_commit)
-from ._friction cimport (History, history_init, history_free, history_merge, seg_history_init,
+from ._friction cimport (History, history_init, history_free, history_merge,
+                         history_index_by_user, seg_history_init,
                          seg_history_free, SEG_SLOTS_START)
 from ._reorder cimport cell_order, apply_order
 from ._skin cimport (SkinClimb, AUTO_WINDOW, AUTO_RUNGS, AUTO_FORGET, COST_ENTRY,
@@ -878,6 +879,9 @@ cdef class Engine:
                 fs[3 * k] = s.f[2 * p[k]]
                 fs[3 * k + 1] = s.f[2 * p[k] + 1]
                 fs[3 * k + 2] = s.tq[p[k]]
+        if s.has_friction:
+            # the history's rows by user id, before the ids move (_friction.pxd)
+            history_index_by_user(&self.hist, &self.s, self.nt_eff)
         apply_order(&self.s, p, self.scratch_i, not self.uniform_mass, self.nt_eff)
         if s.has_friction:
             for k in prange(n, nogil=True, num_threads=nt, schedule='static'):
@@ -1238,16 +1242,29 @@ cdef class Engine:
         partner id, as of the last list build and force pass (every neighbour
         entry, zero out of contact); None without friction.  (For tests: a
         copy made entry by entry.)"""
-        cdef int64_t n = self.s.n, u, k, e = 0
+        cdef int64_t n = self.s.n, u, k, e = 0, b, t
         if not self.s.has_friction:
             return None
+        inv = self.inv_arr
         start = np.zeros(n + 1, dtype=np.int64)
         for u in range(n):
-            start[u + 1] = start[u] + (self.hist.uend[u] - self.hist.ubeg[u])
+            if self.hist.same_order:
+                b = self.hist.mstart[inv[u]]
+                t = self.hist.mstart[inv[u] + 1]
+            else:
+                b = self.hist.ubeg[u]
+                t = self.hist.uend[u]
+            start[u + 1] = start[u] + (t - b)
         pid = np.zeros(start[n], dtype=np.int32)
         xi = np.zeros((start[n], 2), dtype=np.float64)
         for u in range(n):
-            for k in range(self.hist.ubeg[u], self.hist.uend[u]):
+            if self.hist.same_order:
+                b = self.hist.mstart[inv[u]]
+                t = self.hist.mstart[inv[u] + 1]
+            else:
+                b = self.hist.ubeg[u]
+                t = self.hist.uend[u]
+            for k in range(b, t):
                 pid[e] = self.hist.pid[k]
                 xi[e, 0] = self.hist.xi[2 * k]
                 xi[e, 1] = self.hist.xi[2 * k + 1]
