@@ -1242,34 +1242,30 @@ cdef class Engine:
         partner id, as of the last list build and force pass (every neighbour
         entry, zero out of contact); None without friction.  (For tests: a
         copy made entry by entry.)"""
-        cdef int64_t n = self.s.n, u, k, e = 0, b, t
+        cdef int64_t n = self.s.n, u, k, e = 0
         if not self.s.has_friction:
             return None
-        inv = self.inv_arr
+        rows = [self._user_row(u) for u in range(n)]
         start = np.zeros(n + 1, dtype=np.int64)
         for u in range(n):
-            if self.hist.same_order:
-                b = self.hist.mstart[inv[u]]
-                t = self.hist.mstart[inv[u] + 1]
-            else:
-                b = self.hist.ubeg[u]
-                t = self.hist.uend[u]
-            start[u + 1] = start[u] + (t - b)
+            start[u + 1] = start[u] + (rows[u][1] - rows[u][0])
         pid = np.zeros(start[n], dtype=np.int32)
         xi = np.zeros((start[n], 2), dtype=np.float64)
         for u in range(n):
-            if self.hist.same_order:
-                b = self.hist.mstart[inv[u]]
-                t = self.hist.mstart[inv[u] + 1]
-            else:
-                b = self.hist.ubeg[u]
-                t = self.hist.uend[u]
-            for k in range(b, t):
+            for k in range(rows[u][0], rows[u][1]):
                 pid[e] = self.hist.pid[k]
                 xi[e, 0] = self.hist.xi[2 * k]
                 xi[e, 1] = self.hist.xi[2 * k + 1]
                 e += 1
         return start, pid, xi
+
+    def _user_row(self, int64_t u):
+        """(begin, end) of user u's pair history row in hist.pid / hist.xi."""
+        cdef int64_t i
+        if self.hist.same_order:
+            i = self.inv_arr[u]
+            return self.hist.mstart[i], self.hist.mstart[i + 1]
+        return self.hist.ubeg[u], self.hist.uend[u]
 
     def friction_energy(self):
         """(rotational kinetic, tangential springs) energies [J], in fixed chunks of
