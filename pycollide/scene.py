@@ -340,6 +340,14 @@ def _check_structure(scene: Scene) -> None:
         raise SceneError(f"integrator must be a name, got {scene.integrator!r}")
 
 
+def outside_walls(positions: np.ndarray, walls) -> np.ndarray:
+    """bool (n,): which of positions float64 (n, 2) lie outside the walled box
+    ``walls`` (on a wall is inside): what validate refuses, and what
+    Simulation.translate refuses to move a disc to."""
+    x, y = positions[:, 0], positions[:, 1]
+    return (x < walls.xmin) | (x > walls.xmax) | (y < walls.ymin) | (y > walls.ymax)
+
+
 def validate(scene: Scene, where=None) -> None:
     """Check a scene against docs/format.md section 1; raise :class:`SceneError`.
 
@@ -437,7 +445,7 @@ def validate(scene: Scene, where=None) -> None:
     x, y = scene.positions[:, 0], scene.positions[:, 1]
     if scene.walls is not None:
         w = scene.walls
-        out = (x < w.xmin) | (x > w.xmax) | (y < w.ymin) | (y > w.ymax)
+        out = outside_walls(scene.positions, w)
         if out.any():
             i = int(np.flatnonzero(out)[0])
             fail(f"particle {i} at {scene.positions[i].tolist()} lies outside the walled box "

@@ -9,7 +9,7 @@ import numpy as np
 
 from ._version import __version__
 from .frames import CellInfo, Frame
-from .scene import Scene, SceneError, validate
+from .scene import Scene, SceneError, outside_walls, validate
 from .core import laws
 from .core.threads import default_threads, resolve_threads
 
@@ -246,8 +246,7 @@ class Simulation:
         w = self.scene.walls
         if w is not None and idx.size:
             to = self.positions[idx] + d
-            out = ((to[:, 0] < w.xmin) | (to[:, 0] > w.xmax) | (to[:, 1] < w.ymin)
-                   | (to[:, 1] > w.ymax))
+            out = outside_walls(to, w)
             if out.any():
                 i = int(idx[np.flatnonzero(out)[0]])
                 raise ValueError(f"disc {i} would move to {to[np.flatnonzero(out)[0]].tolist()}, "

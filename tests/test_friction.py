@@ -33,14 +33,15 @@ def floor_scene(theta, mu, integrator="velocity-verlet", r=0.1, m=1.0, K=1e5, ze
                     friction=pc.Friction(mu), angular_velocities=[omega0])
 
 
-def slopes(sim, t_settle, t_end, every=1000):
-    """The fitted dv_x/dt and dw/dt over t_settle..t_end (least squares)."""
+def slopes(sim, t_settle, t_end, every=1000, along=None):
+    """The fitted dv_x/dt (along a unit vector (2,): d(v . along)/dt) and
+    dw/dt of disc 0 over t_settle..t_end (least squares)."""
     t, v, w = [], [], []
     while sim.time < t_end - 0.5 * sim.dt:
         sim.step(every)
         if sim.time >= t_settle:
             t.append(sim.time)
-            v.append(sim.velocities[0, 0])
+            v.append(sim.velocities[0, 0] if along is None else float(sim.velocities[0] @ along))
             w.append(sim.angular_velocities[0])
     return np.polyfit(t, v, 1)[0], np.polyfit(t, w, 1)[0]
 

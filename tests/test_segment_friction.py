@@ -19,6 +19,7 @@ from pycollide.analysis.check import check_scene
 from pycollide.core import laws
 from pycollide.core import segments as segmod
 from pycollide.io import scenefile
+from test_friction import slopes
 from test_segments import _obstacle_scene
 
 EXPLICIT = ["velocity-verlet", "symplectic-euler", "explicit-euler"]
@@ -45,18 +46,6 @@ def slope_scene(theta, mu, integrator, r=0.1, m=1.0, K=1e5, zeta=0.5, dt=1e-5):
     return scene, e
 
 
-def slopes_along(sim, e, t_settle, t_end, every=1000):
-    """The fitted d(v . e)/dt and dw/dt over t_settle..t_end (least squares)."""
-    t, v, w = [], [], []
-    while sim.time < t_end - 0.5 * sim.dt:
-        sim.step(every)
-        if sim.time >= t_settle:
-            t.append(sim.time)
-            v.append(float(sim.velocities[0] @ e))
-            w.append(sim.angular_velocities[0])
-    return np.polyfit(t, v, 1)[0], np.polyfit(t, w, 1)[0]
-
-
 @pytest.mark.parametrize("integrator", EXPLICIT)
 def test_rolling_down_a_segment_slope(integrator):
     """tan(theta) < 3 MU: rolling without slipping, a = (2/3) g sin(theta),
@@ -65,7 +54,7 @@ def test_rolling_down_a_segment_slope(integrator):
     assert math.tan(theta) < laws.LinearHistoryTangential.rolling_limit(mu)
     scene, e = slope_scene(theta, mu, integrator, r=r)
     sim = pc.Simulation(scene, threads=1)
-    a, alpha = slopes_along(sim, e, 0.1, 0.5)
+    a, alpha = slopes(sim, 0.1, 0.5, along=e)
     a_exact = 2.0 / 3.0 * G * math.sin(theta)
     print(f"{integrator}: a = {a:.6f} (exact {a_exact:.6f}, {a / a_exact - 1:+.2e}), "
           f"w' = {alpha:.5f} (-a/r {-a_exact / r:.5f}, {alpha * r / -a_exact - 1:+.2e})")
@@ -85,7 +74,7 @@ def test_sliding_down_a_segment_slope(integrator):
     assert math.tan(theta) > laws.LinearHistoryTangential.rolling_limit(mu)
     scene, e = slope_scene(theta, mu, integrator, r=r)
     sim = pc.Simulation(scene, threads=1)
-    a, alpha = slopes_along(sim, e, 0.05, 0.3)
+    a, alpha = slopes(sim, 0.05, 0.3, along=e)
     a_exact = G * (math.sin(theta) - mu * math.cos(theta))
     alpha_exact = -2.0 * mu * G * math.cos(theta) / r
     print(f"{integrator}: a = {a:.6f} (exact {a_exact:.6f}, {a / a_exact - 1:+.2e}), "

@@ -251,21 +251,33 @@ def worker(args) -> int:
         else:
             x, v, e, seconds = run(x0, v0, L, args.steps, args.threads)
     except Exception as e:  # noqa: BLE001
-        import traceback
-
-        out.update(status="error", error=f"{type(e).__name__}: {e}",
-                   traceback=traceback.format_exc())
-        Path(args.result).write_text(json.dumps(out))
-        return 0
+        return _worker_failed(out, args, e)
     peak, peak_hwm = _maxrss_kib(), _vmhwm_kib()
-    out.update(status="ok", seconds=seconds, energy=float(e), rss_base_kib=base,
-               rss_peak_kib=peak, hwm_base_kib=base_hwm, hwm_peak_kib=peak_hwm, rate=len(x0) * args.steps / seconds if seconds > 0 else math.inf)
+    _worker_ok(out, args, seconds, len(x0), base, peak, base_hwm, peak_hwm)
+    out["energy"] = float(e)
     if args.check:
         x = np.asarray(x, dtype=np.float64)
         out["energy_from_state"] = peers.energy(x, v, L)
         out["in_box"] = bool(np.all((x >= 0.0) & (x < L)))
     Path(args.result).write_text(json.dumps(out))
     return 0
+
+
+def _worker_failed(out: dict, args, e: BaseException) -> int:
+    """A worker's run raised: its error and traceback go to the result file."""
+    import traceback
+
+    out.update(status="error", error=f"{type(e).__name__}: {e}", traceback=traceback.format_exc())
+    Path(args.result).write_text(json.dumps(out))
+    return 0
+
+
+def _worker_ok(out: dict, args, seconds: float, n: int, base, peak, base_hwm, peak_hwm) -> None:
+    """A worker's run of n discs for args.steps steps took seconds: its time,
+    rate and memory (the caller adds its own keys and writes the file)."""
+    out.update(status="ok", seconds=seconds, rss_base_kib=base, rss_peak_kib=peak,
+               hwm_base_kib=base_hwm, hwm_peak_kib=peak_hwm,
+               rate=n * args.steps / seconds if seconds > 0 else math.inf)
 
 
 # --------------------------------------------------------------------------- driver side
@@ -439,7 +451,6 @@ def friction_pile(n: int, seed: int):
     masses = (radii / 0.5) ** 2
     a = 2.0 * 0.55 * (1.0 + 1e-9)          # 2 r_max: no two discs touch at the start
     cols = max(1, int(math.ceil(2.0 * math.sqrt(n))))
-    rows = int(math.ceil(n / cols))
     k = np.arange(n)
     row, col = k // cols, k % cols
     x = (col + 0.5 + 0.5 * (row % 2)) * a
@@ -544,16 +555,9 @@ def friction_worker(args, out, run, mod) -> int:
                     gravity=tuple(float(c) for c in d["gravity"]), threads=args.threads)
             x, v, w, seconds = r["x"], r["v"], r["omega"], r["seconds"]
     except Exception as e:  # noqa: BLE001
-        import traceback
-
-        out.update(status="error", error=f"{type(e).__name__}: {e}",
-                   traceback=traceback.format_exc())
-        Path(args.result).write_text(json.dumps(out))
-        return 0
+        return _worker_failed(out, args, e)
     peak, peak_hwm = _maxrss_kib(), _vmhwm_kib()
-    out.update(status="ok", seconds=seconds, rss_base_kib=base, rss_peak_kib=peak,
-               hwm_base_kib=base_hwm, hwm_peak_kib=peak_hwm,
-               rate=len(d["x"]) * args.steps / seconds if seconds > 0 else math.inf)
+    _worker_ok(out, args, seconds, len(d["x"]), base, peak, base_hwm, peak_hwm)
     if args.check:
         np.savez(args.result + ".state.npz", x=x, v=v, omega=w)
         out["state"] = args.result + ".state.npz"
