@@ -61,9 +61,11 @@ class Frame:
     rotational  sum I w^2 / 2, the part of ``kinetic`` that is spin (``friction``, else None)
     tangential  sum KT |xi|^2 / 2, the part of ``potential`` in the tangential springs
                 (``friction``, else None)
-    tangential_forces  (points float64 (P, 2) [m], forces float64 (P, 2) [N]): the
-                contact point and the tangential force on the first disc of each of
-                ``pairs``' pairs (only when asked for, ``friction`` only, else None)
+    tangential_forces  (points float64 (P + Q, 2) [m], forces float64 (P + Q, 2) [N]):
+                the contact point and the tangential force on the first disc of each of
+                ``pairs``' P pairs, then on the disc of each of the Q contacts with a
+                box wall or a segment (Simulation.static_tangential_forces) (only when
+                asked for, ``friction`` only, else None)
     With friction, kinetic includes sum I w^2 / 2 and potential the tangential
     springs' sum KT |xi|^2 / 2 (docs/format.md section 7).
     """

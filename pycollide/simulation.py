@@ -307,6 +307,34 @@ class Simulation:
             raise SceneError("tangential_forces: the scene has no friction statement")
         return self._engine.tangential_forces()
 
+    def static_tangential_forces(self):
+        """The tangential forces of the discs' contacts with the box walls and
+        segments now (scenes with ``friction``; else a SceneError):
+        ``(discs, bodies, forces, points)``, ``discs`` int64 (Q,) ascending,
+        ``bodies`` int64 (Q,) what each touches (-1, -2, -3, -4: the box walls
+        left, right, bottom, top; k >= 0: segment k in file order; walls
+        first, then segments, for each disc), ``forces`` float64 (Q, 2) [N] the
+        tangential force on the disc, ``points`` float64 (Q, 2) [m] the contact
+        point x_i - r_i n (n the unit normal from the body to the disc's centre:
+        the full radius, the torque arm of a static body).  Evaluated from each
+        contact's history as the last step left it, at the current velocities
+        and spins, as :meth:`tangential_forces`.  Fixed discs have none.
+
+        >>> import pycollide as pc
+        >>> scene = pc.Scene(positions=[[0.0, 0.45]], velocities=[[1.0, 0.0]], masses=[1.0],
+        ...                  radii=[0.5], dt=1e-3, steps=1, contact=pc.Contact(1e4),
+        ...                  segments=[[-5.0, 0.0, 5.0, 0.0, 1e4]],
+        ...                  gravity=(0.0, -9.81), friction=pc.Friction(0.5))
+        >>> sim = pc.Simulation(scene, threads=1)
+        >>> sim.step(1)
+        >>> discs, bodies, forces, points = sim.static_tangential_forces()
+        >>> discs.tolist(), bodies.tolist(), bool(forces[0, 0] < 0.0)
+        ([0], [0], True)
+        """
+        if self.scene.friction is None:
+            raise SceneError("static_tangential_forces: the scene has no friction statement")
+        return self._engine.static_tangential_forces()
+
     def contacts(self) -> np.ndarray:
         """int64 (P, 2): the pairs i < j in contact now: find_pairs on the current
         positions, less pairs of two fixed discs (they never interact)."""
@@ -341,12 +369,14 @@ class Simulation:
         """A snapshot of the current state for the writers (copies); ``cells``: the
         hash of the current positions (:meth:`frame_cells`); ``tangential`` (scenes
         with ``friction``): the touching pairs with their tangential forces
-        (:meth:`tangential_forces`), which also fills ``pairs``."""
+        (:meth:`tangential_forces`), which also fills ``pairs``, and after them
+        the contacts with walls and segments (:meth:`static_tangential_forces`)."""
         e = self.energy()
         tf = None
         if tangential and self.scene.friction is not None:
             tp, tfor, tpt = self.tangential_forces()
-            tf = (tpt, tfor)
+            _, _, sfor, spt = self.static_tangential_forces()
+            tf = (np.concatenate([tpt, spt]), np.concatenate([tfor, sfor]))
             pairs_now = tp
         else:
             pairs_now = self.contacts() if pairs else None

@@ -59,10 +59,97 @@ def test_tangential_forces_need_friction():
 
 
 def test_frame_carries_the_pairs_with_their_forces():
+    """The frame's arrows: the pairs' forces, then the walls' and segments'."""
     scene, sim = _pile(80, 8000)
     f = sim.frame(tangential=True)
     pairs, ft, pts = sim.tangential_forces()
+    discs, bodies, sft, spt = sim.static_tangential_forces()
+    assert len(discs) > 5 and set(bodies.tolist()) <= {-1, -2, -3}     # the pile's box
     assert np.array_equal(f.pairs, pairs)
+    assert np.array_equal(f.tangential_forces[0], np.concatenate([pts, spt]))
+    assert np.array_equal(f.tangential_forces[1], np.concatenate([ft, sft]))
+
+
+def _slope_scene(theta_deg, mu, n=3, segment=True):
+    """n discs side by side on a slope of theta_deg: a segment through the
+    origin (segment=True) or the floor wall of a box under tilted gravity,
+    heavily damped normal contacts (they settle onto the slope at once)."""
+    th = np.radians(theta_deg)
+    K, C = 1e5, 400.0
+    if segment:
+        down = np.array([np.cos(th), -np.sin(th)])
+        up_n = np.array([np.sin(th), np.cos(th)])
+        segs = [[-60 * down[0], -60 * down[1], 60 * down[0], 60 * down[1], K]]
+        x0 = np.array([2.5 * k * down + 0.499 * up_n for k in range(n)])
+        return pc.Scene(positions=x0, velocities=np.zeros((n, 2)), masses=np.ones(n),
+                        radii=np.full(n, 0.5), dt=1e-4, steps=1, contact=pc.Contact(K, C),
+                        segments=segs, gravity=(0.0, -9.81), friction=pc.Friction(mu))
+    g = 9.81 * np.array([np.sin(th), -np.cos(th)])
+    x0 = np.array([[5.0 + 2.5 * k, 0.499] for k in range(n)])
+    return pc.Scene(positions=x0, velocities=np.zeros((n, 2)), masses=np.ones(n),
+                    radii=np.full(n, 0.5), dt=1e-4, steps=1, contact=pc.Contact(K, C),
+                    walls=pc.Walls(0.0, 0.0, 200.0, 50.0, K), gravity=tuple(g),
+                    friction=pc.Friction(mu))
+
+
+@pytest.mark.parametrize("segment", [True, False], ids=["segment", "floor-wall"])
+@pytest.mark.parametrize("theta,mu", [(40.0, 0.2), (20.0, 0.5)], ids=["sliding", "rolling"])
+def test_static_tangential_forces_are_the_law_from_the_history(segment, theta, mu):
+    """Each disc's one contact with the slope: the body (segment 0 or the
+    bottom wall, -3), laws.LinearHistoryTangential's evaluation (not
+    advanced) from the stored xi at the current state, the contact point
+    r below the centre along -n; sliding (tan theta > 3 MU) it lies on the
+    Coulomb cone, |F_t| = MU |F_n|, and points up the slope; rolling it
+    holds the disc at (1/3) m g sin(theta) below the cone."""
+    scene = _slope_scene(theta, mu, segment=segment)
+    sim = pc.Simulation(scene, threads=2)
+    sim.step(3000)
+    discs, bodies, ft, pts = sim.static_tangential_forces()
+    assert discs.tolist() == [0, 1, 2] and bodies.tolist() == ([0] * 3 if segment else [-3] * 3)
+    th = np.radians(theta)
+    if segment:
+        n = np.tile([np.sin(th), np.cos(th)], (3, 1))
+        xi = sim._engine.segment_history()[2]
+        up = np.array([-np.cos(th), np.sin(th)])
+    else:
+        n = np.tile([0.0, 1.0], (3, 1))
+        xi = sim._engine.wall_history()[:, 2]
+        up = np.array([-1.0, 0.0])
+    x, v, w = sim.positions, sim.velocities, sim.angular_velocities
+    delta = 0.5 - (x * n).sum(1)
+    fn = 1e5 * delta - 400.0 * (v * n).sum(1)
+    mu_, kt, ct, wkt = scene.friction.resolved(scene.contact, 1e5)
+    vc = v + (0.5 * w)[:, None] * np.stack([n[:, 1], -n[:, 0]], 1)
+    _, want = laws.LinearHistoryTangential(mu_, kt if segment else wkt, ct).step(
+        xi, n, vc, fn, scene.dt, update=False)
+    np.testing.assert_allclose(ft, want, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(pts, x - 0.5 * n, rtol=0, atol=1e-12)
+    mag = np.hypot(ft[:, 0], ft[:, 1])
+    assert np.all(ft @ up > 0.99 * mag)
+    if np.tan(th) > 3 * mu:
+        np.testing.assert_allclose(mag, mu * np.abs(fn), rtol=1e-9)
+    else:
+        np.testing.assert_allclose(mag, 9.81 * np.sin(th) / 3.0, rtol=0.02)
+        assert np.all(mag < 0.9 * mu * np.abs(fn))
+
+
+def test_static_tangential_forces_leave_fixed_discs_out_and_need_friction():
+    scene = _slope_scene(40.0, 0.2)
+    sim = pc.Simulation(scene.replace(fixed=[False, True, False]), threads=1)
+    sim.step(200)
+    assert sim.static_tangential_forces()[0].tolist() == [0, 2]
+    plain = pc.Simulation(scene.replace(friction=None), threads=1)
+    with pytest.raises(pc.SceneError, match="no friction"):
+        plain.static_tangential_forces()
+
+
+def test_frame_draws_a_disc_on_a_segment():
+    """A disc whose only contact is a segment: the frame has its arrow."""
+    sim = pc.Simulation(_slope_scene(40.0, 0.2, n=1), threads=1)
+    sim.step(2000)
+    f = sim.frame(tangential=True)
+    _, _, ft, pts = sim.static_tangential_forces()
+    assert len(f.pairs) == 0 and len(ft) == 1
     assert np.array_equal(f.tangential_forces[0], pts) and np.array_equal(f.tangential_forces[1], ft)
 
 

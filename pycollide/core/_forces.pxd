@@ -13,3 +13,6 @@ cdef void contact_fill(System *s, NList *nl, const int64_t *start, int64_t *pair
                        int nthreads) noexcept nogil
 cdef void tangential_fill(System *s, NList *nl, const int64_t *start, int64_t *pairs,
                           double *out, int nthreads) noexcept nogil
+cdef void static_tangential_counts(System *s, int64_t *cnt, int nthreads) noexcept nogil
+cdef void static_tangential_fill(System *s, const int64_t *start, int64_t *body, double *out,
+                                 int nthreads) noexcept nogil

@@ -1104,6 +1104,99 @@ cdef void tangential_fill(System *s, NList *nl, const int64_t *start, int64_t *p
         _tangential_row(s, nl, i, pairs + 2 * start[i], out + 4 * start[i])
 
 
+cdef inline void _static_tangential_one(const System *s, int64_t i, double nx, double ny,
+                                        double fn, double KT, const double *slot,
+                                        double *out) noexcept nogil:
+    # static_friction's force from the history slot (2), evaluated, not
+    # advanced (out: F_t [N], the contact point x_i - r_i n [m])
+    cdef double a = s.r[i]
+    cdef double wa = a * s.w[i]
+    cdef double xi[2]
+    xi[0] = slot[0]
+    xi[1] = slot[1]
+    pyc_tangential_linear_history_k(nx, ny, s.v[2 * i] + wa * ny, s.v[2 * i + 1] - wa * nx,
+                                    s.mu * fabs(fn), KT, -1.0 / KT, s.CT, 0.0, 0, xi, out)
+    out[2] = s.x[2 * i] - a * nx
+    out[3] = s.x[2 * i + 1] - a * ny
+
+
+cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,
+                                    double *out) noexcept nogil:
+    # disc i's contacts with the box walls (bodies -1 left, -2 right, -3
+    # bottom, -4 top) and then the segments (their file index), each with
+    # its tangential force and contact point (out, 4 doubles) as
+    # _wall_force_friction and _segment_force_friction compute them from
+    # the stored histories; writes only when body != NULL; returns the count
+    cdef int64_t cnt = 0, c, q, k, u, base, o = 0, old
+    cdef double d[4]
+    cdef double zero[2]
+    cdef double sign, vn, fn, delta, nx = 0.0, ny = 0.0
+    cdef const double *slot
+    if s.fixed[i]:
+        return 0
+    u = s.ids[i]
+    if s.has_walls:
+        wall_overlaps(s, i, d)
+        for k in range(4):
+            if d[k] > 0.0:
+                if body != NULL:
+                    sign = 1.0 if k % 2 == 0 else -1.0
+                    vn = sign * s.v[2 * i + k // 2]
+                    fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
+                    slot = &s.wxi[8 * u + 2 * k]
+                    if k < 2:
+                        _static_tangential_one(s, i, sign, 0.0, fn, s.wKT, slot, &out[4 * cnt])
+                    else:
+                        _static_tangential_one(s, i, 0.0, sign, fn, s.wKT, slot, &out[4 * cnt])
+                    body[cnt] = -1 - k
+                cnt += 1
+    if s.has_segments:
+        c = segment_cell(s, i)
+        if c >= 0 and s.sg_start[c] < s.sg_start[c + 1]:
+            base = u * s.sslots
+            old = s.sn[u] if s.sn != NULL else 0
+            zero[0] = 0.0
+            zero[1] = 0.0
+            for q in range(s.sg_start[c], s.sg_start[c + 1]):
+                k = s.sg_idx[q]
+                delta = segment_overlap(s, i, k, &nx, &ny)
+                if not (delta > 0.0):
+                    continue
+                if body != NULL:
+                    fn = _segment_normal(s, i, k, delta, nx, ny)
+                    while o < old and s.sidx[base + o] < k:
+                        o += 1
+                    slot = zero
+                    if o < old and s.sidx[base + o] == k:
+                        slot = &s.sxi[2 * (base + o)]
+                        o += 1
+                    _static_tangential_one(s, i, nx, ny, fn, s.sKT[k], slot, &out[4 * cnt])
+                    body[cnt] = k
+                cnt += 1
+    return cnt
+
+
+cdef void static_tangential_counts(System *s, int64_t *cnt, int nthreads) noexcept nogil:
+    """cnt[i] (n): how many walls and segments movable disc i touches now
+    (friction only)."""
+    cdef int64_t i
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+        cnt[i] = _static_tangential_row(s, i, NULL, NULL)
+
+
+cdef void static_tangential_fill(System *s, const int64_t *start, int64_t *body, double *out,
+                                 int nthreads) noexcept nogil:
+    """Each movable disc's wall and segment contacts at start[i] (memory
+    row i): body (-1 .. -4 the box walls left, right, bottom, top; >= 0 a
+    segment's file index) and out, 4 doubles each: the tangential force on
+    the disc [N] from the contact's stored history (evaluated, not
+    advanced) and the contact point x_i - r_i n [m], n the unit normal from
+    the body to the disc's centre."""
+    cdef int64_t i
+    for i in prange(s.n, nogil=True, num_threads=nthreads, schedule='static'):
+        _static_tangential_row(s, i, body + start[i], out + 4 * start[i])
+
+
 def claimed_blocks(int64_t n, int nthreads, int64_t blk, int64_t stall=0):
     """For tests of span_claim: int32 (n,) how many times each of discs
     0..n-1 was claimed, and int32 (n,) by which thread (the last), when

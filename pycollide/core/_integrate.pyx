@@ -39,7 +39,7 @@ from ._hash cimport (hash_init, hash_free, grid_init, grid_free,
 from ._implicit cimport (ImplicitWork, implicit_init, implicit_free, implicit_euler_step,
                         implicit_newton_step)
 from ._forces cimport (compute_forces, compute_forces_kick_ok, compute_energy, contact_counts,
-                       tangential_fill,
+                       tangential_fill, static_tangential_counts, static_tangential_fill,
                        contact_fill, compute_friction_energy, segment_history_commit)
 from ._friction cimport (History, history_init, history_free, history_merge,
                          history_index_by_user, seg_history_init,
@@ -1349,6 +1349,37 @@ cdef class Engine:
         pairs, vals = pairs[:cv[n]], vals[:cv[n]]
         order = np.lexsort((pairs[:, 1], pairs[:, 0]))
         return pairs[order], vals[order, :2].copy(), vals[order, 2:].copy()
+
+    def static_tangential_forces(self):
+        """The tangential forces of the discs' contacts with box walls and
+        segments (friction only, else None): (discs int64 (Q,) user ids
+        ascending, bodies int64 (Q,): -1 .. -4 the box walls left, right,
+        bottom, top, >= 0 a segment's index in file order, in that order for
+        each disc; force float64 (Q, 2) [N] on the disc; point float64 (Q, 2)
+        [m] the contact point x_i - r_i n, n the unit normal from the body to
+        the disc's centre), from each contact's stored history at the
+        current state, evaluated without advancing it.  Fixed discs have none."""
+        if not self.s.has_friction:
+            return None
+        cdef int64_t n = self.s.n, i
+        counts = np.zeros(n + 1, dtype=np.int64)
+        cdef int64_t[::1] cv = counts
+        if n:
+            with nogil:
+                static_tangential_counts(&self.s, &cv[1], self.nt_eff)
+                for i in range(n):
+                    cv[i + 1] += cv[i]
+        bodies = np.empty(cv[n] + 1, dtype=np.int64)
+        vals = np.empty((cv[n] + 1, 4), dtype=np.float64)
+        cdef int64_t[::1] bv = bodies
+        cdef double[:, ::1] ov = vals
+        if n:
+            with nogil:
+                static_tangential_fill(&self.s, &cv[0], &bv[0], &ov[0, 0], self.nt_eff)
+        discs = np.repeat(self.ids_arr[:n].astype(np.int64), np.diff(counts))
+        bodies, vals = bodies[:cv[n]], vals[:cv[n]]
+        order = np.argsort(discs, kind="stable")
+        return (discs[order], bodies[order], vals[order, :2].copy(), vals[order, 2:].copy())
 
     def _contact_starts(self):
         """int64 (n + 1,): where each memory row's contacts (j > i by user id)

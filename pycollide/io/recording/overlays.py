@@ -199,5 +199,6 @@ def legend_lines(overlays, tau: float, sigma: float = 0.0) -> list:
         lines.append(f"arrows (pink): v * {tau:.4g} s (a disc at v_ref gets one diameter).")
     if "tangential" in overlays:
         lines.append(f"arrows (amber) at the contact points: the tangential force on the "
-                     f"first disc of each pair, F_t * {sigma:.4g} m/N.")
+                     f"first disc of each pair and on each disc touching a wall or a segment, "
+                     f"F_t * {sigma:.4g} m/N.")
     return lines
