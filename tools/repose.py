@@ -3,7 +3,8 @@
 once with friction and once without; the heaps' flank angles and a picture.
 
     PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2] [--seed 0]
-                                        [--restitution 0.4] [--out docs/repose.png]
+                                        [--restitution 0.4] [--radii 0.4,0.6] [--drop 1]
+                                        [--out docs/repose.png]
                                         [--case friction|none|both] [--save PREFIX]
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
 
@@ -11,7 +12,7 @@ The two pours of docs/repose.png ran as two processes side by side (``--threads 
 --case friction --save /tmp/r5000`` and ``--case none``), about 3 and 5 minutes on a
 2-core host, then ``--draw`` made the picture from the saved states.
 
-The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (a narrow spread,
+The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (``--radii``; a narrow spread,
 so that they do not crystallise), masses by area (1 kg at r = 0.5), start at rest on a
 jittered lattice in a silo above a wedge funnel (walls at 60 degrees) of fixed discs whose
 opening D (0.113 sqrt(heap area), at least 8 m: 8 m for 5000 discs) is centred on x = 0.  They drain through
@@ -45,6 +46,19 @@ arctangent of its slope, in degrees, one per flank.
 
 The tool prints both pours' settle steps, kinetic energies and angles, and draws both
 heaps, discs to scale, with the fitted lines, to ``--out`` (matplotlib, PNG).
+
+The frictionless heap's angle is that of a frictionless packing's own geometric
+friction, about 0.1 (tan 6 degrees; Peyneau and Roux, Phys. Rev. E 78, 011307 (2008)
+find 0.1 for frictionless spheres), not of the pour: 5000 discs, seed 0, one thread,
+``--case none`` with
+
+    defaults (radii 0.4-0.6, restitution 0.4, drop 1)   6.31 / 6.24 degrees
+    --radii 0.3,0.7                                      6.44 / 6.15
+    --restitution 0.8                                    6.24 / 6.57
+    --drop 2 (the stream lands at sqrt(2) the speed)     5.70 / 6.36
+
+and with friction ``--radii 0.3,0.7`` gives 18.1 / 16.4 degrees (not settled after the
+400,000 steps: a few discs still rock; the defaults settle at 17.6 / 18.4).
 """
 from __future__ import annotations
 
@@ -351,12 +365,19 @@ CASES = ("friction", "none")
 
 
 def main(argv=None) -> int:
+    global R_MIN, R_MAX, GAP_TARGET, GAP_MIN
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=5000, help="moving discs (default 5000)")
     ap.add_argument("--mu", type=float, default=0.5, help="friction coefficient (default 0.5)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--restitution", type=float, default=0.4,
                     help="restitution setting the normal damping (default 0.4)")
+    ap.add_argument("--radii", default=f"{R_MIN:g},{R_MAX:g}", metavar="RMIN,RMAX",
+                    help=f"the moving discs' radii, uniform in [RMIN, RMAX] m "
+                         f"(default {R_MIN:g},{R_MAX:g})")
+    ap.add_argument("--drop", type=float, default=GAP_TARGET, metavar="X",
+                    help=f"the funnel's opening is lifted to X opening widths above the heap "
+                         f"whenever it comes within X/2 (default {GAP_TARGET:g})")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
@@ -368,6 +389,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "repose.png",
                     help="picture (PNG); 'none': no picture")
     a = ap.parse_args(argv)
+    try:
+        r_min, r_max = (float(t) for t in a.radii.split(","))
+    except ValueError:
+        ap.error(f"--radii: expected RMIN,RMAX, got {a.radii!r}")
+    if not (0.0 < r_min <= r_max and a.drop > 0.0):
+        ap.error("--radii needs 0 < RMIN <= RMAX and --drop a positive number")
+    R_MIN, R_MAX, GAP_TARGET, GAP_MIN = r_min, r_max, a.drop, 0.5 * a.drop
     results = []
     if a.draw is not None:
         for path in a.draw:
