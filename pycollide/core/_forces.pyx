@@ -84,6 +84,7 @@ from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, ma
                        segment_cell, segment_overlap,
                        CLAIM_PAD, MAXCLAIM, PYC_OK, pyc_fetch_add)
 from ._friction cimport (pair_friction, static_friction, pyc_tangential_energy,
+                         pair_contact_velocity, static_contact_velocity,
                          pyc_tangential_linear_history_k,
                          seg_history_restride, seg_history_swap)
 
@@ -1063,7 +1064,8 @@ cdef inline void _tangential_row(const System *s, const NList *nl, int64_t i, in
     # (out[4c], out[4c+1]) and its contact point (out[4c+2], out[4c+3]):
     # pair_friction's force from the stored history, evaluated, not advanced
     cdef int64_t k, j, cnt = 0
-    cdef double nx = 0.0, ny = 0.0, delta, fn, vn, ai, wsum, vcx, vcy
+    cdef double nx = 0.0, ny = 0.0, delta, fn, vn, ai
+    cdef double vc[2]
     cdef double xi[2]
     cdef double ft[2]
     for k in range(nl.start[i], nl.start[i + 1]):
@@ -1078,12 +1080,10 @@ cdef inline void _tangential_row(const System *s, const NList *nl, int64_t i, in
             vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
             fn = pyc_law_dashpot(s.law, fn, s.C, vn)
         ai = s.r[i] - 0.5 * delta
-        wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
-        vcx = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
-        vcy = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
+        pair_contact_velocity(s, i, j, nx, ny, vc)
         xi[0] = s.hxi[2 * k]
         xi[1] = s.hxi[2 * k + 1]
-        pyc_tangential_linear_history_k(nx, ny, vcx, vcy, s.mu * fabs(fn), s.KT, -1.0 / s.KT,
+        pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), s.KT, -1.0 / s.KT,
                                         s.CT, 0.0, 0, xi, ft)
         pairs[2 * cnt] = s.ids[i]
         pairs[2 * cnt + 1] = s.ids[j]
@@ -1110,12 +1110,13 @@ cdef inline void _static_tangential_one(const System *s, int64_t i, double nx, d
     # static_friction's force from the history slot (2), evaluated, not
     # advanced (out: F_t [N], the contact point x_i - r_i n [m])
     cdef double a = s.r[i]
-    cdef double wa = a * s.w[i]
+    cdef double vc[2]
     cdef double xi[2]
+    static_contact_velocity(s, i, nx, ny, vc)
     xi[0] = slot[0]
     xi[1] = slot[1]
-    pyc_tangential_linear_history_k(nx, ny, s.v[2 * i] + wa * ny, s.v[2 * i + 1] - wa * nx,
-                                    s.mu * fabs(fn), KT, -1.0 / KT, s.CT, 0.0, 0, xi, out)
+    pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), KT, -1.0 / KT, s.CT,
+                                    0.0, 0, xi, out)
     out[2] = s.x[2 * i] - a * nx
     out[3] = s.x[2 * i + 1] - a * ny
 

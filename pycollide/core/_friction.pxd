@@ -41,6 +41,26 @@ cdef extern from "_mem.h" nogil:
     void pyc_free(void *p)
 
 
+cdef inline void pair_contact_velocity(const System *s, int64_t i, int64_t j, double nx,
+                                       double ny, double *vc) noexcept nogil:
+    """vc (2): the velocity of the contact point of disc i on disc j (unit
+    normal n from j to i), v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t with
+    t = (-n_y, n_x): what pair_friction feeds the law."""
+    cdef double wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
+    vc[0] = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
+    vc[1] = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
+
+
+cdef inline void static_contact_velocity(const System *s, int64_t i, double nx, double ny,
+                                         double *vc) noexcept nogil:
+    """vc (2): the velocity of disc i's contact point on a static body
+    (unit normal n from the body), v_c = v_i - r_i w_i t: what
+    static_friction feeds the law."""
+    cdef double wa = s.r[i] * s.w[i]
+    vc[0] = s.v[2 * i] + wa * ny
+    vc[1] = s.v[2 * i + 1] - wa * nx
+
+
 cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double nx, double ny,
                                  double delta, double fn, double neg_inv_KT, double *slot,
                                  double *ft) noexcept nogil:
@@ -54,14 +74,13 @@ cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double n
     velocity; the torque arms a_i + a_j = d - H keep the angular momentum.
     neg_inv_KT: -1.0 / s.KT, which the caller divides once per pass."""
     cdef double ai = s.r[i] - 0.5 * delta
-    cdef double wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
-    cdef double vcx = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
-    cdef double vcy = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
+    cdef double vc[2]
     cdef double xi[2]
+    pair_contact_velocity(s, i, j, nx, ny, vc)
     xi[0] = slot[0]
     xi[1] = slot[1]
-    pyc_tangential_linear_history_k(nx, ny, vcx, vcy, s.mu * fabs(fn), s.KT, neg_inv_KT, s.CT,
-                                    s.hstep, s.hupdate, xi, ft)
+    pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), s.KT, neg_inv_KT,
+                                    s.CT, s.hstep, s.hupdate, xi, ft)
     if s.hupdate:
         slot[0] = xi[0]
         slot[1] = xi[1]
@@ -79,13 +98,12 @@ cdef inline double static_friction(const System *s, int64_t i, double nx, double
     -r_i (n x F_t): for a wall LAMMPS's fix wall/gran takes the full radius
     both as the torque arm and in v_c = v_i - r_i w_i t."""
     cdef double a = s.r[i]
-    cdef double wa = a * s.w[i]
-    cdef double vcx = s.v[2 * i] + wa * ny
-    cdef double vcy = s.v[2 * i + 1] - wa * nx
+    cdef double vc[2]
     cdef double xi[2]
+    static_contact_velocity(s, i, nx, ny, vc)
     xi[0] = slot[0]
     xi[1] = slot[1]
-    pyc_tangential_linear_history(nx, ny, vcx, vcy, s.mu * fabs(fn), KT, s.CT, s.hstep,
+    pyc_tangential_linear_history(nx, ny, vc[0], vc[1], s.mu * fabs(fn), KT, s.CT, s.hstep,
                                   s.hupdate, xi, ft)
     if s.hupdate:
         slot[0] = xi[0]
