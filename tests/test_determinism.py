@@ -336,12 +336,22 @@ def _gas_with_coincident_pairs():
     return dataclasses.replace(scene, positions=x)
 
 
+def _damped_gas_with_coincident_pairs():
+    # damped: the flat gather's SIMD terms (_damped_terms.h) and their redone
+    # coincident centres
+    return dataclasses.replace(_gas_with_coincident_pairs(),
+                               contact=pc.Contact(1e3, 2.0))
+
+
 @pytest.mark.parametrize("scene_fn", [lambda: gas_scene(2000, seed=4), _uniform_pile,
                                       _polydisperse_periodic, lambda: mixed_scene(2000),
                                       _gas_with_coincident_pairs,
-                                      lambda: gas_scene(40000, seed=7)],
+                                      _damped_gas_with_coincident_pairs,
+                                      lambda: gas_scene(40000, seed=7),
+                                      lambda: gas_scene(40000, seed=7, damping=2.0)],
                          ids=["gas", "uniform-pile", "polydisperse-periodic", "mixed",
-                              "coincident-pairs", "gas-prefetching"])
+                              "coincident-pairs", "damped-coincident-pairs", "gas-prefetching",
+                              "damped-gas-prefetching"])
 def test_specialised_paths_equal_the_general_ones_bitwise(scene_fn):
     """The uniform-radius and uniform-mass shortcuts, the row search of a
     row-major table and the flat force gather give the bits of the general

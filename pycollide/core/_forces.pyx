@@ -59,6 +59,17 @@ cdef extern from "_screen.h" nogil:
                                              int64_t *ck2, int32_t *cr2, int32_t *cj2,
                                              double *sv2, int64_t *c_out)
 
+cdef extern from "_damped_terms.h" nogil:
+    void pyc_damped_terms(int law, double K, double C, double *sx, double *sy, const double *s2,
+                          const double *sr, double reach0, const double *dvx, const double *dvy,
+                          int64_t c)
+    int64_t pyc_damped_terms_differ(int law, double K, double C, double *ax, double *ay,
+                                    double *bx, double *by, const double *s2, const double *sr,
+                                    double reach0, const double *dvx, const double *dvy,
+                                    int64_t c)
+    int PYC_DAMPED_TERMS_SSE2
+
+
 cdef extern from "_friction_terms.h" nogil:
     ctypedef struct pyc_friction_consts:
         int law
@@ -675,8 +686,8 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     a division in flight for each pair; here the block's pairs go through flat
     loops instead: a cheap screen (pair_overlap's pre-test: a superset of the
     contacts) lists the pairs that may touch, then their terms are computed
-    exactly as _contact_gather computes them (undamped: all at once, in SIMD,
-    by _undamped_terms) and summed into their rows in
+    exactly as _contact_gather computes them (all at once, in SIMD, by
+    _undamped_terms or _damped_terms.h) and summed into their rows in
     row order, each row from 0.0 (the row changes without a branch).  A pair
     screened out would have added an exact zero (rows never sum to -0.0), so
     skipping it changes no bit.  A block of more than GATHER_ROOM pairs goes
@@ -690,11 +701,14 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     cdef double sy[GATHER_ROOM]
     cdef double s2[GATHER_ROOM]
     cdef double sr[GATHER_ROOM]
+    # (damped: v_i - v_j of the screened pairs)
+    cdef double dvx[GATHER_ROOM]
+    cdef double dvy[GATHER_ROOM]
     cdef double ax_[GATHER_ROWS]
     cdef double ay_[GATHER_ROWS]
     cdef const int64_t *start = nl.start
     cdef const int32_t *idx = nl.idx
-    cdef int64_t k0 = start[lo], m = start[hi] - start[lo], t, i, prev, c, npf
+    cdef int64_t k0 = start[lo], m = start[hi] - start[lo], t, i, j, prev, c, npf
     cdef const double *x = s.x
     cdef const double *r = s.r
     cdef const double *v = s.v
@@ -745,18 +759,20 @@ cdef inline int _gather_rows(System *s, const NList *nl, int64_t lo, int64_t hi,
     else:
         for t in range(c):
             i = ci[t]
-            _pair_term(s, i, cj[t], sx[t], sy[t], s2[t], reach0 if ur else sr[t], K, C,
-                       v[2 * i], v[2 * i + 1], &sx[t], &sy[t])
+            j = cj[t]
+            dvx[t] = v[2 * i] - v[2 * j]
+            dvy[t] = v[2 * i + 1] - v[2 * j + 1]
+        pyc_damped_terms(s.law, K, C, sx, sy, s2, NULL if ur else sr, reach0, dvx, dvy, c)
     # summed into their rows, in row order
     ax = 0.0
     ay = 0.0
     prev = -1
     for t in range(c):
         i = ci[t]
-        if C == 0.0 and s2[t] == 0.0:
+        if s2[t] == 0.0:
             # coincident centres: _pair_term itself
-            _pair_term(s, i, cj[t], 0.0, 0.0, 0.0, reach0 if ur else sr[t], K, C, 0.0, 0.0,
-                       &sx[t], &sy[t])
+            _pair_term(s, i, cj[t], 0.0, 0.0, 0.0, reach0 if ur else sr[t], K, C, v[2 * i],
+                       v[2 * i + 1], &sx[t], &sy[t])
         # a new row starts from 0.0 (a select: the same bits as a fresh sum)
         ax = pyc_select_keep(ax, i == prev) + sx[t]
         ay = pyc_select_keep(ay, i == prev) + sy[t]
@@ -1263,6 +1279,33 @@ def screen_paths_agree(const int32_t[::1] ti, const int32_t[::1] idx, const doub
                                   &sx[0], &sy[0], &s2[0], &sr[0], &ci2[0], &cj2[0], &sx2[0],
                                   &sy2[0], &s22[0], &sr2[0], &c)
     return res == 0, int(c), bool(PYC_SCREEN_SSE2)
+
+
+def damped_paths_agree(const double[::1] sx, const double[::1] sy, const double[::1] s2,
+                       const double[::1] sr, const double[::1] dvx, const double[::1] dvy,
+                       double K, double C, double reach0=0.0, bint uniform=False):
+    """For tests of _damped_terms.h: the damped normal terms of c = len(sx)
+    screened pairs (sx, sy: float64 (c,) x_i - x_j; s2 their squares; sr
+    the reaches, or every reach reach0 when uniform; dvx, dvy: v_i - v_j)
+    by the SSE2 loop (where built with it) and by its scalar twin.  Returns
+    (same, fx, fy, simd): whether both gave the same bits for every pair
+    with s2 != 0, the SIMD path's forces on i (float64 (c,) each) and
+    whether the SSE2 loop ran."""
+    import numpy as np
+    cdef int64_t c = sx.shape[0]
+    if not (sy.shape[0] == s2.shape[0] == sr.shape[0] == dvx.shape[0] == dvy.shape[0] == c):
+        raise ValueError("need len(sx) == len(sy) == ... == len(dvy)")
+    ax = np.array(sx, dtype=np.float64)
+    ay = np.array(sy, dtype=np.float64)
+    bx = ax.copy()
+    by = ay.copy()
+    if c == 0:
+        return True, ax, ay, bool(PYC_DAMPED_TERMS_SSE2)
+    cdef double[::1] a_x = ax, a_y = ay, b_x = bx, b_y = by
+    cdef int64_t res = pyc_damped_terms_differ(0, K, C, &a_x[0], &a_y[0], &b_x[0], &b_y[0],
+                                               &s2[0], NULL if uniform else &sr[0], reach0,
+                                               &dvx[0], &dvy[0], c)
+    return res == 0, ax, ay, bool(PYC_DAMPED_TERMS_SSE2)
 
 
 def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int64_t[::1] ck,

@@ -62,7 +62,7 @@ static inline double pyc_screen_separation(const double *x, int32_t i, int32_t j
     return ax * ax + ay * ay;
 }
 
-static inline int64_t pyc_screen_scalar(
+static PYC_ALWAYS_INLINE int64_t pyc_screen_scalar(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
         const double *x, const double *r, const pyc_screen_geom *g,
         int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
@@ -130,7 +130,7 @@ static inline int64_t pyc_screen_one(
                            lim0, g->H, c, ci, cj, sx, sy, s2, sr);                \
     }
 
-static inline int64_t pyc_screen_sse2(
+static PYC_ALWAYS_INLINE int64_t pyc_screen_sse2(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
         const double *x, const double *r, const pyc_screen_geom *g,
         int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
@@ -152,7 +152,7 @@ static inline int64_t pyc_screen_sse2(
 #define PYC_SCREEN_SSE2 0
 #endif
 
-static inline int64_t pyc_screen(
+static PYC_ALWAYS_INLINE int64_t pyc_screen(
         int64_t m, const int32_t *ti, const int32_t *idx, const int32_t *pf, int64_t npf,
         const double *x, const double *r, const pyc_screen_geom *g,
         int32_t *ci, int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
