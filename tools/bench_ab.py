@@ -2,14 +2,16 @@
 """Interleaved A/B timing of two builds of pycollide on the benchmark gas.
 
     python tools/bench_ab.py --a /path/to/tree-A --b /path/to/tree-B \
-        [--n 1e4,1e5,1e6] [--threads 1,2] [--rounds 5] [--target 2.0]
+        [--n 1e4,1e5,1e6] [--threads 1,2] [--rounds 5] [--target 2.0] [--damping C]
 
 Each tree is a source checkout with its extensions built in place (``python
 setup.py build_ext --inplace``); run this from an interpreter where
 pycollide is *not* installed, so that ``PYTHONPATH=tree`` decides which
 build a worker imports.  The scene is tools/bench.py's: ``generate.gas(N,
 seed=0, overlaps=True)`` (area fraction 0.5, radius 0.5, K = 1e3, velocity
-Verlet, dt = 1e-3), generated once per N by tree A and handed to both as the
+Verlet, dt = 1e-3; ``--damping C``: its contacts damped with C, which
+makes the forces velocity-dependent, so velocity Verlet evaluates them
+twice a step), generated once per N by tree A and handed to both as the
 same arrays.  Every measurement is a fresh process that times one
 ``Simulation.step(S)`` from the initial state (the first list build
 included, as in tools/bench.py); S is chosen per N for about ``--target``
@@ -34,11 +36,12 @@ import hashlib, json, sys, time
 import numpy as np
 import pycollide as pc
 d = np.load(sys.argv[1])
-steps, threads = int(sys.argv[2]), int(sys.argv[3])
+steps, threads, damping = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
 L = float(d["L"])
 n = len(d["x"])
 scene = pc.Scene(positions=d["x"], velocities=d["v"], masses=np.ones(n), radii=np.full(n, 0.5),
-                 dt=1e-3, steps=steps, contact=pc.Contact(1e3), periodic=pc.Box(0.0, 0.0, L, L),
+                 dt=1e-3, steps=steps, contact=pc.Contact(1e3, damping),
+                 periodic=pc.Box(0.0, 0.0, L, L),
                  integrator="velocity-verlet")
 sim = pc.Simulation(scene, threads=threads)
 t0 = time.perf_counter()
@@ -66,8 +69,8 @@ def _run(tree: str, code: str, *args) -> str:
     return lines[-1] if lines else ""
 
 
-def measure(tree: str, npz: str, steps: int, threads: int) -> dict:
-    r = json.loads(_run(tree, WORKER, npz, steps, threads))
+def measure(tree: str, npz: str, steps: int, threads: int, damping: float = 0.0) -> dict:
+    r = json.loads(_run(tree, WORKER, npz, steps, threads, damping))
     if not r["file"].startswith(os.path.abspath(tree)):
         raise SystemExit(f"the worker imported {r['file']}, not the build in {tree}: run this "
                          "with an interpreter where pycollide is not installed")
@@ -82,6 +85,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--target", type=float, default=2.0, help="seconds per run of A (2)")
+    ap.add_argument("--damping", type=float, default=0.0,
+                    help="the contacts' damping C [N s/m] (default 0: the benchmark gas)")
     args = ap.parse_args(argv)
     ns = [int(float(x)) for x in args.n.split(",")]
     ts = [int(x) for x in args.threads.split(",")]
@@ -92,8 +97,8 @@ def main(argv=None) -> int:
             _run(args.a, GEN, npz, n)
             # steps for about --target seconds: two calibration runs of A
             s1 = max(10, int(1e6 / n))
-            w1 = measure(args.a, npz, s1, ts[0])["wall"]
-            w2 = measure(args.a, npz, 4 * s1, ts[0])["wall"]
+            w1 = measure(args.a, npz, s1, ts[0], args.damping)["wall"]
+            w2 = measure(args.a, npz, 4 * s1, ts[0], args.damping)["wall"]
             per_step = max((w2 - w1) / (3 * s1), 1e-9)
             steps = max(10, int(args.target / per_step))
             for t in ts:
@@ -102,7 +107,8 @@ def main(argv=None) -> int:
                 for k in range(args.rounds):
                     order = ("A", "B") if k % 2 == 0 else ("B", "A")
                     for which in order:
-                        r = measure(args.a if which == "A" else args.b, npz, steps, t)
+                        r = measure(args.a if which == "A" else args.b, npz, steps, t,
+                                    args.damping)
                         walls[which].append(r["wall"])
                         digests.setdefault(which, r["digest"])
                 mps = {w: [n * steps / x / 1e6 for x in v] for w, v in walls.items()}
