@@ -219,3 +219,71 @@ def test_cli_overlay_tangential(tmp_path):
     assert ok.returncode == 0, ok.stderr
     temporal, _ = read_rrd(tmp_path / "c.rrd")
     assert sorted(temporal["/world/tangential"]) == [0, 50, 100, 150, 200]
+
+
+def test_static_tangential_forces_on_a_reordered_pile():
+    """A pile on a zigzag of segments in its walled box, reordered in memory:
+    each wall and segment contact, found here from the geometry, has the law's
+    value from its own history slot (by user id: the box walls' 4 slots, the
+    segment slots in file order, none for a contact the last step did not
+    see), the same on 1 and 2 threads; the calls advance nothing."""
+    from pycollide.core.segments import segment_contacts
+
+    base = generate.pile(300, seed=5, friction=0.5)
+    W = base.walls
+    xs = np.linspace(W.xmin, W.xmax, 9)
+    segs = np.array([[a, 1.0 + 0.6 * (k % 2), b, 1.6 - 0.6 * (k % 2), 8e4]
+                     for k, (a, b) in enumerate(zip(xs[:-1], xs[1:]))])
+    scene = base.replace(segments=segs, steps=1)
+    sims = []
+    for threads in (1, 2):
+        sim = pc.Simulation(scene, threads=threads)
+        sim.step(6000)
+        sims.append(sim)
+    sim = sims[1]
+    assert not np.array_equal(np.asarray(sim._engine.ids_arr)[:scene.n], np.arange(scene.n))
+    discs, bodies, ft, pts = sim.static_tangential_forces()
+    for a, b in zip(sims[0].static_tangential_forces(), (discs, bodies, ft, pts)):
+        assert np.array_equal(a, b)
+    x, v, w, r = sim.positions, sim.velocities, sim.angular_velocities, scene.radii
+    H, C = scene.contact.thickness, scene.contact.damping
+    mu, kt, ct, wkt = scene.friction.resolved(scene.contact, W.stiffness)
+    skt = scene.friction.segment_stiffnesses(segs)
+    wall_xi = sim._engine.wall_history()
+    start, seg_of, seg_xi = sim._engine.segment_history()
+    want = []                                   # (disc, body, n, fn, KT, xi)
+    for q in range(scene.n):
+        over = r[q] + H - np.array([x[q, 0] - W.xmin, W.xmax - x[q, 0],
+                                    x[q, 1] - W.ymin, W.ymax - x[q, 1]])
+        for k in np.flatnonzero(over > 0):
+            sign = 1.0 if k % 2 == 0 else -1.0
+            n = np.array([sign, 0.0]) if k < 2 else np.array([0.0, sign])
+            want.append((q, -1 - k, n, W.stiffness * over[k] - C * (v[q] @ n), wkt,
+                         wall_xi[q, k]))
+    for q, k, delta, n in zip(*segment_contacts(x, r, H, segs)):
+        held = seg_xi[start[q]:start[q + 1]][seg_of[start[q]:start[q + 1]] == k]
+        want.append((q, k, n, segs[k, 4] * delta - C * (v[q] @ n), skt[k],
+                     held[0] if len(held) else np.zeros(2)))
+    want.sort(key=lambda e: (e[0], e[1] >= 0, abs(e[1])))
+    assert [e[0] for e in want] == discs.tolist() and [e[1] for e in want] == bodies.tolist()
+    assert np.sum(bodies < 0) >= 8 and np.sum(bodies >= 0) >= 8
+    _, per_disc = np.unique(discs[bodies >= 0], return_counts=True)
+    assert per_disc.max() >= 2                  # a disc in a corner of the zigzag
+    for (q, k, n, fn, KT, xi), f, p in zip(want, ft, pts):
+        vc = v[q] + r[q] * w[q] * np.array([n[1], -n[0]])
+        _, f_law = laws.LinearHistoryTangential(mu, KT, ct).step(xi[None], n[None], vc[None],
+                                                                np.array([fn]), scene.dt,
+                                                                update=False)
+        np.testing.assert_allclose(f, f_law[0], rtol=1e-9, atol=1e-9 * (1.0 + abs(fn)))
+        np.testing.assert_allclose(p, x[q] - r[q] * n, rtol=0, atol=1e-12)
+    assert np.count_nonzero(np.abs(ft).sum(1)) > 0.5 * len(ft)
+    # evaluating advances nothing
+    a, b = pc.Simulation(scene, threads=1), pc.Simulation(scene, threads=1)
+    a.step(3000)
+    b.step(3000)
+    a.static_tangential_forces()
+    a.frame(tangential=True)
+    a.step(300)
+    b.step(300)
+    assert np.array_equal(a.positions, b.positions)
+    assert np.array_equal(a.angular_velocities, b.angular_velocities)
