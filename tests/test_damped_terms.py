@@ -1,8 +1,6 @@
 """The damped normal terms of the frictionless flat gather (_damped_terms.h:
 an SSE2 loop) give their scalar twin's bits, and both give _pair_term's
 definition, on blocks made of the awkward cases."""
-import os
-import platform
 
 import numpy as np
 import pytest
@@ -10,14 +8,9 @@ import pytest
 import pycollide as pc
 from pycollide.core import _forces
 
+from _reference import simd_built
+
 pytestmark = pytest.mark.kernels
-
-
-def _simd_built() -> bool:
-    expected = os.environ.get("PYCOLLIDE_EXPECT_SIMD")
-    if expected is not None:
-        return expected == "1"
-    return platform.machine() in ("x86_64", "AMD64") and pc.build_info()["simd"]
 
 
 def _block(seed: int, c: int = 301):
@@ -40,6 +33,9 @@ def _block(seed: int, c: int = 301):
     dvx[3::31] = 1e200
     dvy[9::37] = np.inf
     dvx[13::43] = np.nan
+    dvx[15::47], dvy[15::47] = np.nan, -np.nan          # two NaNs of opposite signs
+    dvx[19::53], dvy[19::53] = np.nan, -np.inf
+    sy[19::53] = 0.0
     return sx, sy, s2, reach, dvx, dvy
 
 
@@ -68,14 +64,30 @@ def test_sse2_loop_gives_the_scalar_bits(seed, uniform, C):
     same, fx, fy, simd = _forces.damped_paths_agree(sx, sy, s2, reach, dvx, dvy, 1e3, C,
                                                     reach0=1.05, uniform=uniform)
     assert same
-    assert simd == _simd_built()
+    assert simd == simd_built()
+    # every finite result bitwise; a NaN (only from a non-finite velocity) as NaN
     ok = s2 > 0.0
     want_x, want_y = _pair_term(sx, sy, s2, reach, dvx, dvy, 1e3, C)
-    np.testing.assert_array_equal(fx[ok].view(np.int64), want_x[ok].view(np.int64))
-    np.testing.assert_array_equal(fy[ok].view(np.int64), want_y[ok].view(np.int64))
+    for got, want in ((fx, want_x), (fy, want_y)):
+        nan = np.isnan(want)
+        assert np.array_equal(np.isnan(got[ok]), nan[ok])
+        assert nan[ok].sum() >= 8
+        np.testing.assert_array_equal(got[ok & ~nan].view(np.int64),
+                                      want[ok & ~nan].view(np.int64))
     # out of reach: an exact zero, whatever the velocity (a NaN one gives NaN * 0)
     out = ok & (np.sqrt(s2) >= reach) & np.isfinite(dvx) & np.isfinite(dvy)
     assert out.sum() > 50 and np.all(fx[out] == 0.0) and np.all(fy[out] == 0.0)
+
+
+def test_nan_results_differ_at_most_in_sign():
+    """Two NaN products of opposite signs in v_n: the twins' NaN may differ in
+    sign (operand order), which the comparison allows, and nothing else."""
+    c = 64
+    sx, sy = np.full(c, 0.6), np.zeros(c)
+    s2 = sx * sx
+    dvx, dvy = np.full(c, np.nan), np.full(c, -np.nan)
+    same, fx, fy, _ = _forces.damped_paths_agree(sx, sy, s2, np.ones(c), dvx, dvy, 1e3, 5.0)
+    assert same and np.all(np.isnan(fx)) and np.all(np.isnan(fy))
 
 
 @pytest.mark.parametrize("c", [0, 1, 2, 3])

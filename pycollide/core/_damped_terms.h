@@ -7,10 +7,15 @@
  * as masks (delta's positive part, the factor (delta > 0) that zeroes a
  * damped force out of contact), so the bits are _pair_term's; sqrt and
  * division are correctly rounded in SSE2.  d == 0 gives garbage here: the
- * caller redoes those pairs with _pair_term, as it does the tail's odd
- * pair.  A law without lanes (laws/linear.h: PYC_LAW_LINEAR_LANES) or a
- * build without SSE2 takes the scalar loop, the same definition written
- * once per pair. */
+ * caller redoes those pairs with _pair_term (the odd pair of the tail is
+ * pyc_damped_term1's).  A law without lanes (laws/linear.h:
+ * PYC_LAW_LINEAR_LANES) or a build without SSE2 takes the scalar loop, the
+ * same definition written once per pair.
+ *
+ * A NaN result (a NaN or infinite velocity: a state the step reports as
+ * non-finite) is NaN in both, but its sign may differ: x86 passes on the
+ * first operand's NaN and the compiler may order an addition's operands
+ * either way. */
 #ifndef PYC_DAMPED_TERMS_H
 #define PYC_DAMPED_TERMS_H
 #include <stdint.h>
@@ -86,8 +91,9 @@ static inline void pyc_damped_terms(int law, double K, double C, double *sx, dou
 #endif
 
 /* For the tests: 0 when pyc_damped_terms and pyc_damped_terms_scalar give
- * the same bits for every pair with s2 != 0, else 1 + the first that
- * differs.  ax, ay, bx, by: two copies of the separations (c each). */
+ * the same bits for every pair with s2 != 0 (any NaN equal to any NaN, see
+ * above), else 1 + the first that differs.  ax, ay, bx, by: two copies of
+ * the separations (c each). */
 static inline int64_t pyc_damped_terms_differ(int law, double K, double C, double *ax,
                                               double *ay, double *bx, double *by,
                                               const double *s2, const double *sr, double reach0,
@@ -97,7 +103,9 @@ static inline int64_t pyc_damped_terms_differ(int law, double K, double C, doubl
     pyc_damped_terms_scalar(law, K, C, bx, by, s2, sr, reach0, dvx, dvy, c);
     for (t = 0; t < c; t++) {
         if (s2[t] == 0.0) continue;
-        if (memcmp(&ax[t], &bx[t], 8) || memcmp(&ay[t], &by[t], 8)) return 1 + t;
+        if ((memcmp(&ax[t], &bx[t], 8) && !(isnan(ax[t]) && isnan(bx[t])))
+                || (memcmp(&ay[t], &by[t], 8) && !(isnan(ay[t]) && isnan(by[t]))))
+            return 1 + t;
     }
     return 0;
 }
