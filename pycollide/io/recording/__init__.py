@@ -53,7 +53,9 @@ Entities (all in world units; the 2-D view shows ``+y`` up, see below):
                       (median) diameter long.
 ``world/tangential``  overlay ``tangential`` (``friction`` only): an amber arrow
                       ``F_t * sigma`` at the contact point of every touching pair
-                      ``i < j``, ``F_t`` the tangential force on disc ``i``,
+                      ``i < j``, ``F_t`` the tangential force on disc ``i``, then
+                      one at each contact of a disc with a box wall or a segment
+                      (``F_t`` on the disc, at ``x_i - r_i n``),
                       ``sigma = r_med / (MU K r_med / 10)`` metres per newton.
 ``world/angles``      scenes with ``friction`` only: every moving disc's angle, a dark
                       radius line from x to x + r (cos theta, sin theta) (one

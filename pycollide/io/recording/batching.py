@@ -51,8 +51,9 @@ class FrameRecord:
     spokes   float32 (n, 2, 2) the moving discs' radius lines at their angles
              (``friction``), else None
     spin     the values of :data:`SPIN_SERIES` (``friction``), else None
-    tpos     float32 (P, 2) contact points and
-    tvec     float32 (P, 2) tangential-force arrows (overlay ``tangential``), else None
+    tpos     float32 (P + Q, 2) contact points and
+    tvec     float32 (P + Q, 2) tangential-force arrows (overlay ``tangential``: the P
+             pairs', then the Q wall and segment contacts'), else None
     """
 
     step: int
