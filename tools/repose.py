@@ -108,10 +108,12 @@ def _chain(p, q, spacing):
     return p + t * (q - p)
 
 
-def geometry(n: int) -> Geometry:
-    """The box and funnel for ``n`` discs (module docstring), the opening at its first
-    height GAP_TARGET above the floor; lengths scale with sqrt(n)."""
-    mean_area = math.pi * (R_MIN ** 2 + R_MIN * R_MAX + R_MAX ** 2) / 3.0   # E[pi r^2]
+def geometry(n: int, radii=(R_MIN, R_MAX), drop: float = GAP_TARGET) -> Geometry:
+    """The box and funnel for ``n`` discs of radii uniform in ``radii`` (module
+    docstring), the opening at its first height ``drop`` openings above the floor;
+    lengths scale with sqrt(n)."""
+    r_min, r_max = radii
+    mean_area = math.pi * (r_min ** 2 + r_min * r_max + r_max ** 2) / 3.0   # E[pi r^2]
     heap_area = n * mean_area / PACKING
     # a triangular heap of flank angle a has area h^2 / tan a and half base h / tan a
     half_base_15 = math.sqrt(heap_area / math.tan(math.radians(15.0)))
@@ -120,25 +122,27 @@ def geometry(n: int) -> Geometry:
     # diameters still drain without arching
     opening = max(8.0, 0.113 * math.sqrt(heap_area))
     top_width = 3.5 * opening
-    y_opening = GAP_TARGET * opening
+    y_opening = drop * opening
     funnel_h = 0.5 * (top_width - opening) * math.tan(math.radians(FUNNEL_ANGLE))
     return Geometry(box_width=2.2 * half_base_15, opening=opening, top_width=top_width,
                     y_opening=y_opening, y_funnel_top=y_opening + funnel_h,
                     y_silo_top=math.nan)
 
 
-def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0,
+def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R_MIN, R_MAX),
+               drop: float = GAP_TARGET,
                stiffness: float = 1e5, restitution: float = 0.4, dt: float = 2.8e-4):
     """The pour of ``n`` discs (module docstring); ``mu`` None or 0: no friction statement.
 
     Returns (scene, geometry): the scene's first ``n`` discs move (user ids 0..n-1), the
     rest are the fixed discs of the funnel and the silo.
     """
-    g = geometry(n)
+    g = geometry(n, radii, drop)
+    r_min, r_max = radii
     rng = np.random.default_rng(seed)
-    radii = rng.uniform(R_MIN, R_MAX, size=n)
-    a = 2.1 * R_MAX                                   # lattice spacing: no initial contact
-    clear = R_FIXED + R_MAX + 0.05                    # site to wall-line distance
+    radii = rng.uniform(r_min, r_max, size=n)
+    a = 2.1 * r_max                                   # lattice spacing: no initial contact
+    clear = R_FIXED + r_max + 0.05                    # site to wall-line distance
     # lattice sites inside the funnel and the silo above it, lowest rows first
     half_open, half_top = 0.5 * g.opening, 0.5 * g.top_width
     slope = math.tan(math.radians(FUNNEL_ANGLE))
@@ -170,7 +174,7 @@ def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0,
                R_FIXED)])
     # a rough floor (as experiments glue grains to the base): fixed discs of the moving
     # discs' sizes side by side on y = 0, 0.02 m apart, so that no disc rolls along it
-    floor_r = rng.uniform(R_MIN, R_MAX, size=int(g.box_width / (2.0 * R_MIN)) + 2)
+    floor_r = rng.uniform(r_min, r_max, size=int(g.box_width / (2.0 * r_min)) + 2)
     floor_x = -0.5 * g.box_width + np.cumsum(2.0 * floor_r + 0.02) - floor_r - 0.01
     keep = floor_x + floor_r < 0.5 * g.box_width
     floor = np.stack([floor_x[keep], floor_r[keep]], axis=1)
@@ -240,9 +244,10 @@ def raise_funnel(sim, geom: Geometry, lift: float) -> Geometry:
 
 
 def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
-         max_steps: int = 400_000, progress=None) -> Pour:
+         max_steps: int = 400_000, progress=None, drop: float = GAP_TARGET) -> Pour:
     """Run ``scene`` (from :func:`pour_scene`) until it settles (module docstring) or
-    ``max_steps``, raising the funnel to keep its opening GAP_TARGET above the heap;
+    ``max_steps``, raising the funnel to put its opening ``drop`` openings above the heap
+    whenever it comes within half that;
     ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk."""
     sim = pc.Simulation(scene, threads=threads)
     m_mean = float(scene.masses[:n].mean())
@@ -263,8 +268,8 @@ def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
             progress(steps, kinetic, in_funnel, geom.y_opening)
         if in_funnel:
             apex = apex_height(sim.positions, scene.radii, sim.velocities, n, geom)
-            if geom.y_opening - apex < GAP_MIN * geom.opening:
-                geom = raise_funnel(sim, geom, apex + GAP_TARGET * geom.opening - geom.y_opening)
+            if geom.y_opening - apex < GAP_MIN / GAP_TARGET * drop * geom.opening:
+                geom = raise_funnel(sim, geom, apex + drop * geom.opening - geom.y_opening)
                 raises += 1
         below = below + 1 if (in_funnel == 0 and kinetic < threshold) else 0
         if below == 2:
@@ -365,7 +370,6 @@ CASES = ("friction", "none")
 
 
 def main(argv=None) -> int:
-    global R_MIN, R_MAX, GAP_TARGET, GAP_MIN
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=5000, help="moving discs (default 5000)")
     ap.add_argument("--mu", type=float, default=0.5, help="friction coefficient (default 0.5)")
@@ -395,7 +399,6 @@ def main(argv=None) -> int:
         ap.error(f"--radii: expected RMIN,RMAX, got {a.radii!r}")
     if not (0.0 < r_min <= r_max and a.drop > 0.0):
         ap.error("--radii needs 0 < RMIN <= RMAX and --drop a positive number")
-    R_MIN, R_MAX, GAP_TARGET, GAP_MIN = r_min, r_max, a.drop, 0.5 * a.drop
     results = []
     if a.draw is not None:
         for path in a.draw:
@@ -410,7 +413,8 @@ def main(argv=None) -> int:
     for case in (cases if a.draw is None else ()):
         mu = a.mu if case == "friction" else None
         title = f"friction MU = {a.mu:g}" if mu else "no friction"
-        scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, restitution=a.restitution)
+        scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, radii=(r_min, r_max), drop=a.drop,
+                                 restitution=a.restitution)
         print(f"{title}: {a.n} discs (+{scene.n - a.n} fixed), box width {geom.box_width:.1f} m, "
               f"opening {geom.opening:.1f} m at y = {geom.y_opening:.1f} m, dt = {scene.dt:g} s",
               flush=True)
@@ -419,10 +423,12 @@ def main(argv=None) -> int:
             print(f"  step {steps:7d}  t = {steps * scene.dt:6.1f} s  kinetic {kinetic:10.4g} J  "
                   f"in the funnel {in_funnel}  opening at y = {y_opening:.1f} m", flush=True)
 
-        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress)
+        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress,
+                 drop=a.drop)
         results.append((title, p, _report(title, p, p.geometry, scene.dt)))
         if a.save is not None:
             np.savez(f"{a.save}-{case}.npz", title=title, dt=scene.dt,
+                     radii_range=np.array([r_min, r_max]), drop=a.drop,
                      geometry=np.array(p.geometry), **{k: v for k, v in p._asdict().items()
                                                        if k != "geometry"})
     if str(a.out) != "none" and len(results) == 2:
