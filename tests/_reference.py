@@ -1,6 +1,9 @@
 """Brute-force references and small scene builders shared by the tests."""
 from __future__ import annotations
 
+import os
+import platform
+
 import numpy as np
 
 import pycollide as pc
@@ -113,3 +116,12 @@ def temporary_of(path):
     d, name = os.path.split(os.path.abspath(os.fspath(path)))
     found = sorted(glob.glob(os.path.join(glob.escape(d), f".{glob.escape(name)}.pycollide-*.tmp")))
     return found[0] if found else None
+
+
+def simd_built() -> bool:
+    """Whether the SIMD loops should have run: PYCOLLIDE_EXPECT_SIMD when set
+    (.ci/run sets it for each build), else an x86-64 build with SIMD on."""
+    expected = os.environ.get("PYCOLLIDE_EXPECT_SIMD")
+    if expected is not None:
+        return expected == "1"
+    return platform.machine() in ("x86_64", "AMD64") and pc.build_info()["simd"]

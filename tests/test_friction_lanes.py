@@ -1,8 +1,6 @@
 """The frictional force pass's SIMD loops (_friction_terms.h: SSE2 and AVX
 lanes; _screen.h: the frictional screen) give their scalar twins' bits on
 blocks made of the awkward cases."""
-import os
-import platform
 
 import numpy as np
 import pytest
@@ -10,14 +8,9 @@ import pytest
 import pycollide as pc
 from pycollide.core import _forces
 
+from _reference import simd_built
+
 pytestmark = pytest.mark.kernels
-
-
-def _simd_built() -> bool:
-    expected = os.environ.get("PYCOLLIDE_EXPECT_SIMD")
-    if expected is not None:
-        return expected == "1"
-    return platform.machine() in ("x86_64", "AMD64") and pc.build_info()["simd"]
 
 
 def _cpu_has_avx() -> bool:
@@ -80,7 +73,7 @@ def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update):
                                                     hxi, 1e3, C, mu, 2.0 / 7.0 * 1e3 * 3.5,
                                                     CT, 1e-3, update, width)
     assert same
-    expect = width if _simd_built() and (width == 2 or _cpu_has_avx()) else 1
+    expect = width if simd_built() and (width == 2 or _cpu_has_avx()) else 1
     assert ran == expect
     tx, ty, tq = terms[:3]
     ok = s2 != 0.0
@@ -96,7 +89,7 @@ def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update):
 
 
 def test_friction_width_is_the_widest_the_machine_has():
-    expect = (4 if _cpu_has_avx() else 2) if _simd_built() else 1
+    expect = (4 if _cpu_has_avx() else 2) if simd_built() else 1
     assert _forces.friction_width() == expect
 
 

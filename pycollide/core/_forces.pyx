@@ -95,7 +95,7 @@ from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, ma
                        segment_cell, segment_overlap,
                        CLAIM_PAD, MAXCLAIM, PYC_OK, pyc_fetch_add)
 from ._friction cimport (pair_friction, static_friction, pyc_tangential_energy,
-                         pair_contact_velocity, static_contact_velocity,
+                         pair_contact_velocity, static_friction_from,
                          pyc_tangential_linear_history_k,
                          seg_history_restride, seg_history_swap)
 
@@ -1125,16 +1125,12 @@ cdef inline void _static_tangential_one(const System *s, int64_t i, double nx, d
                                         double *out) noexcept nogil:
     # static_friction's force from the history slot (2), evaluated, not
     # advanced (out: F_t [N], the contact point x_i - r_i n [m])
-    cdef double a = s.r[i]
-    cdef double vc[2]
     cdef double xi[2]
-    static_contact_velocity(s, i, nx, ny, vc)
     xi[0] = slot[0]
     xi[1] = slot[1]
-    pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), KT, -1.0 / KT, s.CT,
-                                    0.0, 0, xi, out)
-    out[2] = s.x[2 * i] - a * nx
-    out[3] = s.x[2 * i + 1] - a * ny
+    static_friction_from(s, i, nx, ny, fn, KT, 0, xi, out)
+    out[2] = s.x[2 * i] - s.r[i] * nx
+    out[3] = s.x[2 * i + 1] - s.r[i] * ny
 
 
 cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,

@@ -97,18 +97,29 @@ cdef inline double static_friction(const System *s, int64_t i, double nx, double
     (disc, body) contact's history.  Returns the torque on the disc,
     -r_i (n x F_t): for a wall LAMMPS's fix wall/gran takes the full radius
     both as the torque arm and in v_c = v_i - r_i w_i t."""
-    cdef double a = s.r[i]
-    cdef double vc[2]
     cdef double xi[2]
-    static_contact_velocity(s, i, nx, ny, vc)
+    cdef double tq
     xi[0] = slot[0]
     xi[1] = slot[1]
-    pyc_tangential_linear_history(nx, ny, vc[0], vc[1], s.mu * fabs(fn), KT, s.CT, s.hstep,
-                                  s.hupdate, xi, ft)
+    tq = static_friction_from(s, i, nx, ny, fn, KT, s.hupdate, xi, ft)
     if s.hupdate:
         slot[0] = xi[0]
         slot[1] = xi[1]
-    return -a * (nx * ft[1] - ny * ft[0])
+    return tq
+
+
+cdef inline double static_friction_from(const System *s, int64_t i, double nx, double ny,
+                                        double fn, double KT, int update, double *xi,
+                                        double *ft) noexcept nogil:
+    """static_friction's law from the history xi (2, in/out: advanced by
+    one step when update, else only capped) to the force ft (2); returns
+    the torque -r_i (n x F_t).  update 0: the overlay's evaluation
+    (_forces.static_tangential_fill) on a copy of the slot."""
+    cdef double vc[2]
+    static_contact_velocity(s, i, nx, ny, vc)
+    pyc_tangential_linear_history(nx, ny, vc[0], vc[1], s.mu * fabs(fn), KT, s.CT, s.hstep,
+                                  update, xi, ft)
+    return -s.r[i] * (nx * ft[1] - ny * ft[0])
 
 
 ctypedef struct History:
