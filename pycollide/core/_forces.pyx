@@ -97,7 +97,7 @@ from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, ma
 from ._friction cimport (pair_friction, static_friction, pyc_tangential_energy,
                          pair_contact_velocity, static_friction_from,
                          pyc_tangential_linear_history_k,
-                         seg_history_restride, seg_history_swap)
+                         seg_history_restride, seg_history_swap, seg_history_find)
 
 
 cdef inline void _pair_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -350,6 +350,7 @@ cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, doubl
     cdef double delta, fn, nx = 0.0, ny = 0.0
     cdef double xi[2]
     cdef double ft[2]
+    cdef const double *held
     if c >= 0 and s.sg_start[c] < s.sg_start[c + 1]:
         old = s.sn[u]
         for q in range(s.sg_start[c], s.sg_start[c + 1]):
@@ -360,12 +361,10 @@ cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, doubl
             fn = _segment_normal(s, i, k, delta, nx, ny)
             fx[0] = fx[0] + fn * nx
             fy[0] = fy[0] + fn * ny
-            while o < old and s.sidx[base + o] < k:
-                o += 1
-            if o < old and s.sidx[base + o] == k:
-                xi[0] = s.sxi[2 * (base + o)]
-                xi[1] = s.sxi[2 * (base + o) + 1]
-                o += 1
+            held = seg_history_find(s, base, old, k, &o)
+            if held != NULL:
+                xi[0] = held[0]
+                xi[1] = held[1]
             else:
                 xi[0] = 0.0
                 xi[1] = 0.0
@@ -982,17 +981,16 @@ cdef inline double _segment_tangential_energy(const System *s, int64_t i) noexce
     cdef int64_t c = segment_cell(s, i), q, k
     cdef int64_t u = s.ids[i], base = u * s.sslots, o = 0, old = s.sn[u]
     cdef double nx = 0.0, ny = 0.0, e = 0.0
+    cdef const double *held
     if c < 0:
         return 0.0
     for q in range(s.sg_start[c], s.sg_start[c + 1]):
         k = s.sg_idx[q]
         if not (segment_overlap(s, i, k, &nx, &ny) > 0.0):
             continue
-        while o < old and s.sidx[base + o] < k:
-            o += 1
-        if o < old and s.sidx[base + o] == k:
-            e = e + pyc_tangential_energy(s.sKT[k], &s.sxi[2 * (base + o)])
-            o += 1
+        held = seg_history_find(s, base, old, k, &o)
+        if held != NULL:
+            e = e + pyc_tangential_energy(s.sKT[k], held)
     return e
 
 
@@ -1177,12 +1175,9 @@ cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,
                     continue
                 if body != NULL:
                     fn = _segment_normal(s, i, k, delta, nx, ny)
-                    while o < old and s.sidx[base + o] < k:
-                        o += 1
-                    slot = zero
-                    if o < old and s.sidx[base + o] == k:
-                        slot = &s.sxi[2 * (base + o)]
-                        o += 1
+                    slot = seg_history_find(s, base, old, k, &o)
+                    if slot == NULL:
+                        slot = zero
                     _static_tangential_one(s, i, nx, ny, fn, s.sKT[k], slot, &out[4 * cnt])
                     body[cnt] = k
                 cnt += 1

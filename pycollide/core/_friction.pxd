@@ -302,6 +302,20 @@ cdef inline int seg_history_init(System *s, int64_t slots) noexcept nogil:
                       and s.sxi != NULL and s.sxi_w != NULL) else PYC_ENOMEM
 
 
+cdef inline double *seg_history_find(const System *s, int64_t base, int64_t old, int64_t k,
+                                     int64_t *o) noexcept nogil:
+    """The xi (2) of a user's current contact with segment k, or NULL when
+    it has none: its slots base .. base + old - 1 ascend by segment index,
+    so the callers visit the segments in file order and merge forward from
+    o[0], which this advances past k."""
+    while o[0] < old and s.sidx[base + o[0]] < k:
+        o[0] += 1
+    if o[0] < old and s.sidx[base + o[0]] == k:
+        o[0] += 1
+        return &s.sxi[2 * (base + o[0] - 1)]
+    return NULL
+
+
 cdef inline void seg_history_free(System *s) noexcept nogil:
     pyc_free(s.sn)
     pyc_free(s.sn_w)
