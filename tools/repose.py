@@ -57,8 +57,8 @@ find 0.1 for frictionless spheres), not of the pour: 5000 discs, seed 0, one thr
     --restitution 0.8                                    6.24 / 6.57
     --drop 2 (the stream lands at sqrt(2) the speed)     5.70 / 6.36
 
-and with friction ``--radii 0.3,0.7`` gave 18.1 / 16.4 degrees (not settled after the
-400,000 steps: a few discs still rock; the defaults settle at 18.3 / 16.9).
+and with friction ``--radii 0.3,0.7`` gives 18.1 / 16.4 degrees (not settled after the
+400,000 steps: a few discs still rock; the defaults settle at 17.6 / 18.4).
 """
 from __future__ import annotations
 
