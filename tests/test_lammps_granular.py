@@ -15,11 +15,11 @@ import pycollide as pc
 
 PATH = os.path.join(os.path.dirname(__file__), "data", "lammps_granular_pile_200x200.npz")
 
-# what this build achieves is positions within 7.1e-15, velocities and spins
-# within 1.9e-12 (tools/compare_lammps_granular.py: the rounding of the force
+# what this build achieves is positions within 1.1e-14, velocities and spins
+# within 2e-12 (tools/compare_lammps_granular.py: the rounding of the force
 # sums, and LAMMPS's threshold below which it does not re-project a history,
 # docs/format.md section 7); the tolerances leave room for a summation order
-# that changes the last bits, and are 5 to 7 orders of magnitude below what a
+# that changes the last bits, and are 7 orders of magnitude below what a
 # difference in the step order gives (6.3e-5 in x when each step opens with
 # F(x, v), the frictionless damped engine's order)
 TOL_X = 1e-12       # [m], absolute (the box is 17.3 m wide)

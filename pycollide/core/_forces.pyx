@@ -1292,8 +1292,8 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     s2, sr: float64 (c,) separation, its square, reach; v: float64 (2n,);
     w, r: float64 (n,); hxi: float64 (entries,)).  Returns (same, terms,
     width): whether both gave the same bits for every entry with s2 != 0,
-    the terms (float64 (4, c): tx, ty, tq, xa; xa NaN unless update) and
-    the width that ran: 4 (AVX), 2 (SSE2) or 1 (scalar).  width picks the path that is compared with the scalar loop (0: the widest this
+    the terms (float64 (4, c): tx, ty, tq, xa; xa NaN unless update) and the width that ran: 4 (AVX), 2 (SSE2) or 1 (scalar).  width
+    picks the path that is compared with the scalar loop (0: the widest this
     build and CPU have, the one the force pass takes; a width they lack:
     the scalar loop)."""
     import numpy as np

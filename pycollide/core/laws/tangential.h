@@ -13,16 +13,15 @@
  * tangent and rescales it to its old length.  After each update xi lies
  * along the tangent of that step, so the projection onto the next one,
  * rescaled, is the same length with the same sign along the new t: the
- * scalar carries over unchanged, with no square root and no division.
- * Where LAMMPS's vector code gives other numbers (docs/format.md section
- * 7, "The history in 2-D"):
- *   - it skips the projection while |xi . n| KT <= 1e-10 MU |F_n|: about
- *     1e-10 of the Coulomb limit, up to 2e-10 for a history below the
- *     threshold, which it never turns with the contact;
- *   - a normal that turns by 90 degrees or more in one step (discs that
- *     pass through each other) flips LAMMPS's xi; here it keeps its sign;
- *   - an evaluation that does not advance (update == 0) is not projected
- *     by LAMMPS, which takes xi along the tangent of the last update.
+ * scalar carries over unchanged, with no square root and no division.  Two
+ * details differ from LAMMPS's vector code, both far below what a
+ * trajectory resolves:
+ *   - LAMMPS skips the projection while |xi . n| KT <= 1e-10 MU |F_n|; the
+ *     normal part it keeps then is at most that, so its force differs from
+ *     this one by at most 1e-10 of the Coulomb limit along n;
+ *   - a normal that turns by more than 90 degrees in one step (discs that
+ *     pass through each other) would flip LAMMPS's xi; here it keeps its
+ *     sign.
  *
  * update != 0 advances the history by one step (the one force evaluation
  * per step that does): xi += h vt.  update == 0 evaluates the force from
