@@ -299,12 +299,10 @@ def test_friction_general_paths_and_single_steps_are_the_same_bits():
 
 
 @pytest.mark.kernels
-def test_pair_history_copies_are_bitwise_equal():
-    """Each contact's two rows keep bitwise equal xi (the displacement along
-    each row's own tangent, which is the other's negated, so the vectors are
-    exact opposites); rows out of contact hold zeros.  (Velocity Verlet: its
-    histories were advanced at the step's final positions, where contacts()
-    looks.)"""
+def test_pair_history_copies_are_exact_opposites():
+    """Each contact's two rows keep bitwise opposite xi; rows out of contact hold
+    zeros.  (Velocity Verlet: its histories were advanced at the step's final
+    positions, where contacts() looks.)"""
     scene = frictional_mixed(400, "velocity-verlet", seed=2)
     sim = pc.Simulation(scene, threads=2)
     sim.step(60)
@@ -314,74 +312,14 @@ def test_pair_history_copies_are_bitwise_equal():
     nonzero = 0
     for (u, p), k in key.items():
         other = key[(p, u)]
-        assert xi[k].tobytes() == xi[other].tobytes() or (
-            xi[k] == 0.0 and xi[other] == 0.0), (u, p, xi[k], xi[other])
-        nonzero += bool(xi[k] != 0.0)
+        assert xi[k].tobytes() == (-xi[other]).tobytes() or (
+            not xi[k].any() and not xi[other].any()), (u, p, xi[k], xi[other])
+        nonzero += bool(xi[k].any())
     touching = {tuple(c) for c in sim.contacts().tolist()}
     for (u, p), k in key.items():
-        if xi[k] != 0.0:
+        if xi[k].any():
             assert (min(u, p), max(u, p)) in touching
     assert nonzero > 20
-
-
-def _lammps_vector_step(xi, n, vc, fscrit, kt, ct, h):
-    """One step of LAMMPS's tangential linear_history with history_update on
-    (GranSubModTangentialLinearHistory::calculate_forces, 2025.7.22), in 2-D
-    vectors: xi projected onto the new tangent and rescaled to its old
-    length unless its normal part is below the threshold, advanced, capped.
-    Returns (xi, F_t)."""
-    vt = vc - (vc @ n) * n
-    rsht = xi @ n
-    if abs(rsht) * kt > 1e-10 * fscrit:
-        magfs = math.hypot(*xi)
-        xi = xi - rsht * n
-        prjmag = math.hypot(*xi)
-        xi = xi * (magfs / prjmag if prjmag > 0 else 0.0)
-    xi = xi + h * vt
-    fs = -kt * xi - ct * vt
-    mag = math.hypot(*fs)
-    if mag > fscrit:
-        if math.hypot(*xi) != 0.0:
-            xi = (fscrit / mag * fs + ct * vt) * (-1.0 / kt)
-            fs = fscrit / mag * fs
-        else:
-            fs = np.zeros(2)
-    return xi, fs
-
-
-def test_history_along_the_tangent_is_lammps_vector_history():
-    """laws/tangential.h keeps xi as its length along t: LAMMPS's vector xi,
-    projected onto every new tangent and rescaled, is that number times t.
-    Over contacts whose normal turns by up to about 20 degrees a step,
-    sticking and sliding, the two forms give the same force and history to
-    rounding plus LAMMPS's threshold (a normal part of at most 1e-10 of the
-    Coulomb limit that it leaves unprojected)."""
-    rng = np.random.default_rng(7)
-    kt, ct, h, mu = 2000.0, 3.0, 1e-3, 0.5
-    law = laws.LinearHistoryTangential(mu, kt, ct)
-    slid = stuck = 0
-    worst_f = worst_x = 0.0
-    for trial in range(40):
-        phi = rng.uniform(0.0, 2.0 * math.pi)
-        xs, xv = np.zeros(()), np.zeros(2)
-        turn = 0.35 if trial % 2 else 0.02
-        for _ in range(150):
-            phi += rng.uniform(-turn, turn)
-            n = np.array([math.cos(phi), math.sin(phi)])
-            vc = rng.normal(0.0, 0.3, 2)
-            fn = rng.uniform(0.5, 20.0)
-            xs, f = law.step(xs, law.speed(vc, n, 0.0), fn, h)
-            xv, fs = _lammps_vector_step(xv, n, vc, mu * fn, kt, ct, h)
-            scale = mu * fn
-            worst_f = max(worst_f, float(np.abs(law.force(f, n) - fs).max()) / scale)
-            worst_x = max(worst_x, float(np.abs(law.force(xs, n) - xv).max()) * kt / scale)
-            full = abs(f) >= scale * (1 - 1e-12)
-            slid += full
-            stuck += not full
-    print(f"largest difference: F_t {worst_f:.1e}, KT xi {worst_x:.1e} of MU |F_n|; "
-          f"{slid} sliding, {stuck} sticking")
-    assert slid > 500 and stuck > 500
-    assert worst_f < 2e-10 and worst_x < 2e-10
 
 
 @pytest.mark.kernels
@@ -398,25 +336,23 @@ def test_wall_kernel_is_the_python_record_bitwise():
     assert (kt, ct, wkt) == (2 * K / 7, 3.0, 2 * K / 7)
     law = laws.LinearHistoryTangential(mu, wkt, ct)
     sim = pc.Simulation(scene, threads=1)
-    xi = np.zeros(())
+    xi = np.zeros(2)
     slid = stuck = 0
-    n = np.array([0.0, 1.0])                        # the floor's normal
     for _ in range(600):
         x, v, w = sim.positions[0], sim.velocities[0], sim.angular_velocities[0]
         delta = r - x[1]
         sim.step(1)
         if not delta > 0:
-            xi = np.zeros(())
+            xi = np.zeros(2)
             continue
-        fn = K * delta - C * v[1]
+        fn = K * delta - C * v[1]                   # the normal n = +y
         a = r                                       # a wall's lever arm: the full radius
-        xi, f = law.step(xi, law.speed(v, n, a * w), fn, scene.dt)
-        torque = -a * f
+        vc = np.array([v[0] + (a * w) * 1.0, v[1] - (a * w) * 0.0])
+        xi, ft = law.step(xi, np.array([0.0, 1.0]), vc, fn, scene.dt)
+        torque = -a * (0.0 * ft[1] - 1.0 * ft[0])
         assert sim._engine.wall_history()[0, 2].tobytes() == xi.tobytes()
         assert sim._engine.torques()[0] == torque
-        # along t = (-1, 0): the force on the disc is (-f, 0)
-        assert law.force(f, n).tolist() == [-f, 0.0]
-        full = abs(f) >= mu * abs(fn) * (1 - 1e-12)
+        full = math.hypot(*ft) >= mu * abs(fn) * (1 - 1e-12)
         slid += full
         stuck += not full
     assert slid > 10 and stuck > 10        # both branches of the law were compared

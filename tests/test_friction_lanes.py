@@ -23,10 +23,11 @@ def _cpu_has_avx() -> bool:
 
 def _block(seed: int, c: int = 203):
     """c screened entries over 40 discs with every regime the law has:
-    sticking and sliding, fresh and held histories, -0.0 and tiny
-    histories, a pair exactly at its reach, pairs out of reach (ended
-    histories), coincident centres (s2 == 0, redone by the caller), huge
-    and NaN velocities, spinning discs."""
+    sticking and sliding, fresh and held histories, histories along the
+    normal (the projection's threshold either side), -0.0 components, a
+    pair exactly at its reach, pairs out of reach (ended histories),
+    coincident centres (s2 == 0, redone by the caller), huge and NaN
+    velocities, spinning discs."""
     rng = np.random.default_rng(seed)
     n = 40
     r = rng.uniform(0.4, 0.6, n)
@@ -46,11 +47,15 @@ def _block(seed: int, c: int = 203):
     sx[5], sy[5] = 0.0, 0.0                       # coincident centres
     sx[6], sy[6] = -0.0, reach[6] * 0.9
     s2 = sx * sx + sy * sy
-    hxi = rng.normal(0, 1e-3, 3 * c)
-    hxi[ck[10:40]] = 0.0                          # fresh contacts
-    hxi[ck[40:50]] = -0.0
-    hxi[ck[60:70]] = 1e-18 * np.sign(hxi[ck[60:70]])
-    hxi[ck[70:90]] *= 1e3                         # far beyond the cone: sliding
+    hxi = rng.normal(0, 1e-3, 2 * 3 * c)
+    hxi[2 * ck[10:40]] = 0.0                      # fresh contacts
+    hxi[2 * ck[10:40] + 1] = 0.0
+    nx, ny = sx / np.sqrt(s2 + 1e-300), sy / np.sqrt(s2 + 1e-300)
+    for t in range(40, 60):                       # along the normal: near the threshold
+        hxi[2 * ck[t]], hxi[2 * ck[t] + 1] = 1e-4 * nx[t], 1e-4 * ny[t]
+    for t in range(60, 70):
+        hxi[2 * ck[t]], hxi[2 * ck[t] + 1] = 1e-18 * nx[t], -0.0
+    hxi[2 * ck[70:90]] *= 1e3                     # far beyond the cone: sliding
     return ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi
 
 
@@ -111,7 +116,7 @@ def test_friction_screen_gives_the_scalar_bits(upd, periodic, uniform):
             ti.append(i if k == 0 else -1)
             idx.append(j)
     m = len(idx)
-    hxi = np.where(rng.uniform(size=m) < 0.3, rng.normal(0, 1e-3, m), 0.0)
+    hxi = np.where(rng.uniform(size=2 * m) < 0.3, rng.normal(0, 1e-3, 2 * m), 0.0)
     hxi[::17] = -0.0
     hxi[5] = np.nan
     same, c = _forces.screen_friction_paths_agree(np.array(ti, np.int32), np.array(idx, np.int32),

@@ -15,13 +15,11 @@ import pycollide as pc
 
 PATH = os.path.join(os.path.dirname(__file__), "data", "lammps_granular_pile_200x200.npz")
 
-# what this build achieves is positions within 1.1e-14, velocities and spins
-# within 2e-12 (tools/compare_lammps_granular.py: the rounding of the force
-# sums, and LAMMPS's threshold below which it does not re-project a history,
-# docs/format.md section 7); the tolerances leave room for a summation order
-# that changes the last bits, and are 7 orders of magnitude below what a
-# difference in the step order gives (6.3e-5 in x when each step opens with
-# F(x, v), the frictionless damped engine's order)
+# what this build achieves is bitwise positions and velocities within 1e-15
+# (tools/compare_lammps_granular.py); the tolerances leave room for a
+# summation order that changes the last bits, and are 4 orders of magnitude
+# below what a difference in the step order gives (6.3e-5 in x when each
+# step opens with F(x, v), the frictionless damped engine's order)
 TOL_X = 1e-12       # [m], absolute (the box is 17.3 m wide)
 TOL_V = 1e-10       # [m/s]
 TOL_W = 1e-10       # [rad/s]

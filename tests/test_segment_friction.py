@@ -114,8 +114,8 @@ def test_oblique_impact_on_a_segment_is_the_box_wall_impact(integrator, mu, damp
     impact and after, with the default KT (2/7 of the wall's and of the
     segment's K) and an explicit one (every contact's): the same to
     rounding.  Not bitwise: the segment's n_y = y * (1 / y) is 1 - 2**-53 at
-    some heights (docs/format.md section 7), where the wall's is exactly 1,
-    which moves the last bits."""
+    some heights (docs/format.md section 7), which leaves xi_y ~ 1e-22 where
+    the wall's is 0 and moves the last bits."""
     wall, seg = _impact_pair(integrator, mu, damping, vt, omega0, kt)
     a, b = pc.Simulation(wall, threads=1), pc.Simulation(seg, threads=1)
     touched = 0
@@ -178,7 +178,7 @@ def test_disc_in_a_v_of_two_segments(integrator):
         worst = max(worst, (e.total - e0.total) / scale)
         tangential = max(tangential, e.tangential)
         start, which, xi = sim._engine.segment_history()
-        both += which.tolist() == [0, 1] and bool(np.all(xi != 0.0))
+        both += which.tolist() == [0, 1] and bool(np.all(np.any(xi != 0.0, axis=1)))
     e = sim.energy()
     print(f"{integrator}: max rise {worst:+.2e} of the initial spin energy, lost "
           f"{(e0.total - e.total) / scale:.3f} of it, both walls at {both} of 200 checks, "
@@ -238,10 +238,10 @@ def test_many_segment_contacts_are_the_python_record_bitwise(kt):
         torque = 0.0
         for k, d, n in zip(which.tolist(), delta, normal):
             fn = seg[k, 4] * d - C * (v @ n)
-            xi, f = law[k].step(hist.get(k, np.zeros(())), law[k].speed(v, n, r * w), fn,
-                                scene.dt)
+            vc = np.array([v[0] + (r * w) * n[1], v[1] - (r * w) * n[0]])
+            xi, ft = law[k].step(hist.get(k, np.zeros(2)), n, vc, fn, scene.dt)
             new[k] = xi
-            torque = torque + -r * f
+            torque = torque + -r * (n[0] * ft[1] - n[1] * ft[0])
         hist = new
         start, got, gxi = sim._engine.segment_history()
         assert got.tolist() == sorted(new)

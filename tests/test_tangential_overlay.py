@@ -25,8 +25,8 @@ def _pile(n=150, steps=12000):
 
 def test_tangential_forces_are_the_law_from_the_history():
     """Each pair's force is laws.LinearHistoryTangential's evaluation (not
-    advanced) from the contact's stored xi, the current normal, the
-    tangential speed (v_i - v_j) . t - (r_i w_i + r_j w_j) and the total
+    advanced) from the contact's stored xi, the current normal, the contact
+    velocity v_i - v_j + (r_i w_i + r_j w_j) (n_y, -n_x) and the total
     normal force; the contact point lies r_i - delta/2 from x_i along -n."""
     scene, sim = _pile()
     pairs, ft, pts = sim.tangential_forces()
@@ -42,10 +42,9 @@ def test_tangential_forces_are_the_law_from_the_history():
     delta = r[i] + r[j] + scene.contact.thickness - dist
     mu, kt, ct, _ = scene.friction.resolved(scene.contact, scene.walls.stiffness)
     fn = scene.contact.stiffness * delta - scene.contact.damping * ((v[i] - v[j]) * n).sum(1)
-    law = laws.LinearHistoryTangential(mu, kt, ct)
-    _, f = law.step(xi, law.speed(v[i] - v[j], n, r[i] * w[i] + r[j] * w[j]), fn, scene.dt,
-                    update=False)
-    want = law.force(f, n)
+    wsum = r[i] * w[i] + r[j] * w[j]
+    vc = (v[i] - v[j]) + wsum[:, None] * np.stack([n[:, 1], -n[:, 0]], 1)
+    _, want = laws.LinearHistoryTangential(mu, kt, ct).step(xi, n, vc, fn, scene.dt, update=False)
     np.testing.assert_allclose(ft, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
     assert np.count_nonzero(np.abs(ft).sum(1)) > 0.8 * len(pairs)
     np.testing.assert_allclose(pts, x[i] - (r[i] - 0.5 * delta)[:, None] * n, rtol=0, atol=1e-12)
@@ -120,9 +119,9 @@ def test_static_tangential_forces_are_the_law_from_the_history(segment, theta, m
     delta = 0.5 - (x * n).sum(1)
     fn = 1e5 * delta - 400.0 * (v * n).sum(1)
     mu_, kt, ct, wkt = scene.friction.resolved(scene.contact, 1e5)
-    law = laws.LinearHistoryTangential(mu_, kt if segment else wkt, ct)
-    _, f = law.step(xi, law.speed(v, n, 0.5 * w), fn, scene.dt, update=False)
-    want = law.force(f, n)
+    vc = v + (0.5 * w)[:, None] * np.stack([n[:, 1], -n[:, 0]], 1)
+    _, want = laws.LinearHistoryTangential(mu_, kt if segment else wkt, ct).step(
+        xi, n, vc, fn, scene.dt, update=False)
     np.testing.assert_allclose(ft, want, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(pts, x - 0.5 * n, rtol=0, atol=1e-12)
     mag = np.hypot(ft[:, 0], ft[:, 1])
@@ -264,17 +263,18 @@ def test_static_tangential_forces_on_a_reordered_pile():
     for q, k, delta, n in zip(*segment_contacts(x, r, H, segs)):
         held = seg_xi[start[q]:start[q + 1]][seg_of[start[q]:start[q + 1]] == k]
         want.append((q, k, n, segs[k, 4] * delta - C * (v[q] @ n), skt[k],
-                     held[0] if len(held) else 0.0))
+                     held[0] if len(held) else np.zeros(2)))
     want.sort(key=lambda e: (e[0], e[1] >= 0, abs(e[1])))
     assert [e[0] for e in want] == discs.tolist() and [e[1] for e in want] == bodies.tolist()
     assert np.sum(bodies < 0) >= 8 and np.sum(bodies >= 0) >= 8
     _, per_disc = np.unique(discs[bodies >= 0], return_counts=True)
     assert per_disc.max() >= 2                  # a disc in a corner of the zigzag
     for (q, k, n, fn, KT, xi), f, p in zip(want, ft, pts):
-        law = laws.LinearHistoryTangential(mu, KT, ct)
-        _, f_law = law.step(xi, law.speed(v[q], n, r[q] * w[q]), fn, scene.dt, update=False)
-        np.testing.assert_allclose(f, law.force(f_law, n), rtol=1e-9,
-                                   atol=1e-9 * (1.0 + abs(fn)))
+        vc = v[q] + r[q] * w[q] * np.array([n[1], -n[0]])
+        _, f_law = laws.LinearHistoryTangential(mu, KT, ct).step(xi[None], n[None], vc[None],
+                                                                np.array([fn]), scene.dt,
+                                                                update=False)
+        np.testing.assert_allclose(f, f_law[0], rtol=1e-9, atol=1e-9 * (1.0 + abs(fn)))
         np.testing.assert_allclose(p, x[q] - r[q] * n, rtol=0, atol=1e-12)
     assert np.count_nonzero(np.abs(ft).sum(1)) > 0.5 * len(ft)
     # evaluating advances nothing

@@ -83,7 +83,7 @@ cdef extern from "_friction_terms.h" nogil:
                                const double *s2, const double *sr, const double *v,
                                const double *w, const double *r, const double *hxi,
                                const pyc_friction_consts *k, double *tx, double *ty,
-                               double *tq, double *xa)
+                               double *tq, double *xa, double *xb)
     int64_t pyc_friction_paths_differ(int width, int64_t c, const int32_t *ci, const int32_t *cj,
                                       const int64_t *ck, const double *sx, const double *sy,
                                       const double *s2, const double *sr, const double *v,
@@ -95,7 +95,7 @@ from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, ma
                        segment_cell, segment_overlap,
                        CLAIM_PAD, MAXCLAIM, PYC_OK, pyc_fetch_add)
 from ._friction cimport (pair_friction, static_friction, pyc_tangential_energy,
-                         pair_tangential_speed, static_friction_from,
+                         pair_contact_velocity, static_friction_from,
                          pyc_tangential_linear_history_k,
                          seg_history_restride, seg_history_swap, seg_history_find)
 
@@ -225,8 +225,8 @@ cdef inline void _particle_force(const System *s, const NList *nl, int64_t i) no
 # term (the very operations of _pair_term) plus the tangential one, and its
 # torque; then its walls, then its segments (file order), then gravity.
 # The tangential term is computed from both sides, each row advancing its
-# own copy of the contact's history; the copies are bitwise equal and the
-# forces bitwise opposites (laws/tangential.h), so momentum is exchanged
+# own copy of the contact's history; the copies and the forces are bitwise
+# opposites (the law is odd in n, v_c and xi), so momentum is exchanged
 # exactly and no pass over pairs is needed.
 
 cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx, double dy,
@@ -234,19 +234,21 @@ cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx,
                                double *tx, double *ty, double *tq) noexcept nogil:
     """The force (tx, ty) and torque tq on disc i from j, (dx, dy) = x_i - x_j
     (minimum image), d2 its square, reach = (r_i + r_j) + H, slot the
-    contact's history (1), neg_inv_KT = -1.0 / s.KT (divided once per row
+    contact's history (2), neg_inv_KT = -1.0 / s.KT (divided once per row
     or flush, not per contact); 0 when they do not touch (nothing to add: a pair
     out of reach would add an exact zero, and the sums are never -0.0; the
     history ends).  The normal part is _pair_term's operations in its order
     (the same bits), the tangential part pair_friction's."""
-    cdef double d = 0.0, delta = 0.0, inv, nx, ny, fn, vn, f
+    cdef double d = 0.0, delta = 0.0, inv, nx, ny, fn, vn
+    cdef double ft[2]
     if may_touch(d2, reach):
         d = sqrt(d2)
         delta = pyc_positive_part(reach - d)
     if not (delta > 0.0):
         # (written only when it held something: most entries stay zero)
-        if s.hupdate and slot[0] != 0.0:
+        if s.hupdate and (slot[0] != 0.0 or slot[1] != 0.0):
             slot[0] = 0.0
+            slot[1] = 0.0
         return 0
     if d > 0.0:
         inv = 1.0 / d
@@ -261,11 +263,11 @@ cdef inline int _friction_term(const System *s, int64_t i, int64_t j, double dx,
         fn = pyc_law_dashpot(s.law, fn, s.C, vn) * <double>(delta > 0.0)
     tx[0] = fn * nx
     ty[0] = fn * ny
-    f = pair_friction(s, i, j, nx, ny, delta, fn, neg_inv_KT, slot, tq)
-    if f != 0.0:
+    tq[0] = pair_friction(s, i, j, nx, ny, delta, fn, neg_inv_KT, slot, ft)
+    if ft[0] != 0.0 or ft[1] != 0.0:
         # (MU = 0: nothing added, the frictionless bits)
-        tx[0] = tx[0] + f * (-ny)
-        ty[0] = ty[0] + f * nx
+        tx[0] = tx[0] + ft[0]
+        ty[0] = ty[0] + ft[1]
     return 1
 
 
@@ -290,7 +292,7 @@ cdef inline void _contact_gather_friction(const System *s, const NList *nl, int6
     for k in range(nl.start[i], nl.start[i + 1]):
         j = nl.idx[k]
         _separation(s, i, j, &dx, &dy, &d2, &reach)
-        if _friction_term(s, i, j, dx, dy, d2, reach, neg_inv_KT, &s.hxi[k], &tx, &ty, &t):
+        if _friction_term(s, i, j, dx, dy, d2, reach, neg_inv_KT, &s.hxi[2 * k], &tx, &ty, &t):
             ax = ax + tx
             ay = ay + ty
             at = at + t
@@ -303,12 +305,11 @@ cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, do
                                       double *tq) noexcept nogil:
     # _wall_force's normal terms, then each wall's tangential one
     # (static_friction) with its history slot and the walls' KT
-    # (a wall's normal is (+-1, 0) or (0, +-1), so f t is (0, f nx) or
-    # (-f ny, 0): the other component, -0.0 or +0.0, would change no sum)
     cdef double d[4]
+    cdef double ft[2]
     cdef double *f
-    cdef double *slots = &s.wxi[4 * <int64_t>s.ids[i]]
-    cdef double sign, vn, fn, ft, t
+    cdef double *slots = &s.wxi[8 * <int64_t>s.ids[i]]
+    cdef double sign, vn, fn
     cdef int k
     wall_overlaps(s, i, d)
     for k in range(4):
@@ -319,16 +320,17 @@ cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, do
             f = fx if k < 2 else fy
             f[0] = f[0] + sign * fn
             if k < 2:
-                ft = static_friction(s, i, sign, 0.0, fn, s.wKT, &slots[k], &t)
-                if ft != 0.0:
-                    fy[0] = fy[0] + ft * sign
+                tq[0] = tq[0] + static_friction(s, i, sign, 0.0, d[k], fn, s.wKT,
+                                                &slots[2 * k], ft)
             else:
-                ft = static_friction(s, i, 0.0, sign, fn, s.wKT, &slots[k], &t)
-                if ft != 0.0:
-                    fx[0] = fx[0] + ft * (-sign)
-            tq[0] = tq[0] + t
+                tq[0] = tq[0] + static_friction(s, i, 0.0, sign, d[k], fn, s.wKT,
+                                                &slots[2 * k], ft)
+            if ft[0] != 0.0 or ft[1] != 0.0:
+                fx[0] = fx[0] + ft[0]
+                fy[0] = fy[0] + ft[1]
         elif s.hupdate:
-            slots[k] = 0.0
+            slots[2 * k] = 0.0
+            slots[2 * k + 1] = 0.0
 
 
 cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, double *fy,
@@ -345,7 +347,9 @@ cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, doubl
     cdef int64_t c = segment_cell(s, i), q, k
     cdef int64_t u = s.ids[i], nslot = s.sslots, base = u * nslot
     cdef int64_t o = 0, old = 0, cnt = 0
-    cdef double delta, fn, nx = 0.0, ny = 0.0, xi, f, t
+    cdef double delta, fn, nx = 0.0, ny = 0.0
+    cdef double xi[2]
+    cdef double ft[2]
     cdef const double *held
     if c >= 0 and s.sg_start[c] < s.sg_start[c + 1]:
         old = s.sn[u]
@@ -358,16 +362,21 @@ cdef inline void _segment_force_friction(System *s, int64_t i, double *fx, doubl
             fx[0] = fx[0] + fn * nx
             fy[0] = fy[0] + fn * ny
             held = seg_history_find(s, base, old, k, &o)
-            xi = held[0] if held != NULL else 0.0
-            f = static_friction(s, i, nx, ny, fn, s.sKT[k], &xi, &t)
-            tq[0] = tq[0] + t
-            if f != 0.0:
-                fx[0] = fx[0] + f * (-ny)
-                fy[0] = fy[0] + f * nx
+            if held != NULL:
+                xi[0] = held[0]
+                xi[1] = held[1]
+            else:
+                xi[0] = 0.0
+                xi[1] = 0.0
+            tq[0] = tq[0] + static_friction(s, i, nx, ny, delta, fn, s.sKT[k], xi, ft)
+            if ft[0] != 0.0 or ft[1] != 0.0:
+                fx[0] = fx[0] + ft[0]
+                fy[0] = fy[0] + ft[1]
             if s.hupdate:
                 if cnt < nslot:
                     s.sidx_w[base + cnt] = <int32_t>k
-                    s.sxi_w[base + cnt] = xi
+                    s.sxi_w[2 * (base + cnt)] = xi[0]
+                    s.sxi_w[2 * (base + cnt) + 1] = xi[1]
                 cnt += 1
     if s.hupdate:
         s.sn_w[u] = <int32_t>cnt
@@ -453,7 +462,8 @@ cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
     cdef double ty[FRICTION_ROOM]
     cdef double tq[FRICTION_ROOM]
     cdef double xa[FRICTION_ROOM]
-    cdef double slot[1]
+    cdef double xb[FRICTION_ROOM]
+    cdef double slot[2]
     cdef int64_t t, i, prev
     cdef double ax, ay, at
     cdef double *hxi = s.hxi
@@ -470,16 +480,18 @@ cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
     kc.h = s.hstep
     kc.update = s.hupdate
     if pyc_friction_terms(c, cr, cj, ck, sx, sy, s2, sr, s.v, s.w, s.r, hxi, &kc,
-                          tx, ty, tq, xa):
+                          tx, ty, tq, xa, xb):
         for t in range(c):
             if s2[t] == 0.0:
-                slot[0] = hxi[ck[t]]
+                slot[0] = hxi[2 * ck[t]]
+                slot[1] = hxi[2 * ck[t] + 1]
                 if not _friction_term(s, cr[t], cj[t], sx[t], sy[t], s2[t], sr[t],
                                       kc.neg_inv_KT, slot, &tx[t], &ty[t], &tq[t]):
                     tx[t] = 0.0
                     ty[t] = 0.0
                     tq[t] = 0.0
                 xa[t] = slot[0]
+                xb[t] = slot[1]
     # rows ascend and each row's entries are together: a running sum, which
     # a new row restarts from its own sum so far (a select, no branch)
     ax = 0.0
@@ -497,7 +509,8 @@ cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
         prev = i
     if kc.update:
         for t in range(c):
-            hxi[ck[t]] = xa[t]
+            hxi[2 * ck[t]] = xa[t]
+            hxi[2 * ck[t] + 1] = xb[t]
 
 
 cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t hi, double half,
@@ -566,7 +579,7 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
                     ti[start[t] - k0] = <int32_t>t
             npf = min(max(kpf - k1, 0), m)
             c = pyc_screen_friction(m, ti, &idx[k0], k0, &idx[k1], npf, s.x, s.r,
-                                    &s.hxi[k0], s.hupdate, &g, ck, cr, cj, sx, sy, s2, sr)
+                                    &s.hxi[2 * k0], s.hupdate, &g, ck, cr, cj, sx, sy, s2, sr)
             _friction_flush(s, nl, c, ck, cr, cj, sx, sy, s2, sr, lo, ax_, ay_, at_)
             i = e
     for i in range(lo, hi):
@@ -963,7 +976,7 @@ cdef void compute_energy(System *s, NList *nl, int64_t nchunks, double *ekin, do
 
 
 cdef inline double _segment_tangential_energy(const System *s, int64_t i) noexcept nogil:
-    # KT_k xi^2 / 2 of each segment k touching disc i now, in file order,
+    # KT_k |xi|^2 / 2 of each segment k touching disc i now, in file order,
     # xi from the user's current slots (as _segment_force_friction reads them)
     cdef int64_t c = segment_cell(s, i), q, k
     cdef int64_t u = s.ids[i], base = u * s.sslots, o = 0, old = s.sn[u]
@@ -977,7 +990,7 @@ cdef inline double _segment_tangential_energy(const System *s, int64_t i) noexce
             continue
         held = seg_history_find(s, base, old, k, &o)
         if held != NULL:
-            e = e + pyc_tangential_energy(s.sKT[k], held[0])
+            e = e + pyc_tangential_energy(s.sKT[k], held)
     return e
 
 
@@ -985,7 +998,7 @@ cdef inline void _friction_energy(const System *s, const NList *nl, int64_t i, d
                                   double *etan) noexcept nogil:
     # disc i's I w^2 / 2 (I = m r^2 / 2) and its share of the tangential
     # springs: half of each pair's (both rows hold a copy of the same
-    # xi), all of its walls'
+    # length), all of its walls'
     cdef int64_t k, j
     cdef double nx = 0.0, ny = 0.0, e = 0.0
     cdef double d[4]
@@ -994,12 +1007,12 @@ cdef inline void _friction_energy(const System *s, const NList *nl, int64_t i, d
         for k in range(nl.start[i], nl.start[i + 1]):
             j = nl.idx[k]
             if pair_overlap(s, i, j, &nx, &ny) > 0.0:
-                e = e + 0.5 * pyc_tangential_energy(s.KT, s.hxi[k])
+                e = e + 0.5 * pyc_tangential_energy(s.KT, &s.hxi[2 * k])
     if s.has_walls and not s.fixed[i]:
         wall_overlaps(s, i, d)
         for w in range(4):
             if d[w] > 0.0:
-                e = e + pyc_tangential_energy(s.wKT, s.wxi[4 * <int64_t>s.ids[i] + w])
+                e = e + pyc_tangential_energy(s.wKT, &s.wxi[8 * <int64_t>s.ids[i] + 2 * w])
     if s.has_segments and not s.fixed[i]:
         e = e + _segment_tangential_energy(s, i)
     erot[0] = 0.5 * (0.5 * s.m[i] * s.r[i] * s.r[i]) * (s.w[i] * s.w[i])
@@ -1065,7 +1078,10 @@ cdef inline void _tangential_row(const System *s, const NList *nl, int64_t i, in
     # (out[4c], out[4c+1]) and its contact point (out[4c+2], out[4c+3]):
     # pair_friction's force from the stored history, evaluated, not advanced
     cdef int64_t k, j, cnt = 0
-    cdef double nx = 0.0, ny = 0.0, delta, fn, vn, ai, xi, f
+    cdef double nx = 0.0, ny = 0.0, delta, fn, vn, ai
+    cdef double vc[2]
+    cdef double xi[2]
+    cdef double ft[2]
     for k in range(nl.start[i], nl.start[i + 1]):
         j = nl.idx[k]
         if s.ids[j] <= s.ids[i]:
@@ -1078,14 +1094,15 @@ cdef inline void _tangential_row(const System *s, const NList *nl, int64_t i, in
             vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
             fn = pyc_law_dashpot(s.law, fn, s.C, vn)
         ai = s.r[i] - 0.5 * delta
-        xi = s.hxi[k]
-        f = pyc_tangential_linear_history_k(pair_tangential_speed(s, i, j, nx, ny),
-                                            s.mu * fabs(fn), s.KT, -1.0 / s.KT, s.CT, 0.0, 0,
-                                            &xi)
+        pair_contact_velocity(s, i, j, nx, ny, vc)
+        xi[0] = s.hxi[2 * k]
+        xi[1] = s.hxi[2 * k + 1]
+        pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), s.KT, -1.0 / s.KT,
+                                        s.CT, 0.0, 0, xi, ft)
         pairs[2 * cnt] = s.ids[i]
         pairs[2 * cnt + 1] = s.ids[j]
-        out[4 * cnt] = f * (-ny)
-        out[4 * cnt + 1] = f * nx
+        out[4 * cnt] = ft[0]
+        out[4 * cnt + 1] = ft[1]
         out[4 * cnt + 2] = s.x[2 * i] - ai * nx
         out[4 * cnt + 3] = s.x[2 * i + 1] - ai * ny
         cnt += 1
@@ -1104,12 +1121,12 @@ cdef void tangential_fill(System *s, NList *nl, const int64_t *start, int64_t *p
 cdef inline void _static_tangential_one(const System *s, int64_t i, double nx, double ny,
                                         double fn, double KT, const double *slot,
                                         double *out) noexcept nogil:
-    # static_friction's force from the history slot (1), evaluated, not
+    # static_friction's force from the history slot (2), evaluated, not
     # advanced (out: F_t [N], the contact point x_i - r_i n [m])
-    cdef double xi = slot[0], t, f
-    f = static_friction_from(s, i, nx, ny, fn, KT, 0, &xi, &t)
-    out[0] = f * (-ny)
-    out[1] = f * nx
+    cdef double xi[2]
+    xi[0] = slot[0]
+    xi[1] = slot[1]
+    static_friction_from(s, i, nx, ny, fn, KT, 0, xi, out)
     out[2] = s.x[2 * i] - s.r[i] * nx
     out[3] = s.x[2 * i + 1] - s.r[i] * ny
 
@@ -1123,7 +1140,7 @@ cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,
     # the stored histories; writes only when body != NULL; returns the count
     cdef int64_t cnt = 0, c, q, k, u, base, o = 0, old
     cdef double d[4]
-    cdef double zero[1]
+    cdef double zero[2]
     cdef double sign, vn, fn, delta, nx = 0.0, ny = 0.0
     cdef const double *slot
     if s.fixed[i]:
@@ -1137,7 +1154,7 @@ cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,
                     sign = 1.0 if k % 2 == 0 else -1.0
                     vn = sign * s.v[2 * i + k // 2]
                     fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
-                    slot = &s.wxi[4 * u + k]
+                    slot = &s.wxi[8 * u + 2 * k]
                     if k < 2:
                         _static_tangential_one(s, i, sign, 0.0, fn, s.wKT, slot, &out[4 * cnt])
                     else:
@@ -1150,6 +1167,7 @@ cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,
             base = u * s.sslots
             old = s.sn[u] if s.sn != NULL else 0
             zero[0] = 0.0
+            zero[1] = 0.0
             for q in range(s.sg_start[c], s.sg_start[c + 1]):
                 k = s.sg_idx[q]
                 delta = segment_overlap(s, i, k, &nx, &ny)
@@ -1290,9 +1308,10 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     entries by a SIMD path and by the scalar loop (ci,
     cj: int32 (c,) row and neighbour discs; ck: int64 (c,) entries; sx, sy,
     s2, sr: float64 (c,) separation, its square, reach; v: float64 (2n,);
-    w, r: float64 (n,); hxi: float64 (entries,)).  Returns (same, terms,
+    w, r: float64 (n,); hxi: float64 (2 entries,)).  Returns (same, terms,
     width): whether both gave the same bits for every entry with s2 != 0,
-    the terms (float64 (4, c): tx, ty, tq, xa; xa NaN unless update) and the width that ran: 4 (AVX), 2 (SSE2) or 1 (scalar).  width
+    the terms (float64 (5, c): tx, ty, tq, xa, xb; xa, xb NaN unless
+    update) and the width that ran: 4 (AVX), 2 (SSE2) or 1 (scalar).  width
     picks the path that is compared with the scalar loop (0: the widest this
     build and CPU have, the one the force pass takes; a width they lack:
     the scalar loop)."""
@@ -1304,7 +1323,7 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     if v.shape[0] != 2 * n or w.shape[0] != n:
         raise ValueError("need len(v) == 2 len(r) == 2 len(w)")
     for t in range(c):
-        if not (0 <= ci[t] < n and 0 <= cj[t] < n and 0 <= ck[t] < hxi.shape[0]):
+        if not (0 <= ci[t] < n and 0 <= cj[t] < n and 0 <= 2 * ck[t] < hxi.shape[0] - 1):
             raise ValueError("indices out of range")
     cdef pyc_friction_consts kc
     kc.law = 0
@@ -1316,8 +1335,8 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     kc.CT = CT
     kc.h = h
     kc.update = update
-    a1 = np.full(4 * c, np.nan)
-    a2 = np.full(4 * c, np.nan)
+    a1 = np.full(5 * c, np.nan)
+    a2 = np.full(5 * c, np.nan)
     cdef double[::1] o1 = a1, o2 = a2
     cdef int ran = pyc_friction_width() if width == 0 else width
     if ran not in (1, 2, 4) or ran > pyc_friction_width():
@@ -1325,7 +1344,7 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     cdef int64_t res = pyc_friction_paths_differ(ran, c, &ci[0], &cj[0], &ck[0], &sx[0], &sy[0],
                                                  &s2[0], &sr[0], &v[0], &w[0], &r[0], &hxi[0],
                                                  &kc, &o1[0], &o2[0])
-    return res == 0, a1.reshape(4, c), ran
+    return res == 0, a1.reshape(5, c), ran
 
 
 def screen_friction_paths_agree(const int32_t[::1] ti, const int32_t[::1] idx,
@@ -1336,13 +1355,13 @@ def screen_friction_paths_agree(const int32_t[::1] ti, const int32_t[::1] idx,
     SSE2 (where built with it) and its scalar twin over one block of
     m = len(idx) entries (ti: int32 (m,), the row starting at each entry or
     -1; idx: int32 (m,); x: float64 (2n,); r: float64 (n,); hxi: float64
-    (m,), the entries' histories; upd: whether they are read).  Returns
+    (2m,), the entries' histories; upd: whether they are read).  Returns
     (same, c): whether both kept the same entries with the same bits, and
     how many they kept."""
     import numpy as np
     cdef int64_t m = idx.shape[0], k
-    if ti.shape[0] != m or m < 1 or hxi.shape[0] != m:
-        raise ValueError("need len(ti) == len(idx) == len(hxi) >= 1")
+    if ti.shape[0] != m or m < 1 or hxi.shape[0] != 2 * m:
+        raise ValueError("need len(ti) == len(idx) == len(hxi) / 2 >= 1")
     for k in range(m):
         if not (0 <= idx[k] < r.shape[0] and -1 <= ti[k] < r.shape[0]) or 2 * r.shape[0] != x.shape[0]:
             raise ValueError("indices out of range")

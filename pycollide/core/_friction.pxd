@@ -6,7 +6,7 @@
 # The history is keyed by the user's numbering, never by memory slots: the
 # pair history of user u is one row of (partner user id, xi) in ascending
 # partner id; it is stored aligned with the neighbour list (entry k's xi at
-# xi[k]) so that the force pass reads it in order, and u's row is found by
+# xi[2k]) so that the force pass reads it in order, and u's row is found by
 # u's memory row (History.mstart) or, across a reorder, by u itself
 # (History.ubeg, uend).  The wall slots are 4 per user; the segment slots
 # sslots per user (segment index and xi, in file order: seg_history_*
@@ -14,11 +14,9 @@
 # history needs only its rows indexed by user then (history_index_by_user;
 # the rebuild that follows every reorder merges it); a list rebuild changes the rows, and
 # history_merge carries every (u, partner) entry over by a merge of u's old
-# row and its new one (both ascend by user id).  xi is one number a
-# contact, its tangential displacement along t = (-n_y, n_x)
-# (laws/tangential.h).  Each row of a pair keeps its own copy; the two
-# copies are bitwise equal, because the law gives the same numbers seen
-# from either disc (n, t and v_c all change sign).
+# row and its new one (both ascend by user id).  Each row of a pair keeps
+# its own copy of xi; the two copies are bitwise opposites because every
+# operation of the law is odd in (n, v_c, xi) (laws/tangential.h).
 from cython.parallel cimport prange
 from libc.math cimport fabs
 from libc.stdint cimport int32_t, int64_t
@@ -26,12 +24,13 @@ from libc.stdint cimport int32_t, int64_t
 from ._system cimport NList, System, PYC_OK, PYC_ENOMEM
 
 cdef extern from "laws/tangential.h" nogil:
-    double pyc_tangential_linear_history(double vt, double fscrit, double KT, double CT,
-                                         double h, int update, double *xi)
-    double pyc_tangential_linear_history_k(double vt, double fscrit, double KT,
-                                           double neg_inv_KT, double CT, double h, int update,
-                                           double *xi)
-    double pyc_tangential_energy(double KT, double xi)
+    void pyc_tangential_linear_history(double nx, double ny, double vcx, double vcy,
+                                       double fscrit, double KT, double CT, double h,
+                                       int update, double *xi, double *ft)
+    void pyc_tangential_linear_history_k(double nx, double ny, double vcx, double vcy,
+                                         double fscrit, double KT, double neg_inv_KT, double CT,
+                                         double h, int update, double *xi, double *ft)
+    double pyc_tangential_energy(double KT, const double *xi)
 
 cdef extern from "_select.h" nogil:
     void pyc_prefetch(const void *p)
@@ -42,82 +41,90 @@ cdef extern from "_mem.h" nogil:
     void pyc_free(void *p)
 
 
-cdef inline double pair_tangential_speed(const System *s, int64_t i, int64_t j, double nx,
-                                        double ny) noexcept nogil:
-    """v_c . t [m/s]: the tangential speed of the contact point of disc i on
-    disc j (unit normal n from j to i, t = (-n_y, n_x)), with
-    v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t: ((v_i - v_j) . t) minus the
-    spins' part, what pair_friction feeds the law.  The same number seen
-    from j (n, t and v_i - v_j negated)."""
+cdef inline void pair_contact_velocity(const System *s, int64_t i, int64_t j, double nx,
+                                       double ny, double *vc) noexcept nogil:
+    """vc (2): the velocity of the contact point of disc i on disc j (unit
+    normal n from j to i), v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t with
+    t = (-n_y, n_x): what pair_friction feeds the law."""
     cdef double wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
-    return ((s.v[2 * i + 1] - s.v[2 * j + 1]) * nx - (s.v[2 * i] - s.v[2 * j]) * ny) - wsum
+    vc[0] = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
+    vc[1] = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
 
 
-cdef inline double static_tangential_speed(const System *s, int64_t i, double nx,
-                                           double ny) noexcept nogil:
-    """v_c . t [m/s] of disc i's contact point on a static body (unit normal
-    n from the body, t = (-n_y, n_x)), v_c = v_i - r_i w_i t: what
+cdef inline void static_contact_velocity(const System *s, int64_t i, double nx, double ny,
+                                         double *vc) noexcept nogil:
+    """vc (2): the velocity of disc i's contact point on a static body
+    (unit normal n from the body), v_c = v_i - r_i w_i t: what
     static_friction feeds the law."""
-    return (s.v[2 * i + 1] * nx - s.v[2 * i] * ny) - s.r[i] * s.w[i]
+    cdef double wa = s.r[i] * s.w[i]
+    vc[0] = s.v[2 * i] + wa * ny
+    vc[1] = s.v[2 * i + 1] - wa * nx
 
 
 cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double nx, double ny,
                                  double delta, double fn, double neg_inv_KT, double *slot,
-                                 double *tq) noexcept nogil:
-    """The tangential force f [N] along t = (-n_y, n_x) on disc i from disc j
-    in contact (unit normal n from j to i, overlap delta, total normal force
-    fn), advancing the history slot (1) when s.hupdate; the force vector is
-    f t, and tq the torque on i, -a_i (n x f t) = -a_i f with
-    a_i = r_i - delta/2, the distance from i's centre to the contact point.
-    The contact point moves at v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t:
-    the full radii, as LAMMPS's pair granular (2025.7.22) computes the
-    relative rotational velocity; the torque arms a_i + a_j = d - H keep
-    the angular momentum.  neg_inv_KT: -1.0 / s.KT, which the caller
-    divides once per pass."""
-    cdef double xi = slot[0], f
-    f = pyc_tangential_linear_history_k(pair_tangential_speed(s, i, j, nx, ny),
-                                        s.mu * fabs(fn), s.KT, neg_inv_KT, s.CT, s.hstep,
-                                        s.hupdate, &xi)
+                                 double *ft) noexcept nogil:
+    """The tangential force ft (2) on disc i from disc j in contact (unit
+    normal n from j to i, overlap delta, total normal force fn), advancing
+    the history slot (2) when s.hupdate; returns the torque on i,
+    -a_i (n x F_t) with a_i = r_i - delta/2, the distance from i's centre to
+    the contact point.  The contact point moves at
+    v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t, t = (-n_y, n_x): the full radii,
+    as LAMMPS's pair granular (2025.7.22) computes the relative rotational
+    velocity; the torque arms a_i + a_j = d - H keep the angular momentum.
+    neg_inv_KT: -1.0 / s.KT, which the caller divides once per pass."""
+    cdef double ai = s.r[i] - 0.5 * delta
+    cdef double vc[2]
+    cdef double xi[2]
+    pair_contact_velocity(s, i, j, nx, ny, vc)
+    xi[0] = slot[0]
+    xi[1] = slot[1]
+    pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), s.KT, neg_inv_KT,
+                                    s.CT, s.hstep, s.hupdate, xi, ft)
     if s.hupdate:
-        slot[0] = xi
-    tq[0] = -(s.r[i] - 0.5 * delta) * f
-    return f
+        slot[0] = xi[0]
+        slot[1] = xi[1]
+    return -ai * (nx * ft[1] - ny * ft[0])
 
 
 cdef inline double static_friction(const System *s, int64_t i, double nx, double ny,
-                                   double fn, double KT, double *slot,
-                                   double *tq) noexcept nogil:
+                                   double delta, double fn, double KT, double *slot,
+                                   double *ft) noexcept nogil:
     """pair_friction against a static body (a box wall, a segment): infinite
     mass, no motion, no spin.  n: the unit normal from the body's closest
-    point to the disc's centre; fn: the total normal force on the disc; KT:
-    the body's tangential stiffness; slot (1): this (disc, body) contact's
-    history.  Returns f, the force along t = (-n_y, n_x); tq: the torque
-    on the disc, -r_i f: for a wall LAMMPS's fix wall/gran takes the full
-    radius both as the torque arm and in v_c = v_i - r_i w_i t."""
-    cdef double xi = slot[0], f
-    f = static_friction_from(s, i, nx, ny, fn, KT, s.hupdate, &xi, tq)
+    point to the disc's centre; delta: the overlap; fn: the total normal
+    force on the disc; KT: the body's tangential stiffness; slot (2): this
+    (disc, body) contact's history.  Returns the torque on the disc,
+    -r_i (n x F_t): for a wall LAMMPS's fix wall/gran takes the full radius
+    both as the torque arm and in v_c = v_i - r_i w_i t."""
+    cdef double xi[2]
+    cdef double tq
+    xi[0] = slot[0]
+    xi[1] = slot[1]
+    tq = static_friction_from(s, i, nx, ny, fn, KT, s.hupdate, xi, ft)
     if s.hupdate:
-        slot[0] = xi
-    return f
+        slot[0] = xi[0]
+        slot[1] = xi[1]
+    return tq
 
 
 cdef inline double static_friction_from(const System *s, int64_t i, double nx, double ny,
                                         double fn, double KT, int update, double *xi,
-                                        double *tq) noexcept nogil:
-    """static_friction's law from the history xi (1, in/out: advanced by
-    one step when update, else only capped) to the force f along t, which
-    it returns; tq: the torque -r_i f.  update 0: the overlay's evaluation
+                                        double *ft) noexcept nogil:
+    """static_friction's law from the history xi (2, in/out: advanced by
+    one step when update, else only capped) to the force ft (2); returns
+    the torque -r_i (n x F_t).  update 0: the overlay's evaluation
     (_forces.static_tangential_fill) on a copy of the slot."""
-    cdef double f = pyc_tangential_linear_history(static_tangential_speed(s, i, nx, ny),
-                                                  s.mu * fabs(fn), KT, s.CT, s.hstep, update,
-                                                  xi)
-    tq[0] = -s.r[i] * f
-    return f
+    cdef double vc[2]
+    static_contact_velocity(s, i, nx, ny, vc)
+    pyc_tangential_linear_history(nx, ny, vc[0], vc[1], s.mu * fabs(fn), KT, s.CT, s.hstep,
+                                  update, xi, ft)
+    return -s.r[i] * (nx * ft[1] - ny * ft[0])
 
 
 ctypedef struct History:
     # the pair history, aligned with the neighbour list: entry k of the list
-    # has its xi at xi[k] and its partner's user id at pid[k] (so the force
+    # has its xi at xi[2k] and its partner's user id at pid[k] (so the force
     # pass reads it in the list's order); ubeg[u] .. uend[u] is user u's row
     # while same_order == 0 (below).  A spare set of buffers (pid2, xi2)
     # that the next merge writes; swapped after it.
@@ -125,7 +132,7 @@ ctypedef struct History:
     int64_t *ubeg           # (n) by user id
     int64_t *uend           # (n)
     int32_t *pid            # (cap)
-    double *xi              # (cap)
+    double *xi              # (2 cap)
     int64_t cap
     int32_t *pid2
     double *xi2
@@ -187,10 +194,12 @@ cdef inline void _merge_row(History *h, const NList *nl, const System *s, int64_
         while o < o1 and h.pid[o] < pj:
             o += 1
         if o < o1 and h.pid[o] == pj:
-            h.xi2[k] = h.xi[o]
+            h.xi2[2 * k] = h.xi[2 * o]
+            h.xi2[2 * k + 1] = h.xi[2 * o + 1]
             o += 1
         else:
-            h.xi2[k] = 0.0
+            h.xi2[2 * k] = 0.0
+            h.xi2[2 * k + 1] = 0.0
         h.pid2[k] = pj
 
 
@@ -217,7 +226,7 @@ cdef inline int history_merge(History *h, const NList *nl, System *s, int nt) no
         pyc_free(h.pid2)
         pyc_free(h.xi2)
         h.pid2 = <int32_t *>pyc_malloc(<size_t>cap * sizeof(int32_t))
-        h.xi2 = <double *>pyc_malloc(<size_t>cap * sizeof(double))
+        h.xi2 = <double *>pyc_malloc(<size_t>cap * 2 * sizeof(double))
         if h.pid2 == NULL or h.xi2 == NULL:
             pyc_free(h.pid2)
             pyc_free(h.xi2)
@@ -287,15 +296,15 @@ cdef inline int seg_history_init(System *s, int64_t slots) noexcept nogil:
     s.sn_w = <int32_t *>pyc_calloc(n, sizeof(int32_t))
     s.sidx = <int32_t *>pyc_calloc(n * slots, sizeof(int32_t))
     s.sidx_w = <int32_t *>pyc_calloc(n * slots, sizeof(int32_t))
-    s.sxi = <double *>pyc_calloc(n * slots, sizeof(double))
-    s.sxi_w = <double *>pyc_calloc(n * slots, sizeof(double))
+    s.sxi = <double *>pyc_calloc(2 * n * slots, sizeof(double))
+    s.sxi_w = <double *>pyc_calloc(2 * n * slots, sizeof(double))
     return PYC_OK if (s.sn != NULL and s.sn_w != NULL and s.sidx != NULL and s.sidx_w != NULL
                       and s.sxi != NULL and s.sxi_w != NULL) else PYC_ENOMEM
 
 
 cdef inline double *seg_history_find(const System *s, int64_t base, int64_t old, int64_t k,
                                      int64_t *o) noexcept nogil:
-    """The xi (1) of a user's current contact with segment k, or NULL when
+    """The xi (2) of a user's current contact with segment k, or NULL when
     it has none: its slots base .. base + old - 1 ascend by segment index,
     so the callers visit the segments in file order and merge forward from
     o[0], which this advances past k."""
@@ -303,7 +312,7 @@ cdef inline double *seg_history_find(const System *s, int64_t base, int64_t old,
         o[0] += 1
     if o[0] < old and s.sidx[base + o[0]] == k:
         o[0] += 1
-        return &s.sxi[base + o[0] - 1]
+        return &s.sxi[2 * (base + o[0] - 1)]
     return NULL
 
 
@@ -326,7 +335,8 @@ cdef inline void _seg_copy(int64_t u, int64_t cnt, int64_t old, int64_t slots,
     cdef int64_t q
     for q in range(cnt):
         nidx[u * slots + q] = idx[u * old + q]
-        nxi[u * slots + q] = xi[u * old + q]
+        nxi[2 * (u * slots + q)] = xi[2 * (u * old + q)]
+        nxi[2 * (u * slots + q) + 1] = xi[2 * (u * old + q) + 1]
 
 
 cdef inline int seg_history_restride(System *s, int64_t slots, int nt) noexcept nogil:
@@ -342,8 +352,8 @@ cdef inline int seg_history_restride(System *s, int64_t slots, int nt) noexcept 
         return PYC_ENOMEM
     a = <int32_t *>pyc_malloc(<size_t>(n * slots) * sizeof(int32_t))
     b = <int32_t *>pyc_malloc(<size_t>(n * slots) * sizeof(int32_t))
-    xa = <double *>pyc_malloc(<size_t>(n * slots) * sizeof(double))
-    xb = <double *>pyc_malloc(<size_t>(n * slots) * sizeof(double))
+    xa = <double *>pyc_malloc(<size_t>(2 * n * slots) * sizeof(double))
+    xb = <double *>pyc_malloc(<size_t>(2 * n * slots) * sizeof(double))
     if a == NULL or b == NULL or xa == NULL or xb == NULL:
         pyc_free(a)
         pyc_free(b)

@@ -15,9 +15,9 @@
  * (pyc_friction_term1: _forces._friction_term, laws/tangential.h,
  * _friction.pair_friction), and every choice is a mask, so the bits are
  * the scalar's.  The inputs are contiguous: the caller's gather has formed
- * dvx = v_x,i - v_x,j, dvy, ws = r_i w_i + r_j w_j, ri and the history hx
- * (xi along t) of each entry with the scalar code's operations.  damped
- * and update are constants where the function is inlined. */
+ * dvx = v_x,i - v_x,j, dvy, ws = r_i w_i + r_j w_j, ri and the history
+ * hx, hy of each entry with the scalar code's operations.  damped and
+ * update are constants where the function is inlined. */
 
 #ifndef PICK
 #define PICK(m, a, b) OR(AND(m, a), ANDN(m, b))
@@ -26,11 +26,11 @@
 static PYC_FL_ATTR void PYC_FL_FN(
         int64_t t, const double *sx, const double *sy, const double *s2, const double *sr,
         const double *dvxp, const double *dvyp, const double *wsp, const double *rip,
-        const double *hxp, const pyc_friction_consts *k, int damped, int update, double *tx,
-        double *ty, double *tq, double *xa) {
+        const double *hxp, const double *hyp, const pyc_friction_consts *k, int damped,
+        int update, double *tx, double *ty, double *tq, double *xa, double *xb) {
     const V zero = ZERO, sign = SET1(-0.0);
     V dvx = LD(&dvxp[t]), dvy = LD(&dvyp[t]), wsum = LD(&wsp[t]), ri = LD(&rip[t]);
-    V x = LD(&hxp[t]);
+    V x = LD(&hxp[t]), y = LD(&hyp[t]);
     V dx = LD(&sx[t]), dy = LD(&sy[t]), d2 = LD(&s2[t]), reach = LD(&sr[t]);
     V lim = MUL(MUL(reach, reach), SET1(PYC_TOUCH_MARGIN));
     V d = SQRT(d2);
@@ -39,39 +39,64 @@ static PYC_FL_ATTR void PYC_FL_FN(
     V inv = DIV(SET1(1.0), d);
     V nx = MUL(dx, inv), ny = MUL(dy, inv);
     V fn = PYC_LINEAR_SPRING_V(MUL, SET1(k->K), delta);
-    V fx0, fy0, ai, vt, fscrit, ct, f, slide, held, spring, g, z, any;
+    V fx0, fy0, ai, vcx, vcy, vn, vtx, vty, fscrit, fx, fy, mag, ctx, cty;
+    V slide, held, spring, sc, gx, gy, zx, zy, any, tqv;
     if (damped) {
-        V vn = ADD(MUL(dvx, nx), MUL(dvy, ny));
+        vn = ADD(MUL(dvx, nx), MUL(dvy, ny));
         fn = PYC_LINEAR_DASHPOT_V(MUL, SUB, fn, SET1(k->C), vn);  /* (* 1.0: in contact) */
     }
     fx0 = MUL(fn, nx);
     fy0 = MUL(fn, ny);
     ai = SUB(ri, MUL(SET1(0.5), delta));
-    /* pair_tangential_speed: (v_i - v_j) . t - (r_i w_i + r_j w_j) */
-    vt = SUB(SUB(MUL(dvy, nx), MUL(dvx, ny)), wsum);
+    vcx = ADD(dvx, MUL(wsum, ny));
+    vcy = SUB(dvy, MUL(wsum, nx));
     fscrit = MUL(SET1(k->mu), ANDN(sign, fn));      /* MU |F_n| */
     /* pyc_tangential_linear_history_k */
-    if (update)
-        x = ADD(x, MUL(SET1(k->h), vt));
-    ct = MUL(SET1(k->CT), vt);
-    f = SUB(MUL(SET1(-k->KT), x), ct);
-    slide = GT(ANDN(sign, f), fscrit);
-    held = NEQ(x, zero);
+    vn = ADD(MUL(vcx, nx), MUL(vcy, ny));
+    vtx = SUB(vcx, MUL(vn, nx));
+    vty = SUB(vcy, MUL(vn, ny));
+    if (update) {
+        V rsht = ADD(MUL(x, nx), MUL(y, ny));
+        V proj = GT(MUL(ANDN(sign, rsht), SET1(k->KT)),
+                    MUL(SET1(PYC_TANGENTIAL_EPSILON), fscrit));
+        V shrmag = SQRT(ADD(MUL(x, x), MUL(y, y)));
+        V nny = XOR(ny, sign);
+        V prjmag = ADD(MUL(x, nny), MUL(y, nx));
+        V s = PICK(GT(prjmag, zero), shrmag, PICK(LT(prjmag, zero), XOR(shrmag, sign), zero));
+        x = PICK(proj, MUL(s, nny), x);
+        y = PICK(proj, MUL(s, nx), y);
+        x = ADD(x, MUL(SET1(k->h), vtx));
+        y = ADD(y, MUL(SET1(k->h), vty));
+    }
+    ctx = MUL(SET1(k->CT), vtx);
+    cty = MUL(SET1(k->CT), vty);
+    fx = SUB(MUL(SET1(-k->KT), x), ctx);
+    fy = SUB(MUL(SET1(-k->KT), y), cty);
+    mag = SQRT(ADD(MUL(fx, fx), MUL(fy, fy)));
+    slide = GT(mag, fscrit);
+    held = OR(NEQ(x, zero), NEQ(y, zero));
     spring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
-    g = OR(AND(sign, f), ANDN(sign, fscrit));       /* copysign(fscrit, f) */
-    z = AND(spring, MUL(ADD(g, ct), SET1(k->neg_inv_KT)));
-    f = PICK(slide, AND(held, g), f);
-    x = PICK(AND(slide, held), z, x);
-    /* the force f t, t = (-n_y, n_x), the torque -a_i f and the sum
-     * (pair_friction, _friction_term) */
-    any = NEQ(f, zero);
-    fx0 = PICK(any, ADD(fx0, MUL(f, XOR(ny, sign))), fx0);
-    fy0 = PICK(any, ADD(fy0, MUL(f, nx)), fy0);
+    sc = MUL(fscrit, DIV(SET1(1.0), mag));
+    gx = MUL(sc, fx);
+    gy = MUL(sc, fy);
+    zx = AND(spring, MUL(ADD(gx, ctx), SET1(k->neg_inv_KT)));
+    zy = AND(spring, MUL(ADD(gy, cty), SET1(k->neg_inv_KT)));
+    fx = PICK(slide, AND(held, gx), fx);
+    fy = PICK(slide, AND(held, gy), fy);
+    x = PICK(AND(slide, held), zx, x);
+    y = PICK(AND(slide, held), zy, y);
+    /* the torque and the sum (pair_friction, _friction_term) */
+    tqv = MUL(XOR(ai, sign), SUB(MUL(nx, fy), MUL(ny, fx)));
+    any = OR(NEQ(fx, zero), NEQ(fy, zero));
+    fx0 = PICK(any, ADD(fx0, fx), fx0);
+    fy0 = PICK(any, ADD(fy0, fy), fy0);
     ST(&tx[t], AND(touch, fx0));
     ST(&ty[t], AND(touch, fy0));
-    ST(&tq[t], AND(touch, MUL(XOR(ai, sign), f)));
-    if (update)
+    ST(&tq[t], AND(touch, tqv));
+    if (update) {
         ST(&xa[t], AND(touch, x));
+        ST(&xb[t], AND(touch, y));
+    }
 }
 
 #undef PICK

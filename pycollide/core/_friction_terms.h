@@ -4,7 +4,7 @@
  * into the rows in entry order and stores the histories.
  *
  * Why in C: a contact's terms are one long chain (sqrt -> 1/d -> n -> F_n
- * -> v_t -> xi -> F_t -> the Coulomb cap), and one contact at
+ * -> v_c -> xi -> sqrt |F| -> 1/|F| -> the Coulomb cap), and one contact at
  * a time the chain's latency is most of the force pass.  With SSE2 two
  * contacts go through it at once, in the two lanes of every operation.
  * Each lane does the scalar code's own operations in its order (sqrt and
@@ -24,12 +24,12 @@
  * and the caller redoes it (the count of such entries is returned).
  *
  * Arguments: IN  c, ci[c] / cj[c] (the entries' row and neighbour discs),
- *                ck[c] (the entries, for their history at hxi[ck]),
+ *                ck[c] (the entries, for their history at hxi[2 ck]),
  *                sx, sy, s2, sr [c] (x_i - x_j, its square, the reach
- *                r_i + r_j + H), v (2n), w (n), r (n), hxi (entries),
+ *                r_i + r_j + H), v (2n), w (n), r (n), hxi (2 entries),
  *                the constants k;
  *            OUT tx, ty, tq [c] (force and torque on the row disc, +0.0
- *                for an entry not in contact), xa [c] (the new history
+ *                for an entry not in contact), xa, xb [c] (the new history
  *                of the entry: 0 for one not in contact; written only when
  *                k->update).
  * Returns the number of entries with s2 == 0. */
@@ -47,7 +47,7 @@ typedef struct {
     double K, C;            /* the normal law; C == 0: undamped */
     double mu, KT, neg_inv_KT, CT;
     double h;               /* the history advance */
-    int update;             /* 1: the history advances (and xa is written) */
+    int update;             /* 1: the history advances (and xa, xb are written) */
 } pyc_friction_consts;
 
 /* one entry: _friction_term's value for an entry with s2 != 0 */
@@ -55,8 +55,9 @@ static inline void pyc_friction_term1(const pyc_friction_consts *k, int64_t i, i
                                       double dx, double dy, double d2, double reach,
                                       const double *v, const double *w, const double *r,
                                       const double *slot, double *tx, double *ty, double *tq,
-                                      double *xa) {
-    double d = 0.0, delta = 0.0, inv, nx, ny, fn, vn, ai, wsum, vt, xi, f;
+                                      double *xa, double *xb) {
+    double d = 0.0, delta = 0.0, inv, nx, ny, fn, vn, ai, wsum, vcx, vcy;
+    double xi[2], ft[2];
     if (pyc_may_touch(d2, reach)) {
         d = sqrt(d2);
         delta = pyc_positive_part(reach - d);
@@ -66,6 +67,7 @@ static inline void pyc_friction_term1(const pyc_friction_consts *k, int64_t i, i
         *ty = 0.0;
         *tq = 0.0;
         *xa = 0.0;
+        *xb = 0.0;
         return;
     }
     inv = 1.0 / d;
@@ -80,30 +82,35 @@ static inline void pyc_friction_term1(const pyc_friction_consts *k, int64_t i, i
     *ty = fn * ny;
     ai = r[i] - 0.5 * delta;
     wsum = r[i] * w[i] + r[j] * w[j];
-    vt = ((v[2 * i + 1] - v[2 * j + 1]) * nx - (v[2 * i] - v[2 * j]) * ny) - wsum;
-    xi = *slot;
-    f = pyc_tangential_linear_history_k(vt, k->mu * fabs(fn), k->KT, k->neg_inv_KT, k->CT,
-                                        k->h, k->update, &xi);
-    *tq = -ai * f;
-    if (f != 0.0) {
-        *tx = *tx + f * (-ny);
-        *ty = *ty + f * nx;
+    vcx = (v[2 * i] - v[2 * j]) + wsum * ny;
+    vcy = (v[2 * i + 1] - v[2 * j + 1]) - wsum * nx;
+    xi[0] = slot[0];
+    xi[1] = slot[1];
+    pyc_tangential_linear_history_k(nx, ny, vcx, vcy, k->mu * fabs(fn), k->KT, k->neg_inv_KT,
+                                    k->CT, k->h, k->update, xi, ft);
+    *tq = -ai * (nx * ft[1] - ny * ft[0]);
+    if (ft[0] != 0.0 || ft[1] != 0.0) {
+        *tx = *tx + ft[0];
+        *ty = *ty + ft[1];
     }
-    *xa = xi;
+    *xa = xi[0];
+    *xb = xi[1];
 }
 
 static inline int64_t pyc_friction_terms_scalar(
         int64_t c, const int32_t *ci, const int32_t *cj, const int64_t *ck, const double *sx,
         const double *sy, const double *s2, const double *sr, const double *v, const double *w,
         const double *r, const double *hxi, const pyc_friction_consts *k, double *tx,
-        double *ty, double *tq, double *xa) {
+        double *ty, double *tq, double *xa, double *xb) {
     int64_t t, zero = 0;
-    double a;
+    double a, b;
     for (t = 0; t < c; t++) {
-        pyc_friction_term1(k, ci[t], cj[t], sx[t], sy[t], s2[t], sr[t], v, w, r, &hxi[ck[t]],
-                           &tx[t], &ty[t], &tq[t], &a);
-        if (k->update)
+        pyc_friction_term1(k, ci[t], cj[t], sx[t], sy[t], s2[t], sr[t], v, w, r,
+                           &hxi[2 * ck[t]], &tx[t], &ty[t], &tq[t], &a, &b);
+        if (k->update) {
             xa[t] = a;
+            xb[t] = b;
+        }
         zero += s2[t] == 0.0;
     }
     return zero;
@@ -120,7 +127,7 @@ static inline int64_t pyc_friction_terms_scalar(
 
 typedef struct {
     double dvx[PYC_FRICTION_RUN], dvy[PYC_FRICTION_RUN], ws[PYC_FRICTION_RUN];
-    double ri[PYC_FRICTION_RUN], hx[PYC_FRICTION_RUN];
+    double ri[PYC_FRICTION_RUN], hx[PYC_FRICTION_RUN], hy[PYC_FRICTION_RUN];
 } pyc_friction_gathered;
 
 /* (returns how many of the run have s2 == 0) */
@@ -136,7 +143,8 @@ static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *
         gd->dvy[t] = v[2 * i + 1] - v[2 * j + 1];
         gd->ws[t] = r[i] * w[i] + r[j] * w[j];
         gd->ri[t] = r[i];
-        gd->hx[t] = hxi[ck[t0 + t]];
+        gd->hx[t] = hxi[2 * ck[t0 + t]];
+        gd->hy[t] = hxi[2 * ck[t0 + t] + 1];
         zero += s2[t0 + t] == 0.0;
     }
     return zero;
@@ -203,14 +211,14 @@ static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *
 #define PYC_FRICTION_RUN_LOOP(FN, W, DAMPED, UPDATE)                                      \
     for (t = 0; t + W <= n; t += W)                                                      \
         FN(t, sx + t0, sy + t0, s2 + t0, sr + t0, gd.dvx, gd.dvy, gd.ws, gd.ri, gd.hx,     \
-           k, DAMPED, UPDATE, tx + t0, ty + t0, tq + t0, xa + t0);
+           gd.hy, k, DAMPED, UPDATE, tx + t0, ty + t0, tq + t0, xa + t0, xb + t0);
 
 #define PYC_FRICTION_DRIVER(NAME, ATTR, FN, W)                                            \
 static ATTR int64_t NAME(                                                                  \
         int64_t c, const int32_t *ci, const int32_t *cj, const int64_t *ck, const double *sx, \
         const double *sy, const double *s2, const double *sr, const double *v,            \
         const double *w, const double *r, const double *hxi, const pyc_friction_consts *k, \
-        double *tx, double *ty, double *tq, double *xa) {                                 \
+        double *tx, double *ty, double *tq, double *xa, double *xb) {                     \
     pyc_friction_gathered gd;                                                             \
     int64_t t0, t, n, zero = 0;                                                           \
     for (t0 = 0; t0 < c; t0 += PYC_FRICTION_RUN) {                                        \
@@ -224,11 +232,13 @@ static ATTR int64_t NAME(                                                       
             else { PYC_FRICTION_RUN_LOOP(FN, W, 0, 0) }                                   \
         }                                                                                 \
         for (t = t0 + (n / W) * W; t < t0 + n; t++) {   /* the tail */                    \
-            double a;                                                                     \
+            double a, b;                                                                  \
             pyc_friction_term1(k, ci[t], cj[t], sx[t], sy[t], s2[t], sr[t], v, w, r,      \
-                               &hxi[ck[t]], &tx[t], &ty[t], &tq[t], &a);                  \
-            if (k->update)                                                                \
+                               &hxi[2 * ck[t]], &tx[t], &ty[t], &tq[t], &a, &b);          \
+            if (k->update) {                                                              \
                 xa[t] = a;                                                                \
+                xb[t] = b;                                                                \
+            }                                                                             \
         }                                                                                 \
     }                                                                                     \
     return zero;                                                                          \
@@ -271,48 +281,49 @@ static inline int64_t pyc_friction_terms_width(
         int width, int64_t c, const int32_t *ci, const int32_t *cj, const int64_t *ck,
         const double *sx, const double *sy, const double *s2, const double *sr,
         const double *v, const double *w, const double *r, const double *hxi,
-        const pyc_friction_consts *k, double *tx, double *ty, double *tq, double *xa) {
+        const pyc_friction_consts *k, double *tx, double *ty, double *tq, double *xa,
+        double *xb) {
     if (width == 0) width = pyc_friction_width();
     if (k->law == PYC_LAW_LINEAR) {
 #if PYC_FRICTION_TERMS_AVX
         if (width == 4 && pyc_friction_has_avx())
             return pyc_friction_terms_avx(c, ci, cj, ck, sx, sy, s2, sr, v, w, r, hxi, k, tx,
-                                          ty, tq, xa);
+                                          ty, tq, xa, xb);
 #endif
 #if PYC_FRICTION_TERMS_SSE2
         if (width == 2)
             return pyc_friction_terms_sse2(c, ci, cj, ck, sx, sy, s2, sr, v, w, r, hxi, k, tx,
-                                           ty, tq, xa);
+                                           ty, tq, xa, xb);
 #endif
     }
     return pyc_friction_terms_scalar(c, ci, cj, ck, sx, sy, s2, sr, v, w, r, hxi, k, tx, ty,
-                                     tq, xa);
+                                     tq, xa, xb);
 }
 
 static inline int64_t pyc_friction_terms(
         int64_t c, const int32_t *ci, const int32_t *cj, const int64_t *ck, const double *sx,
         const double *sy, const double *s2, const double *sr, const double *v, const double *w,
         const double *r, const double *hxi, const pyc_friction_consts *k, double *tx,
-        double *ty, double *tq, double *xa) {
+        double *ty, double *tq, double *xa, double *xb) {
     return pyc_friction_terms_width(0, c, ci, cj, ck, sx, sy, s2, sr, v, w, r, hxi, k, tx, ty,
-                                    tq, xa);
+                                    tq, xa, xb);
 }
 
 /* For the tests: 0 when pyc_friction_terms_width(width) and pyc_friction_terms_scalar
  * give the same bits in every output for every entry with s2 != 0 (and the
  * same count of s2 == 0), -1 when the counts differ, else 1 + the first
- * entry that differs.  The caller gives two sets of the four outputs, c
- * entries each. */
+ * entry that differs.  The
+ * caller gives two sets of the five outputs, c entries each. */
 static inline int64_t pyc_friction_paths_differ(
         int width, int64_t c, const int32_t *ci, const int32_t *cj, const int64_t *ck, const double *sx,
         const double *sy, const double *s2, const double *sr, const double *v, const double *w,
         const double *r, const double *hxi, const pyc_friction_consts *k, double *o1,
         double *o2) {
     int64_t z1 = pyc_friction_terms_width(width, c, ci, cj, ck, sx, sy, s2, sr, v, w, r, hxi,
-                                          k, o1, o1 + c, o1 + 2 * c, o1 + 3 * c);
+                                          k, o1, o1 + c, o1 + 2 * c, o1 + 3 * c, o1 + 4 * c);
     int64_t z2 = pyc_friction_terms_scalar(c, ci, cj, ck, sx, sy, s2, sr, v, w, r, hxi, k, o2,
-                                           o2 + c, o2 + 2 * c, o2 + 3 * c);
-    int64_t t, q, nout = k->update ? 4 : 3;
+                                           o2 + c, o2 + 2 * c, o2 + 3 * c, o2 + 4 * c);
+    int64_t t, q, nout = k->update ? 5 : 3;
     if (z1 != z2) return -1;
     for (t = 0; t < c; t++) {
         if (s2[t] == 0.0) continue;

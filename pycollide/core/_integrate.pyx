@@ -670,7 +670,7 @@ cdef class Engine:
         w[fixed] = 0.0          # fixed discs neither move nor spin
         invI = np.where(fixed, 0.0, 2.0 / (self.m * self.r * self.r))
         one = max(n, 1)
-        arrays = [np.zeros(one) for _ in range(3)] + [np.zeros(one), np.zeros(4 * one),
+        arrays = [np.zeros(one) for _ in range(3)] + [np.zeros(one), np.zeros(8 * one),
                                                       np.zeros(3 * one)]
         arrays[0][:n] = w
         arrays[3][:n] = invI
@@ -1204,16 +1204,15 @@ cdef class Engine:
         return self._spin_arrays[2][:self.s.n][self.inv_arr[:self.s.n]]
 
     def wall_history(self):
-        """float64 (n, 4) copy of the wall contacts' tangential displacements
-        [m] (left, right, bottom, top; along t = (-n_y, n_x), n the wall's
-        normal into the box), by user id; None without friction."""
+        """float64 (n, 4, 2) copy of the wall contacts' tangential displacements
+        [m] (left, right, bottom, top), by user id; None without friction."""
         if not self.s.has_friction:
             return None
-        return self._spin_arrays[4][:4 * self.s.n].reshape(self.s.n, 4).copy()
+        return self._spin_arrays[4][:8 * self.s.n].reshape(self.s.n, 4, 2).copy()
 
     def segment_history(self):
         """The segment contacts' history by user ids: (start int64 (n+1,),
-        segment int32 (E,), xi float64 (E,), along t = (-n_y, n_x)), user u's contacts at
+        segment int32 (E,), xi float64 (E, 2)), user u's contacts at
         start[u]:start[u+1] in file order, as of the last force pass that
         advanced them; None without friction or segments.  (For tests.)"""
         cdef int64_t n = self.s.n, u, q, e = 0, S = self.s.sslots
@@ -1223,11 +1222,12 @@ cdef class Engine:
         for u in range(n):
             start[u + 1] = start[u] + self.s.sn[u]
         seg = np.zeros(start[n], dtype=np.int32)
-        xi = np.zeros(start[n], dtype=np.float64)
+        xi = np.zeros((start[n], 2), dtype=np.float64)
         for u in range(n):
             for q in range(self.s.sn[u]):
                 seg[e] = self.s.sidx[u * S + q]
-                xi[e] = self.s.sxi[u * S + q]
+                xi[e, 0] = self.s.sxi[2 * (u * S + q)]
+                xi[e, 1] = self.s.sxi[2 * (u * S + q) + 1]
                 e += 1
         return start, seg, xi
 
@@ -1238,8 +1238,7 @@ cdef class Engine:
 
     def pair_history(self):
         """The pair contact history by user ids: (start int64 (n+1,), partner int32 (E,),
-        xi float64 (E,), along t = (-n_y, n_x) with n from the partner to u),
-        user u's row at start[u]:start[u+1] in ascending
+        xi float64 (E, 2)), user u's row at start[u]:start[u+1] in ascending
         partner id, as of the last list build and force pass (every neighbour
         entry, zero out of contact); None without friction.  (For tests: a
         copy made entry by entry.)"""
@@ -1251,11 +1250,12 @@ cdef class Engine:
         for u in range(n):
             start[u + 1] = start[u] + (rows[u][1] - rows[u][0])
         pid = np.zeros(start[n], dtype=np.int32)
-        xi = np.zeros(start[n], dtype=np.float64)
+        xi = np.zeros((start[n], 2), dtype=np.float64)
         for u in range(n):
             for k in range(rows[u][0], rows[u][1]):
                 pid[e] = self.hist.pid[k]
-                xi[e] = self.hist.xi[k]
+                xi[e, 0] = self.hist.xi[2 * k]
+                xi[e, 1] = self.hist.xi[2 * k + 1]
                 e += 1
         return start, pid, xi
 

@@ -165,7 +165,7 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen(
 
 /* The frictional force pass's screen (_forces._friction_rows): pyc_screen
  * over m entries of consecutive rows (entry k0 + t at t), keeping the pairs
- * that may touch and, when upd, those whose history hxi[k0 + t]
+ * that may touch and, when upd, those whose history hxi[2 (k0 + t)] (2)
  * holds something that has to end; with each its entry ck, row cr,
  * neighbour cj, separation, square and reach sr (reach0 for all when
  * uniform: the same bits as r_i + r_j + H then).  The same separations and
@@ -193,7 +193,7 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_scalar(
         s2[c] = d2;
         sr[c] = reach;
         c += pyc_may_touch(d2, reach)
-             | (upd & (hxi[t] != 0.0));
+             | (upd & ((hxi[2 * t] != 0.0) | (hxi[2 * t + 1] != 0.0)));
     }
     return c;
 }
@@ -226,7 +226,7 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_one(
     sr[c] = reach;
     cand = d2 <= lim;
     if (upd)
-        cand |= hxi[t] != 0.0;
+        cand |= _mm_movemask_pd(_mm_cmpneq_pd(_mm_loadu_pd(&hxi[2 * t]), _mm_setzero_pd())) != 0;
     return c + cand;
 }
 

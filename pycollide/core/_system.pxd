@@ -73,22 +73,21 @@ ctypedef struct System:
     const int32_t *sg_idx
     # friction and spin (docs/format.md section 7; _friction.pxd): all NULL / 0
     # unless the scene names `friction`.  w, th, tq, invI are per disc in
-    # memory order (reordered with the rest); the pair history is one xi
-    # (along the contact's tangent, laws/tangential.h) per neighbour-list
-    # entry, hxi[k] for entry k (kept by user ids across rebuilds:
-    # _friction.pxd), the wall slots by user id, wxi[4 u ... 4 u + 3] (left,
-    # right, bottom, top)
+    # memory order (reordered with the rest); the pair history is one (x, y)
+    # per neighbour-list entry, hxi[2k] for entry k (kept by user ids across
+    # rebuilds: _friction.pxd), the wall slots by user id, wxi[8 u ... 8 u +
+    # 7] (left, right, bottom, top)
     int has_friction
     double mu, KT, CT, wKT  # Coulomb coefficient, tangential stiffness and damping, walls' KT
     double *w               # (n) angular velocity [rad/s], counter-clockwise
     double *th              # (n) angle [rad]
     double *tq              # (n) torque [N m]
     double *invI            # (n) 1/I = 2 / (m r^2), 0 for fixed discs
-    double *hxi             # (list entries) tangential displacement of each entry [m]
-    double *wxi             # (4 n) by user id
+    double *hxi             # (2 * list entries) tangential displacement of each entry
+    double *wxi             # (8 n) by user id
     # segment walls with friction (_friction.pxd, segment_history_commit in
     # _forces): user u's contacts with segments, sn[u] of them in file order,
-    # at slots u * sslots ...: the segment's index sidx[.] and its xi sxi[.].
+    # at slots u * sslots ...: the segment's index sidx[.] and its xi sxi[2 .].
     # A pass that advances the histories reads this set and writes the _w set
     # (its own user's slots only), which is swapped in after the pass; sslots
     # grows when a disc finds more contacts than it (sfull counts them)
@@ -96,7 +95,7 @@ ctypedef struct System:
     int64_t sslots
     int32_t *sn             # (n) by user id
     int32_t *sidx           # (n * sslots)
-    double *sxi             # (n * sslots)
+    double *sxi             # (2 * n * sslots)
     int32_t *sn_w
     int32_t *sidx_w
     double *sxi_w

@@ -116,73 +116,65 @@ class LinearHistoryTangential:
     """The tangential law of ``friction MU [KT [CT]]`` (``laws/tangential.h``):
     Cundall-Strack's spring with history, LAMMPS ``tangential linear_history``.
 
-    In 2-D a contact's tangent is one direction, t = (-n_y, n_x) with n the
-    unit normal, so the law is written along it: one contact carries xi [m],
-    its tangential displacement along t, zero when it forms.  Per step
-    (:meth:`step`): xi += h v_t, f = -KT xi - CT v_t with v_t = v_c . t;
-    where |f| > MU |F_n|, f = MU |F_n| with its sign and xi = -(f + CT v_t)
-    / KT (0 when KT or MU |F_n| is 0).  The force is f t (:meth:`force`).
-    LAMMPS projects its vector xi onto each new tangent and rescales it to its
-    old length, which carries this number over unchanged.  Rolling without
-    slipping on an incline of angle theta (I = m r^2 / 2) needs
-    tan(theta) <= 3 MU; in gross sliding an impact at normal speed v_n
-    changes v_t by 2 MU v_n (e = 1).
+    One contact carries a tangential displacement xi [m], zero when it forms.
+    Per step (:meth:`step`): xi is projected onto the current tangent and
+    rescaled to its old length, xi += h v_t, F_t = -KT xi - CT v_t; where
+    |F_t| > MU |F_n|, F_t is scaled to MU |F_n| and xi = -(F_t + CT v_t) / KT
+    (0 when KT or MU |F_n| is 0).  Rolling without slipping on an incline of
+    angle theta (I = m r^2 / 2) needs tan(theta) <= 3 MU; in gross sliding an
+    impact at normal speed v_n changes v_t by 2 MU v_n (e = 1).
     """
 
     name = "linear-history"
+    #: LAMMPS's threshold: xi is re-projected only when |xi . n| KT > EPSILON MU |F_n|
+    EPSILON = 1e-10
 
     def __init__(self, mu: float, stiffness: float, damping: float = 0.0):
         self.mu = float(mu)
         self.stiffness_kt = float(stiffness)
         self.damping_ct = float(damping)
 
-    @staticmethod
-    def speed(dv, n, spin):
-        """v_c . t [m/s], float64 (...): the tangential speed of the contact
-        point, from the relative velocity dv = v_i - v_j (..., 2) [m/s] (v_i
-        for a static body), the unit normal n (..., 2) from the other body
-        to disc i and spin = r_i w_i + r_j w_j (...) [m/s] (r_i w_i for a
-        static body): (dv . t) - spin, the engine's operations in its order."""
-        dv = np.asarray(dv, dtype=np.float64)
-        n = np.asarray(n, dtype=np.float64)
-        return (dv[..., 1] * n[..., 0] - dv[..., 0] * n[..., 1]) - np.asarray(spin, np.float64)
-
-    @staticmethod
-    def force(f, n):
-        """The tangential force vector f t, float64 (..., 2) [N], from f (...) [N]
-        along t = (-n_y, n_x) and the unit normal n (..., 2)."""
-        f = np.asarray(f, dtype=np.float64)
-        n = np.asarray(n, dtype=np.float64)
-        return np.stack([f * (-n[..., 1]), f * n[..., 0]], axis=-1)
-
-    def step(self, xi, vt, fn, h, update=True):
-        """One evaluation: (xi', f), float64 (...) each, from xi (...) [m] along
-        t, the tangential speed vt (...) [m/s] (:meth:`speed`), the total
-        normal force fn (...) [N] and the step h [s] (update False: xi is not
-        advanced, as the engine's evaluations that only read the history).
-        The C code's operations in its order: the same bits."""
+    def step(self, xi, n, vc, fn, h, update=True):
+        """One evaluation: (xi', F_t), float64 (..., 2) each, from xi (..., 2) [m],
+        the unit normal n (..., 2), the contact velocity vc (..., 2) [m/s], the
+        total normal force fn (...) [N] and the step h [s] (update False: xi is
+        not advanced, as the engine's evaluations that only read the history)."""
         xi = np.array(xi, dtype=np.float64)
-        vt = np.asarray(vt, dtype=np.float64)
+        n = np.asarray(n, dtype=np.float64)
+        vc = np.asarray(vc, dtype=np.float64)
         kt, ct = self.stiffness_kt, self.damping_ct
         fscrit = self.mu * np.abs(np.asarray(fn, dtype=np.float64))
+        vn = vc[..., 0] * n[..., 0] + vc[..., 1] * n[..., 1]
+        vt = vc - vn[..., None] * n
         if update:
+            rsht = xi[..., 0] * n[..., 0] + xi[..., 1] * n[..., 1]
+            frame = np.abs(rsht) * kt > self.EPSILON * fscrit
+            # xi - (xi . n) n rescaled to |xi|: in 2-D, |xi| sign(xi . t) t
+            shrmag = np.sqrt(xi[..., 0] * xi[..., 0] + xi[..., 1] * xi[..., 1])
+            xt = xi[..., 0] * (-n[..., 1]) + xi[..., 1] * n[..., 0]
+            sc = np.where(xt > 0, shrmag, np.where(xt < 0, -shrmag, 0.0))
+            rot = np.stack([sc * (-n[..., 1]), sc * n[..., 0]], axis=-1)
+            xi = np.where(frame[..., None], rot, xi)
             xi = xi + h * vt
-        ctv = ct * vt
-        f = (-kt) * xi - ctv
-        slide = np.abs(f) > fscrit
-        held = xi != 0.0
-        g = np.copysign(fscrit, f)
+        ft = (-kt) * xi - ct * vt
+        mag = np.sqrt(ft[..., 0] * ft[..., 0] + ft[..., 1] * ft[..., 1])
+        slide = mag > fscrit
+        has = np.any(xi != 0.0, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sc = np.where(slide, fscrit * (1.0 / mag), 1.0)
+        capped = sc[..., None] * ft
         keep = (kt > 0) & (fscrit > 0)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            z = np.where(keep, (g + ctv) * (-1.0 / (kt if kt > 0 else 1.0)), 0.0)
-        f = np.where(slide, np.where(held, g, 0.0), f)
-        xi = np.where(slide & held, z, xi)
-        return xi, f
+        # (the C code's operations in its order: the same bits)
+        xi_slide = np.where(np.asarray(keep)[..., None],
+                            (capped + ct * vt) * (-1.0 / (kt if kt > 0 else 1.0)), 0.0)
+        ft = np.where((slide & has)[..., None], capped, np.where(slide[..., None], 0.0, ft))
+        xi = np.where((slide & has)[..., None], xi_slide, xi)
+        return xi, ft
 
     def energy(self, xi):
-        """KT xi^2 / 2 [J] of each contact, xi (...) [m]."""
+        """KT |xi|^2 / 2 [J] of each contact, xi (..., 2)."""
         xi = np.asarray(xi, dtype=np.float64)
-        return 0.5 * self.stiffness_kt * (xi * xi)
+        return 0.5 * self.stiffness_kt * (xi[..., 0] ** 2 + xi[..., 1] ** 2)
 
     @staticmethod
     def rolling_limit(mu: float) -> float:

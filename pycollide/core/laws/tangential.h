@@ -2,39 +2,28 @@
  * Coulomb (Cundall-Strack; LAMMPS pair_style granular, tangential
  * linear_history).  Python: laws.LinearHistoryTangential, the same formulas.
  *
- * In 2-D the tangent of a contact is one direction, t = (-n_y, n_x) with n
- * the unit normal from the other body to this disc, and the law is written
- * along it: xi [m] is the signed length of the tangential displacement
- * along t, vt = v_c . t [m/s] the tangential speed of the contact point,
- * and the result f [N] the tangential force along t (the force vector is
- * f t, the torque about the disc's centre -a f with a its arm).
- *
- * LAMMPS keeps xi as a vector and, each step, projects it onto the new
- * tangent and rescales it to its old length.  After each update xi lies
- * along the tangent of that step, so the projection onto the next one,
- * rescaled, is the same length with the same sign along the new t: the
- * scalar carries over unchanged, with no square root and no division.  Two
- * details differ from LAMMPS's vector code, both far below what a
- * trajectory resolves:
- *   - LAMMPS skips the projection while |xi . n| KT <= 1e-10 MU |F_n|; the
- *     normal part it keeps then is at most that, so its force differs from
- *     this one by at most 1e-10 of the Coulomb limit along n;
- *   - a normal that turns by more than 90 degrees in one step (discs that
- *     pass through each other) would flip LAMMPS's xi; here it keeps its
- *     sign.
+ * n [1] the unit normal (from the other body to this disc), (vcx, vcy)
+ * [m/s] the relative velocity at the contact point, fscrit = MU |F_n| [N]
+ * the Coulomb limit, KT [N/m], CT [N s/m], h [s] the step, xi [m] (2) the
+ * contact's tangential displacement (in/out), ft [N] (2) the tangential
+ * force on this disc (out).
  *
  * update != 0 advances the history by one step (the one force evaluation
- * per step that does): xi += h vt.  update == 0 evaluates the force from
- * the history as it is (LAMMPS's history_update off).  xi is written back
- * either way (the Coulomb cap rescales it): a caller that only evaluates
- * passes a copy.
+ * per step that does): xi is projected onto the tangent and rescaled to
+ * its old length (only when its normal part is above LAMMPS's threshold
+ * |xi . n| KT > 1e-10 fscrit), then xi += h v_t.  update == 0 evaluates the
+ * force from the history as it is (LAMMPS's history_update off).  xi
+ * is written back either way (the Coulomb cap rescales it): a caller that
+ * only evaluates passes a copy.
  *
- * Seen from the other disc, n and t are negated and v_c too, so vt, xi
- * and f are the same numbers: both rows of a pair keep bitwise equal
- * copies of xi and their forces f t are exact opposites. */
+ * Every operation is odd in (n, vc, xi): seen from the other disc (n, vc
+ * and xi negated) the results are the exact negatives, so both rows of a
+ * pair keep bitwise opposite copies of xi and forces cancel exactly. */
 #ifndef PYC_LAW_TANGENTIAL_H
 #define PYC_LAW_TANGENTIAL_H
 #include <math.h>
+
+#define PYC_TANGENTIAL_EPSILON 1e-10
 
 /* a when pick, else b: a choice of bits, no branch and no rounding (a union
  * mask, which gcc keeps branch-free where it would turn `pick ? a : b` on
@@ -48,51 +37,79 @@ static inline double pyc_tangential_pick(double a, double b, int pick) {
     return ua.d;
 }
 
-/* The tangential force f along t from the history *xi (in/out), the
- * tangential speed vt, the Coulomb limit fscrit = MU |F_n| [N], KT [N/m],
- * neg_inv_KT = -1.0 / KT (a pass over many contacts of one KT divides
- * once), CT [N s/m] and the step h [s]. */
-static inline double pyc_tangential_linear_history_k(double vt, double fscrit, double KT,
-                                                     double neg_inv_KT, double CT, double h,
-                                                     int update, double *xi) {
-    double x = *xi, ct, f, g, z;
-    if (update)
-        x = x + h * vt;
-    ct = CT * vt;
-    f = -KT * x - ct;
-    /* The Coulomb cap, without a branch: whether a contact slides is a coin
-     * toss to the branch predictor.  Both outcomes are computed and the
-     * result picked bit by bit (a pick never rounds).  A quotient that is
-     * not picked may be inf or NaN (KT == 0): it is discarded.
-     *   |f| > fscrit, xi != 0 (sliding): the force on the cone,
-     *     f = fscrit with f's sign, and the spring stretched to match,
-     *     xi = (f + CT vt) (-1 / KT) (a spring that can carry no force,
-     *     KT = 0 or MU |F_n| = 0, holds none: xi = 0 where LAMMPS leaves
-     *     -CT v_t / KT, so that MU = 0 stores no tangential energy);
-     *   |f| > fscrit, xi == 0 (LAMMPS: no history yet, a fresh contact
-     *     seen without update): f = 0;
-     *   else (sticking): f and xi as they are. */
-    {
-        int slide = fabs(f) > fscrit;
-        int held = x != 0.0;
-        int spring = KT > 0.0 && fscrit > 0.0;
-        g = copysign(fscrit, f);
-        z = pyc_tangential_pick((g + ct) * neg_inv_KT, 0.0, spring);
-        f = pyc_tangential_pick(pyc_tangential_pick(g, 0.0, held), f, slide);
-        x = pyc_tangential_pick(z, x, slide && held);
+/* pyc_tangential_linear_history with neg_inv_KT = -1.0 / KT given: a pass
+ * over many contacts of one KT divides once, not per contact (the same
+ * quotient, so the same bits) */
+static inline void pyc_tangential_linear_history_k(double nx, double ny, double vcx, double vcy,
+                                                   double fscrit, double KT, double neg_inv_KT,
+                                                   double CT, double h, int update, double *xi,
+                                                   double *ft) {
+    double vn = vcx * nx + vcy * ny;
+    double vtx = vcx - vn * nx, vty = vcy - vn * ny;
+    double x = xi[0], y = xi[1];
+    double fx, fy, mag, rsht, shrmag, prjmag, sc;
+    if (update) {
+        rsht = x * nx + y * ny;
+        if (fabs(rsht) * KT > PYC_TANGENTIAL_EPSILON * fscrit) {
+            /* LAMMPS: xi - (xi . n) n, rescaled to |xi|.  In 2-D that is
+             * |xi| times the sign of xi . t along t = (-n_y, n_x) (0 when xi
+             * is along n): the same vector, one square root and no division */
+            shrmag = sqrt(x * x + y * y);
+            prjmag = x * (-ny) + y * nx;
+            sc = prjmag > 0.0 ? shrmag : (prjmag < 0.0 ? -shrmag : 0.0);
+            x = sc * (-ny);
+            y = sc * nx;
+        }
+        x = x + h * vtx;
+        y = y + h * vty;
     }
-    *xi = x;
-    return f;
+    fx = -KT * x - CT * vtx;
+    fy = -KT * y - CT * vty;
+    mag = sqrt(fx * fx + fy * fy);
+    /* The Coulomb cap, without a branch: whether a contact slides is a coin
+     * toss to the branch predictor, and a miss here discards the square
+     * roots of the contacts after it.  Both outcomes are computed and the
+     * result picked bit by bit (the operations each branch took before,
+     * so the same bits; a pick never rounds).  A quotient that is not
+     * picked may be inf or NaN (mag == 0, KT == 0): it is discarded.
+     *   mag > fscrit, xi != 0 (sliding): the force on the cone,
+     *     sc = fscrit (1 / mag), F = sc F, and the spring stretched to
+     *     match, xi = (F + CT v_t) (-1 / KT) (a spring that can carry no
+     *     force, KT = 0 or MU |F_n| = 0, holds none: xi = 0 where LAMMPS
+     *     leaves -CT v_t / KT, so that MU = 0 stores no tangential energy);
+     *   mag > fscrit, xi == 0 (LAMMPS: no history yet, a fresh contact
+     *     seen without update): F = 0;
+     *   else (sticking): F and xi as they are. */
+    {
+        int slide = mag > fscrit;
+        int held = x != 0.0 || y != 0.0;
+        int spring = KT > 0.0 && fscrit > 0.0;
+        double gx, gy, zx, zy;
+        sc = fscrit * (1.0 / mag);
+        gx = sc * fx;
+        gy = sc * fy;
+        zx = pyc_tangential_pick((gx + CT * vtx) * neg_inv_KT, 0.0, spring);
+        zy = pyc_tangential_pick((gy + CT * vty) * neg_inv_KT, 0.0, spring);
+        fx = pyc_tangential_pick(pyc_tangential_pick(gx, 0.0, held), fx, slide);
+        fy = pyc_tangential_pick(pyc_tangential_pick(gy, 0.0, held), fy, slide);
+        x = pyc_tangential_pick(zx, x, slide && held);
+        y = pyc_tangential_pick(zy, y, slide && held);
+    }
+    xi[0] = x;
+    xi[1] = y;
+    ft[0] = fx;
+    ft[1] = fy;
 }
 
-static inline double pyc_tangential_linear_history(double vt, double fscrit, double KT,
-                                                   double CT, double h, int update,
-                                                   double *xi) {
-    return pyc_tangential_linear_history_k(vt, fscrit, KT, -1.0 / KT, CT, h, update, xi);
+static inline void pyc_tangential_linear_history(double nx, double ny, double vcx, double vcy,
+                                                 double fscrit, double KT, double CT, double h,
+                                                 int update, double *xi, double *ft) {
+    pyc_tangential_linear_history_k(nx, ny, vcx, vcy, fscrit, KT, -1.0 / KT, CT, h, update,
+                                    xi, ft);
 }
 
-/* the energy KT xi^2 / 2 of one tangential spring */
-static inline double pyc_tangential_energy(double KT, double xi) {
-    return 0.5 * KT * (xi * xi);
+/* the energy KT |xi|^2 / 2 of one tangential spring */
+static inline double pyc_tangential_energy(double KT, const double *xi) {
+    return 0.5 * KT * (xi[0] * xi[0] + xi[1] * xi[1]);
 }
 #endif
