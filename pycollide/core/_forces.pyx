@@ -157,19 +157,32 @@ cdef inline void _contact_gather(const System *s, const NList *nl, int64_t i,
     fy[0] = ay
 
 
+cdef inline double _wall_sign(int k) noexcept nogil:
+    # box wall k's normal (0..3: left, right, bottom, top, the order of
+    # wall_overlaps) is sign * e_x for k < 2, sign * e_y else
+    return 1.0 if k % 2 == 0 else -1.0
+
+
+cdef inline double _wall_normal(const System *s, int64_t i, int k, double delta) noexcept nogil:
+    """The total normal force (spring plus damping, along the wall's normal
+    _wall_sign(k) e) of box wall k on disc i at overlap delta > 0:
+    K_w delta - C (v . n)."""
+    return pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, delta), s.C,
+                           _wall_sign(k) * s.v[2 * i + k // 2])
+
+
 cdef inline void _wall_force(const System *s, int64_t i, double *fx, double *fy) noexcept nogil:
     # F = K_w delta n - C (v . n) n for each wall whose plane is nearer than r + H,
     # n = +x, -x, +y, -y (the order of wall_overlaps)
     cdef double d[4]
     cdef double *f
-    cdef double sign, vn, fn
+    cdef double sign, fn
     cdef int k
     wall_overlaps(s, i, d)
     for k in range(4):
         if d[k] > 0.0:
-            sign = 1.0 if k % 2 == 0 else -1.0
-            vn = sign * s.v[2 * i + k // 2]
-            fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
+            sign = _wall_sign(k)
+            fn = _wall_normal(s, i, k, d[k])
             f = fx if k < 2 else fy
             f[0] = f[0] + sign * fn
 
@@ -309,14 +322,13 @@ cdef inline void _wall_force_friction(const System *s, int64_t i, double *fx, do
     cdef double ft[2]
     cdef double *f
     cdef double *slots = &s.wxi[8 * <int64_t>s.ids[i]]
-    cdef double sign, vn, fn
+    cdef double sign, fn
     cdef int k
     wall_overlaps(s, i, d)
     for k in range(4):
         if d[k] > 0.0:
-            sign = 1.0 if k % 2 == 0 else -1.0
-            vn = sign * s.v[2 * i + k // 2]
-            fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
+            sign = _wall_sign(k)
+            fn = _wall_normal(s, i, k, d[k])
             f = fx if k < 2 else fy
             f[0] = f[0] + sign * fn
             if k < 2:
@@ -1141,7 +1153,7 @@ cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,
     cdef int64_t cnt = 0, c, q, k, u, base, o = 0, old
     cdef double d[4]
     cdef double zero[2]
-    cdef double sign, vn, fn, delta, nx = 0.0, ny = 0.0
+    cdef double sign, fn, delta, nx = 0.0, ny = 0.0
     cdef const double *slot
     if s.fixed[i]:
         return 0
@@ -1151,9 +1163,8 @@ cdef int64_t _static_tangential_row(const System *s, int64_t i, int64_t *body,
         for k in range(4):
             if d[k] > 0.0:
                 if body != NULL:
-                    sign = 1.0 if k % 2 == 0 else -1.0
-                    vn = sign * s.v[2 * i + k // 2]
-                    fn = pyc_law_dashpot(s.law, pyc_law_spring(s.law, s.wK, d[k]), s.C, vn)
+                    sign = _wall_sign(k)
+                    fn = _wall_normal(s, i, k, d[k])
                     slot = &s.wxi[8 * u + 2 * k]
                     if k < 2:
                         _static_tangential_one(s, i, sign, 0.0, fn, s.wKT, slot, &out[4 * cnt])

@@ -110,6 +110,14 @@ cdef extern from "_select.h" nogil:
     void pyc_prefetch_w(const void *p)
 
 
+cdef inline void _counts_to_starts(int64_t *c, int64_t n) noexcept nogil:
+    # c (n + 1): c[0] = 0 and c[1..n] the counts of rows 0..n-1, in place to
+    # where each row starts (an exclusive scan; c[n] the total)
+    cdef int64_t i
+    for i in range(n):
+        c[i + 1] += c[i]
+
+
 cdef inline int _finish(System *s, int64_t i, const Drift *dr) noexcept nogil:
     """After a drift: flag non-finite state, wrap into the periodic box, and
     flag a displacement of more than skin/2 since the list build (MOVED)."""
@@ -1361,14 +1369,13 @@ cdef class Engine:
         current state, evaluated without advancing it.  Fixed discs have none."""
         if not self.s.has_friction:
             return None
-        cdef int64_t n = self.s.n, i
+        cdef int64_t n = self.s.n
         counts = np.zeros(n + 1, dtype=np.int64)
         cdef int64_t[::1] cv = counts
         if n:
             with nogil:
                 static_tangential_counts(&self.s, &cv[1], self.nt_eff)
-                for i in range(n):
-                    cv[i + 1] += cv[i]
+                _counts_to_starts(&cv[0], n)
         bodies = np.empty(cv[n] + 1, dtype=np.int64)
         vals = np.empty((cv[n] + 1, 4), dtype=np.float64)
         cdef int64_t[::1] bv = bodies
@@ -1385,7 +1392,7 @@ cdef class Engine:
         """int64 (n + 1,): where each memory row's contacts (j > i by user id)
         start in the pair list (an exclusive scan of the counts), the list
         brought up to date first."""
-        cdef int64_t n = self.s.n, i
+        cdef int64_t n = self.s.n
         cdef int err
         interrupt_arm()
         with nogil:
@@ -1397,8 +1404,7 @@ cdef class Engine:
         cdef int64_t[::1] cv = counts
         with nogil:
             contact_counts(&self.s, &self.nl, &cv[1], self.nt_eff)
-            for i in range(n):
-                cv[i + 1] += cv[i]
+            _counts_to_starts(&cv[0], n)
         return counts
 
     def contact_pairs(self):
