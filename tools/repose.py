@@ -90,7 +90,8 @@ APEX_CLEAR = 2.5                # discs this close below the opening are not the
 
 class Geometry(NamedTuple):
     """The pour's lengths [m]: box width, funnel opening, funnel top width, the opening's
-    height, the funnel's top, the silo's top."""
+    height, the funnel's top, the silo's top; and ``drop``, the opening's height above the
+    heap's top after each lift, in openings (1 unless ``--drop``)."""
 
     box_width: float
     opening: float
@@ -98,6 +99,7 @@ class Geometry(NamedTuple):
     y_opening: float
     y_funnel_top: float
     y_silo_top: float
+    drop: float = GAP_TARGET
 
 
 def _chain(p, q, spacing):
@@ -126,7 +128,7 @@ def geometry(n: int, radii=(R_MIN, R_MAX), drop: float = GAP_TARGET) -> Geometry
     funnel_h = 0.5 * (top_width - opening) * math.tan(math.radians(FUNNEL_ANGLE))
     return Geometry(box_width=2.2 * half_base_15, opening=opening, top_width=top_width,
                     y_opening=y_opening, y_funnel_top=y_opening + funnel_h,
-                    y_silo_top=math.nan)
+                    y_silo_top=math.nan, drop=drop)
 
 
 def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R_MIN, R_MAX),
@@ -244,10 +246,10 @@ def raise_funnel(sim, geom: Geometry, lift: float) -> Geometry:
 
 
 def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
-         max_steps: int = 400_000, progress=None, drop: float = GAP_TARGET) -> Pour:
+         max_steps: int = 400_000, progress=None) -> Pour:
     """Run ``scene`` (from :func:`pour_scene`) until it settles (module docstring) or
-    ``max_steps``, raising the funnel to put its opening ``drop`` openings above the heap
-    whenever it comes within half that;
+    ``max_steps``, raising the funnel to put its opening ``geom.drop`` openings above the
+    heap whenever it comes within half that;
     ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk."""
     sim = pc.Simulation(scene, threads=threads)
     m_mean = float(scene.masses[:n].mean())
@@ -268,8 +270,8 @@ def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
             progress(steps, kinetic, in_funnel, geom.y_opening)
         if in_funnel:
             apex = apex_height(sim.positions, scene.radii, sim.velocities, n, geom)
-            if geom.y_opening - apex < GAP_MIN / GAP_TARGET * drop * geom.opening:
-                geom = raise_funnel(sim, geom, apex + drop * geom.opening - geom.y_opening)
+            if geom.y_opening - apex < GAP_MIN / GAP_TARGET * geom.drop * geom.opening:
+                geom = raise_funnel(sim, geom, apex + geom.drop * geom.opening - geom.y_opening)
                 raises += 1
         below = below + 1 if (in_funnel == 0 and kinetic < threshold) else 0
         if below == 2:
@@ -423,12 +425,11 @@ def main(argv=None) -> int:
             print(f"  step {steps:7d}  t = {steps * scene.dt:6.1f} s  kinetic {kinetic:10.4g} J  "
                   f"in the funnel {in_funnel}  opening at y = {y_opening:.1f} m", flush=True)
 
-        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress,
-                 drop=a.drop)
+        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress)
         results.append((title, p, _report(title, p, p.geometry, scene.dt)))
         if a.save is not None:
             np.savez(f"{a.save}-{case}.npz", title=title, dt=scene.dt,
-                     radii_range=np.array([r_min, r_max]), drop=a.drop,
+                     radii_range=np.array([r_min, r_max]),
                      geometry=np.array(p.geometry), **{k: v for k, v in p._asdict().items()
                                                        if k != "geometry"})
     if str(a.out) != "none" and len(results) == 2:
