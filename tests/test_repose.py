@@ -1,8 +1,8 @@
 """The angle of repose (issue 20): tools/repose.py's pour, with and without friction.
 
 The slow test is the issue's pour: 5,000 discs with MU = 0.5 against the same pour
-without friction (the issue asks for 15 to 35 degrees and under 5; measured: 17.6 / 18.4
-and 6.3 / 6.2, see test_angle_of_repose_5000).  The
+without friction (the issue asks for 15 to 35 degrees and under 5; measured: 17.0 / 16.0
+and -0.5 / -0.5, see test_angle_of_repose_5000).  The
 default suite runs the same pour with 400 discs (a heap about 12 discs high, some 20 s on
 two threads), too small for the issue's band (its flanks are short), but enough to show
 that friction is what makes a heap: see test_friction_makes_a_steeper_heap for its
@@ -52,50 +52,52 @@ def test_profile_and_angles_of_a_drawn_triangle():
     assert left.x_to < 0 < right.x_from
 
 
-def test_pour_scene_is_safe_and_settles_nothing_at_first():
+@pytest.mark.parametrize("floor", ["flat", "rough"])
+def test_pour_scene_is_safe_and_settles_nothing_at_first(floor):
     from pycollide.analysis.check import check_scene
 
-    scene, geom = repose.pour_scene(400, mu=0.5)
+    scene, geom = repose.pour_scene(400, mu=0.5, floor=floor)
     rep = check_scene(scene)
     assert rep.problems == []
     assert scene.friction.mu == 0.5 and scene.fixed[400:].all() and not scene.fixed[:400].any()
+    # the glued discs of the rough floor lie on y = 0; the flat floor is the wall alone
+    assert (scene.fixed & (scene.positions[:, 1] < 1.0)).any() == (floor == "rough")
     assert np.all(scene.positions[:400, 1] > geom.y_opening)
     assert np.all(np.abs(scene.positions[:, 0]) + scene.radii <= 0.5 * geom.box_width)
 
 
 def test_friction_makes_a_steeper_heap():
-    """400 discs, both pours (seed 0).  Measured (tools/repose.py --n 400, an 8 m
-    opening): with friction flanks of 14.2 and 10.6 degrees, without 3.1 and 4.2 degrees;
-    earlier variants of the pour (a 10 m opening, other gaps above the heap) gave 10.6 /
-    14.3 against 2.4 / 2.9, 15.8 / 16.6 against 2.1 / 5.8 and 18.1 / 15.1 against 1.4 /
-    2.5, so one flank of a heap 12 discs high varies by several degrees.  The thresholds
-    leave at least 3 degrees to every value seen: with friction each flank above 7
-    degrees and their mean above 9, without friction each under 8, and the mean with
-    friction at least 6 degrees above the mean without (measured 8.8; 9.8, 12.2 and 14.6
-    in the variants).  The issue's band (15 to 35 degrees) is for 5,000 discs."""
+    """400 discs, both pours (seed 0), on the box's floor wall.  Measured (tools/repose.py
+    --n 400): with friction flanks of 11.5 and 11.8 degrees, without -1.8 and -0.8 degrees;
+    seeds 1 to 6 gave 7.8 / 5.8, 9.2 / 12.4, 11.0 / 9.0, 11.5 / 10.0, 11.8 / 6.4 and
+    8.5 / 7.5 with friction against at most 2.9 in size without, so one flank of a heap
+    12 discs high varies by several degrees.  The thresholds leave room to every value
+    seen: with friction each flank above 4 degrees and their mean above 5.5, without
+    friction each under 4 in size, and the mean with friction at least 5 degrees above
+    the mean without (seed 0: 12.9; the other seeds 7.8 to 11.8).  The issue's band (15 to
+    35 degrees) is for 5,000 discs."""
     rough, rl, rr = run_pour(400, 0.5)
     smooth, sl, sr = run_pour(400, None)
     assert rough.settled and smooth.settled
     assert rough.in_funnel == 0 and smooth.in_funnel == 0
-    assert rl.angle > 7.0 and rr.angle > 7.0 and 0.5 * (rl.angle + rr.angle) > 9.0
-    assert abs(sl.angle) < 8.0 and abs(sr.angle) < 8.0
-    assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 6.0
+    assert rl.angle > 4.0 and rr.angle > 4.0 and 0.5 * (rl.angle + rr.angle) > 5.5
+    assert abs(sl.angle) < 4.0 and abs(sr.angle) < 4.0
+    assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 5.0
 
 
 @pytest.mark.slow
 def test_angle_of_repose_5000():
-    """The issue's pour: 5,000 discs, MU = 0.5 against none (about 3 and 5 minutes on
-    one core each).  Measured (seed 0, tools/repose.py, an 8 m opening): with friction
-    flanks of 17.6 and 18.4 degrees, inside the issue's band (15 to 35; the same pour in
-    a box twice as wide gave 15.2 / 16.3, the toe being clear of the walls in both);
-    without friction 6.3 and 6.2 degrees (6.0 / 6.7 in the wider box), above the issue's
-    5: a frictionless polydisperse packing keeps a geometric friction of its own, about
-    0.1 (5.7 degrees).  The test asserts the issue's band with friction, under 8 degrees
-    without, and friction at least 8 degrees steeper on average (measured 11.7)."""
+    """The issue's pour: 5,000 discs, MU = 0.5 against none (194 s and 231 s on one core
+    each).  Measured (seed 0, tools/repose.py): with friction flanks of 17.0 and 16.0
+    degrees, inside the issue's band (15 to 35; the toe is clear of the side walls);
+    without friction the heap's base slides along the floor wall and the pour spreads
+    from wall to wall, a layer sloping -0.55 and -0.48 degrees.  The test asserts the
+    issue's band with friction, under 5 degrees in size without, and friction at least
+    10 degrees steeper on average (measured 17.0)."""
     rough, rl, rr = run_pour(5000, 0.5)
     smooth, sl, sr = run_pour(5000, None)
     assert rough.settled and smooth.settled
     assert rough.in_funnel == 0 and smooth.in_funnel == 0
     assert 15.0 <= rl.angle <= 35.0 and 15.0 <= rr.angle <= 35.0
-    assert abs(sl.angle) < 8.0 and abs(sr.angle) < 8.0
-    assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 8.0
+    assert abs(sl.angle) < 5.0 and abs(sr.angle) < 5.0
+    assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 10.0

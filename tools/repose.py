@@ -4,24 +4,30 @@ once with friction and once without; the heaps' flank angles and a picture.
 
     PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2] [--seed 0]
                                         [--restitution 0.4] [--radii 0.4,0.6] [--drop 1]
+                                        [--floor flat|rough]
                                         [--out docs/repose.png]
                                         [--case friction|none|both] [--save PREFIX]
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
 
 The two pours of docs/repose.png ran as two processes side by side (``--threads 1
---case friction --save /tmp/r5000`` and ``--case none``), about 3 and 5 minutes on a
+--case friction --save /tmp/r5000`` and ``--case none``), 194 s and 231 s on a
 2-core host, then ``--draw`` made the picture from the saved states.
 
 The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (``--radii``; a narrow spread,
 so that they do not crystallise), masses by area (1 kg at r = 0.5), start at rest on a
 jittered lattice in a silo above a wedge funnel (walls at 60 degrees) of fixed discs whose
 opening D (0.113 sqrt(heap area), at least 8 m: 8 m for 5000 discs) is centred on x = 0.  They drain through
-the opening and fall onto a rough floor -- fixed discs of the same sizes side by side on
-the floor of the box ``walls -W/2 0 W/2 inf K``, as experiments glue grains to the base,
-so that nothing rolls away along a flat wall -- with W wide enough that a heap of 15
-degrees does not touch the side walls.  Contact K = 1e5 N/m, the damping for restitution
-0.4 (two 1 kg discs), velocity Verlet, dt = 2.8e-4 s (``pycollide check``: safe, 21 steps
-per contact for the lightest pair); ``friction MU`` (KT = 2K/7, CT = C/2) or none.
+the opening and fall onto the floor of the box ``walls -W/2 0 W/2 inf K``, with W wide
+enough that a heap of 15 degrees does not touch the side walls.  With friction the floor
+wall has it too (section 7: every contact of a frictional scene), so the heap's base
+holds by Coulomb friction; a frictionless heap's base slides along it, and the pour
+spreads across the box like a liquid.  ``--floor rough`` glues fixed discs of the moving
+discs' sizes side by side on the floor instead, as experiments glue grains to the base:
+then a frictionless heap's bottom layer sits in their hollows and cannot slide, and the
+heap keeps the geometric friction of a frictionless packing (below).  Contact K = 1e5 N/m,
+the damping for restitution 0.4 (two 1 kg discs), velocity Verlet, dt = 2.8e-4 s
+(``pycollide check``: safe, 21 steps per contact for the lightest pair); ``friction MU``
+(KT = 2K/7, CT = C/2) or none.
 
 The pour (:func:`pour`) runs in chunks of 2000 steps.  The opening starts one opening
 width D above the floor; whenever the heap's top under it (:func:`apex_height`) comes
@@ -38,7 +44,7 @@ diameter d, g = 9.81: a typical speed of sqrt(2e-6 g d) ~ 4 mm/s) at two checks 
 
 The angle (:func:`repose_angles`): the surface profile is the top (y + r) of the highest
 moving disc in each column bin of one mean diameter along x; bins without a disc, and the
-few discs bounced far out alone, are ignored by taking as the toe of each flank the
+few discs bounced or rolled far out alone, are ignored by taking as the toe of each flank the
 outermost bin whose top is at least 3 mean diameters above the floor.  Between the pour axis x = 0
 (the apex) and the toe, the middle 60 % of the horizontal extent is fitted with a straight
 line (least squares), which leaves out the rounded top and the toe; the angle is the
@@ -47,18 +53,19 @@ arctangent of its slope, in degrees, one per flank.
 The tool prints both pours' settle steps, kinetic energies and angles, and draws both
 heaps, discs to scale, with the fitted lines, to ``--out`` (matplotlib, PNG).
 
-The frictionless heap's angle is that of a frictionless packing's own geometric
-friction, about 0.1 (tan 6 degrees; Peyneau and Roux, Phys. Rev. E 78, 011307 (2008)
-find 0.1 for frictionless spheres), not of the pour: 5000 discs, seed 0, one thread,
-``--case none`` with
+Measured (5000 discs, seed 0, one thread; the run of docs/repose.png):
 
-    defaults (radii 0.4-0.6, restitution 0.4, drop 1)   6.31 / 6.24 degrees
-    --radii 0.3,0.7                                      6.44 / 6.15
-    --restitution 0.8                                    6.24 / 6.57
-    --drop 2 (the stream lands at sqrt(2) the speed)     5.70 / 6.36
+    floor          friction 0.5        none
+    flat (default) 17.04 / 16.01       -0.55 / -0.48 (a layer from wall to wall)
+    rough          17.6 / 18.4         6.31 / 6.24
 
-and with friction ``--radii 0.3,0.7`` gives 18.1 / 16.4 degrees (not settled after the
-400,000 steps: a few discs still rock; the defaults settle at 17.6 / 18.4).
+On the rough floor the frictionless heap's angle is that of a frictionless packing's own
+geometric friction, about 0.1 (tan 6 degrees; Peyneau and Roux, Phys. Rev. E 78, 011307
+(2008) find 0.1 for frictionless spheres), not of the pour: with ``--floor rough``,
+``--radii 0.3,0.7`` gives 6.44 / 6.15, ``--restitution 0.8`` 6.24 / 6.57 and ``--drop 2``
+(the stream lands at sqrt(2) the speed) 5.70 / 6.36.  With friction, ``--floor rough
+--radii 0.3,0.7`` gives 18.1 / 16.4 degrees (not settled after the 400,000 steps: a few
+discs still rock).
 """
 from __future__ import annotations
 
@@ -132,9 +139,10 @@ def geometry(n: int, radii=(R_MIN, R_MAX), drop: float = GAP_TARGET) -> Geometry
 
 
 def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R_MIN, R_MAX),
-               drop: float = GAP_TARGET,
+               drop: float = GAP_TARGET, floor: str = "flat",
                stiffness: float = 1e5, restitution: float = 0.4, dt: float = 2.8e-4):
-    """The pour of ``n`` discs (module docstring); ``mu`` None or 0: no friction statement.
+    """The pour of ``n`` discs (module docstring); ``mu`` None or 0: no friction statement;
+    ``floor`` "flat" (the box's floor wall) or "rough" (fixed discs glued on it).
 
     Returns (scene, geometry): the scene's first ``n`` discs move (user ids 0..n-1), the
     rest are the fixed discs of the funnel and the silo.
@@ -174,11 +182,12 @@ def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R
                R_FIXED),
         _chain((half_top + R_FIXED, g.y_funnel_top + R_FIXED), (half_top + R_FIXED, y_silo_top),
                R_FIXED)])
-    # a rough floor (as experiments glue grains to the base): fixed discs of the moving
-    # discs' sizes side by side on y = 0, 0.02 m apart, so that no disc rolls along it
+    # floor "rough" (as experiments glue grains to the base): fixed discs of the moving
+    # discs' sizes side by side on y = 0, 0.02 m apart, so that no disc slides or rolls
+    # along it; "flat": the box's floor wall alone
     floor_r = rng.uniform(r_min, r_max, size=int(g.box_width / (2.0 * r_min)) + 2)
     floor_x = -0.5 * g.box_width + np.cumsum(2.0 * floor_r + 0.02) - floor_r - 0.01
-    keep = floor_x + floor_r < 0.5 * g.box_width
+    keep = (floor_x + floor_r < 0.5 * g.box_width) & (floor == "rough")
     floor = np.stack([floor_x[keep], floor_r[keep]], axis=1)
     fixed = np.concatenate([fixed, floor])
     fixed_r = np.concatenate([np.full(len(fixed) - len(floor), R_FIXED), floor_r[keep]])
@@ -384,6 +393,8 @@ def main(argv=None) -> int:
     ap.add_argument("--drop", type=float, default=GAP_TARGET, metavar="X",
                     help=f"the funnel's opening is lifted to X opening widths above the heap "
                          f"whenever it comes within X/2 (default {GAP_TARGET:g})")
+    ap.add_argument("--floor", choices=("flat", "rough"), default="flat",
+                    help="the box's own floor wall (default), or fixed discs glued on it")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
@@ -416,7 +427,7 @@ def main(argv=None) -> int:
         mu = a.mu if case == "friction" else None
         title = f"friction MU = {a.mu:g}" if mu else "no friction"
         scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, radii=(r_min, r_max), drop=a.drop,
-                                 restitution=a.restitution)
+                                 restitution=a.restitution, floor=a.floor)
         print(f"{title}: {a.n} discs (+{scene.n - a.n} fixed), box width {geom.box_width:.1f} m, "
               f"opening {geom.opening:.1f} m at y = {geom.y_opening:.1f} m, dt = {scene.dt:g} s",
               flush=True)
