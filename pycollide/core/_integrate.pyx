@@ -325,11 +325,34 @@ cdef inline int _vv_spin_block(System *s, int64_t lo, int64_t hi, int kicks, dou
     # the rotation of discs lo..hi-1 (all movable) with their translation:
     # kicks = 1, _spin mode 0; 2, mode 2 (the fused kicks); its bad bits
     # shifted by SPIN_SHIFT
+    # (_spin's operations in its order, with the arrays in locals: a store
+    # through s.w would otherwise reload every pointer of s, and the mode
+    # is one test a block, not one a disc)
     cdef int64_t i
-    cdef int bad = 0, mode = 0 if kicks == 1 else 2
-    for i in range(lo, hi):
-        bad |= _spin(s, i, half, h, mode)
-    return bad << SPIN_SHIFT
+    cdef int bad = 0
+    cdef double *w = s.w
+    cdef double *th = s.th
+    cdef const double *tq = s.tq
+    cdef const double *invI = s.invI
+    cdef double wi
+    if half == 0.0:
+        for i in range(lo, hi):
+            th[i] = th[i] + h * w[i]
+            bad |= not isfinite(w[i])
+    elif kicks == 1:
+        for i in range(lo, hi):
+            wi = w[i] + half * (tq[i] * invI[i])
+            w[i] = wi
+            th[i] = th[i] + h * wi
+            bad |= not isfinite(wi)
+    else:
+        for i in range(lo, hi):
+            wi = w[i] + half * (tq[i] * invI[i])
+            wi = wi + half * (tq[i] * invI[i])
+            w[i] = wi
+            th[i] = th[i] + h * wi
+            bad |= not isfinite(wi)
+    return (BAD_NONFINITE if bad else 0) << SPIN_SHIFT
 
 
 cdef inline int _vv_span(System *s, int64_t lo, int64_t hi, int kicks, double half, double h,
