@@ -21,16 +21,19 @@ def _cpu_has_avx() -> bool:
         return False
 
 
-def _block(seed: int, c: int = 203):
+def _block(seed: int, c: int = 203, uniform: bool = False):
     """c screened entries over 40 discs with every regime the law has:
     sticking and sliding, fresh and held histories, histories along the
     normal (the projection's threshold either side), -0.0 components, a
     pair exactly at its reach, pairs out of reach (ended histories),
     coincident centres (s2 == 0, redone by the caller), huge and NaN
-    velocities, spinning discs."""
+    velocities, spinning discs.  ``uniform``: every radius 0.5 (the gather
+    that reads no radius)."""
     rng = np.random.default_rng(seed)
     n = 40
     r = rng.uniform(0.4, 0.6, n)
+    if uniform:
+        r[:] = 0.5
     v = rng.normal(0, 1, 2 * n)
     w = rng.normal(0, 3, n)
     v[7] = 1e200
@@ -67,8 +70,9 @@ WIDTHS = [2, 4]
 @pytest.mark.parametrize("C,CT", [(0.0, 0.0), (5.0, 2.5)])
 @pytest.mark.parametrize("mu", [0.5, 0.0])
 @pytest.mark.parametrize("update", [1, 0])
-def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update):
-    ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi = _block(seed)
+@pytest.mark.parametrize("uniform", [False, True])
+def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update, uniform):
+    ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi = _block(seed, uniform=uniform)
     same, terms, ran = _forces.friction_paths_agree(ci, cj, ck, sx, sy, s2, reach, v, w, r,
                                                     hxi, 1e3, C, mu, 2.0 / 7.0 * 1e3 * 3.5,
                                                     CT, 1e-3, update, width)
@@ -124,3 +128,4 @@ def test_friction_screen_gives_the_scalar_bits(upd, periodic, uniform):
                                                   Ly, uniform, 1.05, 0.05)
     assert same
     assert 0 < c < m
+

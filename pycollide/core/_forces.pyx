@@ -48,7 +48,8 @@ cdef extern from "_screen.h" nogil:
                                     int64_t *c_out)
     int64_t pyc_screen_friction(int64_t m, const int32_t *ti, const int32_t *idx, int64_t k0,
                                 const int32_t *pf, int64_t npf, const double *x,
-                                const double *r, const double *hxi, int upd,
+                                const double *r, const double *v, const double *w,
+                                const double *hxi, int upd,
                                 const pyc_screen_geom *g, int64_t *ck, int32_t *cr,
                                 int32_t *cj, double *sx, double *sy, double *s2, double *sr)
     int64_t pyc_screen_friction_paths_differ(int64_t m, const int32_t *ti, const int32_t *idx,
@@ -77,6 +78,8 @@ cdef extern from "_friction_terms.h" nogil:
         double mu, KT, neg_inv_KT, CT
         double h
         int update
+        int uniform
+        double r0
     int pyc_friction_width()
     int64_t pyc_friction_terms(int64_t c, const int32_t *ci, const int32_t *cj,
                                const int64_t *ck, const double *sx, const double *sy,
@@ -491,6 +494,8 @@ cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
     kc.CT = s.CT
     kc.h = s.hstep
     kc.update = s.hupdate
+    kc.uniform = s.uniform_r
+    kc.r0 = s.r0
     if pyc_friction_terms(c, cr, cj, ck, sx, sy, s2, sr, s.v, s.w, s.r, hxi, &kc,
                           tx, ty, tq, xa, xb):
         for t in range(c):
@@ -590,7 +595,7 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
                 if start[t] - k0 < m:
                     ti[start[t] - k0] = <int32_t>t
             npf = min(max(kpf - k1, 0), m)
-            c = pyc_screen_friction(m, ti, &idx[k0], k0, &idx[k1], npf, s.x, s.r,
+            c = pyc_screen_friction(m, ti, &idx[k0], k0, &idx[k1], npf, s.x, s.r, s.v, s.w,
                                     &s.hxi[2 * k0], s.hupdate, &g, ck, cr, cj, sx, sy, s2, sr)
             _friction_flush(s, nl, c, ck, cr, cj, sx, sy, s2, sr, lo, ax_, ay_, at_)
             i = e
@@ -1320,7 +1325,8 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     cj: int32 (c,) row and neighbour discs; ck: int64 (c,) entries; sx, sy,
     s2, sr: float64 (c,) separation, its square, reach; v: float64 (2n,);
     w, r: float64 (n,); hxi: float64 (2 entries,)).  Returns (same, terms,
-    width): whether both gave the same bits for every entry with s2 != 0,
+    width): whether both gave the same bits for every entry with s2 != 0
+    (radii all equal take the gather that reads no radius, as in the force pass),
     the terms (float64 (5, c): tx, ty, tq, xa, xb; xa, xb NaN unless
     update) and the width that ran: 4 (AVX), 2 (SSE2) or 1 (scalar).  width
     picks the path that is compared with the scalar loop (0: the widest this
@@ -1346,6 +1352,9 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     kc.CT = CT
     kc.h = h
     kc.update = update
+    # (uniform radii take the gather that reads none, as in the force pass)
+    kc.uniform = n > 0 and bool(np.all(np.asarray(r) == r[0]))
+    kc.r0 = r[0] if n > 0 else 0.0
     a1 = np.full(5 * c, np.nan)
     a2 = np.full(5 * c, np.nan)
     cdef double[::1] o1 = a1, o2 = a2

@@ -48,6 +48,8 @@ typedef struct {
     double mu, KT, neg_inv_KT, CT;
     double h;               /* the history advance */
     int update;             /* 1: the history advances (and xa, xb are written) */
+    int uniform;            /* 1: every radius is r0 (the gather reads no radius) */
+    double r0;
 } pyc_friction_consts;
 
 /* one entry: _friction_term's value for an entry with s2 != 0 */
@@ -134,19 +136,25 @@ typedef struct {
 static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *ci,
                                           const int32_t *cj, const int64_t *ck, const double *s2,
                                           const double *v, const double *w, const double *r,
-                                          const double *hxi, pyc_friction_gathered *gd) {
+                                          const double *hxi, const pyc_friction_consts *k,
+                                          pyc_friction_gathered *gd) {
     int64_t t, i, j, zero = 0;
-    for (t = 0; t < n; t++) {
-        i = ci[t0 + t];
-        j = cj[t0 + t];
-        gd->dvx[t] = v[2 * i] - v[2 * j];
-        gd->dvy[t] = v[2 * i + 1] - v[2 * j + 1];
-        gd->ws[t] = r[i] * w[i] + r[j] * w[j];
-        gd->ri[t] = r[i];
-        gd->hx[t] = hxi[2 * ck[t0 + t]];
-        gd->hy[t] = hxi[2 * ck[t0 + t] + 1];
-        zero += s2[t0 + t] == 0.0;
+    const double r0 = k->r0;
+#define PYC_FRICTION_GATHER_LOOP(RI, RJ)                                                  \
+    for (t = 0; t < n; t++) {                                                             \
+        i = ci[t0 + t];                                                                   \
+        j = cj[t0 + t];                                                                   \
+        gd->dvx[t] = v[2 * i] - v[2 * j];                                                 \
+        gd->dvy[t] = v[2 * i + 1] - v[2 * j + 1];                                         \
+        gd->ws[t] = (RI) * w[i] + (RJ) * w[j];                                            \
+        gd->ri[t] = (RI);                                                                 \
+        gd->hx[t] = hxi[2 * ck[t0 + t]];                                                  \
+        gd->hy[t] = hxi[2 * ck[t0 + t] + 1];                                              \
+        zero += s2[t0 + t] == 0.0;                                                        \
     }
+    /* every r[i] == r0 when uniform: the same operands, the same bits */
+    if (k->uniform) { PYC_FRICTION_GATHER_LOOP(r0, r0) } else { PYC_FRICTION_GATHER_LOOP(r[i], r[j]) }
+#undef PYC_FRICTION_GATHER_LOOP
     return zero;
 }
 
@@ -223,7 +231,7 @@ static ATTR int64_t NAME(                                                       
     int64_t t0, t, n, zero = 0;                                                           \
     for (t0 = 0; t0 < c; t0 += PYC_FRICTION_RUN) {                                        \
         n = c - t0 < PYC_FRICTION_RUN ? c - t0 : PYC_FRICTION_RUN;                        \
-        zero += pyc_friction_gather(t0, n, ci, cj, ck, s2, v, w, r, hxi, &gd);            \
+        zero += pyc_friction_gather(t0, n, ci, cj, ck, s2, v, w, r, hxi, k, &gd);            \
         if (k->C != 0.0) {                                                                \
             if (k->update) { PYC_FRICTION_RUN_LOOP(FN, W, 1, 1) }                         \
             else { PYC_FRICTION_RUN_LOOP(FN, W, 1, 0) }                                   \

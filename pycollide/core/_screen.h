@@ -163,6 +163,17 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen(
 #endif
 }
 
+/* The terms' gather (_friction_terms.h) reads the neighbour's velocity, spin
+ * and radius of every kept entry right after the screen: the screen, which
+ * loads the neighbour's position anyway, asks for those lines too, so that
+ * the gather finds them in cache (a prefetch changes no value) */
+static inline void pyc_screen_prefetch_terms(const double *v, const double *w, const double *r,
+                                             int uniform, int32_t j) {
+    pyc_prefetch(&v[2 * (int64_t)j]);
+    pyc_prefetch(&w[j]);
+    if (!uniform) pyc_prefetch(&r[j]);    /* (a uniform gather reads no radius) */
+}
+
 /* The frictional force pass's screen (_forces._friction_rows): pyc_screen
  * over m entries of consecutive rows (entry k0 + t at t), keeping the pairs
  * that may touch and, when upd, those whose history hxi[2 (k0 + t)] (2)
@@ -172,9 +183,9 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen(
  * squares as pyc_screen's.  Returns c, the number kept. */
 static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_scalar(
         int64_t m, const int32_t *ti, const int32_t *idx, int64_t k0, const int32_t *pf,
-        int64_t npf, const double *x, const double *r, const double *hxi, int upd,
-        const pyc_screen_geom *g, int64_t *ck, int32_t *cr, int32_t *cj, double *sx,
-        double *sy, double *s2, double *sr) {
+        int64_t npf, const double *x, const double *r, const double *v, const double *w,
+        const double *hxi, int upd, const pyc_screen_geom *g, int64_t *ck, int32_t *cr,
+        int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
     int64_t t, c = 0;
     int32_t cur = -1, i, j;
     double dx, dy, d2, reach;
@@ -183,6 +194,7 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_scalar(
         cur = ti[t] > cur ? ti[t] : cur;
         i = cur;
         j = idx[t];
+        pyc_screen_prefetch_terms(v, w, r, g->uniform, j);
         d2 = pyc_screen_separation(x, i, j, g, &dx, &dy);
         reach = g->uniform ? g->reach0 : r[i] + r[j] + g->H;
         ck[c] = k0 + t;
@@ -200,13 +212,14 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_scalar(
 
 #if PYC_SCREEN_SSE2
 static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_one(
-        int64_t t, int32_t i, int32_t j, const double *x, const double *r, const double *hxi,
-        int upd, int periodic, int uniform, pyc_box2 box, double reach0, double lim0,
+        int64_t t, int32_t i, int32_t j, const double *x, const double *r, const double *v,
+        const double *w, const double *hxi, int upd, int periodic, int uniform, pyc_box2 box, double reach0, double lim0,
         double H, int64_t k0, int64_t c, int64_t *ck, int32_t *cr, int32_t *cj, double *sx,
         double *sy, double *s2, double *sr) {
     __m128d d = _mm_sub_pd(_mm_loadu_pd(&x[2 * (int64_t)i]), _mm_loadu_pd(&x[2 * (int64_t)j]));
     double d2, reach, lim;
     int cand;
+    pyc_screen_prefetch_terms(v, w, r, uniform, j);
     if (periodic)
         d = pyc_min_image2(d, box);
     d2 = pyc_norm2(d);
@@ -234,22 +247,22 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_one(
     for (t = 0; t < npf; t++) {                                                           \
         pyc_prefetch(&x[2 * (int64_t)pf[t]]);                                             \
         cur = ti[t] > cur ? ti[t] : cur;                                                  \
-        c = pyc_screen_friction_one(t, cur, idx[t], x, r, hxi, UPD, PERIODIC, UNIFORM, box, \
+        c = pyc_screen_friction_one(t, cur, idx[t], x, r, v, w, hxi, UPD, PERIODIC, UNIFORM, box, \
                                     g->reach0, lim0, g->H, k0, c, ck, cr, cj, sx, sy, s2, \
                                     sr);                                                  \
     }                                                                                     \
     for (; t < m; t++) {                                                                  \
         cur = ti[t] > cur ? ti[t] : cur;                                                  \
-        c = pyc_screen_friction_one(t, cur, idx[t], x, r, hxi, UPD, PERIODIC, UNIFORM, box, \
+        c = pyc_screen_friction_one(t, cur, idx[t], x, r, v, w, hxi, UPD, PERIODIC, UNIFORM, box, \
                                     g->reach0, lim0, g->H, k0, c, ck, cr, cj, sx, sy, s2, \
                                     sr);                                                  \
     }
 
 static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_sse2(
         int64_t m, const int32_t *ti, const int32_t *idx, int64_t k0, const int32_t *pf,
-        int64_t npf, const double *x, const double *r, const double *hxi, int upd,
-        const pyc_screen_geom *g, int64_t *ck, int32_t *cr, int32_t *cj, double *sx,
-        double *sy, double *s2, double *sr) {
+        int64_t npf, const double *x, const double *r, const double *v, const double *w,
+        const double *hxi, int upd, const pyc_screen_geom *g, int64_t *ck, int32_t *cr,
+        int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
     const pyc_box2 box = pyc_box2_make(g->Lx, g->Ly);
     const double lim0 = g->reach0 * g->reach0 * PYC_TOUCH_MARGIN;
     int64_t t, c = 0;
@@ -279,15 +292,15 @@ static PYC_ALWAYS_INLINE int64_t pyc_screen_friction_sse2(
  * and the loop keeps no pointer to them in a register) */
 static PYC_ALWAYS_INLINE int64_t pyc_screen_friction(
         int64_t m, const int32_t *ti, const int32_t *idx, int64_t k0, const int32_t *pf,
-        int64_t npf, const double *x, const double *r, const double *hxi, int upd,
-        const pyc_screen_geom *g, int64_t *ck, int32_t *cr, int32_t *cj, double *sx,
-        double *sy, double *s2, double *sr) {
+        int64_t npf, const double *x, const double *r, const double *v, const double *w,
+        const double *hxi, int upd, const pyc_screen_geom *g, int64_t *ck, int32_t *cr,
+        int32_t *cj, double *sx, double *sy, double *s2, double *sr) {
 #if PYC_SCREEN_SSE2
-    return pyc_screen_friction_sse2(m, ti, idx, k0, pf, npf, x, r, hxi, upd, g, ck, cr, cj, sx,
-                                    sy, s2, sr);
+    return pyc_screen_friction_sse2(m, ti, idx, k0, pf, npf, x, r, v, w, hxi, upd, g, ck, cr,
+                                    cj, sx, sy, s2, sr);
 #else
-    return pyc_screen_friction_scalar(m, ti, idx, k0, pf, npf, x, r, hxi, upd, g, ck, cr, cj,
-                                      sx, sy, s2, sr);
+    return pyc_screen_friction_scalar(m, ti, idx, k0, pf, npf, x, r, v, w, hxi, upd, g, ck, cr,
+                                      cj, sx, sy, s2, sr);
 #endif
 }
 
@@ -299,10 +312,12 @@ static inline int64_t pyc_screen_friction_paths_differ(
         const double *hxi, int upd, const pyc_screen_geom *g, int64_t *ck, int32_t *cr,
         int32_t *cj, double *sv, int64_t *ck2, int32_t *cr2, int32_t *cj2, double *sv2,
         int64_t *c_out) {
-    int64_t c = pyc_screen_friction(m, ti, idx, 0, idx, m / 2, x, r, hxi, upd, g, ck, cr, cj,
-                                    sv, sv + m, sv + 2 * m, sv + 3 * m);
-    int64_t c2 = pyc_screen_friction_scalar(m, ti, idx, 0, idx, m / 2, x, r, hxi, upd, g, ck2,
-                                            cr2, cj2, sv2, sv2 + m, sv2 + 2 * m, sv2 + 3 * m);
+    /* (x and r stand for the velocities and spins the screen only prefetches) */
+    int64_t c = pyc_screen_friction(m, ti, idx, 0, idx, m / 2, x, r, x, r, hxi, upd, g, ck, cr,
+                                    cj, sv, sv + m, sv + 2 * m, sv + 3 * m);
+    int64_t c2 = pyc_screen_friction_scalar(m, ti, idx, 0, idx, m / 2, x, r, x, r, hxi, upd, g,
+                                            ck2, cr2, cj2, sv2, sv2 + m, sv2 + 2 * m,
+                                            sv2 + 3 * m);
     int64_t t, q, n = c < m ? c + 1 : m;   /* the slot after the last kept is written too */
     c_out[0] = c;
     if (c != c2) return 1;
