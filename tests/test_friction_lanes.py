@@ -129,3 +129,50 @@ def test_friction_screen_gives_the_scalar_bits(upd, periodic, uniform):
     assert same
     assert 0 < c < m
 
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("C,CT", [(0.0, 0.0), (5.0, 2.5)])
+@pytest.mark.parametrize("update", [1, 0])
+def test_friction_lanes_are_the_python_law_bitwise(seed, C, CT, update):
+    """The force pass's terms (the widest lanes) against numpy: the linear law's
+    spring and dashpot, the contact velocity and laws.LinearHistoryTangential.step,
+    the same bits for every touching entry with finite velocities -- histories
+    turned by more than 90 degrees, below LAMMPS's threshold (the vector form),
+    fresh and sliding ones included."""
+    from pycollide.core import laws
+
+    K, mu, KT, h = 1e3, 0.5, 2.0 / 7.0 * 1e3 * 3.5, 1e-3
+    ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi = _block(seed)
+    same, terms, _ = _forces.friction_paths_agree(ci, cj, ck, sx, sy, s2, reach, v, w, r,
+                                                  hxi, K, C, mu, KT, CT, h, update, 0)
+    assert same
+    tx, ty, tq, xa, xb = terms
+    with np.errstate(all="ignore"):
+        d = np.sqrt(s2)
+        delta = np.maximum(reach - d, 0.0)
+        inv = 1.0 / d
+        nx, ny = sx * inv, sy * inv
+        dvx = v[2 * ci] - v[2 * cj]
+        dvy = v[2 * ci + 1] - v[2 * cj + 1]
+        fn = K * delta
+        if C != 0.0:
+            fn = fn - C * (dvx * nx + dvy * ny)
+        wsum = r[ci] * w[ci] + r[cj] * w[cj]
+        vc = np.stack([dvx + wsum * ny, dvy - wsum * nx], axis=1)
+        xi0 = np.stack([hxi[2 * ck], hxi[2 * ck + 1]], axis=1)
+        xi, ft = laws.LinearHistoryTangential(mu, KT, CT).step(
+            xi0, np.stack([nx, ny], axis=1), vc, fn, h, update=bool(update))
+        fx = np.where((ft[:, 0] != 0) | (ft[:, 1] != 0), fn * nx + ft[:, 0], fn * nx)
+        fy = np.where((ft[:, 0] != 0) | (ft[:, 1] != 0), fn * ny + ft[:, 1], fn * ny)
+        torque = -(r[ci] - 0.5 * delta) * (nx * ft[:, 1] - ny * ft[:, 0])
+    fine = (s2 != 0) & (d < reach) & np.isfinite(vc).all(axis=1)
+    assert fine.sum() > 50
+    # the block holds turned (xi . t < 0 after the turn), below-threshold and fresh histories
+    rsht = np.abs(xi0[:, 0] * nx + xi0[:, 1] * ny) * KT
+    assert np.count_nonzero(fine & (rsht > 1e-10 * mu * np.abs(fn))) > 30
+    assert np.count_nonzero(fine & (rsht <= 1e-10 * mu * np.abs(fn)) & (xi0 != 0).any(axis=1)) > 3
+    for got, want in ((tx, fx), (ty, fy), (tq, torque)):
+        assert np.array_equal(got[fine].view(np.int64), want[fine].view(np.int64))
+    if update:
+        assert np.array_equal(xa[fine].view(np.int64), xi[fine, 0].view(np.int64))
+        assert np.array_equal(xb[fine].view(np.int64), xi[fine, 1].view(np.int64))

@@ -7,8 +7,9 @@
  *   V              the vector type
  *   LD(p) ST(p, a) SET1(a) ZERO ONES
  *   ADD SUB MUL DIV SQRT MAX AND OR ANDN(a, b) = ~a & b, XOR
- *   GT LT LE NEQ   comparisons with C's meaning for NaN (ordered, except
+ *   GT LT LE EQ NEQ comparisons with C's meaning for NaN (ordered, except
  *                  NEQ: true for NaN), giving all-ones lanes
+ *   ALL(m)         1 when every lane of the mask m is all ones
  *   PICK(m, a, b)  (optional) a where the mask m is all ones, else b: by
  *                  default and / andnot / or; a blend where the width has one
  * Every lane does the scalar definition's operations in its order
@@ -39,8 +40,8 @@ static PYC_FL_ATTR void PYC_FL_FN(
     V inv = DIV(SET1(1.0), d);
     V nx = MUL(dx, inv), ny = MUL(dy, inv);
     V fn = PYC_LINEAR_SPRING_V(MUL, SET1(k->K), delta);
-    V fx0, fy0, ai, vcx, vcy, vn, vtx, vty, fscrit, fx, fy, mag, ctx, cty;
-    V slide, held, spring, sc, gx, gy, zx, zy, any, tqv;
+    V fx0, fy0, ai, vcx, vcy, vn, vtx, vty, fscrit, fx, fy, x0, y0;
+    V frame = zero, tqv, any;
     if (damped) {
         vn = ADD(MUL(dvx, nx), MUL(dvy, ny));
         fn = PYC_LINEAR_DASHPOT_V(MUL, SUB, fn, SET1(k->C), vn);  /* (* 1.0: in contact) */
@@ -52,39 +53,76 @@ static PYC_FL_ATTR void PYC_FL_FN(
     vcy = SUB(dvy, MUL(wsum, nx));
     fscrit = MUL(SET1(k->mu), ANDN(sign, fn));      /* MU |F_n| */
     /* pyc_tangential_linear_history_k */
-    vn = ADD(MUL(vcx, nx), MUL(vcy, ny));
-    vtx = SUB(vcx, MUL(vn, nx));
-    vty = SUB(vcy, MUL(vn, ny));
+    x0 = x;
+    y0 = y;
     if (update) {
+        /* the frame form, in every lane */
+        V nny = XOR(ny, sign);
         V rsht = ADD(MUL(x, nx), MUL(y, ny));
+        V prjmag = ADD(MUL(x, nny), MUL(y, nx));
         V proj = GT(MUL(ANDN(sign, rsht), SET1(k->KT)),
                     MUL(SET1(PYC_TANGENTIAL_EPSILON), fscrit));
         V shrmag = SQRT(ADD(MUL(x, x), MUL(y, y)));
-        V nny = XOR(ny, sign);
-        V prjmag = ADD(MUL(x, nny), MUL(y, nx));
         V s = PICK(GT(prjmag, zero), shrmag, PICK(LT(prjmag, zero), XOR(shrmag, sign), zero));
-        x = PICK(proj, MUL(s, nny), x);
-        y = PICK(proj, MUL(s, nx), y);
-        x = ADD(x, MUL(SET1(k->h), vtx));
-        y = ADD(y, MUL(SET1(k->h), vty));
+        V vts = ADD(MUL(vcx, nny), MUL(vcy, nx));
+        V u = ADD(s, MUL(SET1(k->h), vts));
+        V ctt = MUL(SET1(k->CT), vts);
+        V f = SUB(MUL(SET1(-k->KT), u), ctt);
+        V fslide = GT(ANDN(sign, f), fscrit);
+        V fheld = NEQ(u, zero);
+        V fspring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
+        V g = OR(AND(sign, f), fscrit);              /* copysign(fscrit, f) */
+        V z = AND(fspring, MUL(ADD(g, ctt), SET1(k->neg_inv_KT)));
+        f = PICK(fslide, AND(fheld, g), f);
+        u = PICK(AND(fslide, fheld), z, u);
+        x = MUL(u, nny);
+        y = MUL(u, nx);
+        fx = MUL(f, nny);
+        fy = MUL(f, nx);
+        frame = OR(proj, AND(EQ(x0, zero), EQ(y0, zero)));
     }
-    ctx = MUL(SET1(k->CT), vtx);
-    cty = MUL(SET1(k->CT), vty);
-    fx = SUB(MUL(SET1(-k->KT), x), ctx);
-    fy = SUB(MUL(SET1(-k->KT), y), cty);
-    mag = SQRT(ADD(MUL(fx, fx), MUL(fy, fy)));
-    slide = GT(mag, fscrit);
-    held = OR(NEQ(x, zero), NEQ(y, zero));
-    spring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
-    sc = MUL(fscrit, DIV(SET1(1.0), mag));
-    gx = MUL(sc, fx);
-    gy = MUL(sc, fy);
-    zx = AND(spring, MUL(ADD(gx, ctx), SET1(k->neg_inv_KT)));
-    zy = AND(spring, MUL(ADD(gy, cty), SET1(k->neg_inv_KT)));
-    fx = PICK(slide, AND(held, gx), fx);
-    fy = PICK(slide, AND(held, gy), fy);
-    x = PICK(AND(slide, held), zx, x);
-    y = PICK(AND(slide, held), zy, y);
+    if (!update || !ALL(frame)) {
+        /* the vector form: every lane without update, else the lanes with a
+         * history below the threshold that is not 0 (not turned) */
+        V ctx, cty, gfx, gfy, mag, slide, held, spring, sc, gx, gy, zx, zy, vx, vy;
+        vn = ADD(MUL(vcx, nx), MUL(vcy, ny));
+        vtx = SUB(vcx, MUL(vn, nx));
+        vty = SUB(vcy, MUL(vn, ny));
+        vx = x0;
+        vy = y0;
+        if (update) {
+            vx = ADD(vx, MUL(SET1(k->h), vtx));
+            vy = ADD(vy, MUL(SET1(k->h), vty));
+        }
+        ctx = MUL(SET1(k->CT), vtx);
+        cty = MUL(SET1(k->CT), vty);
+        gfx = SUB(MUL(SET1(-k->KT), vx), ctx);
+        gfy = SUB(MUL(SET1(-k->KT), vy), cty);
+        mag = SQRT(ADD(MUL(gfx, gfx), MUL(gfy, gfy)));
+        slide = GT(mag, fscrit);
+        held = OR(NEQ(vx, zero), NEQ(vy, zero));
+        spring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
+        sc = MUL(fscrit, DIV(SET1(1.0), mag));
+        gx = MUL(sc, gfx);
+        gy = MUL(sc, gfy);
+        zx = AND(spring, MUL(ADD(gx, ctx), SET1(k->neg_inv_KT)));
+        zy = AND(spring, MUL(ADD(gy, cty), SET1(k->neg_inv_KT)));
+        gfx = PICK(slide, AND(held, gx), gfx);
+        gfy = PICK(slide, AND(held, gy), gfy);
+        vx = PICK(AND(slide, held), zx, vx);
+        vy = PICK(AND(slide, held), zy, vy);
+        if (update) {
+            fx = PICK(frame, fx, gfx);
+            fy = PICK(frame, fy, gfy);
+            x = PICK(frame, x, vx);
+            y = PICK(frame, y, vy);
+        } else {
+            fx = gfx;
+            fy = gfy;
+            x = vx;
+            y = vy;
+        }
+    }
     /* the torque and the sum (pair_friction, _friction_term) */
     tqv = MUL(XOR(ai, sign), SUB(MUL(nx, fy), MUL(ny, fx)));
     any = OR(NEQ(fx, zero), NEQ(fy, zero));
@@ -123,3 +161,5 @@ static PYC_FL_ATTR void PYC_FL_FN(
 #undef LT
 #undef LE
 #undef NEQ
+#undef EQ
+#undef ALL

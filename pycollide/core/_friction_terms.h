@@ -181,6 +181,8 @@ static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *
 #define LT _mm_cmplt_pd
 #define LE _mm_cmple_pd
 #define NEQ _mm_cmpneq_pd
+#define EQ _mm_cmpeq_pd
+#define ALL(m) (_mm_movemask_pd(m) == 3)
 #include "_friction_lanes.h"
 
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(PYC_FRICTION_NO_AVX)
@@ -209,6 +211,8 @@ static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *
 #define LT(a, b) _mm256_cmp_pd(a, b, _CMP_LT_OQ)
 #define LE(a, b) _mm256_cmp_pd(a, b, _CMP_LE_OQ)
 #define NEQ(a, b) _mm256_cmp_pd(a, b, _CMP_NEQ_UQ)
+#define EQ(a, b) _mm256_cmp_pd(a, b, _CMP_EQ_OQ)
+#define ALL(m) (_mm256_movemask_pd(m) == 15)
 #include "_friction_lanes.h"
 #else
 #define PYC_FRICTION_TERMS_AVX 0

@@ -118,7 +118,8 @@ class LinearHistoryTangential:
 
     One contact carries a tangential displacement xi [m], zero when it forms.
     Per step (:meth:`step`): xi is projected onto the current tangent and
-    rescaled to its old length, xi += h v_t, F_t = -KT xi - CT v_t; where
+    rescaled to its old length, xi += h v_t, F_t = -KT xi - CT v_t (computed as
+    one number along the tangent where xi lies along it); where
     |F_t| > MU |F_n|, F_t is scaled to MU |F_n| and xi = -(F_t + CT v_t) / KT
     (0 when KT or MU |F_n| is 0).  Rolling without slipping on an incline of
     angle theta (I = m r^2 / 2) needs tan(theta) <= 3 MU; in gross sliding an
@@ -138,7 +139,11 @@ class LinearHistoryTangential:
         """One evaluation: (xi', F_t), float64 (..., 2) each, from xi (..., 2) [m],
         the unit normal n (..., 2), the contact velocity vc (..., 2) [m/s], the
         total normal force fn (...) [N] and the step h [s] (update False: xi is
-        not advanced, as the engine's evaluations that only read the history)."""
+        not advanced, as the engine's evaluations that only read the history).
+
+        An update whose xi is turned onto the tangent t = (-n_y, n_x), or is 0, is
+        done along t, as one number (the frame form of ``laws/tangential.h``); the
+        others keep the vector form."""
         xi = np.array(xi, dtype=np.float64)
         n = np.asarray(n, dtype=np.float64)
         vc = np.asarray(vc, dtype=np.float64)
@@ -146,16 +151,31 @@ class LinearHistoryTangential:
         fscrit = self.mu * np.abs(np.asarray(fn, dtype=np.float64))
         vn = vc[..., 0] * n[..., 0] + vc[..., 1] * n[..., 1]
         vt = vc - vn[..., None] * n
+        keep = (kt > 0) & (fscrit > 0)
+        neg_inv_kt = -1.0 / (kt if kt > 0 else 1.0)
         if update:
+            nny = -n[..., 1]
             rsht = xi[..., 0] * n[..., 0] + xi[..., 1] * n[..., 1]
-            frame = np.abs(rsht) * kt > self.EPSILON * fscrit
-            # xi - (xi . n) n rescaled to |xi|: in 2-D, |xi| sign(xi . t) t
+            prjmag = xi[..., 0] * nny + xi[..., 1] * n[..., 0]
+            proj = np.abs(rsht) * kt > self.EPSILON * fscrit
+            frame = proj | ((xi[..., 0] == 0.0) & (xi[..., 1] == 0.0))
+            # the frame form: s = |xi| sign(xi . t)
             shrmag = np.sqrt(xi[..., 0] * xi[..., 0] + xi[..., 1] * xi[..., 1])
-            xt = xi[..., 0] * (-n[..., 1]) + xi[..., 1] * n[..., 0]
-            sc = np.where(xt > 0, shrmag, np.where(xt < 0, -shrmag, 0.0))
-            rot = np.stack([sc * (-n[..., 1]), sc * n[..., 0]], axis=-1)
-            xi = np.where(frame[..., None], rot, xi)
+            s = np.where(prjmag > 0, shrmag, np.where(prjmag < 0, -shrmag, 0.0))
+            vts = vc[..., 0] * nny + vc[..., 1] * n[..., 0]
+            u = s + h * vts
+            ctt = ct * vts
+            f = (-kt) * u - ctt
+            fslide = np.abs(f) > fscrit
+            g = np.copysign(fscrit, f)
+            z = np.where(keep, (g + ctt) * neg_inv_kt, 0.0)
+            fheld = u != 0.0
+            f = np.where(fslide, np.where(fheld, g, 0.0), f)
+            u = np.where(fslide & fheld, z, u)
+            xi_frame = np.stack([u * nny, u * n[..., 0]], axis=-1)
+            ft_frame = np.stack([f * nny, f * n[..., 0]], axis=-1)
             xi = xi + h * vt
+        # the vector form (LAMMPS's operations)
         ft = (-kt) * xi - ct * vt
         mag = np.sqrt(ft[..., 0] * ft[..., 0] + ft[..., 1] * ft[..., 1])
         slide = mag > fscrit
@@ -163,12 +183,13 @@ class LinearHistoryTangential:
         with np.errstate(divide="ignore", invalid="ignore"):
             sc = np.where(slide, fscrit * (1.0 / mag), 1.0)
         capped = sc[..., None] * ft
-        keep = (kt > 0) & (fscrit > 0)
         # (the C code's operations in its order: the same bits)
-        xi_slide = np.where(np.asarray(keep)[..., None],
-                            (capped + ct * vt) * (-1.0 / (kt if kt > 0 else 1.0)), 0.0)
+        xi_slide = np.where(np.asarray(keep)[..., None], (capped + ct * vt) * neg_inv_kt, 0.0)
         ft = np.where((slide & has)[..., None], capped, np.where(slide[..., None], 0.0, ft))
         xi = np.where((slide & has)[..., None], xi_slide, xi)
+        if update:
+            xi = np.where(frame[..., None], xi_frame, xi)
+            ft = np.where(frame[..., None], ft_frame, ft)
         return xi, ft
 
     def energy(self, xi):
