@@ -15,8 +15,9 @@ import pycollide as pc
 
 PATH = os.path.join(os.path.dirname(__file__), "data", "lammps_granular_pile_200x200.npz")
 
-# what this build achieves is bitwise positions and velocities within 1e-15
-# (tools/compare_lammps_granular.py); the tolerances leave room for a
+# what this build achieves is positions within 5.6e-17, velocities within
+# 4.2e-15 and spins within 1.1e-14 (the tangential step runs along t, LAMMPS's
+# vector form to rounding: laws/tangential.h); the tolerances leave room for a
 # summation order that changes the last bits, and are 4 orders of magnitude
 # below what a difference in the step order gives (6.3e-5 in x when each
 # step opens with F(x, v), the frictionless damped engine's order)
