@@ -68,7 +68,7 @@ WIDTHS = [2, 4]
 @pytest.mark.parametrize("width", WIDTHS)
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("C,CT", [(0.0, 0.0), (5.0, 2.5)])
-@pytest.mark.parametrize("mu", [0.5, 0.0])
+@pytest.mark.parametrize("mu", [0.5, 0.0, -0.0])
 @pytest.mark.parametrize("update", [1, 0])
 @pytest.mark.parametrize("uniform", [False, True])
 def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update, uniform):

@@ -71,7 +71,7 @@ static PYC_FL_ATTR void PYC_FL_FN(
         V fslide = GT(ANDN(sign, f), fscrit);
         V fheld = NEQ(u, zero);
         V fspring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
-        V g = OR(AND(sign, f), fscrit);              /* copysign(fscrit, f) */
+        V g = OR(AND(sign, f), ANDN(sign, fscrit));  /* copysign(fscrit, f), -0.0 and NaN too */
         V z = AND(fspring, MUL(ADD(g, ctt), SET1(k->neg_inv_KT)));
         f = PICK(fslide, AND(fheld, g), f);
         u = PICK(AND(fslide, fheld), z, u);

@@ -4,9 +4,10 @@
  * into the rows in entry order and stores the histories.
  *
  * Why in C: a contact's terms are one long chain (sqrt -> 1/d -> n -> F_n
- * -> v_c -> xi -> sqrt |F| -> 1/|F| -> the Coulomb cap), and one contact at
- * a time the chain's latency is most of the force pass.  With SSE2 two
- * contacts go through it at once, in the two lanes of every operation.
+ * -> v_c -> sqrt |xi| -> the turn -> f along t -> the Coulomb cap), and one
+ * contact at a time the chain's latency is most of the force pass.  With
+ * SSE2 two contacts go through it at once (AVX: four), in the lanes of every
+ * operation.
  * Each lane does the scalar code's own operations in its order (sqrt and
  * division are correctly rounded in both), and every choice is a bit mask,
  * so the bits are those of the scalar definition:

@@ -119,7 +119,7 @@ class LinearHistoryTangential:
     One contact carries a tangential displacement xi [m], zero when it forms.
     Per step (:meth:`step`): xi is projected onto the current tangent and
     rescaled to its old length, xi += h v_t, F_t = -KT xi - CT v_t (computed as
-    one number along the tangent where xi lies along it); where
+    one number along the tangent where xi is turned or 0); where
     |F_t| > MU |F_n|, F_t is scaled to MU |F_n| and xi = -(F_t + CT v_t) / KT
     (0 when KT or MU |F_n| is 0).  Rolling without slipping on an incline of
     angle theta (I = m r^2 / 2) needs tan(theta) <= 3 MU; in gross sliding an

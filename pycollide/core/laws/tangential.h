@@ -94,8 +94,12 @@ static inline void pyc_tangential_cap_vector(double x, double y, double vtx, dou
  * keep the vector form (pyc_tangential_cap_vector), LAMMPS's own
  * operations: such a history is not turned, and s t would scale it by |t|
  * (1 - 2^-53 for some normals) at every step, where LAMMPS keeps it as it
- * is.  (A turned history is rescaled to |xi| at every step, so the length of
- * t does not accumulate.) */
+ * is (a turned one picks up |t| too, but |t| varies from step to step, as
+ * does the rounding of LAMMPS's own rescale).  One difference is not
+ * rounding: where u = s + h v_t cancels to exactly 0 while |CT v_t| > fscrit,
+ * the frame form has no history to cap (F = 0, xi = 0, as LAMMPS's xi == 0
+ * branch), where LAMMPS's vector keeps the normal residue of its v_t and
+ * caps at fscrit; it takes an exact cancellation of two doubles. */
 static inline void pyc_tangential_linear_history_k(double nx, double ny, double vcx, double vcy,
                                                    double fscrit, double KT, double neg_inv_KT,
                                                    double CT, double h, int update, double *xi,
