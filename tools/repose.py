@@ -10,7 +10,7 @@ once with friction and once without; the heaps' flank angles and a picture.
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
 
 The two pours of docs/repose.png ran as two processes side by side (``--threads 1
---case friction --save /tmp/r5000`` and ``--case none``), 194 s and 231 s on a
+--case friction --save /tmp/r5000`` and ``--case none``), 185 s and 249 s on a
 2-core host, then ``--draw`` made the picture from the saved states.
 
 The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (``--radii``; a narrow spread,
@@ -56,16 +56,23 @@ heaps, discs to scale, with the fitted lines, to ``--out`` (matplotlib, PNG).
 Measured (5000 discs, seed 0, one thread; the run of docs/repose.png):
 
     floor          friction 0.5        none
-    flat (default) 17.04 / 16.01       -0.55 / -0.48 (a layer from wall to wall)
-    rough          17.6 / 18.4         6.31 / 6.24
+    flat (default) 14.22 / 15.73       -0.55 / -0.48 (a layer from wall to wall)
+    rough          14.59 / 16.37       6.31 / 6.24
+                   (not settled after the 400,000 steps: an avalanche still ran)
+
+The frictional heap is at the lower edge of the issue's 15 to 35 degrees, and its flanks
+move by a degree or two with the last bits of the contacts (the pour is chaotic): on the
+flat floor seed 1 gives 16.08 / 14.68, ``--radii 0.3,0.7`` 17.05 / 14.58 (seed 0, not
+settled) and 18.61 / 16.78 (seed 1), ``--restitution 0.2`` 11.93 / 18.75; the build
+before the tangential step along t gave 17.04 / 16.01 (flat) and 17.6 / 18.4 (rough).
+``--drop 0.5`` chokes the opening.  The law of section 7 has no rolling resistance,
+and freely rolling discs make low heaps.
 
 On the rough floor the frictionless heap's angle is that of a frictionless packing's own
 geometric friction, about 0.1 (tan 6 degrees; Peyneau and Roux, Phys. Rev. E 78, 011307
 (2008) find 0.1 for frictionless spheres), not of the pour: with ``--floor rough``,
 ``--radii 0.3,0.7`` gives 6.44 / 6.15, ``--restitution 0.8`` 6.24 / 6.57 and ``--drop 2``
-(the stream lands at sqrt(2) the speed) 5.70 / 6.36.  With friction, ``--floor rough
---radii 0.3,0.7`` gives 18.1 / 16.4 degrees (not settled after the 400,000 steps: a few
-discs still rock).
+(the stream lands at sqrt(2) the speed) 5.70 / 6.36.
 """
 from __future__ import annotations
 
