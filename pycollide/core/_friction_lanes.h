@@ -41,7 +41,7 @@ static PYC_FL_ATTR void PYC_FL_FN(
     V nx = MUL(dx, inv), ny = MUL(dy, inv);
     V fn = PYC_LINEAR_SPRING_V(MUL, SET1(k->K), delta);
     V fx0, fy0, ai, vcx, vcy, vn, vtx, vty, fscrit, fx, fy, x0, y0;
-    V frame = zero, tqv, any;
+    V frame = zero, tqv, any, spring;
     if (damped) {
         vn = ADD(MUL(dvx, nx), MUL(dvy, ny));
         fn = PYC_LINEAR_DASHPOT_V(MUL, SUB, fn, SET1(k->C), vn);  /* (* 1.0: in contact) */
@@ -52,6 +52,7 @@ static PYC_FL_ATTR void PYC_FL_FN(
     vcx = ADD(dvx, MUL(wsum, ny));
     vcy = SUB(dvy, MUL(wsum, nx));
     fscrit = MUL(SET1(k->mu), ANDN(sign, fn));      /* MU |F_n| */
+    spring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
     /* pyc_tangential_linear_history_k */
     x0 = x;
     y0 = y;
@@ -70,9 +71,8 @@ static PYC_FL_ATTR void PYC_FL_FN(
         V f = SUB(MUL(SET1(-k->KT), u), ctt);
         V fslide = GT(ANDN(sign, f), fscrit);
         V fheld = NEQ(u, zero);
-        V fspring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
         V g = OR(AND(sign, f), ANDN(sign, fscrit));  /* copysign(fscrit, f), -0.0 and NaN too */
-        V z = AND(fspring, MUL(ADD(g, ctt), SET1(k->neg_inv_KT)));
+        V z = AND(spring, MUL(ADD(g, ctt), SET1(k->neg_inv_KT)));
         f = PICK(fslide, AND(fheld, g), f);
         u = PICK(AND(fslide, fheld), z, u);
         x = MUL(u, nny);
@@ -84,7 +84,7 @@ static PYC_FL_ATTR void PYC_FL_FN(
     if (!update || !ALL(frame)) {
         /* the vector form: every lane without update, else the lanes with a
          * history below the threshold that is not 0 (not turned) */
-        V ctx, cty, gfx, gfy, mag, slide, held, spring, sc, gx, gy, zx, zy, vx, vy;
+        V ctx, cty, gfx, gfy, mag, slide, held, sc, gx, gy, zx, zy, vx, vy;
         vn = ADD(MUL(vcx, nx), MUL(vcy, ny));
         vtx = SUB(vcx, MUL(vn, nx));
         vty = SUB(vcy, MUL(vn, ny));
@@ -101,7 +101,6 @@ static PYC_FL_ATTR void PYC_FL_FN(
         mag = SQRT(ADD(MUL(gfx, gfx), MUL(gfy, gfy)));
         slide = GT(mag, fscrit);
         held = OR(NEQ(vx, zero), NEQ(vy, zero));
-        spring = AND(k->KT > 0.0 ? ONES : zero, GT(fscrit, zero));
         sc = MUL(fscrit, DIV(SET1(1.0), mag));
         gx = MUL(sc, gfx);
         gy = MUL(sc, gfy);

@@ -324,35 +324,17 @@ cdef inline int _vv_spin_block(System *s, int64_t lo, int64_t hi, int kicks, dou
                                double h) noexcept nogil:
     # the rotation of discs lo..hi-1 (all movable) with their translation:
     # kicks = 1, _spin mode 0; 2, mode 2 (the fused kicks); its bad bits
-    # shifted by SPIN_SHIFT
-    # (_spin's operations in its order, with the arrays in locals: a store
-    # through s.w would otherwise reload every pointer of s, and the mode
-    # is one test a block, not one a disc)
+    # shifted by SPIN_SHIFT.  (_rotate over arrays held in locals: a
+    # store through s.w would otherwise reload every pointer of s)
     cdef int64_t i
-    cdef int bad = 0
+    cdef int bad = 0, mode = 0 if kicks == 1 else 2
     cdef double *w = s.w
     cdef double *th = s.th
     cdef const double *tq = s.tq
     cdef const double *invI = s.invI
-    cdef double wi
-    if half == 0.0:
-        for i in range(lo, hi):
-            th[i] = th[i] + h * w[i]
-            bad |= not isfinite(w[i])
-    elif kicks == 1:
-        for i in range(lo, hi):
-            wi = w[i] + half * (tq[i] * invI[i])
-            w[i] = wi
-            th[i] = th[i] + h * wi
-            bad |= not isfinite(wi)
-    else:
-        for i in range(lo, hi):
-            wi = w[i] + half * (tq[i] * invI[i])
-            wi = wi + half * (tq[i] * invI[i])
-            w[i] = wi
-            th[i] = th[i] + h * wi
-            bad |= not isfinite(wi)
-    return (BAD_NONFINITE if bad else 0) << SPIN_SHIFT
+    for i in range(lo, hi):
+        bad |= _rotate(w, th, tq, invI, i, half, h, mode)
+    return bad << SPIN_SHIFT
 
 
 cdef inline int _vv_span(System *s, int64_t lo, int64_t hi, int kicks, double half, double h,
@@ -391,22 +373,30 @@ cdef inline int _kick(System *s, int64_t i, double half) noexcept nogil:
     return 0 if (isfinite(s.v[2 * i]) and isfinite(s.v[2 * i + 1])) else BAD_NONFINITE
 
 
-cdef inline int _spin(System *s, int64_t i, double kick, double drift, int mode) noexcept nogil:
+cdef inline int _rotate(double *w, double *th, const double *tq, const double *invI,
+                        int64_t i, double kick, double drift, int mode) noexcept nogil:
     """The rotation of disc i with friction: w += kick * torque / I and
     th += drift * w, in the integrator's order: mode 0 kick then drift, 1
     drift (with the old w, as explicit Euler moves x) then kick, 2 two kicks
     then the drift (velocity Verlet's fused closing and opening kicks: the
     operations of mode 0 twice, so the same bits).  BAD_NONFINITE when w is
     not finite."""
+    cdef double wi = w[i]
     if mode == 1:
-        s.th[i] = s.th[i] + drift * s.w[i]
+        th[i] = th[i] + drift * wi
     if kick != 0.0:
-        s.w[i] = s.w[i] + kick * (s.tq[i] * s.invI[i])
+        wi = wi + kick * (tq[i] * invI[i])
         if mode == 2:
-            s.w[i] = s.w[i] + kick * (s.tq[i] * s.invI[i])
+            wi = wi + kick * (tq[i] * invI[i])
+        w[i] = wi
     if mode != 1:
-        s.th[i] = s.th[i] + drift * s.w[i]
-    return 0 if isfinite(s.w[i]) else BAD_NONFINITE
+        th[i] = th[i] + drift * wi
+    return 0 if isfinite(wi) else BAD_NONFINITE
+
+
+cdef inline int _spin(System *s, int64_t i, double kick, double drift, int mode) noexcept nogil:
+    """_rotate on the system's arrays."""
+    return _rotate(s.w, s.th, s.tq, s.invI, i, kick, drift, mode)
 
 
 class NonFiniteState(FloatingPointError):

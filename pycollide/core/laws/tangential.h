@@ -133,15 +133,13 @@ static inline void pyc_tangential_linear_history_k(double nx, double ny, double 
             ft[1] = f * nx;
             return;
         }
-        vn = vcx * nx + vcy * ny;
-        vtx = vcx - vn * nx;
-        vty = vcy - vn * ny;
+    }
+    vn = vcx * nx + vcy * ny;
+    vtx = vcx - vn * nx;
+    vty = vcy - vn * ny;
+    if (update) {
         x = x + h * vtx;
         y = y + h * vty;
-    } else {
-        vn = vcx * nx + vcy * ny;
-        vtx = vcx - vn * nx;
-        vty = vcy - vn * ny;
     }
     pyc_tangential_cap_vector(x, y, vtx, vty, fscrit, KT, neg_inv_KT, CT, xi, ft);
 }
