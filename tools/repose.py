@@ -154,6 +154,8 @@ def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R
     Returns (scene, geometry): the scene's first ``n`` discs move (user ids 0..n-1), the
     rest are the fixed discs of the funnel and the silo.
     """
+    if floor not in ("flat", "rough"):
+        raise ValueError(f"floor must be 'flat' or 'rough', got {floor!r}")
     g = geometry(n, radii, drop)
     r_min, r_max = radii
     rng = np.random.default_rng(seed)
@@ -192,12 +194,15 @@ def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R
     # floor "rough" (as experiments glue grains to the base): fixed discs of the moving
     # discs' sizes side by side on y = 0, 0.02 m apart, so that no disc slides or rolls
     # along it; "flat": the box's floor wall alone
-    floor_r = rng.uniform(r_min, r_max, size=int(g.box_width / (2.0 * r_min)) + 2)
-    floor_x = -0.5 * g.box_width + np.cumsum(2.0 * floor_r + 0.02) - floor_r - 0.01
-    keep = (floor_x + floor_r < 0.5 * g.box_width) & (floor == "rough")
-    floor = np.stack([floor_x[keep], floor_r[keep]], axis=1)
-    fixed = np.concatenate([fixed, floor])
-    fixed_r = np.concatenate([np.full(len(fixed) - len(floor), R_FIXED), floor_r[keep]])
+    floor_r = np.zeros(0)
+    floor_x = np.zeros(0)
+    if floor == "rough":
+        floor_r = rng.uniform(r_min, r_max, size=int(g.box_width / (2.0 * r_min)) + 2)
+        floor_x = -0.5 * g.box_width + np.cumsum(2.0 * floor_r + 0.02) - floor_r - 0.01
+        keep = floor_x + floor_r < 0.5 * g.box_width
+        floor_r, floor_x = floor_r[keep], floor_x[keep]
+    fixed_r = np.concatenate([np.full(len(fixed), R_FIXED), floor_r])
+    fixed = np.concatenate([fixed, np.stack([floor_x, floor_r], axis=1)])
     nf = len(fixed)
     all_radii = np.concatenate([radii, fixed_r])
     masses = (all_radii / 0.5) ** 2
