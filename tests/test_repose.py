@@ -106,3 +106,32 @@ def test_angle_of_repose_5000():
     assert 14.0 <= rl.angle <= 35.0 and 14.0 <= rr.angle <= 35.0
     assert abs(sl.angle) < 5.0 and abs(sr.angle) < 5.0
     assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 12.0
+
+
+def test_lammps_pours_the_same_scene():
+    """tools/repose.py --engine lammps: the 400-disc pour scene in LAMMPS pair_style
+    granular (tools/peers/lammps_granular.Simulation) follows pycollide's trajectory over
+    the first 4000 steps, the first discs falling out of the funnel along its fixed discs,
+    stepped in chunks as the pour steps them, with a lift (translate) of the funnel and the
+    discs in it after 3000.  The same law, discs, walls, gravity and time step: the codes
+    differ in the order of their sums only, and the pour amplifies that by about 100 every
+    1000 steps once discs collide (measured: 0 after 2000 steps, 4e-13 m after 3000,
+    9e-11 after 4000, 1.5e-8 after 5000, 6e-4 after 6000).  Skipped without the peers
+    extra's lammps module."""
+    pytest.importorskip("lammps")
+    scene, geom = repose.pour_scene(400, mu=0.5, seed=0)
+    runs = {}
+    for engine in ("pycollide", "lammps"):
+        sim, kinetic_of = repose.open_simulation(scene, threads=1, engine=engine)
+        sim.step(2000)
+        sim.step(1000)
+        lifted = repose.raise_funnel(sim, geom, 1.5)
+        sim.step(1000)
+        runs[engine] = (sim.positions.copy(), sim.velocities.copy(), kinetic_of(sim), lifted)
+    (xp, vp, kp, gp), (xl, vl, kl, gl) = runs["pycollide"], runs["lammps"]
+    moving = ~scene.fixed
+    assert np.count_nonzero(xp[moving, 1] < geom.y_opening + 1.5) > 0   # some left the funnel
+    assert gp == gl
+    np.testing.assert_allclose(xl, xp, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(vl, vp, rtol=0, atol=1e-6)
+    assert kl == pytest.approx(kp, rel=1e-9)

@@ -4,7 +4,8 @@ once with friction and once without; the heaps' flank angles and a picture.
 
     PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2] [--seed 0]
                                         [--restitution 0.4] [--radii 0.4,0.6] [--drop 1]
-                                        [--floor flat|rough]
+                                        [--floor flat|rough] [--opening M]
+                                        [--engine pycollide|lammps]
                                         [--out docs/repose.png]
                                         [--case friction|none|both] [--save PREFIX]
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
@@ -124,10 +125,11 @@ def _chain(p, q, spacing):
     return p + t * (q - p)
 
 
-def geometry(n: int, radii=(R_MIN, R_MAX), drop: float = GAP_TARGET) -> Geometry:
+def geometry(n: int, radii=(R_MIN, R_MAX), drop: float = GAP_TARGET,
+             opening: Optional[float] = None) -> Geometry:
     """The box and funnel for ``n`` discs of radii uniform in ``radii`` (module
-    docstring), the opening at its first height ``drop`` openings above the floor;
-    lengths scale with sqrt(n)."""
+    docstring), the opening (``opening`` m, or by the rule below when None) at its first
+    height ``drop`` openings above the floor; lengths scale with sqrt(n)."""
     r_min, r_max = radii
     mean_area = math.pi * (r_min ** 2 + r_min * r_max + r_max ** 2) / 3.0   # E[pi r^2]
     heap_area = n * mean_area / PACKING
@@ -136,7 +138,8 @@ def geometry(n: int, radii=(R_MIN, R_MAX), drop: float = GAP_TARGET) -> Geometry
     # a slow stream: a wider opening (0.23 sqrt(area), 16 m for 5000 discs) pours so fast
     # that the heap's flanks flow as avalanches and settle some 3 degrees flatter; 8 mean
     # diameters still drain without arching
-    opening = max(8.0, 0.113 * math.sqrt(heap_area))
+    if opening is None:
+        opening = max(8.0, 0.113 * math.sqrt(heap_area))
     top_width = 3.5 * opening
     y_opening = drop * opening
     funnel_h = 0.5 * (top_width - opening) * math.tan(math.radians(FUNNEL_ANGLE))
@@ -146,7 +149,7 @@ def geometry(n: int, radii=(R_MIN, R_MAX), drop: float = GAP_TARGET) -> Geometry
 
 
 def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R_MIN, R_MAX),
-               drop: float = GAP_TARGET, floor: str = "flat",
+               drop: float = GAP_TARGET, floor: str = "flat", opening: Optional[float] = None,
                stiffness: float = 1e5, restitution: float = 0.4, dt: float = 2.8e-4):
     """The pour of ``n`` discs (module docstring); ``mu`` None or 0: no friction statement;
     ``floor`` "flat" (the box's floor wall) or "rough" (fixed discs glued on it).
@@ -156,7 +159,7 @@ def pour_scene(n: int = 5000, mu: Optional[float] = 0.5, seed: int = 0, radii=(R
     """
     if floor not in ("flat", "rough"):
         raise ValueError(f"floor must be 'flat' or 'rough', got {floor!r}")
-    g = geometry(n, radii, drop)
+    g = geometry(n, radii, drop, opening)
     r_min, r_max = radii
     rng = np.random.default_rng(seed)
     radii = rng.uniform(r_min, r_max, size=n)
@@ -266,13 +269,42 @@ def raise_funnel(sim, geom: Geometry, lift: float) -> Geometry:
                          y_silo_top=geom.y_silo_top + lift)
 
 
+def open_simulation(scene, threads: int = 2, engine: str = "pycollide"):
+    """(sim, kinetic): ``scene`` in a running simulation with ``step``, ``positions``,
+    ``velocities`` and ``translate``, and a function of it giving the kinetic energy,
+    rotation included [J].  ``engine`` "pycollide" (:class:`pycollide.Simulation`) or
+    "lammps" (tools/peers/lammps_granular.py: LAMMPS ``pair_style granular`` with the
+    same law, the same discs, walls and time step, one thread; needs the peers extra)."""
+    if engine == "pycollide":
+        sim = pc.Simulation(scene, threads=threads)
+        return sim, lambda s: s.energy().kinetic
+    if engine != "lammps":
+        raise ValueError(f"engine must be 'pycollide' or 'lammps', got {engine!r}")
+    from tools.peers import lammps_granular
+    w = scene.walls
+    if scene.friction is None:
+        mu, kt, ct, ktw = 0.0, 0.0, 0.0, 0.0
+    else:
+        mu, kt, ct, ktw = scene.friction.resolved(scene.contact,
+                                                  None if w is None else w.stiffness)
+    spins = (np.zeros(scene.n) if scene.angular_velocities is None
+             else scene.angular_velocities)
+    sim = lammps_granular.Simulation(
+        scene.positions, scene.velocities, spins, scene.masses, scene.radii,
+        K=scene.contact.stiffness, C=scene.contact.damping, MU=mu, KT=kt, CT=ct, dt=scene.dt,
+        walls=None if w is None else (w.xmin, w.ymin, w.xmax, w.ymax, w.stiffness),
+        KTW=ktw, gravity=scene.gravity or (0.0, 0.0), fixed=scene.fixed)
+    return sim, lambda s: s.kinetic()
+
+
 def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
-         max_steps: int = 400_000, progress=None) -> Pour:
+         max_steps: int = 400_000, progress=None, engine: str = "pycollide") -> Pour:
     """Run ``scene`` (from :func:`pour_scene`) until it settles (module docstring) or
     ``max_steps``, raising the funnel to put its opening ``geom.drop`` openings above the
     heap whenever it comes within half that;
-    ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk."""
-    sim = pc.Simulation(scene, threads=threads)
+    ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk.
+    ``engine``: :func:`open_simulation`'s."""
+    sim, kinetic_of = open_simulation(scene, threads, engine)
     m_mean = float(scene.masses[:n].mean())
     d_mean = 2.0 * float(scene.radii[:n].mean())
     threshold = KE_PER_DISC * n * m_mean * 9.81 * d_mean
@@ -285,7 +317,7 @@ def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
     while steps < max_steps:
         sim.step(chunk)
         steps += chunk
-        kinetic = sim.energy().kinetic
+        kinetic = kinetic_of(sim)
         in_funnel = int(np.count_nonzero(sim.positions[:n, 1] > geom.y_opening))
         if progress is not None:
             progress(steps, kinetic, in_funnel, geom.y_opening)
@@ -405,8 +437,13 @@ def main(argv=None) -> int:
     ap.add_argument("--drop", type=float, default=GAP_TARGET, metavar="X",
                     help=f"the funnel's opening is lifted to X opening widths above the heap "
                          f"whenever it comes within X/2 (default {GAP_TARGET:g})")
+    ap.add_argument("--opening", type=float, default=None, metavar="M",
+                    help="the funnel's opening [m] (default max(8, 0.113 sqrt(heap area)))")
     ap.add_argument("--floor", choices=("flat", "rough"), default="flat",
                     help="the box's own floor wall (default), or fixed discs glued on it")
+    ap.add_argument("--engine", choices=("pycollide", "lammps"), default="pycollide",
+                    help="which code pours: pycollide (default) or LAMMPS pair_style granular "
+                         "with the same law, one thread (needs the peers extra)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
@@ -424,6 +461,16 @@ def main(argv=None) -> int:
         ap.error(f"--radii: expected RMIN,RMAX, got {a.radii!r}")
     if not (0.0 < r_min <= r_max and a.drop > 0.0):
         ap.error("--radii needs 0 < RMIN <= RMAX and --drop a positive number")
+    if a.opening is not None and not (math.isfinite(a.opening) and a.opening > 2.0 * r_max):
+        ap.error(f"--opening must be wider than the largest disc ({2.0 * r_max:g} m), "
+                 f"got {a.opening:g}")
+    if a.engine == "lammps" and a.draw is None:
+        try:
+            from tools.peers import lammps_granular  # noqa: F401
+        except ImportError as e:
+            print(f"repose.py: --engine lammps needs the lammps module "
+                  f"(pip install -e '.[peers]'): {e}", file=sys.stderr)
+            return 1
     results = []
     if a.draw is not None:
         for path in a.draw:
@@ -438,8 +485,11 @@ def main(argv=None) -> int:
     for case in (cases if a.draw is None else ()):
         mu = a.mu if case == "friction" else None
         title = f"friction MU = {a.mu:g}" if mu else "no friction"
+        if a.engine == "lammps":
+            title = f"LAMMPS, {title}"
         scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, radii=(r_min, r_max), drop=a.drop,
-                                 restitution=a.restitution, floor=a.floor)
+                                 restitution=a.restitution, floor=a.floor,
+                                 opening=a.opening)
         print(f"{title}: {a.n} discs (+{scene.n - a.n} fixed), box width {geom.box_width:.1f} m, "
               f"opening {geom.opening:.1f} m at y = {geom.y_opening:.1f} m, dt = {scene.dt:g} s",
               flush=True)
@@ -448,7 +498,8 @@ def main(argv=None) -> int:
             print(f"  step {steps:7d}  t = {steps * scene.dt:6.1f} s  kinetic {kinetic:10.4g} J  "
                   f"in the funnel {in_funnel}  opening at y = {y_opening:.1f} m", flush=True)
 
-        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress)
+        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress,
+                 engine=a.engine)
         results.append((title, p, _report(title, p, p.geometry, scene.dt)))
         if a.save is not None:
             np.savez(f"{a.save}-{case}.npz", title=title, dt=scene.dt,

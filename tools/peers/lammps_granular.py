@@ -52,23 +52,11 @@ def _damping_ratio(C: float, CT: float) -> float:
     return CT / C
 
 
-def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
-        walls=None, KTW=None, gravity=(0.0, 0.0), fixed=None, skin=None,
-        threads=1, periodic=None) -> dict:
-    """Run the scene in LAMMPS.
-
-    x, v: (N, 2) float64; omega, mass, radius: (N,) float64; fixed: (N,) bool
-    or None.  walls: (XMIN, YMIN, XMAX, YMAX, KW) or None (open space).
-    KTW: the walls' tangential stiffness (default 2/7 KW, as docs/format.md).
-    periodic: (XMIN, YMIN, XMAX, YMAX) a periodic box (``boundary p p p``;
-    not with walls), positions wrapped into it on return.
-    skin: neighbour skin (default 0.3 x the largest diameter).
-    threads: must be 1 (``pair_style granular`` has no OpenMP variant).
-    """
-    if int(threads) != 1:
-        raise ValueError("pair_style granular runs on one thread (no /omp variant)")
-    if walls is not None and periodic is not None:
-        raise ValueError("walls and a periodic box together are not supported")
+def _setup(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, walls=None, KTW=None,
+           gravity=(0.0, 0.0), fixed=None, skin=None, periodic=None):
+    """An open LAMMPS instance holding the scene, ready to ``run``: (lmp, n).  The
+    arguments are :func:`run`'s; a wall's YMAX may be inf (no top wall: the box grows
+    upwards with the discs)."""
     x = np.asarray(x, dtype=np.float64)
     n = len(x)
     v = np.asarray(v, dtype=np.float64)
@@ -79,14 +67,17 @@ def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
     xgt = _damping_ratio(float(C), float(CT))
     rmax = float(radius.max())
     skin = 0.3 * 2.0 * rmax if skin is None else float(skin)
+    open_top = False
     if periodic is not None:
         box = tuple(float(b) for b in (periodic[0], periodic[2], periodic[1], periodic[3]))
         boundary = "p p p"
     elif walls is not None:
         xmin, ymin, xmax, ymax, KW = (float(w) for w in walls)
         pad = 2.0 * rmax + skin
-        box = (xmin - pad, xmax + pad, ymin - pad, ymax + pad)
-        boundary = "f f p"
+        open_top = not np.isfinite(ymax)
+        top = float(x[:, 1].max()) + pad if open_top else ymax + pad
+        box = (xmin - pad, xmax + pad, ymin - pad, top)
+        boundary = "f fm p" if open_top else "f f p"
     else:
         lo = x.min(axis=0) - 50.0 * rmax
         hi = x.max(axis=0) + 50.0 * rmax
@@ -144,18 +135,118 @@ def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
         wlaw = (f"hooke {KW!r} {float(C)!r} tangential linear_history {ktw!r} {xgt!r} "
                 f"{float(MU)!r} damping velocity")
         lines.append(f"fix wx mobile wall/gran granular {wlaw} xplane {xmin!r} {xmax!r}")
-        lines.append(f"fix wy mobile wall/gran granular {wlaw} yplane {ymin!r} {ymax!r}")
+        lines.append(f"fix wy mobile wall/gran granular {wlaw} yplane {ymin!r} "
+                     f"{'NULL' if open_top else repr(ymax)}")
     gx, gy = (float(c) for c in gravity)
     g = float(np.hypot(gx, gy))
     if g > 0:
         lines.append(f"fix grav mobile gravity {g!r} vector {gx / g!r} {gy / g!r} 0.0")
     for line in lines:
         lmp.command(line)
-    t0 = time.perf_counter()
-    lmp.command(f"run {int(steps)}")
-    seconds = time.perf_counter() - t0
+    return lmp, n
+
+
+def _gather(lmp, n):
+    """x (n, 2), v (n, 2), omega (n,) in user order (ids 1..n)."""
     xf = np.ctypeslib.as_array(lmp.gather_atoms("x", 1, 3)).reshape(n, 3)[:, :2].copy()
     vf = np.ctypeslib.as_array(lmp.gather_atoms("v", 1, 3)).reshape(n, 3)[:, :2].copy()
     wf = np.ctypeslib.as_array(lmp.gather_atoms("omega", 1, 3)).reshape(n, 3)[:, 2].copy()
+    return xf, vf, wf
+
+
+def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
+        walls=None, KTW=None, gravity=(0.0, 0.0), fixed=None, skin=None,
+        threads=1, periodic=None) -> dict:
+    """Run the scene in LAMMPS.
+
+    x, v: (N, 2) float64; omega, mass, radius: (N,) float64; fixed: (N,) bool
+    or None.  walls: (XMIN, YMIN, XMAX, YMAX, KW) or None (open space).
+    KTW: the walls' tangential stiffness (default 2/7 KW, as docs/format.md).
+    periodic: (XMIN, YMIN, XMAX, YMAX) a periodic box (``boundary p p p``;
+    not with walls), positions wrapped into it on return.
+    skin: neighbour skin (default 0.3 x the largest diameter).
+    threads: must be 1 (``pair_style granular`` has no OpenMP variant).
+    """
+    if int(threads) != 1:
+        raise ValueError("pair_style granular runs on one thread (no /omp variant)")
+    if walls is not None and periodic is not None:
+        raise ValueError("walls and a periodic box together are not supported")
+    lmp, n = _setup(x, v, omega, mass, radius, K=K, C=C, MU=MU, KT=KT, CT=CT, dt=dt,
+                    walls=walls, KTW=KTW, gravity=gravity, fixed=fixed, skin=skin,
+                    periodic=periodic)
+    t0 = time.perf_counter()
+    lmp.command(f"run {int(steps)}")
+    seconds = time.perf_counter() - t0
+    xf, vf, wf = _gather(lmp, n)
     lmp.close()
     return {"x": xf, "v": vf, "omega": wf, "seconds": seconds}
+
+
+class Simulation:
+    """A LAMMPS run kept open, stepped in chunks: the part of
+    :class:`pycollide.Simulation` that tools/repose.py's pour uses (``step``,
+    ``positions``, ``velocities``, ``spins``, ``translate``, ``kinetic``).  Arguments as
+    :func:`run`'s, one thread.
+
+    Each ``step(k)`` is a LAMMPS ``run k``; the runs after the first skip LAMMPS's setup
+    (``pre no``) unless ``translate`` moved discs since the last one, so that a chunked
+    run is one trajectory except at the moves (a setup re-evaluates the forces from the
+    current histories, which changes the last bits of the step after it)."""
+
+    def __init__(self, x, v, omega, mass, radius, **law):
+        self._lmp, self._n = _setup(x, v, omega, mass, radius, **law)
+        fixed = law.get("fixed")
+        self._fixed = np.zeros(self._n, bool) if fixed is None else np.asarray(fixed, bool)
+        if self._fixed.any() and not self._fixed.all():
+            # (fixed discs never move: their pairs with each other are left out)
+            self._lmp.command("group frozen subtract all mobile")
+            self._lmp.command("neigh_modify exclude group frozen frozen")
+        self._mass = np.asarray(mass, np.float64)
+        self._inertia = 0.5 * self._mass * np.asarray(radius, np.float64) ** 2
+        self._setup_needed = True
+        self._state = None
+
+    def step(self, k: int) -> None:
+        self._lmp.command(f"run {int(k)}" + ("" if self._setup_needed else " pre no post no"))
+        self._setup_needed = False
+        self._state = None
+
+    def _get(self):
+        if self._state is None:
+            self._state = _gather(self._lmp, self._n)
+        return self._state
+
+    @property
+    def positions(self):
+        return self._get()[0]
+
+    @property
+    def velocities(self):
+        return self._get()[1]
+
+    @property
+    def spins(self):
+        return self._get()[2]
+
+    def kinetic(self) -> float:
+        """The moving discs' kinetic energy, rotation included [J]."""
+        _, v, w = self._get()
+        m = ~self._fixed
+        return float(0.5 * np.sum(self._mass[m] * np.sum(v[m] ** 2, axis=1))
+                     + 0.5 * np.sum(self._inertia[m] * w[m] ** 2))
+
+    def translate(self, mask, offset) -> None:
+        """Move the discs of the bool mask (n,) by ``offset`` (2,) [m], keeping their
+        velocities, spins and contact histories (``displace_atoms``)."""
+        ids = np.flatnonzero(np.asarray(mask, bool)) + 1
+        if len(ids) == 0:
+            return
+        self._lmp.command("group moved id " + " ".join(str(i) for i in ids))
+        dx, dy = (float(c) for c in offset)
+        self._lmp.command(f"displace_atoms moved move {dx!r} {dy!r} 0.0 units box")
+        self._lmp.command("group moved delete")
+        self._setup_needed = True
+        self._state = None
+
+    def close(self) -> None:
+        self._lmp.close()
