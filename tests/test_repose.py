@@ -2,7 +2,8 @@
 
 The slow test is the issue's pour: 5,000 discs with MU = 0.5 against the same pour
 without friction (the issue asks for 15 to 35 degrees and under 5; measured: 14.2 / 15.7
-and -0.5 / -0.5, see test_angle_of_repose_5000).  The
+and -0.5 / -0.5, see test_angle_of_repose_5000; LAMMPS pours heaps of the same angles,
+see test_lammps_pours_the_same_scene and tools/repose.py).  The
 default suite runs the same pour with 400 discs (a heap about 12 discs high, some 20 s on
 two threads), too small for the issue's band (its flanks are short), but enough to show
 that friction is what makes a heap: see test_friction_makes_a_steeper_heap for its
@@ -92,13 +93,13 @@ def test_angle_of_repose_5000():
     degrees, the toe clear of the side walls; without friction the heap's base slides
     along the floor wall and the pour spreads from wall to wall, a layer sloping -0.55
     and -0.48 degrees.  The frictional heap sits at the lower edge of the issue's band
-    (15 to 35): seed 1 gives 16.1 / 14.7, radii 0.3-0.7 17.1 / 14.6 (seed 0) and
-    18.6 / 16.8 (seed 1), the glued floor (--floor rough) 14.6 / 16.4, the build before
-    the tangential step along t 17.0 / 16.0 -- the pour is chaotic, and the last bits
-    of a contact move a flank by a degree or two.  Discs without rolling resistance
-    (the law of section 7 has none) make low heaps.  The test asserts what every run
-    gave: each flank with friction within 14 to 35 degrees, under 5 in size without,
-    and friction at least 12 degrees steeper on average (measured 15.5)."""
+    (15 to 35), and the pour is chaotic: seeds 0 to 7 give flanks of 12.1 to 18.5
+    degrees, mean 15.0, and LAMMPS pair_style granular pouring the same eight scenes
+    with the same law 12.1 to 18.6, mean 15.6 (tools/repose.py --engine lammps; its
+    docstring has the table).  Discs without rolling resistance (the law of section 7,
+    LAMMPS's, has none) make low heaps.  The test asserts seed 0 on this build: each
+    flank with friction within 14 to 35 degrees, under 5 in size without, and friction
+    at least 12 degrees steeper on average (measured 15.5)."""
     rough, rl, rr = run_pour(5000, 0.5)
     smooth, sl, sr = run_pour(5000, None)
     assert rough.settled and smooth.settled

@@ -13,6 +13,8 @@ once with friction and once without; the heaps' flank angles and a picture.
 The two pours of docs/repose.png ran as two processes side by side (``--threads 1
 --case friction --save /tmp/r5000`` and ``--case none``), 185 s and 249 s on a
 2-core host, then ``--draw`` made the picture from the saved states.
+``--engine lammps`` pours the same scene in LAMMPS ``pair_style granular``
+(tools/peers/lammps_granular.py, the peers extra; one thread), for the table below.
 
 The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (``--radii``; a narrow spread,
 so that they do not crystallise), masses by area (1 kg at r = 0.5), start at rest on a
@@ -61,13 +63,31 @@ Measured (5000 discs, seed 0, one thread; the run of docs/repose.png):
     rough          14.59 / 16.37       6.31 / 6.24
                    (not settled after the 400,000 steps: an avalanche still ran)
 
-The frictional heap is at the lower edge of the issue's 15 to 35 degrees, and its flanks
-move by a degree or two with the last bits of the contacts (the pour is chaotic): on the
-flat floor seed 1 gives 16.08 / 14.68, ``--radii 0.3,0.7`` 17.05 / 14.58 (seed 0, not
-settled) and 18.61 / 16.78 (seed 1), ``--restitution 0.2`` 11.93 / 18.75; the build
-before the tangential step along t gave 17.04 / 16.01 (flat) and 17.6 / 18.4 (rough).
-``--drop 0.5`` chokes the opening.  The law of section 7 has no rolling resistance,
-and freely rolling discs make low heaps.
+The pour is chaotic: the codes' sums in another order part the trajectories after a
+few thousand steps (tests/test_repose.py), so one flank is a sample.  Eight seeds on the
+flat floor with friction 0.5, in pycollide and in LAMMPS ``pair_style granular`` with the
+same law pouring the same scenes (``--engine lammps``), flanks left / right in degrees:
+
+    --seed       0      1      2      3      4      5      6      7
+    pycollide  14.22  16.08  15.39  12.05  15.86  12.93  13.51  14.67
+               15.73  14.68  15.87  14.96  18.50  14.41  15.80  15.75
+    LAMMPS     17.69  12.66  16.67  18.55  13.56  14.88  16.97  16.61
+               15.07  17.17  15.47  17.55  12.07  12.97  13.87  17.05
+
+pycollide's 16 flanks lie between 12.1 and 18.5, mean 15.0 (standard deviation 1.5), 8
+of them below 15; LAMMPS's between 12.1 and 18.6, mean 15.6 (2.0), 6 below 15.  The
+heaps' means differ by 0.5 +- 0.7 degrees (standard errors over the eight heaps): the
+same heap.  The law of section 7 (LAMMPS's, with no rolling resistance: discs roll
+freely) makes a heap of about 15 degrees with MU = 0.5 in this pour, the lower edge of
+the 15 to 35 degrees expected of granular heaps, in both codes.  One pour in LAMMPS
+takes about 550 s on one core against pycollide's 210 s (two pours side by side on this
+2-core host).
+
+Variants (pycollide, seed 0 unless said): ``--radii 0.3,0.7`` 17.05 / 14.58 (not
+settled) and 18.61 / 16.78 (seed 1); ``--restitution 0.2`` 11.93 / 18.75; ``--opening 6``
+(a slower stream) 14.91 / 14.10 and 16.18 / 17.57 (seed 1); the build before the
+tangential step along t 17.04 / 16.01 (flat) and 17.6 / 18.4 (rough).  ``--drop 0.5``
+chokes the opening.
 
 On the rough floor the frictionless heap's angle is that of a frictionless packing's own
 geometric friction, about 0.1 (tan 6 degrees; Peyneau and Roux, Phys. Rev. E 78, 011307
