@@ -349,10 +349,14 @@ def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
         below = below + 1 if (in_funnel == 0 and kinetic < threshold) else 0
         if below == 2:
             break
-    return Pour(positions=sim.positions[:n].copy(), radii=scene.radii[:n].copy(), steps=steps,
-                settled=below == 2, kinetic=kinetic, threshold=threshold, in_funnel=in_funnel,
-                seconds=time.perf_counter() - t0, raises=raises, geometry=geom,
-                fixed_positions=sim.positions[n:].copy(), fixed_radii=scene.radii[n:].copy())
+    result = Pour(positions=sim.positions[:n].copy(), radii=scene.radii[:n].copy(),
+                  steps=steps, settled=below == 2, kinetic=kinetic, threshold=threshold,
+                  in_funnel=in_funnel, seconds=time.perf_counter() - t0, raises=raises,
+                  geometry=geom, fixed_positions=sim.positions[n:].copy(),
+                  fixed_radii=scene.radii[n:].copy())
+    if engine == "lammps":
+        sim.close()         # (LAMMPS's instance holds its memory until closed)
+    return result
 
 
 class Flank(NamedTuple):
