@@ -136,3 +136,22 @@ def test_lammps_pours_the_same_scene():
     np.testing.assert_allclose(xl, xp, rtol=0, atol=1e-8)
     np.testing.assert_allclose(vl, vp, rtol=0, atol=1e-6)
     assert kl == pytest.approx(kp, rel=1e-9)
+
+
+def test_discs_that_never_turn_are_lammps_only():
+    """--no-rotation (a diagnostic outside the law): pycollide refuses it; in LAMMPS
+    (fix nve) the discs fall and touch the funnel's discs with spins that stay 0, where
+    the law's discs turn.  The LAMMPS half is skipped without lammps."""
+    scene, geom = repose.pour_scene(400, mu=0.5, seed=0)
+    with pytest.raises(ValueError, match="LAMMPS only"):
+        repose.open_simulation(scene, engine="pycollide", rotation=False)
+    pytest.importorskip("lammps")
+    spins = {}
+    for rotation in (True, False):
+        sim, _ = repose.open_simulation(scene, engine="lammps", rotation=rotation)
+        sim.step(3000)
+        assert np.count_nonzero(sim.positions[:400, 1] < geom.y_opening) > 0
+        spins[rotation] = sim.spins.copy()
+        sim.close()
+    assert np.all(spins[False] == 0.0)
+    assert np.count_nonzero(spins[True]) > 0

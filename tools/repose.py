@@ -5,7 +5,7 @@ once with friction and once without; the heaps' flank angles and a picture.
     PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2] [--seed 0]
                                         [--restitution 0.4] [--radii 0.4,0.6] [--drop 1]
                                         [--floor flat|rough] [--opening M]
-                                        [--engine pycollide|lammps]
+                                        [--engine pycollide|lammps] [--no-rotation]
                                         [--out docs/repose.png]
                                         [--case friction|none|both] [--save PREFIX]
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
@@ -82,6 +82,18 @@ freely) makes a heap of about 15 degrees with MU = 0.5 in this pour, the lower e
 the 15 to 35 degrees expected of granular heaps, in both codes.  One pour in LAMMPS
 takes about 550 s on one core against pycollide's 210 s (two pours side by side on this
 2-core host).
+
+What holds the heap at 15 degrees is rolling.  ``--engine lammps --no-rotation`` pours
+discs that never turn (``fix nve`` instead of ``nve/sphere disc``: a diagnostic outside
+the law); they arch across an 8 m opening, so these pours use ``--opening 14``.  Seed 0:
+
+    --opening 14, seed 0             flanks (degrees)
+    LAMMPS, discs that never turn    52.90 / 53.62
+    LAMMPS, the law                  12.10 / 12.25
+    pycollide, the law               14.08 / 12.95
+
+Resistance to rolling (LAMMPS's ``rolling sds``), which section 7 does not have, is what
+would put the frictional heap inside 15 to 35 degrees.
 
 Variants (pycollide, seed 0 unless said): ``--radii 0.3,0.7`` 17.05 / 14.58 (not
 settled) and 18.61 / 16.78 (seed 1); ``--restitution 0.2`` 11.93 / 18.75; ``--opening 6``
@@ -289,13 +301,17 @@ def raise_funnel(sim, geom: Geometry, lift: float) -> Geometry:
                          y_silo_top=geom.y_silo_top + lift)
 
 
-def open_simulation(scene, threads: int = 2, engine: str = "pycollide"):
+def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation: bool = True):
     """(sim, kinetic): ``scene`` in a running simulation with ``step``, ``positions``,
     ``velocities`` and ``translate``, and a function of it giving the kinetic energy,
     rotation included [J].  ``engine`` "pycollide" (:class:`pycollide.Simulation`) or
     "lammps" (tools/peers/lammps_granular.py: LAMMPS ``pair_style granular`` with the
-    same law, the same discs, walls and time step, one thread; needs the peers extra)."""
+    same law, the same discs, walls and time step, one thread; needs the peers extra).
+    ``rotation`` False (LAMMPS only): discs that never turn (``fix nve``), a diagnostic
+    outside the law of section 7."""
     if engine == "pycollide":
+        if not rotation:
+            raise ValueError("discs that never turn: LAMMPS only (engine='lammps')")
         sim = pc.Simulation(scene, threads=threads)
         return sim, lambda s: s.energy().kinetic
     if engine != "lammps":
@@ -313,18 +329,19 @@ def open_simulation(scene, threads: int = 2, engine: str = "pycollide"):
         scene.positions, scene.velocities, spins, scene.masses, scene.radii,
         K=scene.contact.stiffness, C=scene.contact.damping, MU=mu, KT=kt, CT=ct, dt=scene.dt,
         walls=None if w is None else (w.xmin, w.ymin, w.xmax, w.ymax, w.stiffness),
-        KTW=ktw, gravity=scene.gravity or (0.0, 0.0), fixed=scene.fixed)
+        KTW=ktw, gravity=scene.gravity or (0.0, 0.0), fixed=scene.fixed, rotation=rotation)
     return sim, lambda s: s.kinetic()
 
 
 def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
-         max_steps: int = 400_000, progress=None, engine: str = "pycollide") -> Pour:
+         max_steps: int = 400_000, progress=None, engine: str = "pycollide",
+         rotation: bool = True) -> Pour:
     """Run ``scene`` (from :func:`pour_scene`) until it settles (module docstring) or
     ``max_steps``, raising the funnel to put its opening ``geom.drop`` openings above the
     heap whenever it comes within half that;
     ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk.
-    ``engine``: :func:`open_simulation`'s."""
-    sim, kinetic_of = open_simulation(scene, threads, engine)
+    ``engine``, ``rotation``: :func:`open_simulation`'s."""
+    sim, kinetic_of = open_simulation(scene, threads, engine, rotation)
     m_mean = float(scene.masses[:n].mean())
     d_mean = 2.0 * float(scene.radii[:n].mean())
     threshold = KE_PER_DISC * n * m_mean * 9.81 * d_mean
@@ -468,6 +485,9 @@ def main(argv=None) -> int:
     ap.add_argument("--engine", choices=("pycollide", "lammps"), default="pycollide",
                     help="which code pours: pycollide (default) or LAMMPS pair_style granular "
                          "with the same law, one thread (needs the peers extra)")
+    ap.add_argument("--no-rotation", action="store_true",
+                    help="with --engine lammps: discs that never turn (fix nve), a diagnostic "
+                         "of what rolling does; not the law of section 7")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
@@ -488,6 +508,8 @@ def main(argv=None) -> int:
     if a.opening is not None and not (math.isfinite(a.opening) and a.opening > 2.0 * r_max):
         ap.error(f"--opening must be wider than the largest disc ({2.0 * r_max:g} m), "
                  f"got {a.opening:g}")
+    if a.no_rotation and a.engine != "lammps":
+        ap.error("--no-rotation needs --engine lammps")
     if a.engine == "lammps" and a.draw is None:
         try:
             from tools.peers import lammps_granular  # noqa: F401
@@ -510,7 +532,7 @@ def main(argv=None) -> int:
         mu = a.mu if case == "friction" else None
         title = f"friction MU = {a.mu:g}" if mu else "no friction"
         if a.engine == "lammps":
-            title = f"LAMMPS, {title}"
+            title = f"LAMMPS, {title}" + (", discs that never turn" if a.no_rotation else "")
         scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, radii=(r_min, r_max), drop=a.drop,
                                  restitution=a.restitution, floor=a.floor,
                                  opening=a.opening)
@@ -523,7 +545,7 @@ def main(argv=None) -> int:
                   f"in the funnel {in_funnel}  opening at y = {y_opening:.1f} m", flush=True)
 
         p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress,
-                 engine=a.engine)
+                 engine=a.engine, rotation=not a.no_rotation)
         results.append((title, p, _report(title, p, p.geometry, scene.dt)))
         if a.save is not None:
             np.savez(f"{a.save}-{case}.npz", title=title, dt=scene.dt,

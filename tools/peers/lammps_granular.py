@@ -53,10 +53,12 @@ def _damping_ratio(C: float, CT: float) -> float:
 
 
 def _setup(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, walls=None, KTW=None,
-           gravity=(0.0, 0.0), fixed=None, skin=None, periodic=None):
+           gravity=(0.0, 0.0), fixed=None, skin=None, periodic=None, rotation=True):
     """An open LAMMPS instance holding the scene, ready to ``run``: (lmp, n).  The
     arguments are :func:`run`'s; a wall's YMAX may be inf (no top wall: the box grows
-    upwards with the discs)."""
+    upwards with the discs).  rotation False: ``fix nve`` instead of ``nve/sphere disc``,
+    so that the discs never turn (omega stays as given, the torques act on nothing) -- not
+    the law of docs/format.md, a diagnostic of what rolling does."""
     x = np.asarray(x, dtype=np.float64)
     n = len(x)
     v = np.asarray(v, dtype=np.float64)
@@ -128,7 +130,7 @@ def _setup(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, walls=None, KTW=N
         lines.append("group mobile id " + " ".join(str(i) for i in mobile))
     else:
         lines.append("group mobile empty")
-    lines.append("fix move mobile nve/sphere disc")
+    lines.append("fix move mobile " + ("nve/sphere disc" if rotation else "nve"))
     lines.append("fix flat all enforce2d")
     if walls is not None:
         ktw = 2.0 * KW / 7.0 if KTW is None else float(KTW)     # (pycollide's rounding)
