@@ -112,23 +112,27 @@ def test_angle_of_repose_5000():
 def test_lammps_pours_the_same_scene():
     """tools/repose.py --engine lammps: the 400-disc pour scene in LAMMPS pair_style
     granular (tools/peers/lammps_granular.Simulation) follows pycollide's trajectory over
-    the first 4000 steps, the first discs falling out of the funnel along its fixed discs,
+    the first 3000 steps, the first discs falling out of the funnel along its fixed discs,
     stepped in chunks as the pour steps them, with a lift (translate) of the funnel and the
-    discs in it after 3000.  The same law, discs, walls, gravity and time step: the codes
+    discs in it after 2000.  The same law, discs, walls, gravity and time step: the codes
     differ in the order of their sums only, and the pour amplifies that by about 100 every
-    1000 steps once discs collide (measured: 0 after 2000 steps, 4e-13 m after 3000,
-    9e-11 after 4000, 1.5e-8 after 5000, 6e-4 after 6000).  Skipped without the peers
-    extra's lammps module."""
+    1000 steps once discs collide (measured: 8.5e-14 m after these 3000 steps; without
+    the lift 0 after 2000 steps, 4e-13 m after 3000, 9e-11 after 4000, 1.5e-8 after 5000,
+    6e-4 after 6000), so the test stops at 3000, where 1e-8 leaves room for another
+    build's rounding.  Skipped without the
+    peers extra's lammps module."""
     pytest.importorskip("lammps")
     scene, geom = repose.pour_scene(400, mu=0.5, seed=0)
     runs = {}
     for engine in ("pycollide", "lammps"):
         sim, kinetic_of = repose.open_simulation(scene, threads=1, engine=engine)
-        sim.step(2000)
+        sim.step(1000)
         sim.step(1000)
         lifted = repose.raise_funnel(sim, geom, 1.5)
         sim.step(1000)
         runs[engine] = (sim.positions.copy(), sim.velocities.copy(), kinetic_of(sim), lifted)
+        if engine == "lammps":
+            sim.close()
     (xp, vp, kp, gp), (xl, vl, kl, gl) = runs["pycollide"], runs["lammps"]
     moving = ~scene.fixed
     assert np.count_nonzero(xp[moving, 1] < geom.y_opening + 1.5) > 0   # some left the funnel
@@ -141,7 +145,8 @@ def test_lammps_pours_the_same_scene():
 def test_discs_that_never_turn_are_lammps_only():
     """--no-rotation (a diagnostic outside the law): pycollide refuses it; in LAMMPS
     (fix nve) the discs fall and touch the funnel's discs with spins that stay 0, where
-    the law's discs turn.  The LAMMPS half is skipped without lammps."""
+    the law's discs turn (and the first discs have left the funnel).  The LAMMPS half is
+    skipped without lammps."""
     scene, geom = repose.pour_scene(400, mu=0.5, seed=0)
     with pytest.raises(ValueError, match="LAMMPS only"):
         repose.open_simulation(scene, engine="pycollide", rotation=False)

@@ -80,8 +80,8 @@ heaps' means differ by 0.5 +- 0.7 degrees (standard errors over the eight heaps)
 same heap.  The law of section 7 (LAMMPS's, with no rolling resistance: discs roll
 freely) makes a heap of about 15 degrees with MU = 0.5 in this pour, the lower edge of
 the 15 to 35 degrees expected of granular heaps, in both codes.  One pour in LAMMPS
-takes about 550 s on one core against pycollide's 210 s (two pours side by side on this
-2-core host).
+takes 525 to 583 s on one core, pycollide 196 to 237 s (the sixteen pours above, two
+side by side on this 2-core host).
 
 What holds the heap at 15 degrees is rolling.  ``--engine lammps --no-rotation`` pours
 discs that never turn (``fix nve`` instead of ``nve/sphere disc``: a diagnostic outside
@@ -317,6 +317,15 @@ def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation
     if engine != "lammps":
         raise ValueError(f"engine must be 'pycollide' or 'lammps', got {engine!r}")
     from tools.peers import lammps_granular
+    unmapped = [what for what, there in (
+        ("segment walls", scene.segments is not None and len(scene.segments) > 0),
+        ("a periodic box", scene.periodic is not None),
+        ("a contact thickness H", scene.contact.thickness != 0.0),
+        (f"the integrator {scene.integrator!r}", scene.integrator != "velocity-verlet"))
+        if there]
+    if unmapped:
+        raise ValueError("the LAMMPS pour takes a walled box, discs and velocity Verlet; "
+                         "this scene has " + ", ".join(unmapped))
     w = scene.walls
     if scene.friction is None:
         mu, kt, ct, ktw = 0.0, 0.0, 0.0, 0.0
@@ -342,6 +351,14 @@ def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
     ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk.
     ``engine``, ``rotation``: :func:`open_simulation`'s."""
     sim, kinetic_of = open_simulation(scene, threads, engine, rotation)
+    try:
+        return _pour(sim, kinetic_of, scene, geom, n, chunk, max_steps, progress)
+    finally:
+        if engine == "lammps":
+            sim.close()         # (LAMMPS's instance holds its memory until closed)
+
+
+def _pour(sim, kinetic_of, scene, geom, n, chunk, max_steps, progress) -> Pour:
     m_mean = float(scene.masses[:n].mean())
     d_mean = 2.0 * float(scene.radii[:n].mean())
     threshold = KE_PER_DISC * n * m_mean * 9.81 * d_mean
@@ -366,14 +383,11 @@ def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
         below = below + 1 if (in_funnel == 0 and kinetic < threshold) else 0
         if below == 2:
             break
-    result = Pour(positions=sim.positions[:n].copy(), radii=scene.radii[:n].copy(),
-                  steps=steps, settled=below == 2, kinetic=kinetic, threshold=threshold,
-                  in_funnel=in_funnel, seconds=time.perf_counter() - t0, raises=raises,
-                  geometry=geom, fixed_positions=sim.positions[n:].copy(),
-                  fixed_radii=scene.radii[n:].copy())
-    if engine == "lammps":
-        sim.close()         # (LAMMPS's instance holds its memory until closed)
-    return result
+    return Pour(positions=sim.positions[:n].copy(), radii=scene.radii[:n].copy(),
+                steps=steps, settled=below == 2, kinetic=kinetic, threshold=threshold,
+                in_funnel=in_funnel, seconds=time.perf_counter() - t0, raises=raises,
+                geometry=geom, fixed_positions=sim.positions[n:].copy(),
+                fixed_radii=scene.radii[n:].copy())
 
 
 class Flank(NamedTuple):
@@ -484,7 +498,8 @@ def main(argv=None) -> int:
                     help="the box's own floor wall (default), or fixed discs glued on it")
     ap.add_argument("--engine", choices=("pycollide", "lammps"), default="pycollide",
                     help="which code pours: pycollide (default) or LAMMPS pair_style granular "
-                         "with the same law, one thread (needs the peers extra)")
+                         "with the same law, on one thread whatever --threads says (needs "
+                         "the peers extra)")
     ap.add_argument("--no-rotation", action="store_true",
                     help="with --engine lammps: discs that never turn (fix nve), a diagnostic "
                          "of what rolling does; not the law of section 7")
@@ -513,7 +528,7 @@ def main(argv=None) -> int:
     if a.engine == "lammps" and a.draw is None:
         try:
             from tools.peers import lammps_granular  # noqa: F401
-        except ImportError as e:
+        except (ImportError, OSError) as e:
             print(f"repose.py: --engine lammps needs the lammps module "
                   f"(pip install -e '.[peers]'): {e}", file=sys.stderr)
             return 1
@@ -544,8 +559,16 @@ def main(argv=None) -> int:
             print(f"  step {steps:7d}  t = {steps * scene.dt:6.1f} s  kinetic {kinetic:10.4g} J  "
                   f"in the funnel {in_funnel}  opening at y = {y_opening:.1f} m", flush=True)
 
-        p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps, progress=progress,
-                 engine=a.engine, rotation=not a.no_rotation)
+        try:
+            p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps,
+                     progress=progress, engine=a.engine, rotation=not a.no_rotation)
+        except Exception as e:
+            if a.engine != "lammps":
+                raise
+            # (LAMMPS reports its errors as exceptions: lost atoms, a bad command)
+            print(f"repose.py: LAMMPS stopped the pour: {str(e).strip().splitlines()[0]}",
+                  file=sys.stderr)
+            return 1
         results.append((title, p, _report(title, p, p.geometry, scene.dt)))
         if a.save is not None:
             np.savez(f"{a.save}-{case}.npz", title=title, dt=scene.dt,

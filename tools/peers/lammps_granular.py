@@ -55,10 +55,14 @@ def _damping_ratio(C: float, CT: float) -> float:
 def _setup(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, walls=None, KTW=None,
            gravity=(0.0, 0.0), fixed=None, skin=None, periodic=None, rotation=True):
     """An open LAMMPS instance holding the scene, ready to ``run``: (lmp, n).  The
-    arguments are :func:`run`'s; a wall's YMAX may be inf (no top wall: the box grows
-    upwards with the discs).  rotation False: ``fix nve`` instead of ``nve/sphere disc``,
+    arguments are :func:`run`'s.  rotation False: ``fix nve`` instead of ``nve/sphere disc``,
     so that the discs never turn (omega stays as given, the torques act on nothing) -- not
     the law of docs/format.md, a diagnostic of what rolling does."""
+    if walls is not None and periodic is not None:
+        raise ValueError("walls and a periodic box together are not supported")
+    if walls is not None and not all(np.isfinite(float(c)) for c in
+                                     (walls[0], walls[1], walls[2], walls[4])):
+        raise ValueError("only a wall's YMAX may be inf (no top wall)")
     x = np.asarray(x, dtype=np.float64)
     n = len(x)
     v = np.asarray(v, dtype=np.float64)
@@ -156,23 +160,27 @@ def _gather(lmp, n):
     return xf, vf, wf
 
 
+def _one_thread(threads) -> None:
+    if int(threads) != 1:
+        raise ValueError("pair_style granular runs on one thread (no /omp variant)")
+
+
 def run(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, steps,
         walls=None, KTW=None, gravity=(0.0, 0.0), fixed=None, skin=None,
         threads=1, periodic=None) -> dict:
     """Run the scene in LAMMPS.
 
     x, v: (N, 2) float64; omega, mass, radius: (N,) float64; fixed: (N,) bool
-    or None.  walls: (XMIN, YMIN, XMAX, YMAX, KW) or None (open space).
+    or None.  walls: (XMIN, YMIN, XMAX, YMAX, KW) or None (open space); YMAX
+    may be inf (no top wall: ``yplane YMIN NULL``, the box grows upwards with
+    the discs).
     KTW: the walls' tangential stiffness (default 2/7 KW, as docs/format.md).
     periodic: (XMIN, YMIN, XMAX, YMAX) a periodic box (``boundary p p p``;
     not with walls), positions wrapped into it on return.
     skin: neighbour skin (default 0.3 x the largest diameter).
     threads: must be 1 (``pair_style granular`` has no OpenMP variant).
     """
-    if int(threads) != 1:
-        raise ValueError("pair_style granular runs on one thread (no /omp variant)")
-    if walls is not None and periodic is not None:
-        raise ValueError("walls and a periodic box together are not supported")
+    _one_thread(threads)
     lmp, n = _setup(x, v, omega, mass, radius, K=K, C=C, MU=MU, KT=KT, CT=CT, dt=dt,
                     walls=walls, KTW=KTW, gravity=gravity, fixed=fixed, skin=skin,
                     periodic=periodic)
@@ -195,7 +203,8 @@ class Simulation:
     run is one trajectory except at the moves (a setup re-evaluates the forces from the
     current histories, which changes the last bits of the step after it)."""
 
-    def __init__(self, x, v, omega, mass, radius, **law):
+    def __init__(self, x, v, omega, mass, radius, threads=1, **law):
+        _one_thread(threads)
         self._lmp, self._n = _setup(x, v, omega, mass, radius, **law)
         fixed = law.get("fixed")
         self._fixed = np.zeros(self._n, bool) if fixed is None else np.asarray(fixed, bool)
@@ -237,10 +246,23 @@ class Simulation:
         return float(0.5 * np.sum(self._mass[m] * np.sum(v[m] ** 2, axis=1))
                      + 0.5 * np.sum(self._inertia[m] * w[m] ** 2))
 
-    def translate(self, mask, offset) -> None:
-        """Move the discs of the bool mask (n,) by ``offset`` (2,) [m], keeping their
-        velocities, spins and contact histories (``displace_atoms``)."""
-        ids = np.flatnonzero(np.asarray(mask, bool)) + 1
+    def translate(self, indices, offset) -> None:
+        """Move discs by ``offset`` (dx, dy) [m], keeping their velocities, spins and
+        contact histories (``displace_atoms``).  ``indices``: the discs' numbers (int
+        array-like (k,), each in 0..n-1) or a bool mask (n,), as
+        :meth:`pycollide.Simulation.translate` takes them."""
+        idx = np.asarray(indices)
+        if idx.dtype == bool:
+            if idx.shape != (self._n,):
+                raise ValueError(f"a mask of indices must have shape ({self._n},), "
+                                 f"got {idx.shape}")
+            idx = np.flatnonzero(idx)
+        elif idx.size and (idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer)):
+            raise TypeError("indices must be a 1-d sequence of integers or a bool mask")
+        idx = idx.astype(np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= self._n):
+            raise IndexError(f"a disc out of range 0..{self._n - 1}")
+        ids = np.unique(idx) + 1
         if len(ids) == 0:
             return
         self._lmp.command("group moved id " + " ".join(str(i) for i in ids))
