@@ -222,21 +222,7 @@ class Simulation:
         >>> sim.positions[1].tolist()
         [3.0, 2.0]
         """
-        idx = np.asarray(indices)
-        if idx.dtype == bool:
-            if idx.shape != (self.n,):
-                raise ValueError(f"a mask of indices must have shape ({self.n},), got {idx.shape}")
-            idx = np.flatnonzero(idx)
-        elif idx.size == 0:
-            idx = np.zeros(0, dtype=np.int64)
-        elif idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
-            raise TypeError("indices must be a 1-d sequence of integers or a bool mask")
-        idx = idx.astype(np.int64)
-        if idx.size and (idx.min() < 0 or idx.max() >= self.n):
-            bad = int(idx[(idx < 0) | (idx >= self.n)][0])
-            raise IndexError(f"disc {bad} out of range 0..{self.n - 1}")
-        if np.unique(idx).size != idx.size:
-            raise ValueError("indices name a disc more than once")
+        idx = _disc_indices(indices, self.n)
         try:
             d = np.asarray(shift, dtype=np.float64)
         except (TypeError, ValueError):
@@ -478,6 +464,28 @@ class Simulation:
 
 #: the most steps one call takes (the extension counts in int64)
 _MAX_COUNT = 2**63 - 1
+
+
+def _disc_indices(indices, n: int) -> np.ndarray:
+    """The discs named by ``indices`` (int array-like (k,), each in 0..n-1, no
+    repeats, or a bool mask (n,)) as int64 (k,), in the order given; IndexError,
+    ValueError or TypeError for anything else (:meth:`Simulation.translate`)."""
+    idx = np.asarray(indices)
+    if idx.dtype == bool:
+        if idx.shape != (n,):
+            raise ValueError(f"a mask of indices must have shape ({n},), got {idx.shape}")
+        idx = np.flatnonzero(idx)
+    elif idx.size == 0:
+        idx = np.zeros(0, dtype=np.int64)
+    elif idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
+        raise TypeError("indices must be a 1-d sequence of integers or a bool mask")
+    idx = idx.astype(np.int64)
+    if idx.size and (idx.min() < 0 or idx.max() >= n):
+        bad = int(idx[(idx < 0) | (idx >= n)][0])
+        raise IndexError(f"disc {bad} out of range 0..{n - 1}")
+    if np.unique(idx).size != idx.size:
+        raise ValueError("indices name a disc more than once")
+    return idx
 
 
 def _count(name: str, value, minimum: int) -> int:

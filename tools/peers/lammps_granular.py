@@ -250,19 +250,10 @@ class Simulation:
         """Move discs by ``offset`` (dx, dy) [m], keeping their velocities, spins and
         contact histories (``displace_atoms``).  ``indices``: the discs' numbers (int
         array-like (k,), each in 0..n-1) or a bool mask (n,), as
-        :meth:`pycollide.Simulation.translate` takes them."""
-        idx = np.asarray(indices)
-        if idx.dtype == bool:
-            if idx.shape != (self._n,):
-                raise ValueError(f"a mask of indices must have shape ({self._n},), "
-                                 f"got {idx.shape}")
-            idx = np.flatnonzero(idx)
-        elif idx.size and (idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer)):
-            raise TypeError("indices must be a 1-d sequence of integers or a bool mask")
-        idx = idx.astype(np.int64).reshape(-1)
-        if idx.size and (idx.min() < 0 or idx.max() >= self._n):
-            raise IndexError(f"a disc out of range 0..{self._n - 1}")
-        ids = np.unique(idx) + 1
+        :meth:`pycollide.Simulation.translate` takes them, checked by its own check
+        (imported here, so that :func:`run` does not need pycollide)."""
+        from pycollide.simulation import _disc_indices
+        ids = _disc_indices(indices, self._n) + 1
         if len(ids) == 0:
             return
         self._lmp.command("group moved id " + " ".join(str(i) for i in ids))
