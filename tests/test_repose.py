@@ -119,8 +119,7 @@ def test_lammps_pours_the_same_scene():
     1000 steps once discs collide (measured: 8.5e-14 m after these 3000 steps; without
     the lift 0 after 2000 steps, 4e-13 m after 3000, 9e-11 after 4000, 1.5e-8 after 5000,
     6e-4 after 6000), so the test stops at 3000, where 1e-8 leaves room for another
-    build's rounding.  Skipped without the
-    peers extra's lammps module."""
+    build's rounding.  Skipped without the peers extra's lammps module."""
     pytest.importorskip("lammps")
     scene, geom = repose.pour_scene(400, mu=0.5, seed=0)
     runs = {}
