@@ -159,3 +159,36 @@ def test_discs_that_never_turn_are_lammps_only():
         sim.close()
     assert np.all(spins[False] == 0.0)
     assert np.count_nonzero(spins[True]) > 0
+
+
+def test_rolling_resistance_is_lammps_only():
+    """--rolling (a diagnostic outside the law): pycollide refuses it, and a rolling
+    coefficient that is not positive is refused in either code.  A disc rolling without
+    slipping along the floor (v = 1 m/s, omega = -v / r) rolls on at 1 m/s under the law
+    of section 7, in pycollide and in LAMMPS; with LAMMPS's ``rolling sds KT CT 0.1`` the
+    rolling torque MU_ROLL |F_n| r brakes it at (2/3) MU_ROLL g = 0.654 m/s^2, to 0.346 m/s
+    after 1 s (measured: 0.34600).  The LAMMPS half is skipped without lammps."""
+    import pycollide as pc
+    r, m, K, g, mu_roll = 0.5, 1.0, 1e5, 9.81, 0.1
+    scene = pc.Scene(positions=[[0.0, r - m * g / K]], velocities=[[1.0, 0.0]],
+                     masses=[m], radii=[r], dt=1e-4, steps=10_000, contact=pc.Contact(K, 5.0),
+                     walls=pc.Walls(-50.0, 0.0, 50.0, math.inf, K), gravity=(0.0, -g),
+                     friction=pc.Friction(0.5), angular_velocities=[-1.0 / r],
+                     integrator="velocity-verlet")
+    with pytest.raises(ValueError, match="LAMMPS only"):
+        repose.open_simulation(scene, engine="pycollide", rolling=mu_roll)
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(ValueError, match="positive"):
+            repose.open_simulation(scene, engine="lammps", rolling=bad)
+    sim, _ = repose.open_simulation(scene, engine="pycollide")
+    sim.step(10_000)
+    assert sim.velocities[0, 0] == pytest.approx(1.0, abs=1e-3)
+    pytest.importorskip("lammps")
+    speeds = {}
+    for rolling in (None, mu_roll):
+        sim, _ = repose.open_simulation(scene, engine="lammps", rolling=rolling)
+        sim.step(10_000)
+        speeds[rolling] = float(sim.velocities[0, 0])
+        sim.close()
+    assert speeds[None] == pytest.approx(1.0, abs=1e-3)
+    assert speeds[mu_roll] == pytest.approx(1.0 - 2.0 / 3.0 * mu_roll * g * 1.0, abs=0.01)

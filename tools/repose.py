@@ -6,6 +6,7 @@ once with friction and once without; the heaps' flank angles and a picture.
                                         [--restitution 0.4] [--radii 0.4,0.6] [--drop 1]
                                         [--floor flat|rough] [--opening M]
                                         [--engine pycollide|lammps] [--no-rotation]
+                                        [--rolling MU_ROLL]
                                         [--out docs/repose.png]
                                         [--case friction|none|both] [--save PREFIX]
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
@@ -92,8 +93,24 @@ the law); they arch across an 8 m opening, so these pours use ``--opening 14``. 
     LAMMPS, the law                  12.10 / 12.25
     pycollide, the law               14.08 / 12.95
 
-Resistance to rolling (LAMMPS's ``rolling sds``), which section 7 does not have, is what
-would put the frictional heap inside 15 to 35 degrees.
+Resisting rolling steepens the heap into 15 to 35 degrees.  ``--engine lammps --rolling
+MU_ROLL`` adds LAMMPS's ``rolling sds KT CT MU_ROLL`` to every contact (pairs and walls: a
+rolling spring and dashpot with the tangential law's KT and CT, capped at MU_ROLL |F_n|,
+torque arm the reduced radius; another diagnostic outside the law, which section 7 does
+not have); doubling MU instead steepens it about as much as ``--rolling 0.1``.  Flanks
+left / right, degrees:
+
+    pour (flat floor, --opening 8)           seed 0           seed 1
+    pycollide, --mu 0.25                     12.94 / 10.34
+    pycollide, --mu 0.5 (the issue's)        14.22 / 15.73    16.08 / 14.68
+    LAMMPS, --mu 0.5                         17.69 / 15.07    12.66 / 17.17
+    pycollide, --mu 1                        19.09 / 17.75 *  17.62 / 17.96
+    LAMMPS, --mu 0.5 --rolling 0.1           21.29 / 18.74    17.16 / 17.68
+    LAMMPS, --mu 0.5 --rolling 0.2           21.12 / 22.68
+
+(* kinetic energy 0.071 J at the 600,000 steps allowed, against 0.050 for settled.)
+With MU = 0.5 and rolling resisted at 0.1 every flank is above 15 degrees; a contract
+that wants heaps inside 15 to 35 at MU = 0.5 needs resistance to rolling in its law.
 
 Variants (pycollide, seed 0 unless said): ``--radii 0.3,0.7`` 17.05 / 14.58 (not
 settled) and 18.61 / 16.78 (seed 1); ``--restitution 0.2`` 11.93 / 18.75; ``--opening 6``
@@ -301,17 +318,25 @@ def raise_funnel(sim, geom: Geometry, lift: float) -> Geometry:
                          y_silo_top=geom.y_silo_top + lift)
 
 
-def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation: bool = True):
+def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation: bool = True,
+                    rolling: Optional[float] = None):
     """(sim, kinetic): ``scene`` in a running simulation with ``step``, ``positions``,
     ``velocities`` and ``translate``, and a function of it giving the kinetic energy,
     rotation included [J].  ``engine`` "pycollide" (:class:`pycollide.Simulation`) or
     "lammps" (tools/peers/lammps_granular.py: LAMMPS ``pair_style granular`` with the
     same law, the same discs, walls and time step, one thread; needs the peers extra).
     ``rotation`` False (LAMMPS only): discs that never turn (``fix nve``), a diagnostic
-    outside the law of section 7."""
+    outside the law of section 7.  ``rolling`` MU_ROLL (LAMMPS only): resistance to rolling
+    on every contact (``rolling sds KT CT MU_ROLL``: the tangential law's spring and
+    dashpot, its cap MU_ROLL |F_n|), the other diagnostic outside the law."""
+    if rolling is not None and not (math.isfinite(rolling) and rolling > 0.0):
+        raise ValueError(f"the rolling coefficient must be a positive number, got {rolling!r}")
     if engine == "pycollide":
         if not rotation:
             raise ValueError("discs that never turn: LAMMPS only (engine='lammps')")
+        if rolling is not None:
+            raise ValueError("resistance to rolling: LAMMPS only (engine='lammps'); the law "
+                             "of section 7 has none")
         sim = pc.Simulation(scene, threads=threads)
         return sim, lambda s: s.energy().kinetic
     if engine != "lammps":
@@ -338,19 +363,20 @@ def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation
         scene.positions, scene.velocities, spins, scene.masses, scene.radii,
         K=scene.contact.stiffness, C=scene.contact.damping, MU=mu, KT=kt, CT=ct, dt=scene.dt,
         walls=None if w is None else (w.xmin, w.ymin, w.xmax, w.ymax, w.stiffness),
-        KTW=ktw, gravity=scene.gravity or (0.0, 0.0), fixed=scene.fixed, rotation=rotation)
+        KTW=ktw, gravity=scene.gravity or (0.0, 0.0), fixed=scene.fixed, rotation=rotation,
+        rolling=None if rolling is None else (kt, ct, rolling))
     return sim, lambda s: s.kinetic()
 
 
 def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
          max_steps: int = 400_000, progress=None, engine: str = "pycollide",
-         rotation: bool = True) -> Pour:
+         rotation: bool = True, rolling: Optional[float] = None) -> Pour:
     """Run ``scene`` (from :func:`pour_scene`) until it settles (module docstring) or
     ``max_steps``, raising the funnel to put its opening ``geom.drop`` openings above the
     heap whenever it comes within half that;
     ``progress(steps, kinetic, in_funnel, y_opening)`` is called after each chunk.
-    ``engine``, ``rotation``: :func:`open_simulation`'s."""
-    sim, kinetic_of = open_simulation(scene, threads, engine, rotation)
+    ``engine``, ``rotation``, ``rolling``: :func:`open_simulation`'s."""
+    sim, kinetic_of = open_simulation(scene, threads, engine, rotation, rolling)
     try:
         return _pour(sim, kinetic_of, scene, geom, n, chunk, max_steps, progress)
     finally:
@@ -503,6 +529,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-rotation", action="store_true",
                     help="with --engine lammps: discs that never turn (fix nve), a diagnostic "
                          "of what rolling does; not the law of section 7")
+    ap.add_argument("--rolling", type=float, default=None, metavar="MU_ROLL",
+                    help="with --engine lammps: resistance to rolling on every contact "
+                         "(LAMMPS rolling sds KT CT MU_ROLL), a diagnostic; not the law of "
+                         "section 7")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
@@ -525,6 +555,11 @@ def main(argv=None) -> int:
                  f"got {a.opening:g}")
     if a.no_rotation and a.engine != "lammps":
         ap.error("--no-rotation needs --engine lammps")
+    if a.rolling is not None:
+        if a.engine != "lammps" or a.no_rotation:
+            ap.error("--rolling needs --engine lammps (and discs that turn)")
+        if not (math.isfinite(a.rolling) and a.rolling > 0.0):
+            ap.error(f"--rolling must be a positive number, got {a.rolling:g}")
     if a.engine == "lammps" and a.draw is None:
         try:
             from tools.peers import lammps_granular  # noqa: F401
@@ -547,7 +582,9 @@ def main(argv=None) -> int:
         mu = a.mu if case == "friction" else None
         title = f"friction MU = {a.mu:g}" if mu else "no friction"
         if a.engine == "lammps":
-            title = f"LAMMPS, {title}" + (", discs that never turn" if a.no_rotation else "")
+            title = (f"LAMMPS, {title}" + (", discs that never turn" if a.no_rotation else "")
+                     + (f", rolling resistance {a.rolling:g}"
+                        if a.rolling is not None and mu else ""))
         scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, radii=(r_min, r_max), drop=a.drop,
                                  restitution=a.restitution, floor=a.floor,
                                  opening=a.opening)
@@ -561,7 +598,8 @@ def main(argv=None) -> int:
 
         try:
             p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps,
-                     progress=progress, engine=a.engine, rotation=not a.no_rotation)
+                     progress=progress, engine=a.engine, rotation=not a.no_rotation,
+                     rolling=a.rolling if mu else None)
         except Exception as e:
             if a.engine != "lammps":
                 raise

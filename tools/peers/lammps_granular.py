@@ -15,6 +15,12 @@ The law of docs/format.md section 7 as a LAMMPS input:
 refused.  Fixed discs are left out of the integrating group.  One MPI rank, no
 OpenMP (``pair_style granular`` has no ``/omp`` variant in the wheel).
 
+Two diagnostics outside the law, for tools/repose.py's pours (``Simulation``
+and ``_setup`` only): ``rotation=False`` integrates with ``fix nve``, so that
+the discs never turn; ``rolling=(K_ROLL, GAMMA_ROLL, MU_ROLL)`` appends
+``rolling sds K_ROLL GAMMA_ROLL MU_ROLL`` to the pair and wall laws, a
+resistance to rolling.
+
 ``run(...)`` returns a dict with the final ``x`` (N, 2), ``v`` (N, 2),
 ``omega`` (N,) and ``seconds``, the wall time of ``run steps`` (includes
 LAMMPS's setup: first neighbour build and force evaluation).
@@ -53,11 +59,19 @@ def _damping_ratio(C: float, CT: float) -> float:
 
 
 def _setup(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, walls=None, KTW=None,
-           gravity=(0.0, 0.0), fixed=None, skin=None, periodic=None, rotation=True):
+           gravity=(0.0, 0.0), fixed=None, skin=None, periodic=None, rotation=True,
+           rolling=None):
     """An open LAMMPS instance holding the scene, ready to ``run``: (lmp, n).  The
     arguments are :func:`run`'s.  rotation False: ``fix nve`` instead of ``nve/sphere disc``,
     so that the discs never turn (omega stays as given, the torques act on nothing) -- not
-    the law of docs/format.md, a diagnostic of what rolling does."""
+    the law of docs/format.md, a diagnostic of what rolling does.  rolling (K_ROLL,
+    GAMMA_ROLL, MU_ROLL): resistance to rolling on every contact, pairs and walls
+    (LAMMPS's ``rolling sds``: a spring K_ROLL [N/m] and dashpot GAMMA_ROLL [N s/m] on the
+    contact points' relative rolling displacement, its force capped at MU_ROLL |F_n|,
+    torque arm the reduced radius) -- not the law of docs/format.md either, the
+    diagnostic of what resisting rolling does."""
+    if rolling is not None and not rotation:
+        raise ValueError("resistance to rolling needs discs that turn (rotation=True)")
     if walls is not None and periodic is not None:
         raise ValueError("walls and a periodic box together are not supported")
     if walls is not None and not all(np.isfinite(float(c)) for c in
@@ -118,8 +132,10 @@ def _setup(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, walls=None, KTW=N
     om[:, 2] = omega
     lmp.scatter_atoms("omega", 1, 3, (ctypes.c_double * (3 * n))(*om.ravel()))
 
+    roll = ("" if rolling is None else
+            " rolling sds " + " ".join(repr(float(c)) for c in rolling))
     law = (f"hooke {float(K)!r} {float(C)!r} tangential linear_history {float(KT)!r} "
-           f"{xgt!r} {float(MU)!r} damping velocity")
+           f"{xgt!r} {float(MU)!r} damping velocity{roll}")
     lines = [
         "pair_style granular",
         f"pair_coeff * * {law}",
@@ -139,7 +155,7 @@ def _setup(x, v, omega, mass, radius, *, K, C, MU, KT, CT, dt, walls=None, KTW=N
     if walls is not None:
         ktw = 2.0 * KW / 7.0 if KTW is None else float(KTW)     # (pycollide's rounding)
         wlaw = (f"hooke {KW!r} {float(C)!r} tangential linear_history {ktw!r} {xgt!r} "
-                f"{float(MU)!r} damping velocity")
+                f"{float(MU)!r} damping velocity{roll}")
         lines.append(f"fix wx mobile wall/gran granular {wlaw} xplane {xmin!r} {xmax!r}")
         lines.append(f"fix wy mobile wall/gran granular {wlaw} yplane {ymin!r} "
                      f"{'NULL' if open_top else repr(ymax)}")
