@@ -163,7 +163,8 @@ def test_discs_that_never_turn_are_lammps_only():
 
 def test_rolling_resistance_is_lammps_only():
     """--rolling (a diagnostic outside the law): pycollide refuses it, and a rolling
-    coefficient that is not positive is refused in either code.  A disc rolling without
+    coefficient that is not positive, or a scene without friction, is refused in either
+    code.  A disc rolling without
     slipping along the floor (v = 1 m/s, omega = -v / r) rolls on at 1 m/s under the law
     of section 7, in pycollide and in LAMMPS; with LAMMPS's ``rolling sds KT CT 0.1`` the
     rolling torque MU_ROLL |F_n| r brakes it at (2/3) MU_ROLL g = 0.654 m/s^2, to 0.346 m/s
@@ -180,6 +181,8 @@ def test_rolling_resistance_is_lammps_only():
     for bad in (0.0, -0.1, math.nan):
         with pytest.raises(ValueError, match="positive"):
             repose.open_simulation(scene, engine="lammps", rolling=bad)
+    with pytest.raises(ValueError, match="frictional scene"):
+        repose.open_simulation(scene.replace(friction=None), engine="lammps", rolling=mu_roll)
     sim, _ = repose.open_simulation(scene, engine="pycollide")
     sim.step(10_000)
     assert sim.velocities[0, 0] == pytest.approx(1.0, abs=1e-3)

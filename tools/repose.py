@@ -93,12 +93,12 @@ the law); they arch across an 8 m opening, so these pours use ``--opening 14``. 
     LAMMPS, the law                  12.10 / 12.25
     pycollide, the law               14.08 / 12.95
 
-Resisting rolling steepens the heap into 15 to 35 degrees.  ``--engine lammps --rolling
-MU_ROLL`` adds LAMMPS's ``rolling sds KT CT MU_ROLL`` to every contact (pairs and walls: a
-rolling spring and dashpot with the tangential law's KT and CT, capped at MU_ROLL |F_n|,
-torque arm the reduced radius; another diagnostic outside the law, which section 7 does
-not have); doubling MU instead steepens it about as much as ``--rolling 0.1``.  Flanks
-left / right, degrees:
+Three LAMMPS pours with resistance to rolling came out steeper.  ``--engine lammps
+--rolling MU_ROLL`` adds LAMMPS's ``rolling sds KT CT MU_ROLL`` to every contact, pairs and
+walls alike: a rolling spring and dashpot with the pairs' KT and CT (the walls' too),
+capped at MU_ROLL |F_n|, torque arm the reduced radius.  It is another diagnostic outside
+the law: section 7 has no rolling resistance.  A larger MU steepens the heap as well.
+Flanks left / right, degrees:
 
     pour (flat floor, --opening 8)           seed 0           seed 1
     pycollide, --mu 0.25                     12.94 / 10.34
@@ -109,8 +109,12 @@ left / right, degrees:
     LAMMPS, --mu 0.5 --rolling 0.2           21.12 / 22.68
 
 (* kinetic energy 0.071 J at the 600,000 steps allowed, against 0.050 for settled.)
-With MU = 0.5 and rolling resisted at 0.1 every flank is above 15 degrees; a contract
-that wants heaps inside 15 to 35 at MU = 0.5 needs resistance to rolling in its law.
+The six flanks with rolling resisted lie between 17.2 and 22.7 degrees; the law's 32
+flanks above (eight seeds, two codes) lie between 12.1 and 18.6.  These are few pours of
+a chaotic process, but the law's own heaps show that section 7, as it stands, does not
+put every heap at MU = 0.5 inside 15 to 35 degrees: a contract that wants that needs
+more in its law, and resistance to rolling (with LAMMPS's ``rolling sds`` as the
+reference) is the usual way.
 
 Variants (pycollide, seed 0 unless said): ``--radii 0.3,0.7`` 17.05 / 14.58 (not
 settled) and 18.61 / 16.78 (seed 1); ``--restitution 0.2`` 11.93 / 18.75; ``--opening 6``
@@ -327,10 +331,13 @@ def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation
     same law, the same discs, walls and time step, one thread; needs the peers extra).
     ``rotation`` False (LAMMPS only): discs that never turn (``fix nve``), a diagnostic
     outside the law of section 7.  ``rolling`` MU_ROLL (LAMMPS only): resistance to rolling
-    on every contact (``rolling sds KT CT MU_ROLL``: the tangential law's spring and
-    dashpot, its cap MU_ROLL |F_n|), the other diagnostic outside the law."""
+    on every contact (``rolling sds KT CT MU_ROLL``: the pairs' KT and CT, for the walls
+    too, capped at MU_ROLL |F_n|), the other diagnostic outside the law; a frictional
+    scene only."""
     if rolling is not None and not (math.isfinite(rolling) and rolling > 0.0):
         raise ValueError(f"the rolling coefficient must be a positive number, got {rolling!r}")
+    if rolling is not None and (scene.friction is None or not scene.friction.mu > 0.0):
+        raise ValueError("resistance to rolling needs a frictional scene (friction MU > 0)")
     if engine == "pycollide":
         if not rotation:
             raise ValueError("discs that never turn: LAMMPS only (engine='lammps')")
@@ -530,9 +537,9 @@ def main(argv=None) -> int:
                     help="with --engine lammps: discs that never turn (fix nve), a diagnostic "
                          "of what rolling does; not the law of section 7")
     ap.add_argument("--rolling", type=float, default=None, metavar="MU_ROLL",
-                    help="with --engine lammps: resistance to rolling on every contact "
-                         "(LAMMPS rolling sds KT CT MU_ROLL), a diagnostic; not the law of "
-                         "section 7")
+                    help="with --engine lammps, the friction pour only: resistance to rolling "
+                         "on every contact (LAMMPS rolling sds KT CT MU_ROLL), a diagnostic; "
+                         "not the law of section 7")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
@@ -558,6 +565,8 @@ def main(argv=None) -> int:
     if a.rolling is not None:
         if a.engine != "lammps" or a.no_rotation:
             ap.error("--rolling needs --engine lammps (and discs that turn)")
+        if a.case != "friction" or not a.mu > 0.0:
+            ap.error("--rolling needs the friction pour alone (--case friction, --mu > 0)")
         if not (math.isfinite(a.rolling) and a.rolling > 0.0):
             ap.error(f"--rolling must be a positive number, got {a.rolling:g}")
     if a.engine == "lammps" and a.draw is None:
@@ -583,8 +592,7 @@ def main(argv=None) -> int:
         title = f"friction MU = {a.mu:g}" if mu else "no friction"
         if a.engine == "lammps":
             title = (f"LAMMPS, {title}" + (", discs that never turn" if a.no_rotation else "")
-                     + (f", rolling resistance {a.rolling:g}"
-                        if a.rolling is not None and mu else ""))
+                     + (f", rolling resistance {a.rolling:g}" if a.rolling is not None else ""))
         scene, geom = pour_scene(a.n, mu=mu, seed=a.seed, radii=(r_min, r_max), drop=a.drop,
                                  restitution=a.restitution, floor=a.floor,
                                  opening=a.opening)
@@ -599,7 +607,7 @@ def main(argv=None) -> int:
         try:
             p = pour(scene, geom, a.n, threads=a.threads, max_steps=a.max_steps,
                      progress=progress, engine=a.engine, rotation=not a.no_rotation,
-                     rolling=a.rolling if mu else None)
+                     rolling=a.rolling)
         except Exception as e:
             if a.engine != "lammps":
                 raise
