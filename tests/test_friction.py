@@ -283,6 +283,61 @@ def _general_digest(scene):
     return h.hexdigest()
 
 
+def _frictional_gas(n, damping=0.0, gravity=None, seed=5):
+    # a periodic gas: every disc moves, no wall and no segment, so the flat
+    # pass stores the sums by _forces._friction_store
+    rng = np.random.default_rng(seed)
+    return gas_scene(n, seed=seed, damping=damping).replace(
+        friction=pc.Friction(0.5), gravity=gravity, angular_velocities=rng.normal(size=n))
+
+
+@pytest.mark.kernels
+@pytest.mark.parametrize("n,damping,gravity", [(3000, 0.0, None), (40000, 2.0, (0.0, -9.81))],
+                         ids=["undamped", "damped-gravity-prefetching"])
+def test_frictional_gas_fast_paths_are_the_general_bits(n, damping, gravity):
+    """A frictional periodic gas, every disc movable and no wall (the flat
+    pass's own store and kick check, _friction_store): the bits of the
+    general row-by-row kernels on 1 and 3 threads (40000 discs: above
+    PREFETCH_MIN, where the hot loops prefetch)."""
+    scene = _frictional_gas(n, damping, gravity)
+    general = _general_digest(scene)
+    for t in (1, 3):
+        d, sim = friction_digest(scene, t)
+        assert d == general, t
+    e = sim.energy()
+    assert e.contacts > 50 and e.tangential > 0 and e.rotational > 0
+
+
+@pytest.mark.kernels
+def test_frictional_kick_overflow_is_the_general_one():
+    """The flat frictional pass's kick check (_friction_store), which lets
+    velocity Verlet fuse a step's closing kick with the next step's opening
+    one: a light disc (m = 1e-300, no walls, open space) meets another at
+    step 506, where its half kick overflows to inf.  The fast paths report
+    the step, disc and reason of the general kernels and leave their state:
+    the kick refused before the drift (a check that let the step fuse would
+    report step 507 with the position at -inf)."""
+    scene = pc.Scene(positions=[[0.0, 0.0], [1.5, 0.1]], velocities=[[1.0, 0.0], [0.0, 0.0]],
+                     masses=[1e-300, 1.0], radii=[0.5, 0.5], dt=1e-3, steps=1000,
+                     integrator="velocity-verlet", contact=pc.Contact(1e12),
+                     friction=pc.Friction(0.5), angular_velocities=[3.0, -1.0])
+    out = []
+    for general in (False, True):
+        sim = pc.Simulation(scene, threads=2)
+        if general:
+            sim._engine.use_general_paths()
+        with pytest.raises(pc.InstabilityError) as e:
+            sim.step(1000)
+        out.append((e.value.step, e.value.particle, e.value.reason, sim.positions,
+                    sim.velocities, sim.angular_velocities))
+    (s1, p1, r1, x1, v1, w1), (s2, p2, r2, x2, v2, w2) = out
+    assert (s1, p1, r1) == (s2, p2, r2) == (506, 0, "non-finite position or velocity")
+    assert np.all(np.isfinite(x1))
+    np.testing.assert_array_equal(x1, x2)
+    np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_array_equal(w1, w2)
+
+
 @pytest.mark.kernels
 def test_friction_general_paths_and_single_steps_are_the_same_bits():
     scene = frictional_mixed(300, "velocity-verlet", seed=7)

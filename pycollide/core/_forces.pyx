@@ -599,10 +599,45 @@ cdef inline int _friction_rows(System *s, const NList *nl, int64_t lo, int64_t h
                                     &s.hxi[2 * k0], s.hupdate, &g, ck, cr, cj, sx, sy, s2, sr)
             _friction_flush(s, nl, c, ck, cr, cj, sx, sy, s2, sr, lo, ax_, ay_, at_)
             i = e
+    if s.nmovable == nn and not s.has_walls and not s.has_segments and not s.general:
+        return _friction_store(s, lo, hi, ax_, ay_, at_, half, check)
     for i in range(lo, hi):
         _friction_rest(s, i, ax_[i - lo], ay_[i - lo], at_[i - lo])
         if check and not s.fixed[i]:
             bad |= not _kick_is_finite(s, i, half)
+    return bad
+
+
+cdef inline int _friction_store(System *s, int64_t lo, int64_t hi, const double *ax_,
+                                const double *ay_, const double *at_, double half,
+                                int check) noexcept nogil:
+    # _friction_rest and the kick check of discs lo..hi-1 when every disc
+    # moves and there is neither a wall nor a segment: gravity and the store,
+    # the same operations, over pointers held in locals (a store through
+    # s.f would otherwise make the compiler reload every field of s)
+    cdef double *f = s.f
+    cdef double *tq = s.tq
+    cdef const double *v = s.v
+    cdef const double *m = s.m
+    cdef const double *invm = s.invm
+    cdef double gx = s.gx, gy = s.gy, im0 = s.invm0, im, fx, fy, vx, vy
+    cdef int grav = s.has_gravity, um = s.uniform_m, bad = 0
+    cdef int64_t i
+    for i in range(lo, hi):
+        fx = ax_[i - lo]
+        fy = ay_[i - lo]
+        if grav:
+            fx = fx + m[i] * gx
+            fy = fy + m[i] * gy
+        f[2 * i] = fx
+        f[2 * i + 1] = fy
+        tq[i] = at_[i - lo]
+        if check:
+            # (kick_velocity's operations)
+            im = im0 if um else invm[i]
+            vx = v[2 * i] + half * (fx * im)
+            vy = v[2 * i + 1] + half * (fy * im)
+            bad |= not (isfinite(vx) and isfinite(vy))
     return bad
 
 
