@@ -283,23 +283,29 @@ def _general_digest(scene):
     return h.hexdigest()
 
 
-def _frictional_gas(n, damping=0.0, gravity=None, seed=5):
+def _frictional_gas(n, damping=0.0, gravity=None, masses=False, seed=5):
     # a periodic gas: every disc moves, no wall and no segment, so the flat
-    # pass stores the sums by _forces._friction_store
+    # pass stores the sums by _forces._friction_store; masses: in [0.5, 2]
+    # (else all 1: the uniform-mass kick)
     rng = np.random.default_rng(seed)
-    return gas_scene(n, seed=seed, damping=damping).replace(
-        friction=pc.Friction(0.5), gravity=gravity, angular_velocities=rng.normal(size=n))
+    scene = gas_scene(n, seed=seed, damping=damping)
+    return scene.replace(friction=pc.Friction(0.5), gravity=gravity,
+                         angular_velocities=rng.normal(size=n),
+                         masses=rng.uniform(0.5, 2.0, n) if masses else scene.masses)
 
 
 @pytest.mark.kernels
-@pytest.mark.parametrize("n,damping,gravity", [(3000, 0.0, None), (40000, 2.0, (0.0, -9.81))],
-                         ids=["undamped", "damped-gravity-prefetching"])
-def test_frictional_gas_fast_paths_are_the_general_bits(n, damping, gravity):
+@pytest.mark.parametrize("n,damping,gravity,masses", [
+    (3000, 0.0, None, False), (40000, 2.0, (1.3, -9.81), True)],
+    ids=["undamped", "damped-gravity-masses-prefetching"])
+def test_frictional_gas_fast_paths_are_the_general_bits(n, damping, gravity, masses):
     """A frictional periodic gas, every disc movable and no wall (the flat
     pass's own store and kick check, _friction_store): the bits of the
-    general row-by-row kernels on 1 and 3 threads (40000 discs: above
-    PREFETCH_MIN, where the hot loops prefetch)."""
-    scene = _frictional_gas(n, damping, gravity)
+    general row-by-row kernels on 1 and 3 threads.  Once with unit masses
+    and no gravity, once with masses in [0.5, 2] under a gravity with both
+    components (m_i g and the per-disc 1/m_i of the kick) and 40000 discs
+    (above PREFETCH_MIN, where the hot loops prefetch)."""
+    scene = _frictional_gas(n, damping, gravity, masses)
     general = _general_digest(scene)
     for t in (1, 3):
         d, sim = friction_digest(scene, t)
