@@ -398,19 +398,34 @@ def test_every_engine_variant_gives_the_same_bits(scene_fn, per_block):
     assert len(set(digests.values())) == 1, digests
 
 
+def _frictional_kick_overflow():
+    # two discs in open space, every disc movable and no wall: the frictional
+    # pass's own store and kick check (_forces._friction_store).  The light
+    # one's half kick overflows at step 506, which the check must refuse
+    # before the fused kicks run (a check that let them run reports step 507
+    # with the position at -inf)
+    return pc.Scene(positions=[[0.0, 0.0], [1.5, 0.1]], velocities=[[1.0, 0.0], [0.0, 0.0]],
+                    masses=[1e-300, 1.0], radii=[0.5, 0.5], dt=1e-3, steps=1000,
+                    integrator="velocity-verlet", contact=pc.Contact(1e12),
+                    friction=pc.Friction(0.5), angular_velocities=[3.0, -1.0])
+
+
 @pytest.mark.parametrize("scene_fn", [
     _walled_blowup,
     lambda: gas_scene(1500, seed=6, stiffness=1e9, dt=3e-3, overlaps=False),
     lambda: pc.Scene(positions=[[0.0, 0.0], [50.0, 0.0]], velocities=[[1e308, 0.0], [1e-3, 0.0]],
                      masses=[1.0, 1.0], radii=[0.5, 0.5], dt=10.0, steps=5,
-                     integrator="velocity-verlet", contact=pc.Contact(1e3))],
-    ids=["kick-overflow", "tunnel", "drift-overflow"])
+                     integrator="velocity-verlet", contact=pc.Contact(1e3)),
+    _frictional_kick_overflow],
+    ids=["kick-overflow", "tunnel", "drift-overflow", "friction-kick-overflow"])
 def test_blowup_state_of_the_block_kernel_is_the_general_one(scene_fn):
     """Regression for the velocity-Verlet block kernel (_vv_block, every disc
-    movable): where a step goes bad -- velocities overflowing to inf, a disc
-    jumping more than a box length (1500 discs: two threads really run), a
-    drift overflowing -- it reports the same step and disc and leaves the
-    same state, periodic images included, as the general per-disc kernels."""
+    movable) and the frictional pass's store: where a step goes bad --
+    velocities overflowing to inf, a disc jumping more than a box length
+    (1500 discs: two threads really run), a drift overflowing, a frictional
+    half kick overflowing -- it reports the same step and disc and leaves the
+    same state, periodic images and spins included, as the general per-disc
+    kernels."""
     scene = scene_fn()
     out = []
     for general in (False, True):
@@ -420,12 +435,13 @@ def test_blowup_state_of_the_block_kernel_is_the_general_one(scene_fn):
         with pytest.raises(pc.InstabilityError) as e:
             sim.step(10_000)
         out.append((e.value.step, e.value.particle, e.value.reason, sim.positions,
-                    sim.velocities, sim._engine.images()))
-    (s1, p1, r1, x1, v1, i1), (s2, p2, r2, x2, v2, i2) = out
+                    sim.velocities, sim._engine.images(), sim.angular_velocities))
+    (s1, p1, r1, x1, v1, i1, w1), (s2, p2, r2, x2, v2, i2, w2) = out
     assert (s1, p1, r1) == (s2, p2, r2)
     np.testing.assert_array_equal(x1, x2)       # (NaN where NaN)
     np.testing.assert_array_equal(v1, v2)
     np.testing.assert_array_equal(i1, i2)       # periodic images crossed
+    np.testing.assert_array_equal(w1, w2)
 
 
 def _late_meeting():

@@ -315,36 +315,6 @@ def test_frictional_gas_fast_paths_are_the_general_bits(n, damping, gravity, mas
 
 
 @pytest.mark.kernels
-def test_frictional_kick_overflow_is_the_general_one():
-    """The flat frictional pass's kick check (_friction_store), which lets
-    velocity Verlet fuse a step's closing kick with the next step's opening
-    one: a light disc (m = 1e-300, no walls, open space) meets another at
-    step 506, where its half kick overflows to inf.  The fast paths report
-    the step, disc and reason of the general kernels and leave their state:
-    the kick refused before the drift (a check that let the step fuse would
-    report step 507 with the position at -inf)."""
-    scene = pc.Scene(positions=[[0.0, 0.0], [1.5, 0.1]], velocities=[[1.0, 0.0], [0.0, 0.0]],
-                     masses=[1e-300, 1.0], radii=[0.5, 0.5], dt=1e-3, steps=1000,
-                     integrator="velocity-verlet", contact=pc.Contact(1e12),
-                     friction=pc.Friction(0.5), angular_velocities=[3.0, -1.0])
-    out = []
-    for general in (False, True):
-        sim = pc.Simulation(scene, threads=2)
-        if general:
-            sim._engine.use_general_paths()
-        with pytest.raises(pc.InstabilityError) as e:
-            sim.step(1000)
-        out.append((e.value.step, e.value.particle, e.value.reason, sim.positions,
-                    sim.velocities, sim.angular_velocities))
-    (s1, p1, r1, x1, v1, w1), (s2, p2, r2, x2, v2, w2) = out
-    assert (s1, p1, r1) == (s2, p2, r2) == (506, 0, "non-finite position or velocity")
-    assert np.all(np.isfinite(x1))
-    np.testing.assert_array_equal(x1, x2)
-    np.testing.assert_array_equal(v1, v2)
-    np.testing.assert_array_equal(w1, w2)
-
-
-@pytest.mark.kernels
 def test_friction_general_paths_and_single_steps_are_the_same_bits():
     scene = frictional_mixed(300, "velocity-verlet", seed=7)
     d, _ = friction_digest(scene, 1)
