@@ -614,14 +614,13 @@ cdef inline int _friction_store(System *s, int64_t lo, int64_t hi, const double 
     # _friction_rest and the kick check of discs lo..hi-1 when every disc
     # moves and there is neither a wall nor a segment: gravity and the store,
     # the same operations, over pointers held in locals (a store through
-    # s.f would otherwise make the compiler reload every field of s)
+    # s.f would otherwise make the compiler reload every field of s); the
+    # check is _kick_is_finite itself, the one definition of a kick
     cdef double *f = s.f
     cdef double *tq = s.tq
-    cdef const double *v = s.v
     cdef const double *m = s.m
-    cdef const double *invm = s.invm
-    cdef double gx = s.gx, gy = s.gy, im0 = s.invm0, im, fx, fy, vx, vy
-    cdef int grav = s.has_gravity, um = s.uniform_m, bad = 0
+    cdef double gx = s.gx, gy = s.gy, fx, fy
+    cdef int grav = s.has_gravity, bad = 0
     cdef int64_t i
     for i in range(lo, hi):
         fx = ax_[i - lo]
@@ -633,11 +632,7 @@ cdef inline int _friction_store(System *s, int64_t lo, int64_t hi, const double 
         f[2 * i + 1] = fy
         tq[i] = at_[i - lo]
         if check:
-            # (kick_velocity's operations)
-            im = im0 if um else invm[i]
-            vx = v[2 * i] + half * (fx * im)
-            vy = v[2 * i + 1] + half * (fy * im)
-            bad |= not (isfinite(vx) and isfinite(vy))
+            bad |= not _kick_is_finite(s, i, half)
     return bad
 
 
