@@ -195,3 +195,24 @@ def test_rolling_resistance_is_lammps_only():
         sim.close()
     assert speeds[None] == pytest.approx(1.0, abs=1e-3)
     assert speeds[mu_roll] == pytest.approx(1.0 - 2.0 / 3.0 * mu_roll * g * 1.0, abs=0.01)
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--rolling", "0.1"], "--case friction"),
+    (["--rolling", "0.1", "--case", "friction"], "LAMMPS only"),
+    (["--rolling", "0.1", "--case", "friction", "--engine", "lammps", "--mu", "0"],
+     "frictional scene"),
+    (["--rolling", "-1", "--case", "friction", "--engine", "lammps"], "positive"),
+    (["--rolling", "0.1", "--case", "friction", "--engine", "lammps", "--no-rotation"],
+     "discs that turn"),
+    (["--no-rotation"], "LAMMPS only"),
+])
+def test_diagnostics_are_refused_before_a_pour(argv, says, capsys):
+    """The command line refuses a diagnostic it cannot pour with the sentence of
+    repose.diagnostic_problem, which open_simulation raises too (exit 2, before any
+    scene is built or lammps imported)."""
+    with pytest.raises(SystemExit) as e:
+        repose.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err

@@ -322,6 +322,30 @@ def raise_funnel(sim, geom: Geometry, lift: float) -> Geometry:
                          y_silo_top=geom.y_silo_top + lift)
 
 
+def diagnostic_problem(engine: str, rotation: bool, rolling: Optional[float],
+                       mu: float) -> Optional[str]:
+    """What is wrong with pouring by ``engine`` ("pycollide" or "lammps") with
+    ``rotation`` False (discs that never turn) or ``rolling`` MU_ROLL (resistance to
+    rolling) in a scene of friction coefficient ``mu`` (0: none), as one sentence; None
+    when nothing is.  Both diagnostics lie outside the law of section 7: LAMMPS only, and
+    not together (``rolling sds`` acts on spins); rolling resistance needs friction."""
+    if engine not in ("pycollide", "lammps"):
+        return f"engine must be 'pycollide' or 'lammps', got {engine!r}"
+    if rolling is not None:
+        if not (math.isfinite(rolling) and rolling > 0.0):
+            return f"the rolling coefficient must be a positive number, got {rolling!r}"
+        if not mu > 0.0:
+            return "resistance to rolling needs a frictional scene (friction MU > 0)"
+        if engine == "pycollide":
+            return ("resistance to rolling: LAMMPS only (engine='lammps'); the law of "
+                    "section 7 has none")
+        if not rotation:
+            return "resistance to rolling needs discs that turn (not with rotation off)"
+    if not rotation and engine == "pycollide":
+        return "discs that never turn: LAMMPS only (engine='lammps')"
+    return None
+
+
 def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation: bool = True,
                     rolling: Optional[float] = None):
     """(sim, kinetic): ``scene`` in a running simulation with ``step``, ``positions``,
@@ -334,20 +358,13 @@ def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation
     on every contact (``rolling sds KT CT MU_ROLL``: the pairs' KT and CT, for the walls
     too, capped at MU_ROLL |F_n|), the other diagnostic outside the law; a frictional
     scene only."""
-    if rolling is not None and not (math.isfinite(rolling) and rolling > 0.0):
-        raise ValueError(f"the rolling coefficient must be a positive number, got {rolling!r}")
-    if rolling is not None and (scene.friction is None or not scene.friction.mu > 0.0):
-        raise ValueError("resistance to rolling needs a frictional scene (friction MU > 0)")
+    problem = diagnostic_problem(engine, rotation, rolling,
+                                 0.0 if scene.friction is None else scene.friction.mu)
+    if problem is not None:
+        raise ValueError(problem)
     if engine == "pycollide":
-        if not rotation:
-            raise ValueError("discs that never turn: LAMMPS only (engine='lammps')")
-        if rolling is not None:
-            raise ValueError("resistance to rolling: LAMMPS only (engine='lammps'); the law "
-                             "of section 7 has none")
         sim = pc.Simulation(scene, threads=threads)
         return sim, lambda s: s.energy().kinetic
-    if engine != "lammps":
-        raise ValueError(f"engine must be 'pycollide' or 'lammps', got {engine!r}")
     from tools.peers import lammps_granular
     unmapped = [what for what, there in (
         ("segment walls", scene.segments is not None and len(scene.segments) > 0),
@@ -560,15 +577,11 @@ def main(argv=None) -> int:
     if a.opening is not None and not (math.isfinite(a.opening) and a.opening > 2.0 * r_max):
         ap.error(f"--opening must be wider than the largest disc ({2.0 * r_max:g} m), "
                  f"got {a.opening:g}")
-    if a.no_rotation and a.engine != "lammps":
-        ap.error("--no-rotation needs --engine lammps")
-    if a.rolling is not None:
-        if a.engine != "lammps" or a.no_rotation:
-            ap.error("--rolling needs --engine lammps (and discs that turn)")
-        if a.case != "friction" or not a.mu > 0.0:
-            ap.error("--rolling needs the friction pour alone (--case friction, --mu > 0)")
-        if not (math.isfinite(a.rolling) and a.rolling > 0.0):
-            ap.error(f"--rolling must be a positive number, got {a.rolling:g}")
+    if a.rolling is not None and a.case != "friction":
+        ap.error("--rolling needs the friction pour alone (--case friction)")
+    problem = diagnostic_problem(a.engine, not a.no_rotation, a.rolling, a.mu)
+    if problem is not None:
+        ap.error(problem)
     if a.engine == "lammps" and a.draw is None:
         try:
             from tools.peers import lammps_granular  # noqa: F401
