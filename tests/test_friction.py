@@ -199,18 +199,24 @@ def _state(sim):
 
 @pytest.mark.parametrize("integrator", EXPLICIT)
 @pytest.mark.parametrize("scene_fn", [lambda i: mixed_scene(1200, integrator=i),
-                                      lambda i: gas_scene(1200, seed=2, integrator=i, dt=5e-4)])
+                                      lambda i: gas_scene(1200, seed=2, integrator=i, dt=5e-4,
+                                                          damping=3.0)])
 def test_mu_zero_is_the_frictionless_engine_bitwise(integrator, scene_fn):
-    """MU = 0 changes no bit of the frictionless run.  With friction, velocity
-    Verlet opens each step with the mid-step forces F(x', v*), as LAMMPS does
-    (docs/format.md section 7), where a frictionless damped scene evaluates
-    F(x, v): the frictionless engine is put on friction's step order for the
-    comparison (the order, not the law, is all that differs then)."""
+    """MU = 0 changes no bit of the frictionless run, damped velocity Verlet
+    included: with MU > 0 it opens each step with the mid-step forces
+    F(x', v*), as LAMMPS does (docs/format.md section 7), but with MU = 0, as
+    without friction, with F(x, v).  A tangential damping CT that no force
+    can carry changes nothing either."""
     base = scene_fn(integrator)
-    zero = base.replace(friction=pc.Friction(0.0))
+    assert base.contact.damping > 0.0
+    for zero in (base.replace(friction=pc.Friction(0.0)),
+                 base.replace(friction=pc.Friction(0.0, 300.0, 7.0))):
+        _assert_frictionless_bits(base, zero)
+
+
+def _assert_frictionless_bits(base, zero):
     a = pc.Simulation(base, threads=2)
     b = pc.Simulation(zero, threads=2)
-    a._engine.use_midstep_forces()
     for _ in range(3):
         a.step(30)
         b.step(30)

@@ -319,11 +319,8 @@ def test_segment_friction_bitwise_across_threads_reorders_and_rebuilds():
 def test_mu_zero_with_segments_is_the_frictionless_engine_bitwise(integrator):
     plain = _obstacle_scene(1200, seed=4, fixed_every=9).replace(integrator=integrator)
     zero = plain.replace(friction=pc.Friction(0.0))
+    assert plain.contact.damping > 0.0     # (damped velocity Verlet: F(x, v) opens a step)
     a, b = pc.Simulation(plain, threads=2), pc.Simulation(zero, threads=2)
-    # a frictional scene's velocity Verlet opens each step with the mid-step
-    # forces, as LAMMPS does (docs/format.md section 7): the frictionless
-    # engine is put on that order (the order, not the law, is all that differs)
-    a._engine.use_midstep_forces()
     touched = 0
     for _ in range(3):
         a.step(400)

@@ -598,15 +598,19 @@ cdef class Engine:
         if friction is not None:
             self._init_friction(friction, angular_velocities, fixed, segment_kt)
         # (friction: the tangential damping, and the history's advance by
-        # h v_t, make the forces depend on v)
-        self.vel_dependent = s.C != 0.0 or (s.has_friction and s.CT != 0.0)
+        # h v_t, make the forces depend on v -- unless MU = 0, where the
+        # tangential force is 0 whatever v and the history)
+        tangential = s.has_friction and s.mu != 0.0
+        self.vel_dependent = s.C != 0.0 or (tangential and s.CT != 0.0)
         # velocity Verlet: the forces of the mid-step evaluation, F(x', v*),
         # open the next step -- exact when no force depends on v; with
         # friction always, as LAMMPS (fix nve/sphere around the pair force)
         # does, so that the history advances once per step from the state
         # LAMMPS's does (docs/format.md section 7).  A frictionless damped
-        # scene keeps F(x, v) at the start of each step, as it always did.
-        self.reuse_mid = not self.vel_dependent or s.has_friction
+        # scene keeps F(x, v) at the start of each step, as it always did,
+        # and so does MU = 0: its forces are the frictionless ones, bit for
+        # bit, and so is its step.
+        self.reuse_mid = not self.vel_dependent or tangential
         self.has_forces = s.has_contact or s.has_walls or s.has_gravity or s.has_segments
         self.forces_fresh = 0
         self.nthreads = max(1, nthreads)
@@ -808,13 +812,6 @@ cdef class Engine:
         self.s.uniform_r = 0
         self.s.uniform_m = 0
         self.uniform_mass = 0
-
-    def use_midstep_forces(self):
-        """Velocity Verlet opens each step with the forces of the last one's
-        mid-step evaluation, F(x', v*), as it does with friction, also when the
-        forces depend on v without friction.  For tests: a frictionless scene
-        then runs the step order of its MU = 0 twin bit for bit."""
-        self.reuse_mid = 1
 
     def set_skin(self, double skin):
         """A fixed skin from now on (the automatic choice is switched off),
