@@ -65,3 +65,78 @@ def test_the_bound_is_where_the_run_goes_unstable(side, stable):
     except pc.InstabilityError:
         grew = True
     assert grew != stable, (side, e0)
+
+
+def _damped(dt, integrator, C, friction):
+    return _resting(dt, integrator=integrator).replace(
+        contact=pc.Contact(1e5, C), walls=pc.Walls(-50.0, 0.0, 50.0, 10.0, 1e5),
+        friction=friction)
+
+
+@pytest.mark.parametrize("integrator,C,friction", [
+    # velocity Verlet opens each frictional step with F(x', v*): symplectic Euler's
+    # bound, for the damped normal spring as for the tangential one
+    ("velocity-verlet", 400.0, pc.Friction(100.0)),
+    ("velocity-verlet", 0.0, pc.Friction(100.0, 1e5, 231.0)),
+    # explicit Euler's tangential history advances before its force: symplectic
+    # Euler's bound for the tangential mode (explicit Euler's own for the normal one)
+    ("explicit-euler", 400.0, pc.Friction(100.0)),
+    ("symplectic-euler", 400.0, pc.Friction(100.0)),
+])
+@pytest.mark.parametrize("side", [0.95, 1.05])
+def test_the_damped_bound_is_where_the_run_goes_unstable(integrator, C, friction, side):
+    """Damped springs with friction: check's bound is the measured one within 5 %,
+    whichever map governs (stability.governing_map)."""
+    base = _damped(1e-4, integrator, C, friction)
+    bound = check_scene(base).notes["stable_dt"][integrator]
+    scene = base.replace(dt=side * bound)
+    rep = check_scene(scene)
+    assert bool([p for p in rep.problems if p.code == "stiffness"]) == (side > 1), rep.format()
+    sim = pc.Simulation(scene, threads=1)
+    e0 = sim.energy().total
+    try:
+        sim.step(4000)
+        e = sim.energy().total
+        grew = not np.isfinite(e) or e > e0 * (1 + 1e-3)
+    except pc.InstabilityError:
+        grew = True
+    assert grew == (side > 1), (bound, e0, e if not grew else None)
+
+
+def test_mu_zero_has_no_tangential_mode():
+    """MU = 0 carries no tangential force: the bound and the springs are the
+    frictionless scene's."""
+    plain = _damped(1e-4, "velocity-verlet", 400.0, None)
+    zero = plain.replace(friction=pc.Friction(0.0, 3e5, 50.0))
+    a, b = check_scene(plain).notes, check_scene(zero).notes
+    assert a["stable_dt"] == b["stable_dt"]
+    assert "tangential_wall" not in b
+
+
+def test_the_report_applies_the_slope_rule_to_the_scenes_own_slopes():
+    """Segments at 10 and 70 degrees with MU = 0.5 (atan 1.5 = 56.3 deg): a disc rolls
+    on one and slides on the other.  Under gravity slanted by 60 degrees the floor is a
+    slope of 60 degrees (slides), the side walls of 30 (roll), and the segments are at
+    50 and 10 degrees to gravity's horizontal (both roll)."""
+    segs = [[0.0, 0.0, 10 * math.cos(math.radians(a)), 10 * math.sin(math.radians(a)), 1e5]
+            for a in (10.0, 70.0)]
+    scene = _resting(1e-4).replace(friction=pc.Friction(0.5), segments=np.array(segs))
+    rep = check_scene(scene)
+    sl = rep.notes["friction"]["slopes"]
+    roll, slide, lo, hi = sl["segments"]
+    assert (roll, slide) == (1, 1)
+    assert lo == pytest.approx(10.0) and hi == pytest.approx(70.0)
+    assert "under gravity: segments at 10 to 70 deg: 1 where a disc rolls, 1 where it " \
+           "slides; floor at 0 deg: rolls; ceiling at 0 deg: rolls; left wall at 90 deg: " \
+           "vertical" in rep.format()
+    g = 9.81
+    tilted = scene.replace(gravity=(g * math.sin(math.radians(60.0)),
+                                    -g * math.cos(math.radians(60.0))))
+    sl = check_scene(tilted).notes["friction"]["slopes"]
+    roll, slide, lo, hi = sl["segments"]
+    assert (roll, slide) == (2, 0)
+    assert lo == pytest.approx(10.0) and hi == pytest.approx(50.0)
+    walls = {side: (t, regime) for side, t, regime in sl["walls"]}
+    assert walls["floor"][1] == "slides" and walls["floor"][0] == pytest.approx(60.0)
+    assert walls["left wall"][1] == "rolls" and walls["left wall"][0] == pytest.approx(30.0)
+    assert check_scene(scene.replace(gravity=None)).notes["friction"]["slopes"] is None

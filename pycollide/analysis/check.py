@@ -77,7 +77,7 @@ from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..scene import INTEGRATORS, Scene
 from ._text import _floor_sig, _g
 from .guard import RunGuard, _drop_along_gravity
-from .stability import Spring as _Spring, _radius, _two, stable_dt, stable_step
+from .stability import Spring as _Spring, _radius, _two, governing_map, stable_dt, stable_step
 from .stability import segment_springs as _segment_springs
 from .stability import tangential_springs as _tangential_springs
 from .stability import springs as _springs
@@ -474,9 +474,9 @@ def _measure_range(ctx: _Context) -> None:
                 f"lower gravity or the masses (m |g| |x| <= {_g(lim)}), or measure masses in "
                 "a larger unit"))
     for s in ctx.springs if scene.integrator in EXPLICIT else ():
-        if (s.omega > 0 and stable_step(scene.integrator, s.zeta) > 0.0
-                and not stable_dt(scene.integrator, s.omega, s.zeta) >= SMALLEST_NORMAL):
-            bound = stable_dt(scene.integrator, s.omega, s.zeta)
+        if (s.omega > 0 and stable_step(_map(scene, s), s.zeta) > 0.0
+                and not stable_dt(_map(scene, s), s.omega, s.zeta) >= SMALLEST_NORMAL):
+            bound = stable_dt(_map(scene, s), s.omega, s.zeta)
             over.append((
                 f"{scene.integrator}'s stable dt for the {s.name} spring (omega = "
                 f"{_g(s.omega)}, damping ratio {_g(s.zeta)}) is {_g(bound)}, under the smallest "
@@ -502,8 +502,11 @@ def _friction_regimes(scene: Scene, ctx: _Context) -> dict:
     """Where friction sticks and where it slides, in closed form (a disc, I = m r^2 / 2):
     on a slope of angle theta a disc rolls without slipping while tan(theta) < 3 MU and
     slides above; an impact at normal speed v_n with restitution e slides throughout
-    (gross sliding: tangential speed after v_t - MU (1 + e) v_n) when v_t / v_n > 3 MU (1 + e),
-    else it ends rolling."""
+    (gross sliding: tangential speed after v_t - MU (1 + e) v_n) when v_t / v_n > 3 MU (1 + e);
+    below, the slip stops inside the contact and the stretched tangential spring throws
+    part of it back (no closed form).  With gravity, "slopes": the scene's own segments
+    and box walls by their angle to the horizontal (gravity's normal), each rolling or
+    sliding by that rule (slopes_of)."""
     wall_k = scene.walls.stiffness if scene.walls is not None else None
     mu, kt, ct, wkt = scene.friction.resolved(scene.contact, wall_k)
     normal = ctx.wall_light or ctx.segment_light or ctx.pair_light
@@ -511,7 +514,47 @@ def _friction_regimes(scene: Scene, ctx: _Context) -> dict:
     return {"mu": mu, "KT": kt, "CT": ct, "wall_KT": wkt,
             "roll_below_deg": math.degrees(math.atan(3.0 * mu)),
             "restitution": e, "gross_sliding_above": 3.0 * mu * (1.0 + e),
-            "restitution_of": normal.name if normal is not None else None}
+            "restitution_of": normal.name if normal is not None else None,
+            "slopes": slopes_of(scene, mu)}
+
+
+def slopes_of(scene: Scene, mu: float) -> Optional[dict]:
+    """The slopes of the scene's static bodies under gravity, for the friction report:
+    None without gravity, else {"segments": (rolling, sliding, lowest, steepest) --
+    counts of segments whose angle theta to gravity's horizontal has tan(theta) < 3 MU
+    or not, and the angles' range [degrees] (None without segments) --, "walls":
+    [(side, theta, regime)] for each finite box wall}.  A slope of 90 degrees (a wall
+    along gravity) carries no weight: its regime is "vertical"."""
+    g = scene.gravity
+    if g is None or not (g[0] or g[1]):
+        return None
+    gx, gy = float(g[0]), float(g[1])
+    gn = math.hypot(gx, gy)
+
+    def theta(dx, dy):
+        # the angle between the direction (dx, dy) and gravity's horizontal, in degrees
+        ln = np.hypot(dx, dy)
+        with np.errstate(all="ignore"):
+            c = np.clip(np.abs(dx * gx + dy * gy) / (ln * gn), 0.0, 1.0)
+        return np.where(ln > 0.0, np.degrees(np.arcsin(c)), 0.0)
+
+    limit = math.degrees(math.atan(3.0 * mu))
+    out = {"segments": None, "walls": []}
+    if scene.segments is not None and len(scene.segments):
+        sg = np.asarray(scene.segments, dtype=np.float64)
+        a = theta(sg[:, 2] - sg[:, 0], sg[:, 3] - sg[:, 1])
+        roll = int(np.count_nonzero(a < limit))
+        out["segments"] = (roll, len(a) - roll, float(a.min()), float(a.max()))
+    if scene.walls is not None:
+        for side, bound, (dx, dy) in (("floor", scene.walls[1], (1.0, 0.0)),
+                                      ("ceiling", scene.walls[3], (1.0, 0.0)),
+                                      ("left wall", scene.walls[0], (0.0, 1.0)),
+                                      ("right wall", scene.walls[2], (0.0, 1.0))):
+            if math.isfinite(bound):
+                t = float(theta(np.float64(dx), np.float64(dy)))
+                out["walls"].append((side, t, "vertical" if t >= 90.0 else
+                                     "rolls" if t < limit else "slides"))
+    return out
 
 
 def _measure_springs(ctx: _Context) -> None:
@@ -541,8 +584,9 @@ def _measure_springs(ctx: _Context) -> None:
             notes[key] = {"K": s.K, "m_eff": s.m_eff, "omega": s.omega, "zeta": s.zeta,
                           "contact_time": s.contact_time,
                           "steps_per_contact": s.contact_time / dt}
-    notes["stable_dt"] = {name: min((stable_dt(name, s.omega, s.zeta) for s in ctx.springs),
-                                    default=math.inf)
+    fr = _frictional(scene)
+    notes["stable_dt"] = {name: min((stable_dt(governing_map(name, s.name, fr), s.omega, s.zeta)
+                                     for s in ctx.springs), default=math.inf)
                           for name in INTEGRATORS}
 
 
@@ -793,10 +837,47 @@ def _measure_precision(ctx: _Context) -> None:
 # One function per problem code: (scene, context) -> list[Problem].  Each reads the
 # measurements and says what is wrong and how to fix it.
 
+def _frictional(scene: Scene) -> bool:
+    """Friction with MU > 0: tangential forces arise (MU = 0 steps as no friction)."""
+    return scene.friction is not None and scene.friction.mu > 0.0
+
+
+def _map(scene: Scene, s: _Spring, integrator: Optional[str] = None) -> str:
+    """The integrator whose one-step map bounds spring s when the scene steps with
+    ``integrator`` (its own by default): stability.governing_map."""
+    return governing_map(integrator or scene.integrator, s.name, _frictional(scene))
+
+
+def _packed_factor(s: _Spring) -> float:
+    """How much faster than spring s alone its stiffest mode in a hexagonal packing of
+    equal discs is (omega_max / omega).  Normal springs: sqrt(3) (docs/check.md).
+    Tangential springs, every disc turning the same way so that each contact's slip is
+    2 r omega (r omega at a wall): a disc of z pair contacts has I theta'' = -2 z r^2 KT
+    theta, omega^2 = 4 z KT / m = 24 KT / m at z = 6, 4 times the isolated pair's
+    6 KT / m (factor 2); a disc of the bottom row on a wall has one wall and four pair
+    contacts, (2 * 4 + 1) 2 KT / m = 18 KT / m, 6 times the wall's 3 KT / m."""
+    if s.name == "tangential pair":
+        return 2.0
+    if s.name.startswith("tangential"):
+        return math.sqrt(6.0)
+    return math.sqrt(3.0)
+
+
+def _map_note(scene: Scene, s: _Spring) -> str:
+    """Why spring s's bound is another integrator's (governing_map), or ""."""
+    m = _map(scene, s)
+    if m == scene.integrator:
+        return ""
+    why = ("it opens each frictional step with the mid-step forces F(x', v*)"
+           if scene.integrator == "velocity-verlet" else
+           "the tangential history advances before the force that uses it")
+    return f"; with friction {scene.integrator} steps this spring as {m} does ({why})"
+
+
 def _unstable(scene: Scene, s: _Spring) -> bool:
     """dt at or past the stable bound of an explicit integrator for spring s."""
     return (scene.integrator in EXPLICIT
-            and scene.dt >= stable_dt(scene.integrator, s.omega, s.zeta))
+            and scene.dt >= stable_dt(_map(scene, s), s.omega, s.zeta))
 
 
 def _spring_what(s: _Spring) -> tuple:
@@ -839,17 +920,18 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
         spc = s.contact_time / dt
         floor_dt = s.contact_time / MIN_STEPS_HARD      # explicit methods need this many
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
-        bound = stable_dt(integ, s.omega, s.zeta)
+        bound = stable_dt(_map(scene, s), s.omega, s.zeta)
         if bound == 0.0:
             # the explicit methods that are stable at some step on this spring
             others = [i.name for i in INTEGRATOR_RECORDS.values()
-                      if i.explicit and stable_step(i.name, s.zeta) > 0.0]
-            best = min((stable_dt(name, s.omega, s.zeta) for name in others), default=0.0)
-            growth = _sq(_radius(integ, s.omega * dt, s.zeta))
+                      if i.explicit and stable_step(_map(scene, s, i.name), s.zeta) > 0.0]
+            best = min((stable_dt(_map(scene, s, name), s.omega, s.zeta) for name in others),
+                       default=0.0)
+            growth = _sq(_radius(_map(scene, s), s.omega * dt, s.zeta))
             msg = (f"{integ} is unconditionally unstable for an undamped spring: the "
                    f"{what} (omega = {_g(s.omega)} rad/s) gains energy in every contact, "
-                   f"by a factor {INTEGRATOR_RECORDS[integ].energy_growth} = {_g(growth)} "
-                   "per step")
+                   f"by a factor {INTEGRATOR_RECORDS[_map(scene, s)].energy_growth} = "
+                   f"{_g(growth)} per step")
             ok_here = dt < best and dt <= floor_dt
             fix = (f"use {' or '.join(others)} (stable here for dt < "
                    f"{_g(best)}; "
@@ -861,9 +943,10 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
             msg = (f"{integ} is unstable at dt = {_g(dt)} for the {what}: {kname} = "
                    f"{_g(s.K)}, omega = sqrt(K/m_eff) = {_g(s.omega)} rad/s, "
                    f"damping ratio {_g(s.zeta, 2)}, stable only for dt < {_g(bound)} "
-                   f"(omega dt = {_g(s.omega * dt)}; a contact lasts {_g(spc)} steps)")
+                   f"(omega dt = {_g(s.omega * dt)}; a contact lasts {_g(spc)} steps)"
+                   + _map_note(scene, s))
             # the stiffness that gives MIN_STEPS_HARD steps per contact at this dt
-            w_ok = min(math.pi / (MIN_STEPS_HARD * dt), stable_step(integ, s.zeta) / dt)
+            w_ok = min(math.pi / (MIN_STEPS_HARD * dt), stable_step(_map(scene, s), s.zeta) / dt)
             k_ok = _floor_sig(_sq(w_ok) * s.m_eff)
             fix = (f"use dt <= {good}{ctx.implicit_fix} (the stability limit is dt < "
                    f"{_floor_sig(bound * (1 - 1e-9))}, and a collision needs >= "
@@ -887,7 +970,13 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
         floor_dt = s.contact_time / MIN_STEPS_HARD
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
         who = {"pair": "a pair contact (lightest pair)",
-               "segment": "a segment contact (stiffest segment, lightest disc)"}.get(
+               "segment": "a segment contact (stiffest segment, lightest disc)",
+               "tangential pair": "half a period of a sticking pair contact's "
+                                  "tangential-rotational mode (lightest pair)",
+               "tangential wall": "half a period of a sticking wall contact's "
+                                  "tangential-rotational mode (lightest disc)",
+               "tangential segment": "half a period of a sticking segment contact's "
+                                     "tangential-rotational mode (lightest disc)"}.get(
                    s.name, "a wall contact (lightest disc)")
         if not INTEGRATOR_RECORDS[integ].explicit:
             p = Problem(
@@ -898,8 +987,8 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
                 f"use dt <= {fine_dt} for {MIN_STEPS_PER_CONTACT:g} steps per contact",
                 severity="warning")
         elif spc < MIN_STEPS_HARD:
-            bound = stable_dt(integ, s.omega, s.zeta)
-            packed = stable_dt(integ, s.omega * math.sqrt(3), s.zeta)
+            bound = stable_dt(_map(scene, s), s.omega, s.zeta)
+            packed = stable_dt(_map(scene, s), s.omega * _packed_factor(s), s.zeta)
             p = Problem(
                 "steps-per-contact",
                 f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)}: stable "
@@ -1159,7 +1248,23 @@ def _format_friction(rep: CheckReport, n: dict) -> list:
             f"below atan(3 MU) = {_g(f['roll_below_deg'])} deg and slides above",
             f"  an impact slides throughout (gross sliding) when v_t / v_n > 3 MU (1 + e) = "
             f"{_g(f['gross_sliding_above'])} (e = {_g(f['restitution'], 3)}, the "
-            f"{f['restitution_of'] or 'undamped'} contact's), else it ends rolling"]
+            f"{f['restitution_of'] or 'undamped'} contact's); below, the slip stops inside "
+            f"the contact and the stretched tangential spring throws part of it back"
+            ] + _format_slopes(f.get("slopes"))
+
+
+def _format_slopes(sl: Optional[dict]) -> list:
+    """The friction report's line on the scene's own slopes (slopes_of), or none."""
+    if not sl:
+        return []
+    parts = []
+    seg = sl["segments"]
+    if seg is not None:
+        roll, slide, lo, hi = seg
+        rng = f"{_g(lo, 3)} deg" if lo == hi else f"{_g(lo, 3)} to {_g(hi, 3)} deg"
+        parts.append(f"segments at {rng}: {roll} where a disc rolls, {slide} where it slides")
+    parts += [f"{side} at {_g(t, 3)} deg: {regime}" for side, t, regime in sl["walls"]]
+    return ["  under gravity: " + "; ".join(parts)] if parts else []
 
 
 def _format_range(rep: CheckReport, n: dict) -> list:

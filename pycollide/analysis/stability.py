@@ -20,7 +20,7 @@ from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..core.laws import LinearSpringDashpot, law_of
 from ..scene import Scene
 
-__all__ = ["stable_step", "stable_dt", "Spring", "springs", "segment_springs"]
+__all__ = ["stable_step", "stable_dt", "governing_map", "Spring", "springs", "segment_springs"]
 
 
 def _radius(integrator: str, s: float, zeta: float) -> float:
@@ -122,6 +122,31 @@ def stable_dt(integrator: str, omega: float, zeta: float = 0.0) -> float:
     if math.isinf(step):
         return math.inf
     return step / omega
+
+
+def governing_map(integrator: str, spring: str, frictional: bool) -> str:
+    """The integrator whose one-step map on a linear spring (stable_step, stable_dt)
+    governs the spring named ``spring`` ("pair", "wall", "segment", "tangential ...")
+    when a scene steps with ``integrator``; ``frictional``: the scene has friction
+    with MU > 0.
+
+    With friction a contact's history advances, xi += h v_t, before the force that
+    uses it, so explicit Euler's tangential-rotational mode steps as symplectic Euler
+    does (the position first: the same characteristic polynomial).  Velocity Verlet
+    opens each frictional step with the previous mid-step forces F(x', v*), which makes
+    the step symplectic Euler on (x, v*) with the damping read at v*: every spring of a
+    frictional scene, the normal ones too, has symplectic Euler's bound (the same as
+    velocity Verlet's without damping, smaller with it).
+
+    >>> governing_map("velocity-verlet", "pair", True)
+    'symplectic-euler'
+    >>> governing_map("explicit-euler", "pair", True), governing_map("velocity-verlet", "pair", False)
+    ('explicit-euler', 'velocity-verlet')
+    """
+    if frictional and (integrator == "velocity-verlet"
+                       or (integrator == "explicit-euler" and spring.startswith("tangential"))):
+        return "symplectic-euler"
+    return integrator
 
 
 def _two(values: np.ndarray, largest: bool):
@@ -237,7 +262,8 @@ def segment_springs(scene: Scene):
 
 def tangential_springs(scene: Scene) -> list:
     """The sticking contacts' tangential springs with friction (docs/format.md
-    section 7): [] without ``friction``, else one Spring per kind of contact the
+    section 7): [] without ``friction`` or with MU = 0 (no tangential force can
+    arise), else one Spring per kind of contact the
     scene has ("tangential pair", "tangential wall", "tangential segment", the
     stiffest KT and lightest disc of each).
 
@@ -248,7 +274,7 @@ def tangential_springs(scene: Scene) -> list:
     K = 3 KT, C = 3 CT on the normal spring's m_eff, so its omega is the
     tangential-rotational mode's, sqrt(3 KT / m_eff)."""
     fr = getattr(scene, "friction", None)
-    if fr is None or scene.contact is None:
+    if fr is None or scene.contact is None or not fr.mu > 0.0:
         return []
     movable = ~scene.fixed
     m = scene.masses[movable]
