@@ -140,3 +140,33 @@ def test_the_report_applies_the_slope_rule_to_the_scenes_own_slopes():
     assert walls["floor"][1] == "slides" and walls["floor"][0] == pytest.approx(60.0)
     assert walls["left wall"][1] == "rolls" and walls["left wall"][0] == pytest.approx(30.0)
     assert check_scene(scene.replace(gravity=None)).notes["friction"]["slopes"] is None
+
+
+def test_the_guard_sees_energy_pumped_into_the_tangential_springs():
+    """A sticking disc on a floor with CT = 231 past symplectic Euler's bound: the
+    tangential mode oscillates with period 2 and the Coulomb cap (MU = 1000) holds it,
+    so the kinetic energy stays small while the tangential springs gain 15x the run's
+    energy.  The guard counts them and stops the run; the same disc at 0.8 of the
+    bound runs to its end."""
+    from pycollide.analysis.guard import RunGuard
+    from pycollide.simulation import InstabilityError
+    K, m, r, g = 1e4, 1.0, 0.5, 9.81
+    base = pc.Scene(positions=[[0.0, r - m * g / K]], velocities=[[0.05, 0.0]], masses=[m],
+                    radii=[r], dt=1e-3, steps=3000, integrator="velocity-verlet",
+                    contact=pc.Contact(K, 0.0), walls=pc.Walls(-10.0, 0.0, 10.0, 10.0, K),
+                    gravity=(0.0, -g), friction=pc.Friction(1000.0, K, 231.0),
+                    angular_velocities=[-0.03])
+    bound = check_scene(base).notes["stable_dt"]["velocity-verlet"]
+    for side, stops in ((1.17, True), (0.8, False)):
+        scene = base.replace(dt=side * bound)
+        sim, guard = pc.Simulation(scene, threads=1), RunGuard(scene)
+        stopped = None
+        try:
+            for _ in range(100):
+                guard.check_frame(sim.frame())
+                sim.step(30)
+        except InstabilityError as e:
+            stopped = e
+        assert (stopped is not None) == stops, (side, sim.energy())
+        if stops:
+            assert "tangential spring" in str(stopped)

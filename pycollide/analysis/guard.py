@@ -53,7 +53,10 @@ class RunGuard:
     its kinetic + contact + wall energy plus the work gravity can do over the
     run (each disc's mass x |g| x the drop to the wall below it, or its
     free-fall distance over the run when no wall stops it).  The quantity
-    tested is the kinetic + gravity part E_kg = E - (contact + wall energy) <= E:
+    tested is the kinetic + gravity part E_kg = E - (contact + wall energy) <= E
+    (with friction the tangential springs' energy is in E_kg too: their stretch
+    grows by h |v_t| a step, so it does not spike, and a tangential instability that
+    the Coulomb cap holds stores its energy there):
     a frame can land inside a contact that an under-resolved step entered deeply
     (implicit-euler at large dt, any method at few steps per contact), which
     shows as a transient spike of the overlap energy although nothing is
@@ -159,16 +162,21 @@ class RunGuard:
         gain = INTEGRATOR_RECORDS[self.integrator].gravity_gain
         if gain and self.gn > 0:
             allowed += gain * self.mass_total * self.dt * self.gn * self.gn * t
+        # (friction: the tangential springs' energy too; |xi| grows by h |v_t| a step,
+        # so it has no under-resolved spikes, and an instability held at the Coulomb
+        # cap stores its energy there)
+        spring = frame.tangential or 0.0
+        and_spring = " + tangential spring" if frame.tangential is not None else ""
         if self.periodic_gravity:
             root = math.sqrt(max(self.em0, 0.0)) + self.gn * t * math.sqrt(self.mass_total / 2)
             ref = root * root
-            measured = frame.kinetic
-            label = "kinetic energy"
+            measured = frame.kinetic + spring
+            label = f"kinetic{and_spring} energy"
             against = "the bound (sqrt(E0) + |g| t sqrt(M/2))^2"
         else:
             ref = self.e0
-            measured = frame.kinetic + pe_g
-            label = "kinetic + gravity energy"
+            measured = frame.kinetic + pe_g + spring
+            label = f"kinetic + gravity{and_spring} energy"
             against = "the initial total energy"
         grown = measured - ref
         if grown > allowed:
