@@ -66,6 +66,41 @@ def test_detects_analytic_cases():
     assert study.detect_analytic(generate.gas(n=20), 1.0)[0] is None      # periodic
 
 
+def test_friction_and_segments_leave_the_analytic_cases():
+    """The closed forms model neither friction's tangential forces nor segment walls:
+    a disc sliding or spinning on a frictional floor is not "rest", spinning discs with
+    friction are not "two-body", a scene with segments is never analytic -- the study
+    takes a numerical reference for them.  Friction that no disc can feel (at rest on
+    the floor, head-on without spin) keeps the closed form."""
+    K, m, r, g = 1e4, 1.0, 0.5, 9.81
+    rest = pc.Scene(positions=[[0.0, r - m * g / K + 1e-4]], velocities=[[0.0, 0.0]],
+                    masses=[m], radii=[r], dt=1e-4, steps=10, gravity=(0.0, -g),
+                    contact=pc.Contact(K), walls=pc.Walls(-5.0, 0.0, 5.0, 5.0, K))
+    fr = pc.Friction(0.5)
+    assert study.detect_analytic(rest, 1.0)[0] == "rest"
+    assert study.detect_analytic(rest.replace(friction=fr), 1.0)[0] == "rest"
+    sliding = rest.replace(friction=fr, velocities=rest.velocities + [2.0, 0.0],
+                           walls=pc.Walls(-np.inf, 0.0, np.inf, 5.0, K))
+    assert study.detect_analytic(sliding.replace(friction=None), 1.0)[0] == "rest"
+    kind, notes = study.detect_analytic(sliding, 1.0)
+    assert kind is None and any("slides and rolls" in n for n in notes)
+    spinning = rest.replace(friction=fr, angular_velocities=np.full(rest.n, 3.0))
+    assert study.detect_analytic(spinning, 1.0)[0] is None
+    two = generate.two_body()
+    assert study.detect_analytic(two.replace(friction=fr), 1.0)[0] == "two-body"
+    kind, notes = study.detect_analytic(
+        two.replace(friction=fr, angular_velocities=[5.0, 0.0]), 1.0)
+    assert kind is None and any("tangential" in n for n in notes)
+    incline = pc.load_scene(os.path.join(os.path.dirname(__file__), "..", "examples",
+                                         "incline.txt"))
+    kind, notes = study.detect_analytic(incline, 0.2)
+    assert kind is None and any("segment walls" in n for n in notes)
+    # a disc far from the only segment: still not ballistic (segments are not searched)
+    far = pc.Scene(positions=[[0.0, 0.0]], velocities=[[1.0, 0.0]], masses=[1.0], radii=[0.5],
+                   dt=1e-3, steps=10, segments=np.array([[50.0, 50.0, 60.0, 50.0, 1e4]]))
+    assert study.detect_analytic(far, 0.1)[0] is None
+
+
 @pytest.mark.parametrize("name", ["explicit-euler", "symplectic-euler", "velocity-verlet"])
 def test_rest_orders(rest_study, name):
     f = rest_study.fits[name]["pos_max"]

@@ -124,9 +124,13 @@ def two_body(scene: Optional[Scene] = None, t=0.0, *, positions=None, velocities
     The discs may already overlap at t = 0.
     """
     if scene is not None and (scene.gravity is not None and any(scene.gravity)
-                              or scene.walls is not None or scene.periodic is not None):
-        raise ValueError("two_body: the scene has gravity, walls or a periodic box; the "
-                         "analytic solution covers two free discs only")
+                              or scene.walls is not None or scene.periodic is not None
+                              or _has_segments(scene)):
+        raise ValueError("two_body: the scene has gravity, walls, segment walls or a periodic "
+                         "box; the analytic solution covers two free discs only")
+    if scene is not None and _spins_with_friction(scene):
+        raise ValueError("two_body: spinning discs with friction exchange tangential forces "
+                         "(not modelled)")
     p = _params(scene, positions=positions, velocities=velocities, masses=masses, radii=radii,
                 fixed=fixed, contact=contact)
     x = np.asarray(p["positions"], dtype=np.float64).reshape(2, 2)
@@ -232,7 +236,23 @@ def ballistic(scene: Optional[Scene] = None, t=0.0, *, positions=None, velocitie
 
 # --------------------------------------------------------------------------- resting disc
 
+def _has_segments(scene: Scene) -> bool:
+    return scene.segments is not None and len(scene.segments) > 0
+
+
+def _frictional(scene: Scene) -> bool:
+    return scene.friction is not None and scene.friction.mu > 0.0
+
+
+def _spins_with_friction(scene: Scene) -> bool:
+    # a spin turns into tangential force at the first contact with friction
+    w = scene.angular_velocities
+    return _frictional(scene) and w is not None and bool(np.any(np.asarray(w) != 0.0))
+
+
 def _floor(scene: Scene):
+    if _has_segments(scene):
+        raise ValueError("rest: segment walls are not modelled")
     if scene.walls is None or not math.isfinite(scene.walls.ymin):
         raise ValueError("rest: the scene needs walls with a finite floor YMIN")
     if scene.gravity is None or scene.gravity[1] >= 0:
@@ -293,6 +313,10 @@ def rest(scene: Scene, t=0.0):
     reach = r + h
     if (math.isfinite(w.xmin) or math.isfinite(w.xmax)) and np.any(free & ((vx0 != 0) | (gx != 0))):
         raise ValueError("rest: horizontal motion with side walls is not modelled")
+    if _frictional(scene) and (np.any(free & ((vx0 != 0) | (gx != 0)))
+                               or _spins_with_friction(scene)):
+        raise ValueError("rest: with friction a disc moving along the floor or spinning on it "
+                         "slides and rolls (not modelled)")
     if np.any(free & ((x0 - w.xmin <= reach) | (w.xmax - x0 <= reach)
                       | (w.ymax - (y_eq + amp) <= reach))):
         raise ValueError("rest: a disc is within reach of a wall other than the floor")

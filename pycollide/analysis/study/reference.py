@@ -48,6 +48,8 @@ def _ballistic_ok(scene: Scene, horizon: float) -> Optional[str]:
     """None when free flight is exact up to ``horizon``; else why not."""
     if scene.periodic is not None:
         return "periodic box"
+    if scene.segments is not None and len(scene.segments):
+        return "segment walls (not modelled)"
     n = scene.n
     if n == 0:
         return "no particles"

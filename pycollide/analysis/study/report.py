@@ -156,6 +156,10 @@ def _setup_lines(res: StudyResult, det_notes, n_workers: int, per_run: int,
     for name in ("contact", "walls", "periodic", "gravity"):
         if getattr(sc, name) is not None:
             parts.append(name)
+    if sc.segments is not None and len(sc.segments):
+        parts.append(f"{len(sc.segments)} segment wall{'s' if len(sc.segments) != 1 else ''}")
+    if sc.friction is not None:
+        parts.append(f"friction MU = {sc.friction.mu:g}")
     lines.append("scene: " + ", ".join(parts))
     T = plan.horizon
     if res.reference in _ANALYTIC_TEXT:
