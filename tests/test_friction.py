@@ -428,6 +428,28 @@ def test_frames_carry_spin_with_friction():
     assert e.kinetic >= e.rotational > 0 and e.total == e.kinetic + e.potential
 
 
+def test_a_damping_with_the_default_kt_is_written_as_the_same_scene(tmp_path):
+    """Friction(MU, None, CT) has no line of its own (KT comes before CT): with one K
+    for every body it is written with KT = 2K/7, and it reloads as the same law; where a
+    wall's or segment's K differs an explicit KT would change their tangential
+    stiffness, so write_scene refuses it and writes nothing."""
+    base = frictional_mixed(20, "velocity-verlet").replace(walls=None, gravity=None,
+                                                           friction=pc.Friction(0.5, None, 3.0))
+    out = tmp_path / "f.txt"
+    pc.write_scene(base, out)
+    back = pc.load_scene(out)
+    assert back.friction.resolved(back.contact)[:3] == base.friction.resolved(base.contact)[:3]
+    a, b = pc.Simulation(base, threads=1), pc.Simulation(back, threads=1)
+    a.step(50)
+    b.step(50)
+    assert a.positions.tobytes() == b.positions.tobytes()
+    walled = base.replace(walls=pc.Walls(-1e3, -1e3, 1e3, 1e3, 2 * base.contact.stiffness))
+    other = tmp_path / "g.txt"
+    with pytest.raises(ValueError, match="tangential_stiffness"):
+        pc.write_scene(walled, other)
+    assert not other.exists() and not list(tmp_path.glob("g.txt*"))
+
+
 def test_friction_refuses_implicit_euler():
     scene = frictional_mixed(20, "velocity-verlet")
     with pytest.raises(SceneError, match="implicit-euler"):

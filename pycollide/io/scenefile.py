@@ -478,7 +478,7 @@ def _header_text(scene: Scene, comment: Optional[str]) -> str:
     if scene.periodic is not None:
         out.append(f"periodic {_float_list(scene.periodic)}")
     if scene.friction is not None:
-        out.append("friction " + _float_list(v for v in scene.friction if v is not None))
+        out.append("friction " + _float_list(_friction_fields(scene)))
     if scene.segments is not None:
         out.extend(f"segment {_float_list(row)}" for row in scene.segments)
     out.append(f"particles {scene.n}")
@@ -522,6 +522,26 @@ def _write_data(scene: Scene, f: TextIO) -> None:
     for start in range(0, n, _CHUNK):
         part = block[start:start + _CHUNK]
         f.write((row * part.shape[0]) % tuple(part.ravel().tolist()))
+
+
+def _friction_fields(scene) -> list:
+    """The numbers of the ``friction MU [KT [CT]]`` line of ``scene``.  A damping CT
+    with the default KT (``Friction(mu, None, CT)``, which the API allows) has no line of
+    its own: KT comes before CT.  It is written with KT = 2K/7 when that is every
+    contact's default (no wall or segment of another K), else ValueError: an explicit KT
+    would change the walls' or segments' tangential stiffness."""
+    mu, kt, ct = scene.friction
+    if kt is None and ct is not None:
+        k = scene.contact.stiffness
+        others = ([] if scene.walls is None else [scene.walls.stiffness]) + (
+            [] if scene.segments is None else [float(v) for v in np.asarray(scene.segments)[:, 4]])
+        if any(o != k for o in others):
+            raise ValueError(
+                "write_scene: friction with a damping CT but the default KT (2/7 of each "
+                "body's own K: pairs, walls and segments differ here) has no scene-file line; "
+                "give Friction a tangential_stiffness")
+        kt = 2.0 * k / 7.0
+    return [v for v in (mu, kt, ct) if v is not None]
 
 
 def format_scene(scene: Scene, comment: Optional[str] = None) -> str:
