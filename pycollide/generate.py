@@ -55,8 +55,7 @@ def gas(n: int = 1000, seed: int = 0, area_fraction: float = 0.5, radius: float 
     n = _count(n)
     if not (0.0 < area_fraction < 1.0):
         raise ValueError(f"area_fraction must be in (0, 1), got {area_fraction!r}")
-    if not radius > 0:
-        raise ValueError(f"radius must be > 0, got {radius!r}")
+    _positive(radius=radius, mass=mass, stiffness=stiffness)
     rng = np.random.default_rng(seed)
     side = math.sqrt(n * math.pi * radius * radius / area_fraction)
     if overlaps:
@@ -124,11 +123,15 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
         # the statement's order is MU [KT [CT]]: CT cannot be written without KT
         raise ValueError("tangential_damping needs tangential_stiffness too "
                          "(the statement is 'friction MU [KT [CT]]')")
+    _positive(radius=radius, mass=mass, stiffness=stiffness, wall_stiffness=wall_stiffness,
+              width=width)
     rng = np.random.default_rng(seed)
     radii = radius * (1.0 + polydispersity * rng.uniform(-1.0, 1.0, size=n))
     masses = mass * (radii / radius) ** 2
     r_max = radius * (1.0 + polydispersity)
     a = 2.1 * r_max
+    if width is not None and not width / a <= MAX_COLUMNS:
+        raise ValueError(f"width {width!r} is more than {MAX_COLUMNS:,} lattice spacings")
     cols = max(1, math.ceil(math.sqrt(n))) if width is None else int(width // a)
     if cols < 1:
         raise ValueError(f"width {width!r} is narrower than one lattice spacing {a:g}")
@@ -168,6 +171,7 @@ def two_body(v: float = 1.0, radius: float = 0.5, mass: float = 1.0,
     """
     if not v > 0:
         raise ValueError(f"v must be > 0 (approach speed of each disc), got {v!r}")
+    _positive(v=v, radius=radius, mass=mass, stiffness=stiffness, mass2=mass2, radius2=radius2)
     m2 = mass if mass2 is None else mass2
     r2 = radius if radius2 is None else radius2
     gap = radius if gap is None else gap
@@ -204,6 +208,7 @@ def rest(radius: float = 0.5, mass: float = 1.0, wall_stiffness: float = 1e4,
     if not abs(amplitude) < 1.0:
         raise ValueError(f"|amplitude| must be < 1 (fraction of the equilibrium overlap) so the "
                          f"disc stays on the floor, got {amplitude!r}")
+    _positive(radius=radius, mass=mass, wall_stiffness=wall_stiffness, gravity=gravity)
     depth = mass * gravity / wall_stiffness
     y_eq = radius - depth
     period = laws.LinearSpringDashpot(wall_stiffness).period(mass)
@@ -245,8 +250,8 @@ def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 
         raise ValueError(f"friction must be finite and >= 0, got {friction!r}")
     if not 0.0 < angle < 90.0:
         raise ValueError(f"angle must be in (0, 90) degrees, got {angle!r}")
-    if not radius > 0:
-        raise ValueError(f"radius must be > 0, got {radius!r}")
+    _positive(radius=radius, mass=mass, stiffness=stiffness, wall_stiffness=wall_stiffness,
+              length=length, gravity=gravity)
     a = math.radians(angle)
     ks = stiffness if wall_stiffness is None else wall_stiffness
     length = 4.2 * radius * (n + 2) + 10.0 * radius if length is None else float(length)
@@ -296,16 +301,17 @@ def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: flo
         raise ValueError(f"polydispersity must be in [0, 1), got {polydispersity!r}")
     if not 0.0 < angle < 90.0:
         raise ValueError(f"angle must be in (0, 90) degrees, got {angle!r}")
-    if not radius > 0:
-        raise ValueError(f"radius must be > 0, got {radius!r}")
+    _positive(radius=radius, mass=mass, opening=opening, stiffness=stiffness,
+              wall_stiffness=wall_stiffness, gravity=gravity)
     rng = np.random.default_rng(seed)
     radii = radius * (1.0 + polydispersity * rng.uniform(-1.0, 1.0, size=n))
     masses = mass * (radii / radius) ** 2
     r_max = radius * (1.0 + polydispersity)
     a = 2.1 * r_max
     D = 10.0 * radius if opening is None else float(opening)
-    if not D > 0:
-        raise ValueError(f"opening must be > 0, got {opening!r}")
+    if not (D + 4.0 * a) / a <= MAX_COLUMNS:
+        raise ValueError(f"opening {D!r} is more than {MAX_COLUMNS:,} lattice spacings of the "
+                         f"bed ({a:g} m) wide")
     cols = max(1, math.ceil(math.sqrt(n)), math.ceil((D + 4.0 * a) / a))
     width = cols * a
     funnel_h = 0.5 * (width - D) * math.tan(math.radians(angle))
@@ -352,6 +358,19 @@ def _lattice(n: int, side: float):
         x = x + (j % 2) * (0.5 * side / mx)
     y = (j + 0.5) * (side / my)
     return np.stack([x.ravel(), y.ravel()], axis=1), dmin, kind
+
+
+def _positive(**values) -> None:
+    """ValueError naming the first of ``values`` (name=value) that is not a finite
+    number > 0 (None: the default, skipped)."""
+    for name, v in values.items():
+        if v is not None and not (isinstance(v, (int, float, np.floating, np.integer))
+                                  and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+
+
+#: the most lattice columns a generated bed may have (hopper's opening sets them)
+MAX_COLUMNS = 10_000_000
 
 
 def _count(n) -> int:

@@ -448,6 +448,29 @@ def test_cli_bad_parameters(capsys):
     assert err.count("\n") == 1
 
 
+@pytest.mark.parametrize("argv, says", [
+    (["incline", "--wall-stiffness", "0"], "wall_stiffness must be a finite number > 0"),
+    (["rest", "--wall-stiffness", "0"], "wall_stiffness must be a finite number > 0"),
+    (["hopper", "--opening", "1e20"], "lattice spacings"),
+    (["hopper", "--opening", "inf"], "opening must be a finite number > 0"),
+    (["hopper", "--radius", "inf"], "radius must be a finite number > 0"),
+    (["incline", "--length", "inf"], "length must be a finite number > 0"),
+    (["incline", "--mass", "-1"], "mass must be a finite number > 0"),
+    (["gas", "--radius", "inf"], "radius must be a finite number > 0"),
+    (["pile", "--stiffness", "nan"], "stiffness must be a finite number > 0"),
+    (["two-body", "--mass", "0"], "mass must be a finite number > 0"),
+])
+def test_cli_sizes_masses_and_stiffnesses_must_be_positive(argv, says, capsys, tmp_path):
+    """One line and exit 2 for a size, mass or stiffness that is not a finite positive
+    number (no ZeroDivisionError or OverflowError from deep in a generator), and no
+    file written."""
+    out = tmp_path / "s.txt"
+    assert cli(argv + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert says in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not list(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize("name", ["gas.txt", "pile.txt", "hopper.txt"])
 def test_examples_are_reproducible(name):
     path = os.path.join(REPO, "examples", name)
