@@ -170,3 +170,18 @@ def test_the_guard_sees_energy_pumped_into_the_tangential_springs():
         assert (stopped is not None) == stops, (side, sim.energy())
         if stops:
             assert "tangential spring" in str(stopped)
+
+
+def test_spins_out_of_range_are_an_overflow():
+    """With friction the spins are stepped and in the energy: omega = 1e155 gives
+    I omega^2 / 2 past float64, an overflow problem (the run would stop at step 0 on a
+    non-finite energy); without friction the spin column is never used."""
+    base = _resting(1e-4).replace(friction=pc.Friction(0.5), angular_velocities=[1e155])
+    rep = check_scene(base)
+    over = [p for p in rep.problems if p.code == "overflow"]
+    assert over and "omega = 1e+155" in over[0].message and not rep.safe
+    assert not [p for p in check_scene(base.replace(friction=None)).problems
+                if p.code == "overflow"]
+    ok = check_scene(base.replace(angular_velocities=[3.0]))
+    assert not [p for p in ok.problems if p.code == "overflow"]
+    assert ok.notes["largest_rotational_energy"] == pytest.approx(0.25 * 0.5 ** 2 * 9.0)

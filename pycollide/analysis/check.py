@@ -437,6 +437,25 @@ def _measure_range(ctx: _Context) -> None:
             f"v = {_g(float(v_run[k]))}), out of float64's range (limit {_g(lim)})",
             "lower the masses or speeds (masses or lengths in a smaller unit) so that "
             f"sum m v^2 / 2 <= {_g(lim)}"))
+    # with friction the spins are stepped and in the energy: sum I w^2 / 2 (I = m r^2 / 2)
+    # and the surface speed r |w| the contact velocity carries
+    w0 = scene.angular_velocities
+    if scene.friction is not None and w0 is not None and len(m):
+        w = np.abs(np.asarray(w0, dtype=np.float64)[movable])
+        r = scene.radii[movable]
+        with np.errstate(all="ignore"):
+            surface = r * w
+            rotational = float(np.sum(0.25 * m * surface * surface))
+        notes.update(largest_rotational_energy=rotational)
+        if not (float(surface.max()) <= lim and rotational <= lim):
+            k = int(np.argmax(np.nan_to_num(m * surface * surface, nan=math.inf)))
+            over.append((
+                f"the spins' energy sum I omega^2 / 2 is {_finite_g(rotational)} (disc "
+                f"{int(np.flatnonzero(movable)[k])}: omega = {_g(float(w[k]))}, r = "
+                f"{_g(float(r[k]))}, surface speed r omega = {_finite_g(float(surface[k]))}), "
+                f"out of float64's range (limit {_g(lim)})",
+                "lower the angular velocities (or the masses, or lengths in a smaller unit) so "
+                f"that sum m r^2 omega^2 / 4 <= {_g(lim)}"))
     # the positions one step and the whole run can reach (walls and periodic boxes bound
     # them; one step can still jump past a wall)
     x_abs = float(np.abs(x).max())
