@@ -173,6 +173,46 @@ def test_energy_never_rises_without_damping():
     assert e.rotational > 0.0 and e.tangential > 0.0
 
 
+def test_the_energy_rises_only_by_the_lever_arms_work():
+    """The one way the law (LAMMPS's: v_c with the full radii, torques with
+    a = r - delta/2) gains energy, measured: two undamped discs spinning at 40 rad/s
+    meet head-on at 2 m/s each and stick (MU = 100).  The total rises by up to 1.40 J
+    of 204 J during the contact; W, the integral so far of (delta/2)(omega_i + omega_j)
+    (F_t . t) -- the tangential force's work at the arms a less its spring's energy rate
+    at the full radii -- bounds it: E - E0 - W stays under 0.003 J (0.2 % of the rise),
+    velocity Verlet's error at dt = 1e-5 (0.007 J at 2e-5).  Without spin the same
+    collision does not rise beyond that error."""
+    def run(w0):
+        dt = 1e-5
+        scene = pc.Scene(positions=[[-0.6, 0.0], [0.6, 0.0]], velocities=[[2.0, 0.0], [-2.0, 0.0]],
+                         masses=[1.0, 1.0], radii=[0.5, 0.5], dt=dt, steps=0,
+                         contact=pc.Contact(1e5), friction=pc.Friction(100.0),
+                         angular_velocities=[w0, w0], integrator="velocity-verlet")
+        sim = pc.Simulation(scene, threads=1)
+        e0 = sim.energy().total
+        work, rise, beyond = 0.0, 0.0, 0.0
+        for _ in range(8000):
+            pairs, f, _ = sim.tangential_forces()
+            if len(pairs):
+                (i, j), x, w = pairs[0], sim.positions, sim.angular_velocities
+                d = x[i] - x[j]
+                dist = math.hypot(*d)
+                t = np.array([-d[1], d[0]]) / dist
+                work += 0.5 * (1.0 - dist) * (w[i] + w[j]) * float(f[0] @ t) * dt
+            sim.step(1)
+            e = sim.energy().total
+            rise = max(rise, e - e0)
+            beyond = max(beyond, e - e0 - work)
+        assert sim.energy().contacts == 0
+        return rise, work, beyond
+    rise, work, beyond = run(40.0)
+    print(f"spinning: rise {rise:.4f} J, lever-arm work {work:.4f} J, beyond it {beyond:.2e} J")
+    assert rise > 1.0 and 0.9 < work / rise < 1.0
+    assert beyond < 0.005 * rise
+    rise0, work0, beyond0 = run(0.0)
+    assert work0 == 0.0 and rise0 < 1e-4
+
+
 def test_single_sliding_contacts_only_lose_energy():
     """Two undamped discs, off-centre, one collision each time: after every
     collision the total energy (with the spins) is below what it was before."""

@@ -57,5 +57,6 @@ def scene_from_args(args):
         try:
             scene = scene.replace(**changes)
         except SceneError as e:
-            raise CliError(f"command line override: {e.message}") from None
+            given = " ".join(f"--{k} {v}" for k, v in changes.items())
+            raise CliError(f"{args.scene}: with {given}: {e.message}") from None
     return scene
