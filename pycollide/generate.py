@@ -14,7 +14,7 @@ N s/m) by convention.
 * :func:`incline`  -- a row of discs resting on a slope made of one segment wall
   (optionally with friction: they roll).
 * :func:`hopper`   -- a bed of polydisperse discs above a funnel of two segment walls
-  with an opening, a floor segment far below.
+  with an opening, a floor segment far below (optionally with friction).
 
 ``pycollide generate`` (:mod:`pycollide.cli.generate`) writes them as scene files.
 """
@@ -117,12 +117,7 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
     n = _count(n)
     if not 0.0 <= polydispersity < 1.0:
         raise ValueError(f"polydispersity must be in [0, 1), got {polydispersity!r}")
-    if friction is None and (tangential_stiffness is not None or tangential_damping is not None):
-        raise ValueError("tangential_stiffness and tangential_damping need friction (MU)")
-    if tangential_damping is not None and tangential_stiffness is None:
-        # the statement's order is MU [KT [CT]]: CT cannot be written without KT
-        raise ValueError("tangential_damping needs tangential_stiffness too "
-                         "(the statement is 'friction MU [KT [CT]]')")
+    tangential = _friction(friction, tangential_stiffness, tangential_damping)
     _positive(radius=radius, mass=mass, stiffness=stiffness, wall_stiffness=wall_stiffness,
               width=width)
     rng = np.random.default_rng(seed)
@@ -146,8 +141,6 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
     if damping is None:
         damping = laws.LinearSpringDashpot.damping_for_restitution(restitution, mass / 2.0, stiffness)
     walls = Walls(0.0, 0.0, box_w, top, stiffness if wall_stiffness is None else wall_stiffness)
-    tangential = None if friction is None else Friction(friction, tangential_stiffness,
-                                                        tangential_damping)
     return Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)), masses=masses,
                  radii=radii, dt=dt, steps=steps, integrator=integrator, gravity=(0.0, -gravity),
                  contact=Contact(stiffness, damping), walls=walls, friction=tangential)
@@ -246,8 +239,7 @@ def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 
     beyond.
     """
     n = _count(n)
-    if friction is not None and not (math.isfinite(friction) and friction >= 0.0):
-        raise ValueError(f"friction must be finite and >= 0, got {friction!r}")
+    tangential = _friction(friction, None, None)
     if not 0.0 < angle < 90.0:
         raise ValueError(f"angle must be in (0, 90) degrees, got {angle!r}")
     _positive(radius=radius, mass=mass, stiffness=stiffness, wall_stiffness=wall_stiffness,
@@ -273,14 +265,16 @@ def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 
                  radii=np.full(n, float(radius)), dt=dt, steps=steps, integrator=integrator,
                  gravity=(0.0, -gravity), contact=Contact(stiffness, damping),
                  segments=segments,
-                 friction=Friction(float(friction)) if friction is not None else None)
+                 friction=tangential)
 
 
 def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: float = 0.2,
            mass: float = 1.0, opening: Optional[float] = None, angle: float = 60.0,
            stiffness: float = 1e5, wall_stiffness: Optional[float] = None,
            restitution: float = 0.5, damping: Optional[float] = None, gravity: float = 9.81,
-           dt: float = 2e-4, steps: int = 20000, integrator: str = "velocity-verlet") -> Scene:
+           dt: float = 2e-4, steps: int = 20000, integrator: str = "velocity-verlet",
+           friction: Optional[float] = None, tangential_stiffness: Optional[float] = None,
+           tangential_damping: Optional[float] = None) -> Scene:
     """A bed of ``n`` polydisperse discs above a funnel with an opening D, a floor far below.
 
     Radii are uniform in radius * [1 - polydispersity, 1 + polydispersity],
@@ -295,8 +289,12 @@ def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: flo
     twice the funnel's height plus 4a, so the floor is far below the opening.  Segment K is
     ``wall_stiffness`` (default ``stiffness``); the damping C defaults to
     the value giving ``restitution`` for two discs of mass ``mass``.
+    ``friction``, ``tangential_stiffness`` and ``tangential_damping``: as
+    :func:`pile`'s, for every disc-disc and disc-segment contact (the same
+    positions and radii as without).
     """
     n = _count(n)
+    tangential = _friction(friction, tangential_stiffness, tangential_damping)
     if not 0.0 <= polydispersity < 1.0:
         raise ValueError(f"polydispersity must be in [0, 1), got {polydispersity!r}")
     if not 0.0 < angle < 90.0:
@@ -331,7 +329,7 @@ def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: flo
                 [1.5 * width, 0.0, 1.5 * width, 0.5 * y0, ks]]
     return Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)), masses=masses,
                  radii=radii, dt=dt, steps=steps, integrator=integrator, gravity=(0.0, -gravity),
-                 contact=Contact(stiffness, damping), segments=segments)
+                 contact=Contact(stiffness, damping), segments=segments, friction=tangential)
 
 
 def _lattice(n: int, side: float):
@@ -358,6 +356,22 @@ def _lattice(n: int, side: float):
         x = x + (j % 2) * (0.5 * side / mx)
     y = (j + 0.5) * (side / my)
     return np.stack([x.ravel(), y.ravel()], axis=1), dmin, kind
+
+
+def _friction(mu, kt, ct) -> Optional[Friction]:
+    """The statement ``friction MU [KT [CT]]`` of a generator's ``friction``,
+    ``tangential_stiffness`` and ``tangential_damping`` (None without MU)."""
+    if mu is None and (kt is not None or ct is not None):
+        raise ValueError("tangential_stiffness and tangential_damping need friction (MU)")
+    if ct is not None and kt is None:
+        # the statement's order is MU [KT [CT]]: CT cannot be written without KT
+        raise ValueError("tangential_damping needs tangential_stiffness too "
+                         "(the statement is 'friction MU [KT [CT]]')")
+    if mu is None:
+        return None
+    if not (math.isfinite(mu) and mu >= 0.0):
+        raise ValueError(f"friction must be finite and >= 0, got {mu!r}")
+    return Friction(float(mu), kt, ct)
 
 
 def _positive(**values) -> None:

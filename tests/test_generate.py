@@ -154,9 +154,30 @@ def test_pile_friction_adds_the_statement_only(tmp_path):
     (dict(friction=-0.1), "friction"),
     (dict(friction=0.5, integrator="implicit-euler"), "implicit-euler"),
 ])
-def test_pile_friction_refusals(kw, match):
+@pytest.mark.parametrize("kind", ["pile", "hopper"])
+def test_pile_friction_refusals(kw, match, kind):
     with pytest.raises((ValueError, pc.SceneError), match=match):
-        generate.pile(n=10, **kw)
+        generate.KINDS[kind](n=10, **kw)
+
+
+def test_hopper_friction_adds_the_statement_only(tmp_path, capsys):
+    """hopper --friction MU (KT, CT as pile's): the bed, funnel and floor are bitwise
+    the frictionless hopper's; the frictional scene passes check and pours."""
+    plain = generate.hopper(n=80, seed=2)
+    rough = generate.hopper(n=80, seed=2, friction=0.5)
+    assert format_scene(rough) == format_scene(plain.replace(friction=pc.Friction(0.5)))
+    full = generate.hopper(n=80, seed=2, friction=0.4, tangential_stiffness=2e4,
+                           tangential_damping=1.5)
+    assert full.friction == pc.Friction(0.4, 2e4, 1.5)
+    out = tmp_path / "h.txt"
+    assert cli(["hopper", "--n", "80", "--seed", "2", "--friction", "0.5", "--out", str(out)]) == 0
+    back = pc.load_scene(out)
+    assert format_scene(back) == format_scene(rough)
+    from pycollide.analysis.check import check_scene
+    assert check_scene(back).safe
+    sim = pc.Simulation(back, threads=1)
+    sim.step(10000)
+    assert sim.energy().rotational > 0.0 and np.isfinite(sim.positions).all()
 
 
 def test_cli_pile_friction(tmp_path, capsys):

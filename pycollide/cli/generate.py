@@ -34,11 +34,11 @@ _OPTIONS = {
     "restitution": ("--restitution", float, "restitution setting the damping (pile, incline, "
                     "hopper)"),
     "friction": ("--friction", float, "Coulomb coefficient MU: adds 'friction MU [KT [CT]]' "
-                 "(pile, incline)"),
-    "tangential_stiffness": ("--tangential-stiffness", float, "friction's KT [N/m] (pile; "
-                             "default 2K/7)"),
-    "tangential_damping": ("--tangential-damping", float, "friction's CT [N s/m] (pile; "
-                           "default C/2; needs --tangential-stiffness)"),
+                 "(pile, incline, hopper)"),
+    "tangential_stiffness": ("--tangential-stiffness", float, "friction's KT [N/m] (pile, "
+                             "hopper; default 2K/7)"),
+    "tangential_damping": ("--tangential-damping", float, "friction's CT [N s/m] (pile, "
+                           "hopper; default C/2; needs --tangential-stiffness)"),
     "v": ("--v", float, "approach speed of each disc [m/s] (two-body)"),
     "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
     "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
