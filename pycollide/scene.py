@@ -482,10 +482,14 @@ def _validate_segments(scene, fail) -> None:
     with np.errstate(over="ignore"):
         span = ends.max(axis=0) - ends.min(axis=0)
         length2 = (seg[:, 2] - seg[:, 0]) ** 2 + (seg[:, 3] - seg[:, 1]) ** 2
-    if not (np.isfinite(span).all() and np.isfinite(length2).all()):
-        k = int(np.flatnonzero(~np.isfinite(length2))[0]) if not np.isfinite(length2).all() else 0
+    if not np.isfinite(length2).all():
+        k = int(np.flatnonzero(~np.isfinite(length2))[0])
+        fail(f"segment {k}: its squared length is beyond float64 (> 1.8e308), which the "
+             f"closest-point test needs (keep |X2 - X1| and |Y2 - Y1| below 1e154), got "
+             f"{seg[k, :4].tolist()}", "segment", k)
+    if not np.isfinite(span).all():
         fail(f"segment walls span {span.tolist()}: more than float64 can measure (keep "
-             "|coordinates| well below 1e150)", "segment", k)
+             "|coordinates| below 8e307)", "segment", 0)
     if scene.periodic is not None:
         # the segment grid and the closest-point test are not minimum-image aware
         fail("'segment' and 'periodic' exclude each other (segment walls need an open or "
