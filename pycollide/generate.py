@@ -119,7 +119,7 @@ def pile(n: int = 500, seed: int = 0, radius: float = 0.5, polydispersity: float
         raise ValueError(f"polydispersity must be in [0, 1), got {polydispersity!r}")
     tangential = _friction(friction, tangential_stiffness, tangential_damping)
     _positive(radius=radius, mass=mass, stiffness=stiffness, wall_stiffness=wall_stiffness,
-              width=width)
+              width=width, gravity=gravity)
     rng = np.random.default_rng(seed)
     radii = radius * (1.0 + polydispersity * rng.uniform(-1.0, 1.0, size=n))
     masses = mass * (radii / radius) ** 2
@@ -308,8 +308,8 @@ def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: flo
     a = 2.1 * r_max
     D = 10.0 * radius if opening is None else float(opening)
     if not (D + 4.0 * a) / a <= MAX_COLUMNS:
-        raise ValueError(f"opening {D!r} is more than {MAX_COLUMNS:,} lattice spacings of the "
-                         f"bed ({a:g} m) wide")
+        raise ValueError(f"opening {D!r} makes the bed more than {MAX_COLUMNS:,} lattice "
+                         f"spacings ({a:g} m) wide (the opening plus 4 spacings)")
     cols = max(1, math.ceil(math.sqrt(n)), math.ceil((D + 4.0 * a) / a))
     width = cols * a
     funnel_h = 0.5 * (width - D) * math.tan(math.radians(angle))
@@ -378,8 +378,14 @@ def _positive(**values) -> None:
     """ValueError naming the first of ``values`` (name=value) that is not a finite
     number > 0 (None: the default, skipped)."""
     for name, v in values.items():
-        if v is not None and not (isinstance(v, (int, float, np.floating, np.integer))
-                                  and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+        if v is None:
+            continue
+        try:
+            ok = (isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+                  and math.isfinite(v) and v > 0)
+        except OverflowError:           # an int past float64's range
+            ok = False
+        if not ok:
             raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
 
 

@@ -485,8 +485,8 @@ def _validate_segments(scene, fail) -> None:
     if not np.isfinite(length2).all():
         k = int(np.flatnonzero(~np.isfinite(length2))[0])
         fail(f"segment {k}: its squared length is beyond float64 (> 1.8e308), which the "
-             f"closest-point test needs (keep |X2 - X1| and |Y2 - Y1| below 1e154), got "
-             f"{seg[k, :4].tolist()}", "segment", k)
+             f"closest-point test needs (keep its length below 1.3e154: |X2 - X1| and "
+             f"|Y2 - Y1| below 9.4e153), got {seg[k, :4].tolist()}", "segment", k)
     if not np.isfinite(span).all():
         fail(f"segment walls span {span.tolist()}: more than float64 can measure (keep "
              "|coordinates| below 8e307)", "segment", 0)

@@ -11,6 +11,7 @@ import pytest
 
 import pycollide as pc
 from pycollide.analysis.check import check_scene
+from pycollide.analysis.stability import governing_map, stable_dt
 
 
 def _resting(dt, kt_factor=10.0, integrator="velocity-verlet", steps=4000):
@@ -67,40 +68,51 @@ def test_the_bound_is_where_the_run_goes_unstable(side, stable):
     assert grew != stable, (side, e0)
 
 
-def _damped(dt, integrator, C, friction):
+def _damped(dt, integrator, C, friction, kick=(1e-3, 0.0)):
     return _resting(dt, integrator=integrator).replace(
         contact=pc.Contact(1e5, C), walls=pc.Walls(-50.0, 0.0, 50.0, 10.0, 1e5),
-        friction=friction)
+        friction=friction, velocities=[kick])
 
 
-@pytest.mark.parametrize("integrator,C,friction", [
+@pytest.mark.parametrize("integrator,C,friction,binds", [
     # velocity Verlet opens each frictional step with F(x', v*): symplectic Euler's
-    # bound, for the damped normal spring as for the tangential one
-    ("velocity-verlet", 400.0, pc.Friction(100.0)),
-    ("velocity-verlet", 0.0, pc.Friction(100.0, 1e5, 231.0)),
+    # bound, for the damped normal spring (a soft KT without CT leaves it the binding
+    # one; the kick along y excites it) as for the tangential one
+    ("velocity-verlet", 400.0, pc.Friction(100.0, 1e3, 0.0), "wall"),
+    ("velocity-verlet", 400.0, pc.Friction(100.0), "tangential wall"),
+    ("velocity-verlet", 0.0, pc.Friction(100.0, 1e5, 231.0), "tangential wall"),
     # explicit Euler's tangential history advances before its force: symplectic
     # Euler's bound for the tangential mode (explicit Euler's own for the normal one)
-    ("explicit-euler", 400.0, pc.Friction(100.0)),
-    ("symplectic-euler", 400.0, pc.Friction(100.0)),
+    ("explicit-euler", 400.0, pc.Friction(100.0), "tangential wall"),
+    ("symplectic-euler", 400.0, pc.Friction(100.0), "tangential wall"),
 ])
 @pytest.mark.parametrize("side", [0.95, 1.05])
-def test_the_damped_bound_is_where_the_run_goes_unstable(integrator, C, friction, side):
+def test_the_damped_bound_is_where_the_run_goes_unstable(integrator, C, friction, binds, side):
     """Damped springs with friction: check's bound is the measured one within 5 %,
-    whichever map governs (stability.governing_map)."""
-    base = _damped(1e-4, integrator, C, friction)
-    bound = check_scene(base).notes["stable_dt"][integrator]
+    whichever map governs (stability.governing_map) and whichever spring binds."""
+    base = _damped(1e-4, integrator, C, friction, kick=(1e-3, 1e-2))
+    rep = check_scene(base)
+    bound = rep.notes["stable_dt"][integrator]
+    key = binds.replace(" ", "_")
+    mapped = governing_map(integrator, binds, True)
+    assert bound == stable_dt(mapped, rep.notes[key]["omega"], rep.notes[key]["zeta"])
     scene = base.replace(dt=side * bound)
     rep = check_scene(scene)
     assert bool([p for p in rep.problems if p.code == "stiffness"]) == (side > 1), rep.format()
     sim = pc.Simulation(scene, threads=1)
-    e0 = sim.energy().total
+    e0, v0 = sim.energy().total, np.abs(scene.velocities).max()
+    v = 0.0
     try:
-        sim.step(4000)
+        for _ in range(8):
+            sim.step(500)
+            v = max(v, np.abs(sim.velocities).max())
         e = sim.energy().total
-        grew = not np.isfinite(e) or e > e0 * (1 + 1e-3)
+        # (the kick's energy is 1e-5 of the 4.9 J, and a grown normal mode makes the
+        # disc hop off the floor, which bounds it: the speeds show it first)
+        grew = not np.isfinite(e) or e > e0 * (1 + 1e-3) or not v < 3.0 * v0
     except pc.InstabilityError:
         grew = True
-    assert grew == (side > 1), (bound, e0, e if not grew else None)
+    assert grew == (side > 1), (bound, e0, v0, v)
 
 
 def test_mu_zero_has_no_tangential_mode():
@@ -115,11 +127,13 @@ def test_mu_zero_has_no_tangential_mode():
 
 def test_the_report_applies_the_slope_rule_to_the_scenes_own_slopes():
     """Segments at 10 and 70 degrees with MU = 0.5 (atan 1.5 = 56.3 deg): a disc rolls
-    on one and slides on the other.  Under gravity slanted by 60 degrees the floor is a
-    slope of 60 degrees (slides), the side walls of 30 (roll), and the segments are at
-    50 and 10 degrees to gravity's horizontal (both roll)."""
+    on one and slides on the other; a rounded point has no slope.  Under gravity down
+    only the floor carries weight.  Under gravity slanted by 60 degrees towards +x the
+    floor is a slope of 60 degrees (slides), the right wall one of 30 (rolls), the left
+    wall and the ceiling carry nothing, and the segments are at 50 and 10 degrees to
+    gravity's horizontal (both roll).  MU = 0 has no regimes."""
     segs = [[0.0, 0.0, 10 * math.cos(math.radians(a)), 10 * math.sin(math.radians(a)), 1e5]
-            for a in (10.0, 70.0)]
+            for a in (10.0, 70.0)] + [[3.0, 3.0, 3.0, 3.0, 1e5]]
     scene = _resting(1e-4).replace(friction=pc.Friction(0.5), segments=np.array(segs))
     rep = check_scene(scene)
     sl = rep.notes["friction"]["slopes"]
@@ -127,8 +141,7 @@ def test_the_report_applies_the_slope_rule_to_the_scenes_own_slopes():
     assert (roll, slide) == (1, 1)
     assert lo == pytest.approx(10.0) and hi == pytest.approx(70.0)
     assert "under gravity: segments at 10 to 70 deg: 1 where a disc rolls, 1 where it " \
-           "slides; floor at 0 deg: rolls; ceiling at 0 deg: rolls; left wall at 90 deg: " \
-           "vertical" in rep.format()
+           "slides; floor at 0 deg: rolls\n" in rep.format()
     g = 9.81
     tilted = scene.replace(gravity=(g * math.sin(math.radians(60.0)),
                                     -g * math.cos(math.radians(60.0))))
@@ -137,17 +150,22 @@ def test_the_report_applies_the_slope_rule_to_the_scenes_own_slopes():
     assert (roll, slide) == (2, 0)
     assert lo == pytest.approx(10.0) and hi == pytest.approx(50.0)
     walls = {side: (t, regime) for side, t, regime in sl["walls"]}
+    assert set(walls) == {"floor", "right wall"}
     assert walls["floor"][1] == "slides" and walls["floor"][0] == pytest.approx(60.0)
-    assert walls["left wall"][1] == "rolls" and walls["left wall"][0] == pytest.approx(30.0)
+    assert walls["right wall"][1] == "rolls" and walls["right wall"][0] == pytest.approx(30.0)
     assert check_scene(scene.replace(gravity=None)).notes["friction"]["slopes"] is None
+    tiny = scene.replace(gravity=(0.0, -1e-300))
+    assert check_scene(tiny).notes["friction"]["slopes"]["segments"][:2] == (1, 1)
+    assert check_scene(scene.replace(friction=pc.Friction(0.0))).notes["friction"][
+        "slopes"] is None
 
 
 def test_the_guard_sees_energy_pumped_into_the_tangential_springs():
-    """A sticking disc on a floor with CT = 231 past symplectic Euler's bound: the
+    """A sticking disc on a floor with CT = 231 at 1.08 of symplectic Euler's bound: the
     tangential mode oscillates with period 2 and the Coulomb cap (MU = 1000) holds it,
-    so the kinetic energy stays small while the tangential springs gain 15x the run's
-    energy.  The guard counts them and stops the run; the same disc at 0.8 of the
-    bound runs to its end."""
+    so the kinetic + gravity energy stays within the guard's tolerance while the
+    tangential springs gain several times the run's energy.  The guard counts them and
+    stops the run; the same disc at 0.8 of the bound runs to its end."""
     from pycollide.analysis.guard import RunGuard
     from pycollide.simulation import InstabilityError
     K, m, r, g = 1e4, 1.0, 0.5, 9.81
@@ -157,17 +175,23 @@ def test_the_guard_sees_energy_pumped_into_the_tangential_springs():
                     gravity=(0.0, -g), friction=pc.Friction(1000.0, K, 231.0),
                     angular_velocities=[-0.03])
     bound = check_scene(base).notes["stable_dt"]["velocity-verlet"]
-    for side, stops in ((1.17, True), (0.8, False)):
+    for side, stops in ((1.08, True), (0.8, False)):
         scene = base.replace(dt=side * bound)
         sim, guard = pc.Simulation(scene, threads=1), RunGuard(scene)
-        stopped = None
+        stopped, kinetic_gain = None, 0.0
         try:
             for _ in range(100):
-                guard.check_frame(sim.frame())
+                frame = sim.frame()
+                if guard.e0 is not None:
+                    kinetic_gain = max(kinetic_gain, frame.kinetic
+                                       + guard._gravity_pe(frame.positions) - guard.e0)
+                guard.check_frame(frame)
                 sim.step(30)
         except InstabilityError as e:
             stopped = e
         assert (stopped is not None) == stops, (side, sim.energy())
+        # kinetic + gravity alone never left the tolerance: the springs are what it sees
+        assert kinetic_gain < guard.tol * guard.scale
         if stops:
             assert "tangential spring" in str(stopped)
 

@@ -6,6 +6,7 @@ Run: PYTHONPATH=. python -m pytest tests/test_friction.py -q  (-m slow: the full
 """
 import hashlib
 import math
+import os
 
 import numpy as np
 import pytest
@@ -179,9 +180,9 @@ def test_the_energy_rises_only_by_the_lever_arms_work():
     meet head-on at 2 m/s each and stick (MU = 100).  The total rises by up to 1.40 J
     of 204 J during the contact; W, the integral so far of (delta/2)(omega_i + omega_j)
     (F_t . t) -- the tangential force's work at the arms a less its spring's energy rate
-    at the full radii -- bounds it: E - E0 - W stays under 0.003 J (0.2 % of the rise),
-    velocity Verlet's error at dt = 1e-5 (0.007 J at 2e-5).  Without spin the same
-    collision does not rise beyond that error."""
+    at the full radii -- bounds it: E - E0 - W stays under 0.003 J (0.2 % of the rise;
+    asserted: under 0.5 %), velocity Verlet's error at dt = 1e-5 (0.007 J at 2e-5).
+    Without spin the same collision does not rise beyond that error."""
     def run(w0):
         dt = 1e-5
         scene = pc.Scene(positions=[[-0.6, 0.0], [0.6, 0.0]], velocities=[[2.0, 0.0], [-2.0, 0.0]],
@@ -487,7 +488,7 @@ def test_a_damping_with_the_default_kt_is_written_as_the_same_scene(tmp_path):
     other = tmp_path / "g.txt"
     with pytest.raises(ValueError, match="tangential_stiffness"):
         pc.write_scene(walled, other)
-    assert not other.exists() and not list(tmp_path.glob("g.txt*"))
+    assert sorted(os.listdir(tmp_path)) == ["f.txt"]      # (no temporary left either)
 
 
 def test_friction_refuses_implicit_euler():

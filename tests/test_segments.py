@@ -40,7 +40,7 @@ BAD = [
     ("implicit-euler", H + "integrator implicit-euler\nsegment 0 0 1 0 1\n" + P1, 5,
      ["implicit-euler", "symplectic-euler"]),
     ("huge-length", H + "segment 0 0 1 0 1\nsegment -1e200 0 1e200 0 1\n" + P1, 5,
-     ["segment 1", "squared length", "float64", "1e154"]),
+     ["segment 1", "squared length", "float64", "1.3e154"]),
     ("huge-span", H + "segment -1e308 0 -1e308 0 1\nsegment 1e308 0 1e308 0 1\n" + P1, 4,
      ["span", "float64", "8e307"]),
 ]

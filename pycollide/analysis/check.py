@@ -500,8 +500,8 @@ def _measure_range(ctx: _Context) -> None:
                 f"{scene.integrator}'s stable dt for the {s.name} spring (omega = "
                 f"{_g(s.omega)}, damping ratio {_g(s.zeta)}) is {_g(bound)}, under the smallest "
                 f"normal float64 {_g(SMALLEST_NORMAL)}: no dt float64 can step is stable",
-                f"use implicit-euler, or a softer K or a smaller C (omega and zeta omega under "
-                f"1e300)"))
+                "use " + (f"{ctx.implicit_fix[4:]}, or " if ctx.implicit_fix else "")
+                + "a softer K or a smaller C (omega and zeta omega under 1e300)"))
     if scene.integrator == "implicit-euler":
         for s in ctx.springs:
             wdt = s.omega * dt
@@ -539,40 +539,49 @@ def _friction_regimes(scene: Scene, ctx: _Context) -> dict:
 
 def slopes_of(scene: Scene, mu: float) -> Optional[dict]:
     """The slopes of the scene's static bodies under gravity, for the friction report:
-    None without gravity, else {"segments": (rolling, sliding, lowest, steepest) --
-    counts of segments whose angle theta to gravity's horizontal has tan(theta) < 3 MU
-    or not, and the angles' range [degrees] (None without segments) --, "walls":
-    [(side, theta, regime)] for each finite box wall}.  A slope of 90 degrees (a wall
-    along gravity) carries no weight: its regime is "vertical"."""
+    None without gravity or with MU = 0 (no tangential force), else {"segments":
+    (rolling, sliding, lowest, steepest) -- counts of the segments of nonzero length
+    whose angle theta to gravity's horizontal has tan(theta) < 3 MU or not, and the
+    angles' range [degrees] (None without such segments) --, "walls": [(side, theta,
+    regime)] for each finite box wall that gravity presses discs onto (its inward
+    normal against g: a ceiling under gravity down carries no weight and is left
+    out)}."""
     g = scene.gravity
-    if g is None or not (g[0] or g[1]):
+    if g is None or not mu > 0.0:
         return None
     gx, gy = float(g[0]), float(g[1])
     gn = math.hypot(gx, gy)
+    if not (gn > 0.0 and math.isfinite(gn)):
+        return None
+    gx, gy = gx / gn, gy / gn                   # (a unit vector: no underflow below)
 
     def theta(dx, dy):
         # the angle between the direction (dx, dy) and gravity's horizontal, in degrees
         ln = np.hypot(dx, dy)
         with np.errstate(all="ignore"):
-            c = np.clip(np.abs(dx * gx + dy * gy) / (ln * gn), 0.0, 1.0)
-        return np.where(ln > 0.0, np.degrees(np.arcsin(c)), 0.0)
+            c = np.clip(np.abs(dx / ln * gx + dy / ln * gy), 0.0, 1.0)
+        return np.degrees(np.arcsin(c))
 
     limit = math.degrees(math.atan(3.0 * mu))
     out = {"segments": None, "walls": []}
     if scene.segments is not None and len(scene.segments):
         sg = np.asarray(scene.segments, dtype=np.float64)
-        a = theta(sg[:, 2] - sg[:, 0], sg[:, 3] - sg[:, 1])
-        roll = int(np.count_nonzero(a < limit))
-        out["segments"] = (roll, len(a) - roll, float(a.min()), float(a.max()))
+        dx, dy = sg[:, 2] - sg[:, 0], sg[:, 3] - sg[:, 1]
+        line = (dx != 0.0) | (dy != 0.0)            # a rounded point has no slope
+        if line.any():
+            a = theta(dx[line], dy[line])
+            roll = int(np.count_nonzero(a < limit))
+            out["segments"] = (roll, len(a) - roll, float(a.min()), float(a.max()))
     if scene.walls is not None:
-        for side, bound, (dx, dy) in (("floor", scene.walls[1], (1.0, 0.0)),
-                                      ("ceiling", scene.walls[3], (1.0, 0.0)),
-                                      ("left wall", scene.walls[0], (0.0, 1.0)),
-                                      ("right wall", scene.walls[2], (0.0, 1.0))):
-            if math.isfinite(bound):
+        w = scene.walls
+        for side, bound, (dx, dy), (nx, ny) in (
+                ("floor", w.ymin, (1.0, 0.0), (0.0, 1.0)),
+                ("ceiling", w.ymax, (1.0, 0.0), (0.0, -1.0)),
+                ("left wall", w.xmin, (0.0, 1.0), (1.0, 0.0)),
+                ("right wall", w.xmax, (0.0, 1.0), (-1.0, 0.0))):
+            if math.isfinite(bound) and nx * gx + ny * gy < 0.0:
                 t = float(theta(np.float64(dx), np.float64(dy)))
-                out["walls"].append((side, t, "vertical" if t >= 90.0 else
-                                     "rolls" if t < limit else "slides"))
+                out["walls"].append((side, t, "rolls" if t < limit else "slides"))
     return out
 
 
@@ -1007,7 +1016,10 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
                 severity="warning")
         elif spc < MIN_STEPS_HARD:
             bound = stable_dt(_map(scene, s), s.omega, s.zeta)
-            packed = stable_dt(_map(scene, s), s.omega * _packed_factor(s), s.zeta)
+            # (the dashpots act on the same slips as the springs: the packed mode's
+            # damping ratio grows by the same factor as its omega)
+            packed = stable_dt(_map(scene, s), s.omega * _packed_factor(s),
+                               s.zeta * _packed_factor(s))
             p = Problem(
                 "steps-per-contact",
                 f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)}: stable "

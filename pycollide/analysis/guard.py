@@ -13,7 +13,7 @@ import numpy as np
 from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..scene import Scene
 from ._text import _g
-from .stability import segment_springs, springs
+from .stability import governing_map, segment_springs, springs, tangential_springs
 
 __all__ = ["RunGuard"]
 
@@ -60,7 +60,9 @@ class RunGuard:
     a frame can land inside a contact that an under-resolved step entered deeply
     (implicit-euler at large dt, any method at few steps per contact), which
     shows as a transient spike of the overlap energy although nothing is
-    unstable; the exact dynamics has E_kg <= E <= E0 at every instant.  The
+    unstable; the exact dynamics has E_kg <= E <= E0 at every instant (with friction
+    and spin, up to the lever arms' work of LAMMPS's law, docs/format.md section 7,
+    a small part of the scale that the tolerance covers).  The
     guard stops the run when E_kg - E0 > tol x S, with
 
     * symplectic-euler, velocity-verlet: the energy of a stable linear spring
@@ -68,7 +70,10 @@ class RunGuard:
       1/(1 - (omega dt)^2/4) (velocity Verlet) above its value at contact
       start; tol = max(0.25, 2 (G - 1)) with omega dt of the stiffest spring
       (capped at 1.9); a scene past the stability limit gets tol = 0.25, since
-      its growth is exponential;
+      its growth is exponential; with friction every spring, the tangential
+      modes too, takes the map its integrator steps it by
+      (stability.governing_map: velocity Verlet's springs symplectic Euler's G),
+      and the loosest tolerance counts;
     * implicit-euler: tol = 0.25 (it only dissipates);
     * explicit-euler: looser, tol = 1.0 (the energy may double the scale): it gains
       energy in every contact even when it is stable with damping, and under
@@ -94,9 +99,14 @@ class RunGuard:
         self.periodic_gravity = scene.periodic is not None and self.gn > 0
         pl, _, wl, _ = springs(scene)
         sl, _ = segment_springs(scene)
-        s_max = max((s.omega for s in (pl, wl, sl) if s is not None), default=0.0) * scene.dt
-        self.omega_dt = s_max
-        self.tol = self.tolerance(scene.integrator, s_max)
+        # every spring, the sticking contacts' tangential modes too, with the map its
+        # integrator steps it by (stability.governing_map): the loosest tolerance
+        frictional = scene.friction is not None and scene.friction.mu > 0.0
+        every = [s for s in (pl, wl, sl) if s is not None] + tangential_springs(scene)
+        self.omega_dt = max((s.omega for s in every), default=0.0) * scene.dt
+        self.tol = max((self.tolerance(governing_map(scene.integrator, s.name, frictional),
+                                       s.omega * scene.dt) for s in every),
+                       default=self.tolerance(scene.integrator, 0.0))
         # work gravity can do over the run
         T = scene.steps * scene.dt
         self.work_gravity = 0.0

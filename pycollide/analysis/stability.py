@@ -140,8 +140,12 @@ def governing_map(integrator: str, spring: str, frictional: bool) -> str:
 
     >>> governing_map("velocity-verlet", "pair", True)
     'symplectic-euler'
-    >>> governing_map("explicit-euler", "pair", True), governing_map("velocity-verlet", "pair", False)
-    ('explicit-euler', 'velocity-verlet')
+    >>> governing_map("explicit-euler", "pair", True)
+    'explicit-euler'
+    >>> governing_map("explicit-euler", "tangential pair", True)
+    'symplectic-euler'
+    >>> governing_map("velocity-verlet", "pair", False)
+    'velocity-verlet'
     """
     if frictional and (integrator == "velocity-verlet"
                        or (integrator == "explicit-euler" and spring.startswith("tangential"))):
