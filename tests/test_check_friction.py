@@ -209,3 +209,42 @@ def test_spins_out_of_range_are_an_overflow():
     ok = check_scene(base.replace(angular_velocities=[3.0]))
     assert not [p for p in ok.problems if p.code == "overflow"]
     assert ok.notes["largest_rotational_energy"] == pytest.approx(0.25 * 0.5 ** 2 * 9.0)
+
+
+def _hexagonal_packing(dt, CT, side=8, r=0.5, K=1e5):
+    # a periodic hexagonal packing of equal discs, each pressed 1e-3 of a diameter into
+    # its six neighbours, every disc turning the same way at 1e-3 rad/s
+    d = 2 * r * (1 - 1e-3)
+    pts = np.array([[(a + 0.5 * (b % 2)) * d, b * d * math.sqrt(3) / 2]
+                    for b in range(side) for a in range(side)]) + 0.25
+    n = len(pts)
+    return pc.Scene(positions=pts, velocities=np.zeros((n, 2)), masses=np.ones(n),
+                    radii=np.full(n, r), dt=dt, steps=0, integrator="velocity-verlet",
+                    contact=pc.Contact(K, 20.0),
+                    periodic=pc.Box(0.0, 0.0, side * d, side * d * math.sqrt(3) / 2),
+                    friction=pc.Friction(100.0, K, CT), angular_velocities=np.full(n, 1e-3))
+
+
+@pytest.mark.parametrize("side", [0.95, 1.05])
+def test_the_packed_turning_bound_is_where_a_packing_goes_unstable(side):
+    """A hexagonal packing with CT = 100 (the pair mode's damping ratio 0.39): when every
+    disc turns the same way the mode has 2x the omega and the damping ratio, and its
+    symplectic-Euler bound (6.3e-4 s) lies below the isolated contact's (1.8e-3) and
+    below 5 steps per half period (8.8e-4).  check is SAFE below it and raises a
+    stiffness problem above; the spins die out below and grow 1000-fold in 500 steps
+    above."""
+    probe = _hexagonal_packing(1e-4, 100.0)
+    pair = check_scene(probe).notes["tangential_pair"]
+    packed = stable_dt("symplectic-euler", 2 * pair["omega"], 2 * pair["zeta"])
+    assert packed < stable_dt("symplectic-euler", pair["omega"], pair["zeta"]) / 2
+    assert packed < pair["contact_time"] / 5
+    scene = _hexagonal_packing(side * packed, 100.0)
+    rep = check_scene(scene)
+    flagged = [p for p in rep.problems if p.code == "stiffness"]
+    assert rep.safe == (side < 1) and bool(flagged) == (side > 1), rep.format()
+    if flagged:
+        assert "packed together" in flagged[0].message
+    sim = pc.Simulation(scene, threads=1)
+    sim.step(500)
+    spin = np.abs(sim.angular_velocities).max()
+    assert (spin > 1.0) if side > 1 else (spin < 1e-6), spin
