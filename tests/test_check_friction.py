@@ -248,3 +248,29 @@ def test_the_packed_turning_bound_is_where_a_packing_goes_unstable(side):
     sim.step(500)
     spin = np.abs(sim.angular_velocities).max()
     assert (spin > 1.0) if side > 1 else (spin < 1e-6), spin
+
+
+@pytest.mark.parametrize("side", [0.95, 1.05])
+def test_the_packed_normal_bound_binds_a_damped_packing(side):
+    """The same packing without friction under symplectic Euler, damping ratio 0.5 (C
+    = 223.6): its fastest normal mode has sqrt(3)x the omega and the damping ratio, a
+    bound (1.18e-3 s) below 5 steps per contact (1.62e-3).  check is SAFE below it and
+    raises a stiffness problem above; small random velocities stay small below and
+    grow to 0.5 m/s above."""
+    rng = np.random.default_rng(0)
+    probe = _hexagonal_packing(1e-4, 100.0)
+    plain = probe.replace(friction=None, angular_velocities=None, integrator="symplectic-euler",
+                          contact=pc.Contact(1e5, 223.6),
+                          velocities=rng.normal(0.0, 1e-3, size=(probe.n, 2)))
+    pair = check_scene(plain).notes["pair"]
+    packed = stable_dt("symplectic-euler", math.sqrt(3) * pair["omega"],
+                       math.sqrt(3) * pair["zeta"])
+    assert packed < pair["contact_time"] / 5
+    scene = plain.replace(dt=side * packed)
+    rep = check_scene(scene)
+    flagged = [p for p in rep.problems if p.code == "stiffness"]
+    assert rep.safe == (side < 1) and bool(flagged) == (side > 1), rep.format()
+    sim = pc.Simulation(scene, threads=1)
+    sim.step(500)
+    speed = np.abs(sim.velocities).max()
+    assert (speed > 0.1) if side > 1 else (speed < 1e-3), speed

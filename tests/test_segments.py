@@ -449,3 +449,16 @@ def test_simulate_records_segments_once_as_static_strips(tmp_path):
     from pycollide.io.box import scene_extent
     (x0, y0), (x1, y1) = scene_extent(scenefile.load_scene(scene_path))
     assert y0 <= 0.0 and x0 <= seg[2, 0] and x1 >= seg[2, 2]
+
+
+def test_the_grid_of_a_reach_tiny_against_the_span_is_coarsened():
+    """A reach of 1e-300 m against segments 2e10 m long: width / cell is inf in
+    float64; the grid coarsens until it fits (it raised OverflowError, found by the
+    slow random-scene check), and check reports on such a scene."""
+    seg = np.array([[-1e10, 0.0, 1e10, 0.0, 1.0], [0.0, -1e10, 0.0, 1e10, 1.0]])
+    grid = segmod.segment_grid(seg, 1e-300)
+    assert grid.ncx * grid.ncy <= segmod.MAX_CELLS and math.isfinite(grid.side)
+    scene = pc.Scene(positions=[[5.0, 5.0]], velocities=[[0.0, 0.0]], masses=[1.0],
+                     radii=[1e-300], dt=1e-3, steps=1, contact=pc.Contact(1.0), segments=seg)
+    from pycollide.analysis.check import check_scene
+    assert check_scene(scene).notes["segments"] == 2

@@ -922,20 +922,19 @@ def _spring_what(s: _Spring) -> tuple:
     return "wall (lightest disc, m = %s)" % _g(s.m_eff), "wall K"
 
 
-#: the movable discs a packing needs before its turning mode counts (one disc and its six
+#: the movable discs a packing needs before its modes count (one disc and its six
 #: neighbours)
 PACKED_MIN_DISCS = 7
 
 
-def _packed_turning(scene: Scene, ctx: _Context, s: _Spring) -> Optional[Problem]:
-    """dt at or past the bound of the tangential mode s in a packing (below the isolated
-    contact's): when every disc of a hexagonal packing turns the same way, each contact's
-    slip doubles and the mode has _packed_factor(s) times the omega and, its dashpots
-    acting on the same slips, the damping ratio.  None for normal springs (the
-    steps-per-contact error sits inside their packed bound), for the implicit
+def _packed_unstable(scene: Scene, ctx: _Context, s: _Spring) -> Optional[Problem]:
+    """dt at or past the bound of spring s's stiffest mode in a hexagonal packing of
+    equal discs, where the isolated contact is stable: _packed_factor(s) times the omega
+    and, the dashpots acting on the same displacements, the damping ratio.  For an
+    undamped or lightly damped spring the steps-per-contact error sits inside that bound;
+    a damped one's symplectic-Euler bound falls below it.  None for the implicit
     integrators and for scenes of fewer than PACKED_MIN_DISCS movable discs."""
-    if (not s.name.startswith("tangential") or scene.integrator not in EXPLICIT
-            or ctx.notes.get("movable", 0) < PACKED_MIN_DISCS):
+    if scene.integrator not in EXPLICIT or ctx.notes.get("movable", 0) < PACKED_MIN_DISCS:
         return None
     f = _packed_factor(s)
     packed = stable_dt(_map(scene, s), s.omega * f, s.zeta * f)
@@ -943,15 +942,17 @@ def _packed_turning(scene: Scene, ctx: _Context, s: _Spring) -> Optional[Problem
         return None
     what, _ = _spring_what(s)
     bound = stable_dt(_map(scene, s), s.omega, s.zeta)
+    mode = ("when every disc turns the same way, the mode has"
+            if s.name.startswith("tangential") else "its fastest mode has")
     return Problem(
         "stiffness",
         f"{scene.integrator} at dt = {_g(scene.dt)} is stable for one {what} (dt < "
-        f"{_g(bound)}), but not for discs packed together: when every disc of a hexagonal "
-        f"packing turns the same way, the mode has {_g(f, 3)}x the omega and the damping ratio "
-        f"(omega = {_g(s.omega * f)} rad/s, damping ratio {_g(s.zeta * f, 2)}), stable only "
-        f"for dt < {_g(packed)}" + _map_note(scene, s),
-        f"use dt <= {_floor_sig(packed * (1 - 1e-9))}, or a softer KT or a smaller CT (the "
-        "packed damping ratio lowers the bound)")
+        f"{_g(bound)}), but not for discs packed together: in a hexagonal packing {mode} "
+        f"{_g(f, 3)}x the omega and the damping ratio (omega = {_g(s.omega * f)} rad/s, "
+        f"damping ratio {_g(s.zeta * f, 2)}), stable only for dt < {_g(packed)}"
+        + _map_note(scene, s),
+        f"use dt <= {_floor_sig(packed * (1 - 1e-9))}{ctx.implicit_fix}, or a softer spring "
+        "or less damping (the packed damping ratio lowers the bound)")
 
 
 def _check_stiffness(scene: Scene, ctx: _Context) -> list:
@@ -975,7 +976,7 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
             out.append(p)
             continue
         if not _unstable(scene, s):
-            p = _packed_turning(scene, ctx, s)
+            p = _packed_unstable(scene, ctx, s)
             if p is not None:
                 ctx.spring_of[id(p)] = k
                 out.append(p)

@@ -82,8 +82,15 @@ def segment_grid(segments: np.ndarray, pad: float) -> SegmentGrid:
     side = 2.0 * pad
     while True:
         inv = 1.0 / side
-        ncx = int(np.floor(width * inv)) + 1
-        ncy = int(np.floor(height * inv)) + 1
+        with np.errstate(over="ignore"):
+            cx, cy = width * inv, height * inv
+        if not (cx < MAX_CELLS and cy < MAX_CELLS):
+            # (too many cells in a row -- or inf, a reach tiny against the span -- so
+            # too many in all: coarser, without an int of inf)
+            side *= 2.0
+            continue
+        ncx = int(np.floor(cx)) + 1
+        ncy = int(np.floor(cy)) + 1
         if ncx * ncy <= MAX_CELLS:
             rows = _rows(x1, y1, x2, y2, ylo, yhi, oy, inv, side, margin, ncy)
             if rows is not None and rows[0].size <= max_entries:
