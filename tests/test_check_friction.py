@@ -274,3 +274,26 @@ def test_the_packed_normal_bound_binds_a_damped_packing(side):
     sim.step(500)
     speed = np.abs(sim.velocities).max()
     assert (speed > 0.1) if side > 1 else (speed < 1e-3), speed
+
+
+def test_every_fix_of_a_damped_packing_suggests_a_dt_inside_its_packed_bound():
+    """Where heavy damping puts the packed bound below 5 steps per contact, the
+    stiffness and steps-per-contact fixes suggest a dt inside it too (they suggested
+    5 steps per contact, a dt that check calls UNSAFE and that blows up)."""
+    import re
+    rng = np.random.default_rng(0)
+    probe = _hexagonal_packing(1e-4, 100.0)
+    plain = probe.replace(friction=None, angular_velocities=None, integrator="symplectic-euler",
+                          contact=pc.Contact(1e5, 223.6),
+                          velocities=rng.normal(0.0, 1e-3, size=(probe.n, 2)))
+    pair = check_scene(plain).notes["pair"]
+    packed = stable_dt("symplectic-euler", math.sqrt(3) * pair["omega"],
+                       math.sqrt(3) * pair["zeta"])
+    for dt in (4.5e-3, 1.9e-3):
+        rep = check_scene(plain.replace(dt=dt))
+        fixes = [p for p in rep.problems if p.code in ("stiffness", "steps-per-contact")]
+        assert fixes
+        for p in fixes:
+            suggested = float(re.match(r"use dt <= ([0-9.e+-]+)", p.fix).group(1))
+            assert suggested < packed, (dt, p.code, p.fix)
+            assert check_scene(plain.replace(dt=suggested)).safe

@@ -927,6 +927,15 @@ def _spring_what(s: _Spring) -> tuple:
 PACKED_MIN_DISCS = 7
 
 
+def _packed_bound(scene: Scene, ctx: _Context, s: _Spring) -> float:
+    """The dt bound of spring s's stiffest mode in a hexagonal packing (see
+    _packed_unstable), inf where that check does not apply."""
+    if scene.integrator not in EXPLICIT or ctx.notes.get("movable", 0) < PACKED_MIN_DISCS:
+        return math.inf
+    f = _packed_factor(s)
+    return stable_dt(_map(scene, s), s.omega * f, s.zeta * f)
+
+
 def _packed_unstable(scene: Scene, ctx: _Context, s: _Spring) -> Optional[Problem]:
     """dt at or past the bound of spring s's stiffest mode in a hexagonal packing of
     equal discs, where the isolated contact is stable: _packed_factor(s) times the omega
@@ -934,12 +943,10 @@ def _packed_unstable(scene: Scene, ctx: _Context, s: _Spring) -> Optional[Proble
     undamped or lightly damped spring the steps-per-contact error sits inside that bound;
     a damped one's symplectic-Euler bound falls below it.  None for the implicit
     integrators and for scenes of fewer than PACKED_MIN_DISCS movable discs."""
-    if scene.integrator not in EXPLICIT or ctx.notes.get("movable", 0) < PACKED_MIN_DISCS:
-        return None
-    f = _packed_factor(s)
-    packed = stable_dt(_map(scene, s), s.omega * f, s.zeta * f)
+    packed = _packed_bound(scene, ctx, s)
     if scene.dt < packed:
         return None
+    f = _packed_factor(s)
     what, _ = _spring_what(s)
     bound = stable_dt(_map(scene, s), s.omega, s.zeta)
     mode = ("when every disc turns the same way, the mode has"
@@ -951,8 +958,9 @@ def _packed_unstable(scene: Scene, ctx: _Context, s: _Spring) -> Optional[Proble
         f"{_g(f, 3)}x the omega and the damping ratio (omega = {_g(s.omega * f)} rad/s, "
         f"damping ratio {_g(s.zeta * f, 2)}), stable only for dt < {_g(packed)}"
         + _map_note(scene, s),
-        f"use dt <= {_floor_sig(packed * (1 - 1e-9))}{ctx.implicit_fix}, or a softer spring "
-        "or less damping (the packed damping ratio lowers the bound)")
+        f"use dt <= {_floor_sig(packed * (1 - 1e-9))}{ctx.implicit_fix}, or less damping "
+        "(a smaller C or CT: the packed damping ratio lowers the bound, and a softer spring "
+        "raises that ratio)")
 
 
 def _check_stiffness(scene: Scene, ctx: _Context) -> list:
@@ -983,7 +991,9 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
             continue
         what, kname = _spring_what(s)
         spc = s.contact_time / dt
-        floor_dt = s.contact_time / MIN_STEPS_HARD      # explicit methods need this many
+        # explicit methods need this many steps per contact, and a packing its own bound
+        floor_dt = min(s.contact_time / MIN_STEPS_HARD,
+                       _packed_bound(scene, ctx, s) * (1 - 1e-9))
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
         bound = stable_dt(_map(scene, s), s.omega, s.zeta)
         if bound == 0.0:
@@ -1032,7 +1042,8 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
         spc = s.contact_time / dt
         if _unstable(scene, s) or spc >= MIN_STEPS_PER_CONTACT:
             continue
-        floor_dt = s.contact_time / MIN_STEPS_HARD
+        floor_dt = min(s.contact_time / MIN_STEPS_HARD,
+                       _packed_bound(scene, ctx, s) * (1 - 1e-9))
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
         who = {"pair": "a pair contact (lightest pair)",
                "segment": "a segment contact (stiffest segment, lightest disc)",

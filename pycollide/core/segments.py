@@ -81,8 +81,8 @@ def segment_grid(segments: np.ndarray, pad: float) -> SegmentGrid:
     max_entries = max(MAX_ENTRIES, ENTRIES_PER_SEGMENT * m)
     side = 2.0 * pad
     while True:
-        inv = 1.0 / side
-        with np.errstate(over="ignore"):
+        with np.errstate(over="ignore", divide="ignore"):
+            inv = 1.0 / side
             cx, cy = width * inv, height * inv
         if not (cx < MAX_CELLS and cy < MAX_CELLS):
             # (too many cells in a row -- or inf, a reach tiny against the span -- so
