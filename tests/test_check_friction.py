@@ -250,6 +250,20 @@ def test_the_packed_turning_bound_is_where_a_packing_goes_unstable(side):
     assert (spin > 1.0) if side > 1 else (spin < 1e-6), spin
 
 
+def _damped_packing():
+    """(scene, pair notes, packed bound): the hexagonal packing without friction under
+    symplectic Euler, damping ratio 0.5 (C = 223.6), small random velocities; its
+    fastest normal mode's bound (sqrt(3)x the omega and the damping ratio)."""
+    rng = np.random.default_rng(0)
+    probe = _hexagonal_packing(1e-4, 100.0)
+    plain = probe.replace(friction=None, angular_velocities=None, integrator="symplectic-euler",
+                          contact=pc.Contact(1e5, 223.6),
+                          velocities=rng.normal(0.0, 1e-3, size=(probe.n, 2)))
+    pair = check_scene(plain).notes["pair"]
+    return plain, pair, stable_dt("symplectic-euler", math.sqrt(3) * pair["omega"],
+                                  math.sqrt(3) * pair["zeta"])
+
+
 @pytest.mark.parametrize("side", [0.95, 1.05])
 def test_the_packed_normal_bound_binds_a_damped_packing(side):
     """The same packing without friction under symplectic Euler, damping ratio 0.5 (C
@@ -257,14 +271,7 @@ def test_the_packed_normal_bound_binds_a_damped_packing(side):
     bound (1.18e-3 s) below 5 steps per contact (1.62e-3).  check is SAFE below it and
     raises a stiffness problem above; small random velocities stay small below and
     grow to 0.5 m/s above."""
-    rng = np.random.default_rng(0)
-    probe = _hexagonal_packing(1e-4, 100.0)
-    plain = probe.replace(friction=None, angular_velocities=None, integrator="symplectic-euler",
-                          contact=pc.Contact(1e5, 223.6),
-                          velocities=rng.normal(0.0, 1e-3, size=(probe.n, 2)))
-    pair = check_scene(plain).notes["pair"]
-    packed = stable_dt("symplectic-euler", math.sqrt(3) * pair["omega"],
-                       math.sqrt(3) * pair["zeta"])
+    plain, pair, packed = _damped_packing()
     assert packed < pair["contact_time"] / 5
     scene = plain.replace(dt=side * packed)
     rep = check_scene(scene)
@@ -281,14 +288,7 @@ def test_every_fix_of_a_damped_packing_suggests_a_dt_inside_its_packed_bound():
     stiffness and steps-per-contact fixes suggest a dt inside it too (they suggested
     5 steps per contact, a dt that check calls UNSAFE and that blows up)."""
     import re
-    rng = np.random.default_rng(0)
-    probe = _hexagonal_packing(1e-4, 100.0)
-    plain = probe.replace(friction=None, angular_velocities=None, integrator="symplectic-euler",
-                          contact=pc.Contact(1e5, 223.6),
-                          velocities=rng.normal(0.0, 1e-3, size=(probe.n, 2)))
-    pair = check_scene(plain).notes["pair"]
-    packed = stable_dt("symplectic-euler", math.sqrt(3) * pair["omega"],
-                       math.sqrt(3) * pair["zeta"])
+    plain, pair, packed = _damped_packing()
     for dt in (4.5e-3, 1.9e-3):
         rep = check_scene(plain.replace(dt=dt))
         fixes = [p for p in rep.problems if p.code in ("stiffness", "steps-per-contact")]
