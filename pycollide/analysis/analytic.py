@@ -30,6 +30,7 @@ import numpy as np
 
 from ..core import laws
 from ..scene import Scene
+from .stability import frictional
 
 __all__ = [
     "effective_mass", "natural_frequency", "damping_ratio", "contact_duration", "restitution",
@@ -240,14 +241,10 @@ def _has_segments(scene: Scene) -> bool:
     return scene.segments is not None and len(scene.segments) > 0
 
 
-def _frictional(scene: Scene) -> bool:
-    return scene.friction is not None and scene.friction.mu > 0.0
-
-
 def _spins_with_friction(scene: Scene) -> bool:
     # a spin turns into tangential force at the first contact with friction
     w = scene.angular_velocities
-    return _frictional(scene) and w is not None and bool(np.any(np.asarray(w) != 0.0))
+    return frictional(scene) and w is not None and bool(np.any(np.asarray(w) != 0.0))
 
 
 def _floor(scene: Scene):
@@ -313,7 +310,7 @@ def rest(scene: Scene, t=0.0):
     reach = r + h
     if (math.isfinite(w.xmin) or math.isfinite(w.xmax)) and np.any(free & ((vx0 != 0) | (gx != 0))):
         raise ValueError("rest: horizontal motion with side walls is not modelled")
-    if _frictional(scene) and (np.any(free & ((vx0 != 0) | (gx != 0)))
+    if frictional(scene) and (np.any(free & ((vx0 != 0) | (gx != 0)))
                                or _spins_with_friction(scene)):
         raise ValueError("rest: with friction a disc moving along the floor or spinning on it "
                          "slides and rolls (not modelled)")

@@ -78,6 +78,7 @@ from ..scene import INTEGRATORS, Scene
 from ._text import _floor_sig, _g
 from .guard import RunGuard, _drop_along_gravity
 from .stability import Spring as _Spring, _radius, _two, governing_map, stable_dt, stable_step
+from .stability import frictional as _frictional
 from .stability import segment_springs as _segment_springs
 from .stability import tangential_springs as _tangential_springs
 from .stability import springs as _springs
@@ -865,11 +866,6 @@ def _measure_precision(ctx: _Context) -> None:
 # One function per problem code: (scene, context) -> list[Problem].  Each reads the
 # measurements and says what is wrong and how to fix it.
 
-def _frictional(scene: Scene) -> bool:
-    """Friction with MU > 0: tangential forces arise (MU = 0 steps as no friction)."""
-    return scene.friction is not None and scene.friction.mu > 0.0
-
-
 def _map(scene: Scene, s: _Spring, integrator: Optional[str] = None) -> str:
     """The integrator whose one-step map bounds spring s when the scene steps with
     ``integrator`` (its own by default): stability.governing_map."""
@@ -927,22 +923,33 @@ def _spring_what(s: _Spring) -> tuple:
 PACKED_MIN_DISCS = 7
 
 
-def _packed_bound(scene: Scene, ctx: _Context, s: _Spring) -> float:
-    """The dt bound of spring s's stiffest mode in a hexagonal packing (see
-    _packed_unstable), inf where that check does not apply."""
-    if scene.integrator not in EXPLICIT or ctx.notes.get("movable", 0) < PACKED_MIN_DISCS:
-        return math.inf
+def _packing_dt(scene: Scene, s: _Spring) -> float:
+    """The stable dt of spring s's stiffest mode in a hexagonal packing of equal discs:
+    _packed_factor(s) times the omega and, the dashpots acting on the same displacements,
+    the damping ratio."""
     f = _packed_factor(s)
     return stable_dt(_map(scene, s), s.omega * f, s.zeta * f)
 
 
+def _packed_bound(scene: Scene, ctx: _Context, s: _Spring) -> float:
+    """_packing_dt where the packed check applies (an explicit integrator, at least
+    PACKED_MIN_DISCS movable discs), else inf."""
+    if scene.integrator not in EXPLICIT or ctx.notes.get("movable", 0) < PACKED_MIN_DISCS:
+        return math.inf
+    return _packing_dt(scene, s)
+
+
+def _hard_floor_dt(scene: Scene, ctx: _Context, s: _Spring) -> float:
+    """The largest dt the explicit fixes suggest for spring s: MIN_STEPS_HARD steps per
+    contact, and inside the packed bound where it applies."""
+    return min(s.contact_time / MIN_STEPS_HARD, _packed_bound(scene, ctx, s) * (1 - 1e-9))
+
+
 def _packed_unstable(scene: Scene, ctx: _Context, s: _Spring) -> Optional[Problem]:
-    """dt at or past the bound of spring s's stiffest mode in a hexagonal packing of
-    equal discs, where the isolated contact is stable: _packed_factor(s) times the omega
-    and, the dashpots acting on the same displacements, the damping ratio.  For an
-    undamped or lightly damped spring the steps-per-contact error sits inside that bound;
-    a damped one's symplectic-Euler bound falls below it.  None for the implicit
-    integrators and for scenes of fewer than PACKED_MIN_DISCS movable discs."""
+    """dt at or past spring s's _packed_bound, where the isolated contact is stable (for
+    an undamped or lightly damped spring the steps-per-contact error sits inside that
+    bound; a damped one's symplectic-Euler bound falls below it); None where it does not
+    apply or dt is inside it."""
     packed = _packed_bound(scene, ctx, s)
     if scene.dt < packed:
         return None
@@ -991,9 +998,7 @@ def _check_stiffness(scene: Scene, ctx: _Context) -> list:
             continue
         what, kname = _spring_what(s)
         spc = s.contact_time / dt
-        # explicit methods need this many steps per contact, and a packing its own bound
-        floor_dt = min(s.contact_time / MIN_STEPS_HARD,
-                       _packed_bound(scene, ctx, s) * (1 - 1e-9))
+        floor_dt = _hard_floor_dt(scene, ctx, s)
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
         bound = stable_dt(_map(scene, s), s.omega, s.zeta)
         if bound == 0.0:
@@ -1042,18 +1047,16 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
         spc = s.contact_time / dt
         if _unstable(scene, s) or spc >= MIN_STEPS_PER_CONTACT:
             continue
-        floor_dt = min(s.contact_time / MIN_STEPS_HARD,
-                       _packed_bound(scene, ctx, s) * (1 - 1e-9))
+        floor_dt = _hard_floor_dt(scene, ctx, s)
         fine_dt = _floor_sig(s.contact_time / MIN_STEPS_PER_CONTACT)
-        who = {"pair": "a pair contact (lightest pair)",
-               "segment": "a segment contact (stiffest segment, lightest disc)",
-               "tangential pair": "half a period of a sticking pair contact's "
-                                  "tangential-rotational mode (lightest pair)",
-               "tangential wall": "half a period of a sticking wall contact's "
-                                  "tangential-rotational mode (lightest disc)",
-               "tangential segment": "half a period of a sticking segment contact's "
-                                     "tangential-rotational mode (lightest disc)"}.get(
-                   s.name, "a wall contact (lightest disc)")
+        if s.name.startswith("tangential"):
+            body = s.name.split()[1]
+            who = (f"half a period of a sticking {body} contact's tangential-rotational mode "
+                   f"({'lightest pair' if body == 'pair' else 'lightest disc'})")
+        else:
+            who = {"pair": "a pair contact (lightest pair)",
+                   "segment": "a segment contact (stiffest segment, lightest disc)"}.get(
+                       s.name, "a wall contact (lightest disc)")
         if not INTEGRATOR_RECORDS[integ].explicit:
             p = Problem(
                 "steps-per-contact",
@@ -1064,10 +1067,7 @@ def _check_steps_per_contact(scene: Scene, ctx: _Context) -> list:
                 severity="warning")
         elif spc < MIN_STEPS_HARD:
             bound = stable_dt(_map(scene, s), s.omega, s.zeta)
-            # (the dashpots act on the same slips as the springs: the packed mode's
-            # damping ratio grows by the same factor as its omega)
-            packed = stable_dt(_map(scene, s), s.omega * _packed_factor(s),
-                               s.zeta * _packed_factor(s))
+            packed = _packing_dt(scene, s)
             p = Problem(
                 "steps-per-contact",
                 f"{who} lasts {_g(s.contact_time)} s = {_g(spc)} steps of dt = {_g(dt)}: stable "

@@ -13,7 +13,7 @@ import numpy as np
 from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..scene import Scene
 from ._text import _g
-from .stability import governing_map, segment_springs, springs, tangential_springs
+from .stability import frictional, governing_map, segment_springs, springs, tangential_springs
 
 __all__ = ["RunGuard"]
 
@@ -101,10 +101,10 @@ class RunGuard:
         sl, _ = segment_springs(scene)
         # every spring, the sticking contacts' tangential modes too, with the map its
         # integrator steps it by (stability.governing_map): the loosest tolerance
-        frictional = scene.friction is not None and scene.friction.mu > 0.0
+        with_friction = frictional(scene)
         every = [s for s in (pl, wl, sl) if s is not None] + tangential_springs(scene)
         self.omega_dt = max((s.omega for s in every), default=0.0) * scene.dt
-        self.tol = max((self.tolerance(governing_map(scene.integrator, s.name, frictional),
+        self.tol = max((self.tolerance(governing_map(scene.integrator, s.name, with_friction),
                                        s.omega * scene.dt) for s in every),
                        default=self.tolerance(scene.integrator, 0.0))
         # work gravity can do over the run

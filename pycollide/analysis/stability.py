@@ -20,7 +20,8 @@ from ..core.integrators import INTEGRATORS as INTEGRATOR_RECORDS
 from ..core.laws import LinearSpringDashpot, law_of
 from ..scene import Scene
 
-__all__ = ["stable_step", "stable_dt", "governing_map", "Spring", "springs", "segment_springs"]
+__all__ = ["stable_step", "stable_dt", "frictional", "governing_map", "Spring", "springs",
+           "segment_springs"]
 
 
 def _radius(integrator: str, s: float, zeta: float) -> float:
@@ -122,6 +123,12 @@ def stable_dt(integrator: str, omega: float, zeta: float = 0.0) -> float:
     if math.isinf(step):
         return math.inf
     return step / omega
+
+
+def frictional(scene: Scene) -> bool:
+    """Whether ``scene`` has friction that can act: ``friction`` with MU > 0 (with MU = 0
+    no tangential force arises, and the scene steps as one without friction)."""
+    return scene.friction is not None and scene.friction.mu > 0.0
 
 
 def governing_map(integrator: str, spring: str, frictional: bool) -> str:
@@ -277,9 +284,9 @@ def tangential_springs(scene: Scene) -> list:
     tangential mode 3 times lighter.  The Spring carries that mode as
     K = 3 KT, C = 3 CT on the normal spring's m_eff, so its omega is the
     tangential-rotational mode's, sqrt(3 KT / m_eff)."""
-    fr = getattr(scene, "friction", None)
-    if fr is None or scene.contact is None or not fr.mu > 0.0:
+    if not frictional(scene) or scene.contact is None:
         return []
+    fr = scene.friction
     movable = ~scene.fixed
     m = scene.masses[movable]
     if len(m) == 0:

@@ -530,17 +530,19 @@ def _friction_fields(scene) -> list:
     its own: KT comes before CT.  It is written with KT = 2K/7 when that is every
     contact's default (no wall or segment of another K), else ValueError: an explicit KT
     would change the walls' or segments' tangential stiffness."""
-    mu, kt, ct = scene.friction
+    fr = scene.friction
+    mu, kt, ct = fr
     if kt is None and ct is not None:
-        k = scene.contact.stiffness
-        others = ([] if scene.walls is None else [scene.walls.stiffness]) + (
-            [] if scene.segments is None else [float(v) for v in np.asarray(scene.segments)[:, 4]])
-        if any(o != k for o in others):
+        # the defaults as the engine resolves them (Friction.resolved, segment_stiffnesses)
+        walls = scene.walls
+        _, kt, _, wall_kt = fr.resolved(scene.contact, None if walls is None else walls.stiffness)
+        others = ([] if walls is None else [wall_kt]) + (
+            [] if scene.segments is None else fr.segment_stiffnesses(scene.segments).tolist())
+        if any(o != kt for o in others):
             raise ValueError(
                 "write_scene: friction with a damping CT but the default KT (2/7 of each "
                 "body's own K: pairs, walls and segments differ here) has no scene-file line; "
                 "give Friction a tangential_stiffness")
-        kt = 2.0 * k / 7.0
     return [v for v in (mu, kt, ct) if v is not None]
 
 
