@@ -286,7 +286,7 @@ class Simulation:
         :meth:`contacts` gives them, ``forces`` float64 (P, 2) [N] the tangential
         force on disc ``pairs[:, 0]`` from ``pairs[:, 1]`` (the other disc feels
         its negative), ``points`` float64 (P, 2) [m] the contact point, at
-        r_i - delta/2 from disc i's centre.  Each force is the law's value from
+        (r_i + H/2) - delta/2 from disc i's centre (H the contact thickness).  Each force is the law's value from
         the contact's history as the last step left it, at the current
         velocities and spins (evaluated, not advanced)."""
         if self.scene.friction is None:

@@ -104,9 +104,9 @@ def test_oblique_impact_in_gross_sliding(integrator, vt):
     assert abs(w / (-4 * mu * vn / r) - 1) < 0.01
 
 
-def cluster_scene(integrator, n=40, seed=5, damping=5.0):
-    """Discs in open space (no walls, no gravity, H = 0) on crossing courses with
-    spin: many off-centre collisions."""
+def cluster_scene(integrator, n=40, seed=5, damping=5.0, thickness=0.0):
+    """Discs in open space (no walls, no gravity; contact thickness H) on crossing
+    courses with spin: many off-centre collisions."""
     rng = np.random.default_rng(seed)
     side = int(math.ceil(math.sqrt(n)))
     g = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n]
@@ -115,7 +115,7 @@ def cluster_scene(integrator, n=40, seed=5, damping=5.0):
     v = rng.normal(size=(n, 2)) - 0.1 * (x - x.mean(axis=0))
     return pc.Scene(positions=x, velocities=v, masses=np.pi * r * r * rng.uniform(0.5, 2, n),
                     radii=r, dt=2e-4, steps=0, integrator=integrator,
-                    contact=pc.Contact(1e4, damping), friction=pc.Friction(0.4),
+                    contact=pc.Contact(1e4, damping, thickness), friction=pc.Friction(0.4),
                     angular_velocities=rng.normal(scale=3.0, size=n))
 
 
@@ -129,11 +129,14 @@ def momenta(sim):
     return p, L, scale
 
 
+@pytest.mark.parametrize("thickness", [0.0, 0.08])
 @pytest.mark.parametrize("integrator", ["velocity-verlet", "symplectic-euler"])
-def test_off_centre_collisions_conserve_linear_and_angular_momentum(integrator):
+def test_off_centre_collisions_conserve_linear_and_angular_momentum(integrator, thickness):
     """Orbital plus spin angular momentum about the origin, and linear
-    momentum, to rounding (H = 0: the lever arms a_i + a_j add up to d)."""
-    sim = pc.Simulation(cluster_scene(integrator), threads=1)
+    momentum, to rounding: the lever arms a_i + a_j = (r_i + r_j + H) - delta
+    add up to d for any thickness H (with the arms r - delta/2 that add up to
+    d - H, H = 0.08 drifted by 6.7e-4 of the scale)."""
+    sim = pc.Simulation(cluster_scene(integrator, thickness=thickness), threads=1)
     p0, L0, scale = momenta(sim)
     pscale = float(np.sum(sim.scene.masses * np.abs(sim.velocities).sum(axis=1)))
     worst_p = worst_L = 0.0

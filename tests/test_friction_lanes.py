@@ -21,6 +21,9 @@ def _cpu_has_avx() -> bool:
         return False
 
 
+H = 0.05   # the blocks' contact thickness: reach r_i + r_j + H, torque arm (r_i + H/2) - delta/2
+
+
 def _block(seed: int, c: int = 203, uniform: bool = False):
     """c screened entries over 40 discs with every regime the law has:
     sticking and sliding, fresh and held histories, histories along the
@@ -42,7 +45,7 @@ def _block(seed: int, c: int = 203, uniform: bool = False):
     ci = np.sort(rng.integers(0, n, c)).astype(np.int32)
     cj = ((ci + rng.integers(1, n, c)) % n).astype(np.int32)
     ck = rng.permutation(3 * c)[:c].astype(np.int64)
-    reach = r[ci] + r[cj] + 0.05
+    reach = r[ci] + r[cj] + H
     d = reach * rng.uniform(0.6, 1.1, c)
     ang = rng.uniform(0, 2 * np.pi, c)
     sx, sy = d * np.cos(ang), d * np.sin(ang)
@@ -75,7 +78,7 @@ def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update, uni
     ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi = _block(seed, uniform=uniform)
     same, terms, ran = _forces.friction_paths_agree(ci, cj, ck, sx, sy, s2, reach, v, w, r,
                                                     hxi, 1e3, C, mu, 2.0 / 7.0 * 1e3 * 3.5,
-                                                    CT, 1e-3, update, width)
+                                                    CT, 1e-3, update, width, H)
     assert same
     expect = width if simd_built() and (width == 2 or _cpu_has_avx()) else 1
     assert ran == expect
@@ -144,7 +147,7 @@ def test_friction_lanes_are_the_python_law_bitwise(seed, C, CT, update):
     K, mu, KT, h = 1e3, 0.5, 2.0 / 7.0 * 1e3 * 3.5, 1e-3
     ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi = _block(seed)
     same, terms, _ = _forces.friction_paths_agree(ci, cj, ck, sx, sy, s2, reach, v, w, r,
-                                                  hxi, K, C, mu, KT, CT, h, update, 0)
+                                                  hxi, K, C, mu, KT, CT, h, update, 0, H)
     assert same
     tx, ty, tq, xa, xb = terms
     with np.errstate(all="ignore"):
@@ -164,7 +167,7 @@ def test_friction_lanes_are_the_python_law_bitwise(seed, C, CT, update):
             xi0, np.stack([nx, ny], axis=1), vc, fn, h, update=bool(update))
         fx = np.where((ft[:, 0] != 0) | (ft[:, 1] != 0), fn * nx + ft[:, 0], fn * nx)
         fy = np.where((ft[:, 0] != 0) | (ft[:, 1] != 0), fn * ny + ft[:, 1], fn * ny)
-        torque = -(r[ci] - 0.5 * delta) * (nx * ft[:, 1] - ny * ft[:, 0])
+        torque = -((r[ci] + 0.5 * H) - 0.5 * delta) * (nx * ft[:, 1] - ny * ft[:, 0])
     fine = (s2 != 0) & (d < reach) & np.isfinite(vc).all(axis=1)
     assert fine.sum() > 50
     # the block holds turned (xi . t < 0 after the turn), below-threshold and fresh histories

@@ -67,13 +67,15 @@ cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double n
     """The tangential force ft (2) on disc i from disc j in contact (unit
     normal n from j to i, overlap delta, total normal force fn), advancing
     the history slot (2) when s.hupdate; returns the torque on i,
-    -a_i (n x F_t) with a_i = r_i - delta/2, the distance from i's centre to
-    the contact point.  The contact point moves at
-    v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t, t = (-n_y, n_x): the full radii,
-    as LAMMPS's pair granular (2025.7.22) computes the relative rotational
-    velocity; the torque arms a_i + a_j = d - H keep the angular momentum.
+    -a_i (n x F_t) with a_i = (r_i + H/2) - delta/2, the distance from i's
+    centre to the contact point (LAMMPS's r_i - delta/2 where H = 0, the bits
+    too).  The arms add up to d, a_i + a_j = r_i + r_j + H - delta, so the
+    torques keep the angular momentum for any thickness H.  The contact
+    point moves at v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t, t = (-n_y, n_x):
+    the full radii, as LAMMPS's pair granular (2025.7.22) computes the
+    relative rotational velocity.
     neg_inv_KT: -1.0 / s.KT, which the caller divides once per pass."""
-    cdef double ai = s.r[i] - 0.5 * delta
+    cdef double ai = (s.r[i] + 0.5 * s.H) - 0.5 * delta
     cdef double vc[2]
     cdef double xi[2]
     pair_contact_velocity(s, i, j, nx, ny, vc)

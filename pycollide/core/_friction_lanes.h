@@ -16,7 +16,7 @@
  * (pyc_friction_term1: _forces._friction_term, laws/tangential.h,
  * _friction.pair_friction), and every choice is a mask, so the bits are
  * the scalar's.  The inputs are contiguous: the caller's gather has formed
- * dvx = v_x,i - v_x,j, dvy, ws = r_i w_i + r_j w_j, ri and the history
+ * dvx = v_x,i - v_x,j, dvy, ws = r_i w_i + r_j w_j, ri = r_i + H/2 and the history
  * hx, hy of each entry with the scalar code's operations.  damped and
  * update are constants where the function is inlined. */
 

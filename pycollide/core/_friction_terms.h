@@ -51,6 +51,7 @@ typedef struct {
     int update;             /* 1: the history advances (and xa, xb are written) */
     int uniform;            /* 1: every radius is r0 (the gather reads no radius) */
     double r0;
+    double half_H;          /* H / 2: the torque arm a_i = (r_i + H/2) - delta/2 */
 } pyc_friction_consts;
 
 /* one entry: _friction_term's value for an entry with s2 != 0 */
@@ -83,7 +84,7 @@ static inline void pyc_friction_term1(const pyc_friction_consts *k, int64_t i, i
     }
     *tx = fn * nx;
     *ty = fn * ny;
-    ai = r[i] - 0.5 * delta;
+    ai = (r[i] + k->half_H) - 0.5 * delta;
     wsum = r[i] * w[i] + r[j] * w[j];
     vcx = (v[2 * i] - v[2 * j]) + wsum * ny;
     vcy = (v[2 * i + 1] - v[2 * j + 1]) - wsum * nx;
@@ -148,7 +149,7 @@ static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *
         gd->dvx[t] = v[2 * i] - v[2 * j];                                                 \
         gd->dvy[t] = v[2 * i + 1] - v[2 * j + 1];                                         \
         gd->ws[t] = (RI) * w[i] + (RJ) * w[j];                                            \
-        gd->ri[t] = (RI);                                                                 \
+        gd->ri[t] = (RI) + k->half_H;                                                     \
         gd->hx[t] = hxi[2 * ck[t0 + t]];                                                  \
         gd->hy[t] = hxi[2 * ck[t0 + t] + 1];                                              \
         zero += s2[t0 + t] == 0.0;                                                        \

@@ -1348,7 +1348,7 @@ cdef class Engine:
         """The tangential forces of the touching pairs (friction only, else
         None): (pairs int64 (P, 2) i < j as contact_pairs gives them, force
         float64 (P, 2) [N] the tangential force on disc i from j, point
-        float64 (P, 2) [m] the contact point x_i - (r_i - delta/2) n), the
+        float64 (P, 2) [m] the contact point x_i - ((r_i + H/2) - delta/2) n), the
         force from each contact's stored history at the current state,
         evaluated without advancing it."""
         if not self.s.has_friction:
