@@ -195,8 +195,8 @@ def test_cli_pile_friction(tmp_path, capsys):
     assert capsys.readouterr().err == "pycollide: error: --friction does not apply to 'gas'\n"
     assert cli(["pile", "--tangential-damping", "1", "--friction", "0.5"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("pycollide: error: generate pile: tangential_damping needs "
-                          "tangential_stiffness") and err.count("\n") == 1
+    assert err.startswith("pycollide: error: generate pile: --tangential-damping needs "
+                          "--tangential-stiffness") and err.count("\n") == 1
 
 
 # --------------------------------------------------------------------------- two bodies
@@ -465,30 +465,31 @@ def test_cli_bad_parameters(capsys):
     assert capsys.readouterr().err == "pycollide: error: --n does not apply to 'two-body'\n"
     assert cli(["gas", "--area-fraction", "0.95"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("pycollide: error: generate gas: area_fraction 0.95 is too high")
+    assert err.startswith("pycollide: error: generate gas: --area-fraction 0.95 is too high")
     assert err.count("\n") == 1
 
 
 @pytest.mark.parametrize("argv, says", [
-    (["incline", "--wall-stiffness", "0"], "wall_stiffness must be a finite number > 0"),
-    (["rest", "--wall-stiffness", "0"], "wall_stiffness must be a finite number > 0"),
+    (["incline", "--wall-stiffness", "0"], "--wall-stiffness must be a finite number > 0"),
+    (["rest", "--wall-stiffness", "0"], "--wall-stiffness must be a finite number > 0"),
     (["hopper", "--opening", "1e20"], "lattice spacings"),
-    (["hopper", "--opening", "inf"], "opening must be a finite number > 0"),
-    (["hopper", "--radius", "inf"], "radius must be a finite number > 0"),
-    (["incline", "--length", "inf"], "length must be a finite number > 0"),
-    (["incline", "--mass", "-1"], "mass must be a finite number > 0"),
-    (["gas", "--radius", "inf"], "radius must be a finite number > 0"),
-    (["pile", "--stiffness", "nan"], "stiffness must be a finite number > 0"),
-    (["two-body", "--mass", "0"], "mass must be a finite number > 0"),
+    (["hopper", "--opening", "inf"], "--opening must be a finite number > 0"),
+    (["hopper", "--radius", "inf"], "--radius must be a finite number > 0"),
+    (["incline", "--length", "inf"], "--length must be a finite number > 0"),
+    (["incline", "--mass", "-1"], "--mass must be a finite number > 0"),
+    (["gas", "--radius", "inf"], "--radius must be a finite number > 0"),
+    (["pile", "--stiffness", "nan"], "--stiffness must be a finite number > 0"),
+    (["two-body", "--mass", "0"], "--mass must be a finite number > 0"),
 ])
 def test_cli_sizes_masses_and_stiffnesses_must_be_positive(argv, says, capsys, tmp_path):
     """One line and exit 2 for a size, mass or stiffness that is not a finite positive
-    number (no ZeroDivisionError or OverflowError from deep in a generator), and no
-    file written."""
+    number (no ZeroDivisionError or OverflowError from deep in a generator), naming
+    the option as the command line spells it, and no file written."""
     out = tmp_path / "s.txt"
     assert cli(argv + ["--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert says in err and err.count("\n") == 1 and "Traceback" not in err
+    assert "_" not in err.split(": ", 2)[2]
     assert not list(tmp_path.iterdir())
 
 

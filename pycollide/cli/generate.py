@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import re
 import sys
 
 from ..generate import KINDS
@@ -74,6 +75,16 @@ def _command(kind: str, kwargs: dict) -> str:
     return " ".join(parts)
 
 
+def _with_flags(message: str) -> str:
+    """A generator's message with its parameter names (``wall_stiffness``) written
+    as the command line's options (``--wall-stiffness``); a name inside quotes
+    (the scene statement 'friction MU ...'), between bars or joined to another
+    word stays."""
+    for dest, (flag, _, _) in _OPTIONS.items():
+        message = re.sub(rf"(?<![\w'=|-]){dest}(?![\w'=|-])", flag, message)
+    return message
+
+
 def run(args) -> int:
     """Run ``pycollide generate``; returns the exit status (0 ok, 1 the file could not
     be written, 2 bad parameters or an output refused: it exists, it is no regular file).  Messages go to stderr as ``pycollide: error: ...``."""
@@ -89,7 +100,7 @@ def run(args) -> int:
     try:
         scene = func(**kwargs)
     except (ValueError, SceneError) as e:
-        return _error(f"generate {args.kind}: {e}", 2)
+        return _error(f"generate {args.kind}: {_with_flags(str(e))}", 2)
     comment = f"made by: {_command(args.kind, kwargs)}"
     if args.out is None:
         try:
