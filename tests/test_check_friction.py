@@ -231,8 +231,8 @@ def test_the_packed_turning_bound_is_where_a_packing_goes_unstable(side):
     disc turns the same way the mode has 2x the omega and the damping ratio, and its
     symplectic-Euler bound (6.3e-4 s) lies below the isolated contact's (1.8e-3) and
     below 5 steps per half period (8.8e-4).  check is SAFE below it and raises a
-    stiffness problem above; the spins die out below and grow 1000-fold in 500 steps
-    above."""
+    stiffness problem above; the spins die out below and grow more than 1000-fold
+    within 500 steps above (to 1.9 rad/s at step 250, where the growth saturates)."""
     probe = _hexagonal_packing(1e-4, 100.0)
     pair = check_scene(probe).notes["tangential_pair"]
     packed = stable_dt("symplectic-euler", 2 * pair["omega"], 2 * pair["zeta"])
@@ -245,8 +245,10 @@ def test_the_packed_turning_bound_is_where_a_packing_goes_unstable(side):
     if flagged:
         assert "packed together" in flagged[0].message
     sim = pc.Simulation(scene, threads=1)
-    sim.step(500)
-    spin = np.abs(sim.angular_velocities).max()
+    spin = 0.0
+    for _ in range(10):
+        sim.step(50)
+        spin = max(spin, float(np.abs(sim.angular_velocities).max()))
     assert (spin > 1.0) if side > 1 else (spin < 1e-6), spin
 
 

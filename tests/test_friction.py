@@ -177,22 +177,25 @@ def test_energy_never_rises_without_damping():
     assert e.rotational > 0.0 and e.tangential > 0.0
 
 
-def test_the_energy_rises_only_by_the_lever_arms_work():
-    """The one way the law (LAMMPS's: v_c with the full radii, torques with
-    a = r - delta/2) gains energy, measured: two undamped discs spinning at 40 rad/s
-    meet head-on at 2 m/s each and stick (MU = 100).  The total rises by up to 1.40 J
-    of 204 J during the contact; W, the integral so far of (delta/2)(omega_i + omega_j)
-    (F_t . t) -- the tangential force's work at the arms a less its spring's energy rate
-    at the full radii -- bounds it: E - E0 - W stays under 0.003 J (0.2 % of the rise;
-    asserted: under 0.5 %), velocity Verlet's error at dt = 1e-5 (0.007 J at 2e-5).
-    Without spin the same collision does not rise beyond that error."""
-    def run(w0):
+def test_a_sticking_spinning_pair_gains_no_energy():
+    """Two undamped discs spinning at 40 rad/s meet head-on at 2 m/s each and
+    stick (MU = 100).  With the law's lever arms (v_c with the torque arms
+    a = r - delta/2) the total never rises by more than 1e-8 J of 204 J
+    (velocity Verlet's error at dt = 1e-5; asserted: 1e-6 J).  With LAMMPS's
+    (use_lammps_lever_arms: v_c with the full radii) it rises by up to 1.40 J,
+    and W, the integral so far of (delta/2)(omega_i + omega_j)(F_t . t) -- the
+    tangential force's work at the arms a less its spring's energy rate at
+    the full radii -- bounds that rise: E - E0 - W stays under 0.003 J
+    (asserted: 0.5 % of the rise).  Without spin neither rises."""
+    def run(w0, lammps_arms):
         dt = 1e-5
         scene = pc.Scene(positions=[[-0.6, 0.0], [0.6, 0.0]], velocities=[[2.0, 0.0], [-2.0, 0.0]],
                          masses=[1.0, 1.0], radii=[0.5, 0.5], dt=dt, steps=0,
                          contact=pc.Contact(1e5), friction=pc.Friction(100.0),
                          angular_velocities=[w0, w0], integrator="velocity-verlet")
         sim = pc.Simulation(scene, threads=1)
+        if lammps_arms:
+            sim._engine.use_lammps_lever_arms()
         e0 = sim.energy().total
         work, rise, beyond = 0.0, 0.0, 0.0
         for _ in range(8000):
@@ -208,13 +211,18 @@ def test_the_energy_rises_only_by_the_lever_arms_work():
             rise = max(rise, e - e0)
             beyond = max(beyond, e - e0 - work)
         assert sim.energy().contacts == 0
+        assert np.all(sim.angular_velocities != w0) or w0 == 0.0
         return rise, work, beyond
-    rise, work, beyond = run(40.0)
-    print(f"spinning: rise {rise:.4f} J, lever-arm work {work:.4f} J, beyond it {beyond:.2e} J")
+    rise, work, _ = run(40.0, False)
+    print(f"the law: rise {rise:.2e} J")
+    assert 0.0 <= rise < 1e-6 and abs(work) > 1.0
+    rise, work, beyond = run(40.0, True)
+    print(f"LAMMPS's arms: rise {rise:.4f} J, lever-arm work {work:.4f} J, beyond it {beyond:.2e} J")
     assert rise > 1.0 and 0.9 < work / rise < 1.0
     assert beyond < 0.005 * rise
-    rise0, work0, beyond0 = run(0.0)
-    assert work0 == 0.0 and rise0 < 1e-4
+    for lammps_arms in (False, True):
+        rise0, work0, _ = run(0.0, lammps_arms)
+        assert work0 == 0.0 and rise0 < 1e-4
 
 
 def test_single_sliding_contacts_only_lose_energy():

@@ -74,11 +74,12 @@ WIDTHS = [2, 4]
 @pytest.mark.parametrize("mu", [0.5, 0.0, -0.0])
 @pytest.mark.parametrize("update", [1, 0])
 @pytest.mark.parametrize("uniform", [False, True])
-def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update, uniform):
+@pytest.mark.parametrize("lammps_arms", [0, 1])
+def test_friction_lanes_give_the_scalar_bits(width, seed, C, CT, mu, update, uniform, lammps_arms):
     ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi = _block(seed, uniform=uniform)
     same, terms, ran = _forces.friction_paths_agree(ci, cj, ck, sx, sy, s2, reach, v, w, r,
                                                     hxi, 1e3, C, mu, 2.0 / 7.0 * 1e3 * 3.5,
-                                                    CT, 1e-3, update, width, H)
+                                                    CT, 1e-3, update, width, H, lammps_arms)
     assert same
     expect = width if simd_built() and (width == 2 or _cpu_has_avx()) else 1
     assert ran == expect
@@ -136,10 +137,12 @@ def test_friction_screen_gives_the_scalar_bits(upd, periodic, uniform):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("C,CT", [(0.0, 0.0), (5.0, 2.5)])
 @pytest.mark.parametrize("update", [1, 0])
-def test_friction_lanes_are_the_python_law_bitwise(seed, C, CT, update):
+@pytest.mark.parametrize("lammps_arms", [0, 1])
+def test_friction_lanes_are_the_python_law_bitwise(seed, C, CT, update, lammps_arms):
     """The force pass's terms (the widest lanes) against numpy: the linear law's
-    spring and dashpot, the contact velocity and laws.LinearHistoryTangential.step,
-    the same bits for every touching entry with finite velocities -- histories
+    spring and dashpot, the contact velocity (with the torque arms, or LAMMPS's full
+    radii) and laws.LinearHistoryTangential.step, the same bits for every
+    touching entry with finite velocities -- histories
     turned by more than 90 degrees, below LAMMPS's threshold (the vector form),
     fresh and sliding ones included."""
     from pycollide.core import laws
@@ -147,7 +150,8 @@ def test_friction_lanes_are_the_python_law_bitwise(seed, C, CT, update):
     K, mu, KT, h = 1e3, 0.5, 2.0 / 7.0 * 1e3 * 3.5, 1e-3
     ci, cj, ck, sx, sy, s2, reach, v, w, r, hxi = _block(seed)
     same, terms, _ = _forces.friction_paths_agree(ci, cj, ck, sx, sy, s2, reach, v, w, r,
-                                                  hxi, K, C, mu, KT, CT, h, update, 0, H)
+                                                  hxi, K, C, mu, KT, CT, h, update, 0, H,
+                                                  lammps_arms)
     assert same
     tx, ty, tq, xa, xb = terms
     with np.errstate(all="ignore"):
@@ -161,6 +165,8 @@ def test_friction_lanes_are_the_python_law_bitwise(seed, C, CT, update):
         if C != 0.0:
             fn = fn - C * (dvx * nx + dvy * ny)
         wsum = r[ci] * w[ci] + r[cj] * w[cj]
+        if not lammps_arms:     # a_i w_i + a_j w_j, as the kernels form it
+            wsum = wsum + (0.5 * H - 0.5 * delta) * (w[ci] + w[cj])
         vc = np.stack([dvx + wsum * ny, dvy - wsum * nx], axis=1)
         xi0 = np.stack([hxi[2 * ck], hxi[2 * ck + 1]], axis=1)
         xi, ft = laws.LinearHistoryTangential(mu, KT, CT).step(

@@ -26,8 +26,9 @@ def _pile(n=150, steps=12000):
 def test_tangential_forces_are_the_law_from_the_history():
     """Each pair's force is laws.LinearHistoryTangential's evaluation (not
     advanced) from the contact's stored xi, the current normal, the contact
-    velocity v_i - v_j + (r_i w_i + r_j w_j) (n_y, -n_x) and the total
-    normal force; the contact point lies r_i - delta/2 from x_i along -n."""
+    velocity v_i - v_j + (a_i w_i + a_j w_j) (n_y, -n_x) with the torque arms
+    a = (r + H/2) - delta/2 and the total normal force; the contact point lies
+    a_i from x_i along -n."""
     scene, sim = _pile()
     pairs, ft, pts = sim.tangential_forces()
     assert len(pairs) > 100 and np.array_equal(pairs, sim.contacts())
@@ -42,12 +43,14 @@ def test_tangential_forces_are_the_law_from_the_history():
     delta = r[i] + r[j] + scene.contact.thickness - dist
     mu, kt, ct, _ = scene.friction.resolved(scene.contact, scene.walls.stiffness)
     fn = scene.contact.stiffness * delta - scene.contact.damping * ((v[i] - v[j]) * n).sum(1)
-    wsum = r[i] * w[i] + r[j] * w[j]
+    h = scene.contact.thickness
+    ai, aj = (r[i] + 0.5 * h) - 0.5 * delta, (r[j] + 0.5 * h) - 0.5 * delta
+    wsum = ai * w[i] + aj * w[j]
     vc = (v[i] - v[j]) + wsum[:, None] * np.stack([n[:, 1], -n[:, 0]], 1)
     _, want = laws.LinearHistoryTangential(mu, kt, ct).step(xi, n, vc, fn, scene.dt, update=False)
     np.testing.assert_allclose(ft, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
     assert np.count_nonzero(np.abs(ft).sum(1)) > 0.8 * len(pairs)
-    np.testing.assert_allclose(pts, x[i] - (r[i] - 0.5 * delta)[:, None] * n, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pts, x[i] - ai[:, None] * n, rtol=0, atol=1e-12)
 
 
 def test_tangential_forces_need_friction():

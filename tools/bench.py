@@ -80,6 +80,9 @@ at the same N and T (issue 20's target: at most 1.6).  Agreement (at
 ``--check-n``): the largest position difference (minimum image) between
 pycollide and LAMMPS after ``--check-steps`` steps, which must stay under
 ``--friction-tol`` (1e-6: the pile agrees to rounding, the gas is chaotic).
+pycollide's agreement runs take LAMMPS's lever arms in the pair contact
+velocity (``Engine.use_lammps_lever_arms``; the law's own arms differ by
+order delta / r, docs/format.md section 7); its timed runs take the law's.
 
 Exit status: 0; 1 when an agreement check failed or a run failed.  Ratios are
 an implementation's particle-steps per second divided by pycollide's at the
@@ -511,10 +514,12 @@ def friction_scene(d):
     return scene
 
 
-def run_pycollide_friction(d, steps, threads, profile=None):
+def run_pycollide_friction(d, steps, threads, profile=None, lammps_arms=False):
     """pycollide on a friction scene: (x, v, omega, seconds).  Timed: the one
     ``sim.step(steps)`` call; a warm-up (2 steps of a 4096-disc frictional
-    gas, same threads) is outside."""
+    gas, same threads) is outside.  ``lammps_arms``: a pair's contact
+    velocity with the full radii, as LAMMPS (``Engine.use_lammps_lever_arms``;
+    the agreement check), else the law's torque arms (the timings)."""
     import pycollide as pc
     from pycollide import generate
 
@@ -523,6 +528,8 @@ def run_pycollide_friction(d, steps, threads, profile=None):
     warm.step(2)
     del warm
     sim = pc.Simulation(friction_scene(d), threads=int(threads))
+    if lammps_arms:
+        sim._engine.use_lammps_lever_arms()
     t0 = time.perf_counter()
     sim.step(int(steps))
     seconds = time.perf_counter() - t0
@@ -542,7 +549,8 @@ def friction_worker(args, out, run, mod) -> int:
     try:
         if mod is None:
             prof = {} if args.profile else None
-            x, v, w, seconds = run_pycollide_friction(d, args.steps, args.threads, prof)
+            x, v, w, seconds = run_pycollide_friction(d, args.steps, args.threads, prof,
+                                                      lammps_arms=bool(args.check))
             if prof is not None:
                 out["timers"] = prof
         else:

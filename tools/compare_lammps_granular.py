@@ -10,7 +10,11 @@ interpreter; the two exchange .npz files, so LAMMPS and pycollide need not
 share a virtual environment).  For each scene the largest difference of the
 positions |x_pycollide - x_lammps| (max over discs and components), of the
 velocities and of the angular velocities is printed after 1, 10, 50, 100 and
-200 steps.  LAMMPS's state after k steps comes from a fresh ``run k`` from the
+200 steps, twice: pycollide with LAMMPS's lever arms in a pair's contact
+velocity (the full radii, ``Engine.use_lammps_lever_arms``: what remains is
+rounding), and with section 7's (the torque arms a = r - delta/2, pycollide's
+law: the difference is the law's, of order delta / r in every spinning pair
+contact).  LAMMPS's state after k steps comes from a fresh ``run k`` from the
 initial state (one run per checkpoint: a second ``run`` would re-run LAMMPS's
 setup force evaluation and change the trajectory).
 
@@ -133,12 +137,15 @@ def pycollide_scene(d: dict):
     return scene
 
 
-def run_pycollide(d: dict, checkpoints=CHECKPOINTS, threads=1) -> dict:
+def run_pycollide(d: dict, checkpoints=CHECKPOINTS, threads=1, lammps_arms=True) -> dict:
     """{k: (x, v, omega)} after k steps, one Simulation stepped from one
-    checkpoint to the next."""
+    checkpoint to the next; ``lammps_arms``: a pair's v_c with the full radii,
+    as LAMMPS (``Engine.use_lammps_lever_arms``), else section 7's arms."""
     import pycollide as pc
 
     sim = pc.Simulation(pycollide_scene(d), threads=threads)
+    if lammps_arms:
+        sim._engine.use_lammps_lever_arms()
     out, done = {}, 0
     for k in checkpoints:
         sim.step(k - done)
@@ -191,14 +198,20 @@ def run_lammps(d: dict, checkpoints=CHECKPOINTS, python=None) -> tuple[dict, str
 # --------------------------------------------------------------------------- driver
 
 def compare(name: str, python=None, threads=1) -> list[tuple]:
+    """Rows (step, then max |dx|, |dv|, |dw| against LAMMPS with LAMMPS's lever
+    arms, then the same with section 7's), LAMMPS's version, the scene dict."""
     d = make_scene(name)
-    pyc = run_pycollide(d, threads=threads)
+    pyc = run_pycollide(d, threads=threads, lammps_arms=True)
+    own = run_pycollide(d, threads=threads, lammps_arms=False)
     lmp, version = run_lammps(d, python=python)
     rows = []
     for k in CHECKPOINTS:
-        (xa, va, wa), (xb, vb, wb) = pyc[k], lmp[k]
-        rows.append((k, float(np.max(np.abs(xa - xb))), float(np.max(np.abs(va - vb))),
-                     float(np.max(np.abs(wa - wb)))))
+        row = [k]
+        for run in (pyc, own):
+            (xa, va, wa), (xb, vb, wb) = run[k], lmp[k]
+            row += [float(np.max(np.abs(xa - xb))), float(np.max(np.abs(va - vb))),
+                    float(np.max(np.abs(wa - wb)))]
+        rows.append(tuple(row))
     return rows, version, d
 
 
@@ -237,9 +250,10 @@ def main(argv=None) -> int:
         print(f"{name}: N = {len(d['x'])}, dt = {d['dt']:g}, K = {d['K']:g}, C = {d['C']:g}, "
               f"MU = {d['MU']:g}, KT = {d['KT']:g}, CT = {d['CT']:g} (against {version}; "
               f"box width {size:g})")
-        print("   step   max|dx|     max|dv|     max|dw|")
-        for k, dx, dv, dw in rows:
-            print(f"  {k:5d}   {dx:.3e}   {dv:.3e}   {dw:.3e}")
+        print("         LAMMPS's lever arms in v_c          section 7's lever arms in v_c")
+        print("   step   max|dx|     max|dv|     max|dw|     max|dx|     max|dv|     max|dw|")
+        for k, *diffs in rows:
+            print(f"  {k:5d}" + "".join(f"   {e:.3e}" for e in diffs))
     return 0
 
 

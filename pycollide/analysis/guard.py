@@ -61,8 +61,8 @@ class RunGuard:
     (implicit-euler at large dt, any method at few steps per contact), which
     shows as a transient spike of the overlap energy although nothing is
     unstable; the exact dynamics has E_kg <= E <= E0 at every instant (with friction
-    and spin, up to the lever arms' work of LAMMPS's law, docs/format.md section 7,
-    a small part of the scale that the tolerance covers).  The
+    and spin too: the law's torque arms are those of its contact velocity,
+    docs/format.md section 7).  The
     guard stops the run when E_kg - E0 > tol x S, with
 
     * symplectic-euler, velocity-verlet: the energy of a stable linear spring

@@ -81,6 +81,7 @@ cdef extern from "_friction_terms.h" nogil:
         int uniform
         double r0
         double half_H
+        int lammps_arms
     int pyc_friction_width()
     int64_t pyc_friction_terms(int64_t c, const int32_t *ci, const int32_t *cj,
                                const int64_t *ck, const double *sx, const double *sy,
@@ -498,6 +499,7 @@ cdef inline void _friction_flush(const System *s, const NList *nl, int64_t c,
     kc.uniform = s.uniform_r
     kc.r0 = s.r0
     kc.half_H = 0.5 * s.H
+    kc.lammps_arms = s.lammps_arms
     if pyc_friction_terms(c, cr, cj, ck, sx, sy, s2, sr, s.v, s.w, s.r, hxi, &kc,
                           tx, ty, tq, xa, xb):
         for t in range(c):
@@ -1143,7 +1145,7 @@ cdef inline void _tangential_row(const System *s, const NList *nl, int64_t i, in
             vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
             fn = pyc_law_dashpot(s.law, fn, s.C, vn)
         ai = (s.r[i] + 0.5 * s.H) - 0.5 * delta
-        pair_contact_velocity(s, i, j, nx, ny, vc)
+        pair_contact_velocity(s, i, j, nx, ny, delta, vc)
         xi[0] = s.hxi[2 * k]
         xi[1] = s.hxi[2 * k + 1]
         pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), s.KT, -1.0 / s.KT,
@@ -1352,7 +1354,7 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
                          const double[::1] sr, const double[::1] v, const double[::1] w,
                          const double[::1] r, const double[::1] hxi, double K, double C,
                          double mu, double KT, double CT, double h, int update, int width=0,
-                         double H=0.0):
+                         double H=0.0, int lammps_arms=0):
     """For tests of _friction_terms.h: the terms of c = len(ci) screened
     entries by a SIMD path and by the scalar loop (ci,
     cj: int32 (c,) row and neighbour discs; ck: int64 (c,) entries; sx, sy,
@@ -1365,7 +1367,8 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     picks the path that is compared with the scalar loop (0: the widest this
     build and CPU have, the one the force pass takes; a width they lack:
     the scalar loop).  H [m]: the contact thickness (sr holds it already);
-    it moves the torque arm to (r_i + H/2) - delta/2."""
+    it moves the torque arms to (r + H/2) - delta/2.  lammps_arms: v_c with
+    the full radii (else with the torque arms)."""
     import numpy as np
     cdef int64_t c = ci.shape[0], t, n = r.shape[0]
     if not (cj.shape[0] == ck.shape[0] == sx.shape[0] == sy.shape[0] == s2.shape[0]
@@ -1390,6 +1393,7 @@ def friction_paths_agree(const int32_t[::1] ci, const int32_t[::1] cj, const int
     kc.uniform = n > 0 and bool(np.all(np.asarray(r) == r[0]))
     kc.r0 = r[0] if n > 0 else 0.0
     kc.half_H = 0.5 * H
+    kc.lammps_arms = lammps_arms
     a1 = np.full(5 * c, np.nan)
     a2 = np.full(5 * c, np.nan)
     cdef double[::1] o1 = a1, o2 = a2

@@ -42,11 +42,17 @@ cdef extern from "_mem.h" nogil:
 
 
 cdef inline void pair_contact_velocity(const System *s, int64_t i, int64_t j, double nx,
-                                       double ny, double *vc) noexcept nogil:
+                                       double ny, double delta, double *vc) noexcept nogil:
     """vc (2): the velocity of the contact point of disc i on disc j (unit
-    normal n from j to i), v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t with
-    t = (-n_y, n_x): what pair_friction feeds the law."""
+    normal n from j to i, overlap delta), v_c = (v_i - v_j) - (a_i w_i +
+    a_j w_j) t with t = (-n_y, n_x) and the torque arms a = (r + H/2) -
+    delta/2, formed as r_i w_i + r_j w_j + (H/2 - delta/2)(w_i + w_j) (the
+    SIMD lanes' operations); with s.lammps_arms the full radii,
+    (r_i w_i + r_j w_j), as LAMMPS's pair granular (2025.7.22).  What
+    pair_friction feeds the law."""
     cdef double wsum = s.r[i] * s.w[i] + s.r[j] * s.w[j]
+    if not s.lammps_arms:
+        wsum = wsum + (0.5 * s.H - 0.5 * delta) * (s.w[i] + s.w[j])
     vc[0] = (s.v[2 * i] - s.v[2 * j]) + wsum * ny
     vc[1] = (s.v[2 * i + 1] - s.v[2 * j + 1]) - wsum * nx
 
@@ -71,14 +77,15 @@ cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double n
     centre to the contact point (LAMMPS's r_i - delta/2 where H = 0, the bits
     too).  The arms add up to d, a_i + a_j = r_i + r_j + H - delta, so the
     torques keep the angular momentum for any thickness H.  The contact
-    point moves at v_c = (v_i - v_j) - (r_i w_i + r_j w_j) t, t = (-n_y, n_x):
-    the full radii, as LAMMPS's pair granular (2025.7.22) computes the
-    relative rotational velocity.
+    point moves at v_c = (v_i - v_j) - (a_i w_i + a_j w_j) t, t = (-n_y, n_x)
+    (pair_contact_velocity), with the same arms, so the force's power on
+    the discs is F_t . v_c and a sticking spring exchanges energy with them
+    without gain; LAMMPS (s.lammps_arms) takes the full radii there.
     neg_inv_KT: -1.0 / s.KT, which the caller divides once per pass."""
     cdef double ai = (s.r[i] + 0.5 * s.H) - 0.5 * delta
     cdef double vc[2]
     cdef double xi[2]
-    pair_contact_velocity(s, i, j, nx, ny, vc)
+    pair_contact_velocity(s, i, j, nx, ny, delta, vc)
     xi[0] = slot[0]
     xi[1] = slot[1]
     pyc_tangential_linear_history_k(nx, ny, vc[0], vc[1], s.mu * fabs(fn), s.KT, neg_inv_KT,

@@ -16,9 +16,10 @@
  * (pyc_friction_term1: _forces._friction_term, laws/tangential.h,
  * _friction.pair_friction), and every choice is a mask, so the bits are
  * the scalar's.  The inputs are contiguous: the caller's gather has formed
- * dvx = v_x,i - v_x,j, dvy, ws = r_i w_i + r_j w_j, ri = r_i + H/2 and the history
- * hx, hy of each entry with the scalar code's operations.  damped and
- * update are constants where the function is inlined. */
+ * dvx = v_x,i - v_x,j, dvy, ws = r_i w_i + r_j w_j, wp = w_i + w_j,
+ * ri = r_i + H/2 and the history hx, hy of each entry with the scalar
+ * code's operations.  damped and update are constants where the function
+ * is inlined. */
 
 #ifndef PICK
 #define PICK(m, a, b) OR(AND(m, a), ANDN(m, b))
@@ -26,7 +27,8 @@
 
 static PYC_FL_ATTR void PYC_FL_FN(
         int64_t t, const double *sx, const double *sy, const double *s2, const double *sr,
-        const double *dvxp, const double *dvyp, const double *wsp, const double *rip,
+        const double *dvxp, const double *dvyp, const double *wsp, const double *wpp,
+        const double *rip,
         const double *hxp, const double *hyp, const pyc_friction_consts *k, int damped,
         int update, double *tx, double *ty, double *tq, double *xa, double *xb) {
     const V zero = ZERO, sign = SET1(-0.0);
@@ -49,6 +51,8 @@ static PYC_FL_ATTR void PYC_FL_FN(
     fx0 = MUL(fn, nx);
     fy0 = MUL(fn, ny);
     ai = SUB(ri, MUL(SET1(0.5), delta));
+    if (!k->lammps_arms)    /* a_i w_i + a_j w_j = ws + (H/2 - delta/2)(w_i + w_j) */
+        wsum = ADD(wsum, MUL(SUB(SET1(k->half_H), MUL(SET1(0.5), delta)), LD(&wpp[t])));
     vcx = ADD(dvx, MUL(wsum, ny));
     vcy = SUB(dvy, MUL(wsum, nx));
     fscrit = MUL(SET1(k->mu), ANDN(sign, fn));      /* MU |F_n| */

@@ -52,6 +52,7 @@ typedef struct {
     int uniform;            /* 1: every radius is r0 (the gather reads no radius) */
     double r0;
     double half_H;          /* H / 2: the torque arm a_i = (r_i + H/2) - delta/2 */
+    int lammps_arms;        /* 1: v_c with the full radii, LAMMPS's pair granular */
 } pyc_friction_consts;
 
 /* one entry: _friction_term's value for an entry with s2 != 0 */
@@ -86,6 +87,8 @@ static inline void pyc_friction_term1(const pyc_friction_consts *k, int64_t i, i
     *ty = fn * ny;
     ai = (r[i] + k->half_H) - 0.5 * delta;
     wsum = r[i] * w[i] + r[j] * w[j];
+    if (!k->lammps_arms)   /* a_i w_i + a_j w_j: the arms are r + (H/2 - delta/2) */
+        wsum = wsum + (k->half_H - 0.5 * delta) * (w[i] + w[j]);
     vcx = (v[2 * i] - v[2 * j]) + wsum * ny;
     vcy = (v[2 * i + 1] - v[2 * j + 1]) - wsum * nx;
     xi[0] = slot[0];
@@ -131,7 +134,8 @@ static inline int64_t pyc_friction_terms_scalar(
 
 typedef struct {
     double dvx[PYC_FRICTION_RUN], dvy[PYC_FRICTION_RUN], ws[PYC_FRICTION_RUN];
-    double ri[PYC_FRICTION_RUN], hx[PYC_FRICTION_RUN], hy[PYC_FRICTION_RUN];
+    double wp[PYC_FRICTION_RUN], ri[PYC_FRICTION_RUN], hx[PYC_FRICTION_RUN];
+    double hy[PYC_FRICTION_RUN];
 } pyc_friction_gathered;
 
 /* (returns how many of the run have s2 == 0) */
@@ -149,6 +153,7 @@ static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *
         gd->dvx[t] = v[2 * i] - v[2 * j];                                                 \
         gd->dvy[t] = v[2 * i + 1] - v[2 * j + 1];                                         \
         gd->ws[t] = (RI) * w[i] + (RJ) * w[j];                                            \
+        gd->wp[t] = w[i] + w[j];                                                          \
         gd->ri[t] = (RI) + k->half_H;                                                     \
         gd->hx[t] = hxi[2 * ck[t0 + t]];                                                  \
         gd->hy[t] = hxi[2 * ck[t0 + t] + 1];                                              \
@@ -224,8 +229,8 @@ static inline int64_t pyc_friction_gather(int64_t t0, int64_t n, const int32_t *
  * FN, DAMPED, UPDATE constants */
 #define PYC_FRICTION_RUN_LOOP(FN, W, DAMPED, UPDATE)                                      \
     for (t = 0; t + W <= n; t += W)                                                      \
-        FN(t, sx + t0, sy + t0, s2 + t0, sr + t0, gd.dvx, gd.dvy, gd.ws, gd.ri, gd.hx,     \
-           gd.hy, k, DAMPED, UPDATE, tx + t0, ty + t0, tq + t0, xa + t0, xb + t0);
+        FN(t, sx + t0, sy + t0, s2 + t0, sr + t0, gd.dvx, gd.dvy, gd.ws, gd.wp, gd.ri,    \
+           gd.hx, gd.hy, k, DAMPED, UPDATE, tx + t0, ty + t0, tq + t0, xa + t0, xb + t0);
 
 #define PYC_FRICTION_DRIVER(NAME, ATTR, FN, W)                                            \
 static ATTR int64_t NAME(                                                                  \

@@ -594,6 +594,7 @@ cdef class Engine:
         s.hstep = 0.0
         s.hupdate = 0
         s.mu = s.KT = s.CT = s.wKT = 0.0
+        s.lammps_arms = 0
         self.fsave = NULL
         if friction is not None:
             self._init_friction(friction, angular_velocities, fixed, segment_kt)
@@ -812,6 +813,20 @@ cdef class Engine:
         self.s.uniform_r = 0
         self.s.uniform_m = 0
         self.uniform_mass = 0
+
+    def use_lammps_lever_arms(self, bint on=True):
+        """A pair contact's velocity v_c with the full radii, r_i w_i + r_j w_j,
+        as LAMMPS's pair granular (2025.7.22) computes it, instead of section
+        7's torque arms a = (r + H/2) - delta/2 (on=False: back to those).  The
+        torques keep their arms, so this law gains or loses energy at
+        (delta/2 - H/2)(w_i + w_j)(F_t . t) in a sticking contact.  For the
+        comparisons with LAMMPS (tools/compare_lammps_granular.py, tools/bench.py,
+        tests/test_lammps_granular.py): with it, the only differences left are
+        rounding.  Walls and segments are unchanged (the full radius both ways,
+        as LAMMPS's fix wall/gran).  The next step starts with a fresh force
+        evaluation."""
+        self.s.lammps_arms = 1 if on else 0
+        self.invalidate()
 
     def set_skin(self, double skin):
         """A fixed skin from now on (the automatic choice is switched off),

@@ -79,6 +79,7 @@ ctypedef struct System:
     # 7] (left, right, bottom, top)
     int has_friction
     double mu, KT, CT, wKT  # Coulomb coefficient, tangential stiffness and damping, walls' KT
+    int lammps_arms         # 1: a pair's v_c with the full radii, as LAMMPS (0: the torque arms)
     double *w               # (n) angular velocity [rad/s], counter-clockwise
     double *th              # (n) angle [rad]
     double *tq              # (n) torque [N m]
