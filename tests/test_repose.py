@@ -111,7 +111,8 @@ def test_angle_of_repose_5000():
 
 def test_lammps_pours_the_same_scene():
     """tools/repose.py --engine lammps: the 400-disc pour scene in LAMMPS pair_style
-    granular (tools/peers/lammps_granular.Simulation) follows pycollide's trajectory over
+    granular (tools/peers/lammps_granular.Simulation) follows pycollide's (with LAMMPS's
+    lever arms, use_lammps_lever_arms) trajectory over
     the first 3000 steps, the first discs falling out of the funnel along its fixed discs,
     stepped in chunks as the pour steps them, with a lift (translate) of the funnel and the
     discs in it after 2000.  The same law, discs, walls, gravity and time step: the codes
@@ -124,7 +125,10 @@ def test_lammps_pours_the_same_scene():
     scene, geom = repose.pour_scene(400, mu=0.5, seed=0)
     runs = {}
     for engine in ("pycollide", "lammps"):
-        sim, kinetic_of = repose.open_simulation(scene, threads=1, engine=engine)
+        # (pycollide with LAMMPS's lever arms in the contact velocity: the law's own
+        # differ by order delta / r, docs/format.md section 7)
+        sim, kinetic_of = repose.open_simulation(scene, threads=1, engine=engine,
+                                                 lammps_arms=engine == "pycollide")
         sim.step(1000)
         sim.step(1000)
         lifted = repose.raise_funnel(sim, geom, 1.5)

@@ -347,7 +347,7 @@ def diagnostic_problem(engine: str, rotation: bool, rolling: Optional[float],
 
 
 def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation: bool = True,
-                    rolling: Optional[float] = None):
+                    rolling: Optional[float] = None, lammps_arms: bool = False):
     """(sim, kinetic): ``scene`` in a running simulation with ``step``, ``positions``,
     ``velocities`` and ``translate``, and a function of it giving the kinetic energy,
     rotation included [J].  ``engine`` "pycollide" (:class:`pycollide.Simulation`) or
@@ -357,13 +357,17 @@ def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation
     outside the law of section 7.  ``rolling`` MU_ROLL (LAMMPS only): resistance to rolling
     on every contact (``rolling sds KT CT MU_ROLL``: the pairs' KT and CT, for the walls
     too, capped at MU_ROLL |F_n|), the other diagnostic outside the law; a frictional
-    scene only."""
+    scene only.  ``lammps_arms`` (pycollide only): a pair's contact velocity with the
+    full radii, as LAMMPS computes it (``Engine.use_lammps_lever_arms``), for
+    trajectory comparisons with ``engine="lammps"``."""
     problem = diagnostic_problem(engine, rotation, rolling,
                                  0.0 if scene.friction is None else scene.friction.mu)
     if problem is not None:
         raise ValueError(problem)
     if engine == "pycollide":
         sim = pc.Simulation(scene, threads=threads)
+        if lammps_arms:
+            sim._engine.use_lammps_lever_arms()
         return sim, lambda s: s.energy().kinetic
     from tools.peers import lammps_granular
     unmapped = [what for what, there in (
