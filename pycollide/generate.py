@@ -268,11 +268,19 @@ def incline(n: int = 1, angle: float = 20.0, radius: float = 0.5, mass: float = 
                  friction=tangential)
 
 
+#: the hopper's defaults: its stiffness and step where the fall allows them, its duration
+HOPPER_STIFFNESS, HOPPER_DT, HOPPER_DURATION = 1e5, 2e-4, 4.0
+#: the largest impact overlap and travel per step a default hopper allows, in r_min
+#: (check's tunnelling limit is 0.5)
+HOPPER_IMPACT = 0.4
+
+
 def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: float = 0.2,
            mass: float = 1.0, opening: Optional[float] = None, angle: float = 60.0,
-           stiffness: float = 1e5, wall_stiffness: Optional[float] = None,
+           stiffness: Optional[float] = None, wall_stiffness: Optional[float] = None,
            restitution: float = 0.5, damping: Optional[float] = None, gravity: float = 9.81,
-           dt: float = 2e-4, steps: int = 20000, integrator: str = "velocity-verlet",
+           dt: Optional[float] = None, steps: Optional[int] = None,
+           integrator: str = "velocity-verlet",
            friction: Optional[float] = None, tangential_stiffness: Optional[float] = None,
            tangential_damping: Optional[float] = None) -> Scene:
     """A bed of ``n`` polydisperse discs above a funnel with an opening D, a floor far below.
@@ -289,6 +297,18 @@ def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: flo
     twice the funnel's height plus 4a, so the floor is far below the opening.  Segment K is
     ``wall_stiffness`` (default ``stiffness``); the damping C defaults to
     the value giving ``restitution`` for two discs of mass ``mass``.
+
+    The fall sets the defaults.  The run lasts T = steps x dt, by default
+    4 s x sqrt((radius / 0.5 m) (9.81 / gravity)) (the geometry scales with
+    the radius); a disc may gain dv = g T, the bound ``pycollide check``
+    takes where no box wall stops a fall.  ``stiffness`` defaults to
+    1e5 N/m per kg of ``mass``, raised where the heaviest disc at dv would
+    press more than 0.4 r_min into a segment (K >= m_max (dv / (0.4 r_min))^2);
+    ``dt`` to 2e-4 s, lowered to keep the lightest pair's omega dt that of
+    the default bed at 1e5 N/m, and where dv dt would pass 0.4 r_min;
+    ``steps`` to T / dt.  So a wide spread of radii, small or light discs
+    give a scene that ``pycollide check`` calls safe (its tunnelling limit
+    is 0.5 r_min); the default hopper is 1e5 N/m, 2e-4 s and 20,000 steps.
     ``friction``, ``tangential_stiffness`` and ``tangential_damping``: as
     :func:`pile`'s, for every disc-disc and disc-segment contact (the same
     positions and radii as without).
@@ -319,6 +339,8 @@ def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: flo
     jitter = 0.5 * (0.5 * a - radii)
     x = -0.5 * width + (k % cols + 0.5) * a + rng.uniform(-1.0, 1.0, size=n) * jitter
     y = y_top + (k // cols + 1.0) * a + rng.uniform(-1.0, 1.0, size=n) * jitter
+    stiffness, dt, steps = _hopper_step(radius, mass, radii, masses, gravity, stiffness, dt,
+                                        steps)
     ks = stiffness if wall_stiffness is None else wall_stiffness
     if damping is None:
         damping = laws.LinearSpringDashpot.damping_for_restitution(restitution, mass / 2.0, stiffness)
@@ -330,6 +352,29 @@ def hopper(n: int = 300, seed: int = 0, radius: float = 0.5, polydispersity: flo
     return Scene(positions=np.stack([x, y], axis=1), velocities=np.zeros((n, 2)), masses=masses,
                  radii=radii, dt=dt, steps=steps, integrator=integrator, gravity=(0.0, -gravity),
                  contact=Contact(stiffness, damping), segments=segments, friction=tangential)
+
+
+def _hopper_step(radius: float, mass: float, radii, masses, gravity: float, stiffness, dt,
+                 steps):
+    """hopper's (stiffness, dt, steps): the given ones, the defaults where None
+    (hopper's docstring)."""
+    r_min, m_min, m_max = float(radii.min()), float(masses.min()), float(masses.max())
+    lim = HOPPER_IMPACT * r_min
+    # the geometry scales with the radius, so its times with sqrt(radius / g)
+    duration = HOPPER_DURATION * math.sqrt((radius / 0.5) * (9.81 / gravity))
+    dv = gravity * (duration if steps is None else steps * (HOPPER_DT if dt is None else dt))
+    if stiffness is None:
+        stiffness = max(HOPPER_STIFFNESS * mass, m_max * (dv / lim) ** 2)
+        _positive(stiffness=stiffness)      # (a fall past float64's range)
+    if dt is None:
+        # omega dt of the default's lightest pair (m_min = 0.64 mass at K = 1e5 mass)
+        dt = HOPPER_DT * math.sqrt(min(1.0, (HOPPER_STIFFNESS * mass / stiffness)
+                                       * (m_min / (0.64 * mass))))
+        if dv * dt > lim:
+            dt = lim / dv
+    if steps is None:
+        steps = max(1, math.ceil(duration / dt - 1e-9))
+    return float(stiffness), float(dt), int(steps)
 
 
 def _lattice(n: int, side: float):

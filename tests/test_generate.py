@@ -528,3 +528,38 @@ def test_cli_option_table_names_each_option_once():
             assert "pile" in cg._OPTIONS["friction"][2] and "incline" in cg._OPTIONS["friction"][2]
             return
     raise AssertionError("no _OPTIONS table in cli/generate.py")
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(polydispersity=0.4), dict(polydispersity=0.75),
+                                dict(polydispersity=0.6, friction=0.5), dict(radius=0.01),
+                                dict(radius=100.0, friction=0.5), dict(mass=1e-3),
+                                dict(mass=1e3, polydispersity=0.5)])
+def test_hopper_defaults_give_a_scene_check_calls_safe(kw):
+    """hopper's stiffness, dt and steps (when not given) follow its fall, its spread of
+    radii, its masses and size: check calls each SAFE with no problem; the default
+    bed keeps 1e5 N/m, 2e-4 s and 20,000 steps."""
+    from pycollide.analysis.check import check_scene
+
+    scene = generate.hopper(n=400, seed=1, **kw)
+    rep = check_scene(scene)
+    assert rep.safe and not rep.problems, rep.format()
+    if not kw:
+        assert (scene.contact.stiffness, scene.dt, scene.steps) == (1e5, 2e-4, 20000)
+    # what is given is kept
+    given = generate.hopper(n=400, seed=1, stiffness=3e5, dt=1e-4, steps=7, **kw)
+    assert (given.contact.stiffness, given.dt, given.steps) == (3e5, 1e-4, 7)
+
+
+def test_a_wide_spread_hopper_runs_to_its_end(tmp_path):
+    """generate hopper --polydispersity 0.6 --friction 0.5 (dt 4.1e-5 s, 97,455 steps
+    for its 4 s): the run stays finite and the discs drain through the opening."""
+    out = tmp_path / "h.txt"
+    assert cli(["hopper", "--n", "150", "--polydispersity", "0.6", "--friction", "0.5",
+                "--out", str(out)]) == 0
+    scene = pc.load_scene(out)
+    assert scene.steps < 200_000
+    sim = pc.Simulation(scene, threads=2)
+    sim.step(scene.steps)
+    assert np.isfinite(sim.positions).all()
+    y0 = float(scene.segments[0, 3])
+    assert np.count_nonzero(sim.positions[:, 1] < y0) > 10

@@ -22,7 +22,8 @@ _OPTIONS = {
     "area_fraction": ("--area-fraction", float, "disc area / box area (gas)"),
     "radius": ("--radius", float, "disc radius [m]"),
     "mass": ("--mass", float, "disc mass [kg]"),
-    "stiffness": ("--stiffness", float, "contact stiffness K [N/m] (gas, pile, two-body)"),
+    "stiffness": ("--stiffness", float, "contact stiffness K [N/m] (gas, pile, two-body, "
+                  "hopper; hopper's default: 1e5 per kg, raised as its fall needs)"),
     "wall_stiffness": ("--wall-stiffness", float, "wall or segment stiffness [N/m] (pile, rest, "
                        "incline, hopper)"),
     "angle": ("--angle", float, "slope angle (incline) or funnel wall angle (hopper) from the "
@@ -44,8 +45,10 @@ _OPTIONS = {
     "gap": ("--gap", float, "initial surface gap [m] (two-body)"),
     "amplitude": ("--amplitude", float, "release height above equilibrium, as a fraction "
                                        "of the equilibrium overlap, |a| < 1 (rest)"),
-    "dt": ("--dt", float, "time step [s]"),
-    "steps": ("--steps", int, "number of steps"),
+    "dt": ("--dt", float, "time step [s] (hopper's default: 2e-4, lowered as its K, "
+           "lightest discs and fall need)"),
+    "steps": ("--steps", int, "number of steps (hopper's default: a duration of 4 s x "
+              "sqrt(radius / 0.5 m))"),
 }
 
 
