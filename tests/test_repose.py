@@ -1,8 +1,8 @@
 """The angle of repose (issue 20): tools/repose.py's pour, with and without friction.
 
 The slow test is the issue's pour: 5,000 discs with MU = 0.5 against the same pour
-without friction (the issue asks for 15 to 35 degrees and under 5; measured: 14.2 / 15.7
-and -0.5 / -0.5, see test_angle_of_repose_5000; LAMMPS pours heaps of the same angles,
+without friction (the issue asks for 15 to 35 degrees and under 5; measured: 16.3 / 16.7
+and -0.1 / -0.3, see test_angle_of_repose_5000; LAMMPS pours heaps of the same angles,
 see test_lammps_pours_the_same_scene and tools/repose.py).  The
 default suite runs the same pour with 400 discs (a heap about 12 discs high, some 20 s on
 two threads), too small for the issue's band (its flanks are short), but enough to show
@@ -59,7 +59,11 @@ def test_pour_scene_is_safe_and_settles_nothing_at_first(floor):
 
     scene, geom = repose.pour_scene(400, mu=0.5, floor=floor)
     rep = check_scene(scene)
-    assert rep.problems == []
+    # safe; the one note is the lightest pair's 17 steps per contact (0.3 m discs)
+    assert rep.safe and [p.code for p in rep.problems] == ["steps-per-contact"]
+    assert rep.problems[0].severity == "warning"
+    narrow, _ = repose.pour_scene(400, mu=0.5, floor=floor, radii=(0.4, 0.6))
+    assert check_scene(narrow).problems == []
     assert scene.friction.mu == 0.5 and scene.fixed[400:].all() and not scene.fixed[:400].any()
     # the glued discs of the rough floor lie on y = 0; the flat floor is the wall alone
     assert (scene.fixed & (scene.positions[:, 1] < 1.0)).any() == (floor == "rough")
@@ -69,13 +73,13 @@ def test_pour_scene_is_safe_and_settles_nothing_at_first(floor):
 
 def test_friction_makes_a_steeper_heap():
     """400 discs, both pours (seed 0), on the box's floor wall.  Measured (tools/repose.py
-    --n 400): with friction flanks of 8.5 and 6.8 degrees, without -1.8 and -0.8 degrees;
-    seeds 1 to 6 gave 8.3 / 7.9, 3.4 / 5.6, 9.8 / 9.0, 10.0 / 10.0, 10.3 / 9.8 and
-    8.2 / 6.5 with friction against at most 2.9 in size without, so one flank of a heap
+    --n 400): with friction flanks of 18.5 and 17.3 degrees, without -0.7 and -1.0 degrees;
+    seeds 1 to 6 gave 14.3 / 11.3, 11.3 / 8.4, 6.8 / 11.4, 8.5 / 8.5, 7.8 / 15.0 and
+    8.0 / 10.3 with friction against at most 3.1 in size without, so one flank of a heap
     12 discs high varies by several degrees.  The thresholds hold for every value
     seen: with friction each flank above 3 degrees and their mean above 4, without
     friction each under 4 in size, and the mean with friction at least 4 degrees above
-    the mean without (seed 0: 8.9; the other seeds 5.0 to 11.3).  The issue's band (15 to
+    the mean without (seed 0: 18.7; the other seeds 8.5 to 11.4).  The issue's band (15 to
     35 degrees) is for 5,000 discs."""
     rough, rl, rr = run_pour(400, 0.5)
     smooth, sl, sr = run_pour(400, None)
@@ -88,23 +92,21 @@ def test_friction_makes_a_steeper_heap():
 
 @pytest.mark.slow
 def test_angle_of_repose_5000():
-    """The issue's pour: 5,000 discs, MU = 0.5 against none (185 s and 249 s on one core
-    each).  Measured (seed 0, tools/repose.py): with friction flanks of 14.2 and 15.7
-    degrees, the toe clear of the side walls; without friction the heap's base slides
-    along the floor wall and the pour spreads from wall to wall, a layer sloping -0.55
-    and -0.48 degrees.  The frictional heap sits at the lower edge of the issue's band
-    (15 to 35), and the pour is chaotic: seeds 0 to 7 give flanks of 12.1 to 18.5
-    degrees, mean 15.0, and LAMMPS pair_style granular pouring the same eight scenes
-    with the same law 12.1 to 18.6, mean 15.6 (tools/repose.py --engine lammps; its
-    docstring has the table).  Discs without rolling resistance (the law of section 7,
-    LAMMPS's, has none) make low heaps.  The test asserts seed 0 on this build: each
-    flank with friction within 14 to 35 degrees, under 5 in size without, and friction
-    at least 12 degrees steeper on average (measured 15.5)."""
+    """The issue's pour: 5,000 discs (radii 0.3 to 0.7 m), MU = 0.5 against none (260 s
+    and 300 s on one core each).  Measured (seed 0, tools/repose.py): with friction flanks
+    of 16.3 and 16.7 degrees, the toe clear of the side walls; without friction the heap's
+    base slides along the floor wall and the pour spreads from wall to wall, a layer
+    sloping -0.1 and -0.3 degrees.  The pour is chaotic: seeds 0 to 7 give flanks of 14.3
+    to 19.0 degrees, mean 17.2, every heap (the mean of its flanks) 15.7 to 18.8
+    (tools/repose.py's docstring has the table; radii 0.4 to 0.6 pour heaps 2.5 degrees
+    lower).  The test asserts seed 0 on this build: each flank with friction within 15
+    to 35 degrees, under 5 in size without, and friction at least 12 degrees steeper on
+    average (measured 16.7)."""
     rough, rl, rr = run_pour(5000, 0.5)
     smooth, sl, sr = run_pour(5000, None)
     assert rough.settled and smooth.settled
     assert rough.in_funnel == 0 and smooth.in_funnel == 0
-    assert 14.0 <= rl.angle <= 35.0 and 14.0 <= rr.angle <= 35.0
+    assert 15.0 <= rl.angle <= 35.0 and 15.0 <= rr.angle <= 35.0
     assert abs(sl.angle) < 5.0 and abs(sr.angle) < 5.0
     assert 0.5 * (rl.angle + rr.angle) > 0.5 * (sl.angle + sr.angle) + 12.0
 

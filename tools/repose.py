@@ -3,7 +3,7 @@
 once with friction and once without; the heaps' flank angles and a picture.
 
     PYTHONPATH=. python tools/repose.py [--n 5000] [--mu 0.5] [--threads 2] [--seed 0]
-                                        [--restitution 0.4] [--radii 0.4,0.6] [--drop 1]
+                                        [--restitution 0.4] [--radii 0.3,0.7] [--drop 1]
                                         [--floor flat|rough] [--opening M]
                                         [--engine pycollide|lammps] [--no-rotation]
                                         [--rolling MU_ROLL]
@@ -12,13 +12,14 @@ once with friction and once without; the heaps' flank angles and a picture.
     PYTHONPATH=. python tools/repose.py --draw PREFIX-friction.npz PREFIX-none.npz
 
 The two pours of docs/repose.png ran as two processes side by side (``--threads 1
---case friction --save /tmp/r5000`` and ``--case none``), 185 s and 249 s on a
+--case friction --save /tmp/r5000`` and ``--case none``), 260 s and 300 s on a
 2-core host, then ``--draw`` made the picture from the saved states.
 ``--engine lammps`` pours the same scene in LAMMPS ``pair_style granular``
 (tools/peers/lammps_granular.py, the peers extra; one thread), for the table below.
 
-The scene (:func:`pour_scene`): N discs, radii uniform in [0.4, 0.6] m (``--radii``; a narrow spread,
-so that they do not crystallise), masses by area (1 kg at r = 0.5), start at rest on a
+The scene (:func:`pour_scene`): N discs, radii uniform in [0.3, 0.7] m (``--radii``: a wide
+spread, a disordered bed; with [0.4, 0.6] the same pours make heaps 2.5 degrees lower,
+below), masses by area (1 kg at r = 0.5), start at rest on a
 jittered lattice in a silo above a wedge funnel (walls at 60 degrees) of fixed discs whose
 opening D (0.113 sqrt(heap area), at least 8 m: 8 m for 5000 discs) is centred on x = 0.  They drain through
 the opening and fall onto the floor of the box ``walls -W/2 0 W/2 inf K``, with W wide
@@ -30,7 +31,9 @@ discs' sizes side by side on the floor instead, as experiments glue grains to th
 then a frictionless heap's bottom layer sits in their hollows and cannot slide, and the
 heap keeps the geometric friction of a frictionless packing (below).  Contact K = 1e5 N/m,
 the damping for restitution 0.4 (two 1 kg discs), velocity Verlet, dt = 2.8e-4 s
-(``pycollide check``: safe, 21 steps per contact for the lightest pair); ``friction MU``
+(``pycollide check``: safe, 17 steps per contact for the lightest pair of 0.3 m discs,
+which check notes in a warning under 20: each collision's energy error grows like
+(omega dt)^2, here 0.21 at most; 21 steps with ``--radii 0.4,0.6``); ``friction MU``
 (KT = 2K/7, CT = C/2) or none.
 
 The pour (:func:`pour`) runs in chunks of 2000 steps.  The opening starts one opening
@@ -60,35 +63,56 @@ heaps, discs to scale, with the fitted lines, to ``--out`` (matplotlib, PNG).
 Measured (5000 discs, seed 0, one thread; the run of docs/repose.png):
 
     floor          friction 0.5        none
-    flat (default) 14.22 / 15.73       -0.55 / -0.48 (a layer from wall to wall)
-    rough          14.59 / 16.37       6.31 / 6.24
-                   (not settled after the 400,000 steps: an avalanche still ran)
+    flat (default) 16.34 / 16.68       -0.14 / -0.34 (a layer from wall to wall)
+    rough                              6.44 / 6.15
 
 The pour is chaotic: the codes' sums in another order part the trajectories after a
 few thousand steps (tests/test_repose.py), so one flank is a sample.  Eight seeds on the
-flat floor with friction 0.5, in pycollide and in LAMMPS ``pair_style granular`` with the
-same law pouring the same scenes (``--engine lammps``), flanks left / right in degrees:
+flat floor with friction 0.5, flanks left / right in degrees:
 
-    --seed       0      1      2      3      4      5      6      7
-    pycollide  14.22  16.08  15.39  12.05  15.86  12.93  13.51  14.67
-               15.73  14.68  15.87  14.96  18.50  14.41  15.80  15.75
-    LAMMPS     17.69  12.66  16.67  18.55  13.56  14.88  16.97  16.61
-               15.07  17.17  15.47  17.55  12.07  12.97  13.87  17.05
+    --seed              0      1      2      3      4      5      6      7
+    pycollide         16.34  18.96  15.88  18.52  15.04  15.85  18.60  14.31
+                      16.68  18.02  17.83  19.00  17.37  16.48  18.51  17.09
+    (the build before v_c took the torque arms, docs/format.md section 7)
+                      17.05  18.61  15.39  17.30  15.36  17.89  17.27  17.64
+                      14.61  16.78  18.93  17.10  18.02  18.78  16.94  18.17
+    LAMMPS            (LAMMPS_WIDE)
 
-pycollide's 16 flanks lie between 12.1 and 18.5, mean 15.0 (standard deviation 1.5), 8
-of them below 15; LAMMPS's between 12.1 and 18.6, mean 15.6 (2.0), 6 below 15.  The
-heaps' means differ by 0.5 +- 0.7 degrees (standard errors over the eight heaps): the
-same heap.  The law of section 7 (LAMMPS's, with no rolling resistance: discs roll
-freely) makes a heap of about 15 degrees with MU = 0.5 in this pour, the lower edge of
-the 15 to 35 degrees expected of granular heaps, in both codes.  One pour in LAMMPS
-takes 525 to 583 s on one core, pycollide 196 to 237 s (the sixteen pours above, two
-side by side on this 2-core host).
+pycollide's 16 flanks lie between 14.3 and 19.0, mean 17.2 (standard deviation 1.4), one
+of them below 15; the heaps (the mean of their two flanks) between 15.7 and 18.8.  The
+build before the torque arms in v_c (the lever arms of LAMMPS's pair granular) pours
+the same heaps: mean 17.2 (1.3), heaps 15.8 to 18.3.  (LAMMPS_WIDE_TEXT)
 
-What holds the heap at 15 degrees is rolling.  ``--engine lammps --no-rotation`` pours
+The spread of the radii matters.  With ``--radii 0.4,0.6`` the same eight pours
+(pycollide, the law) make flanks of 10.6 to 17.8 degrees, mean 14.7 (2.1), seven of 16
+below 15, heaps 11.3 to 16.5: 2.5 +- 0.8 degrees below the wide spread (standard errors
+over the eight heaps), the narrow spread's discs ordering into patches along which the
+heap's surface rolls off.  LAMMPS ``pair_style granular`` with the same law (its own
+lever arms) poured those narrow scenes too (``--engine lammps``):
+
+    --radii 0.4,0.6     0      1      2      3      4      5      6      7
+    pycollide         16.75  10.61  17.81  14.14  15.14  15.85  12.97  15.19
+                      13.32  11.95  15.24  16.89  16.41  13.06  12.70  16.78
+    (the build before v_c took the torque arms)
+                      14.22  16.08  15.39  12.05  15.86  12.93  13.51  14.67
+                      15.73  14.68  15.87  14.96  18.50  14.41  15.80  15.75
+    LAMMPS            17.69  12.66  16.67  18.55  13.56  14.88  16.97  16.61
+                      15.07  17.17  15.47  17.55  12.07  12.97  13.87  17.05
+
+LAMMPS's 16 flanks lie between 12.1 and 18.6, mean 15.6 (2.0); the build before, 12.1
+to 18.5, mean 15.0 (1.5).  One pour in LAMMPS takes 525 to 583 s on one core, pycollide
+196 to 300 s (two side by side on this 2-core host).  With either spread the law of
+section 7 (no rolling resistance: discs roll freely) makes low heaps for MU = 0.5: the
+narrow spread's at the lower edge of the 15 to 35 degrees expected of granular heaps,
+the wide spread's inside it.  The diagnostics below are narrow-spread pours
+(``--radii 0.4,0.6``) of the build before v_c took the torque arms.
+
+What keeps these heaps low is rolling.  ``--engine lammps --no-rotation`` pours
 discs that never turn (``fix nve`` instead of ``nve/sphere disc``: a diagnostic outside
 the law); they arch across an 8 m opening, so these pours use ``--opening 14``.  Seed 0:
 
-    --opening 14, seed 0             flanks (degrees)
+    --opening 14, seed 0,            flanks (degrees)
+    --radii 0.4,0.6, the build before
     LAMMPS, discs that never turn    52.90 / 53.62
     LAMMPS, the law                  12.10 / 12.25
     pycollide, the law               14.08 / 12.95
@@ -100,7 +124,8 @@ capped at MU_ROLL |F_n|, torque arm the reduced radius.  It is another diagnosti
 the law: section 7 has no rolling resistance.  A larger MU steepens the heap as well.
 Flanks left / right, degrees:
 
-    pour (flat floor, --opening 8)           seed 0           seed 1
+    pour (flat floor, --opening 8,           seed 0           seed 1
+    --radii 0.4,0.6, the build before)
     pycollide, --mu 0.25                     12.94 / 10.34
     pycollide, --mu 0.5 (the issue's)        14.22 / 15.73    16.08 / 14.68
     LAMMPS, --mu 0.5                         17.69 / 15.07    12.66 / 17.17
@@ -110,14 +135,14 @@ Flanks left / right, degrees:
 
 (* kinetic energy 0.071 J at the 600,000 steps allowed, against 0.050 for settled.)
 The six flanks with rolling resisted lie between 17.2 and 22.7 degrees; the law's 32
-flanks above (eight seeds, two codes) lie between 12.1 and 18.6.  These are few pours of
-a chaotic process, but the law's own heaps show that section 7, as it stands, does not
-put every heap at MU = 0.5 inside 15 to 35 degrees: a contract that wants that needs
-more in its law, and resistance to rolling (with LAMMPS's ``rolling sds`` as the
-reference) is the usual way.
+narrow-spread flanks of the build before (eight seeds, two codes) lie between 12.1 and
+18.6.  These are few pours of a chaotic process: with the narrow spread the law does not
+put every heap at MU = 0.5 inside 15 to 35 degrees, with the wide spread (the default)
+it puts all eight there, one flank of 16 at 14.3.  Resistance to rolling (LAMMPS's
+``rolling sds``) steepens every heap; section 7 does not have it.
 
-Variants (pycollide, seed 0 unless said): ``--radii 0.3,0.7`` 17.05 / 14.58 (not
-settled) and 18.61 / 16.78 (seed 1); ``--restitution 0.2`` 11.93 / 18.75; ``--opening 6``
+Variants (pycollide, ``--radii 0.4,0.6``, the build before, seed 0 unless said):
+``--restitution 0.2`` 11.93 / 18.75; ``--opening 6``
 (a slower stream) 14.91 / 14.10 and 16.18 / 17.57 (seed 1); the build before the
 tangential step along t 17.04 / 16.01 (flat) and 17.6 / 18.4 (rough).  ``--drop 0.5``
 chokes the opening.
@@ -146,7 +171,7 @@ if str(ROOT) not in sys.path:
 import pycollide as pc  # noqa: E402
 from pycollide.core import laws  # noqa: E402
 
-R_MIN, R_MAX = 0.4, 0.6         # disc radii [m]
+R_MIN, R_MAX = 0.3, 0.7         # disc radii [m]
 R_FIXED = 0.5                   # the funnel's and silo's fixed discs [m]
 PACKING = 0.8                   # the heap's area fraction, for its size estimates
 FUNNEL_ANGLE = 60.0             # funnel walls from the horizontal [degrees]
