@@ -76,12 +76,16 @@ flat floor with friction 0.5, flanks left / right in degrees:
     (the build before v_c took the torque arms, docs/format.md section 7)
                       17.05  18.61  15.39  17.30  15.36  17.89  17.27  17.64
                       14.61  16.78  18.93  17.10  18.02  18.78  16.94  18.17
-    LAMMPS            (LAMMPS_WIDE)
+    LAMMPS            18.34  17.64  14.55  19.38
+    (seeds 0-3)       16.36  17.18  15.92  17.89
 
 pycollide's 16 flanks lie between 14.3 and 19.0, mean 17.2 (standard deviation 1.4), one
 of them below 15; the heaps (the mean of their two flanks) between 15.7 and 18.8.  The
 build before the torque arms in v_c (the lever arms of LAMMPS's pair granular) pours
-the same heaps: mean 17.2 (1.3), heaps 15.8 to 18.3.  (LAMMPS_WIDE_TEXT)
+the same heaps: mean 17.2 (1.3), heaps 15.8 to 18.3.  LAMMPS ``pair_style granular``
+pouring the first four scenes with the same law (its own lever arms; ``--engine
+lammps``, 444 to 481 s a pour) makes flanks of 14.6 to 19.4, mean 17.2 (1.5), heaps
+15.2 to 18.6: pycollide's four heaps are 0.5 +- 0.9 degrees steeper, the same heap.
 
 The spread of the radii matters.  With ``--radii 0.4,0.6`` the same eight pours
 (pycollide, the law) make flanks of 10.6 to 17.8 degrees, mean 14.7 (2.1), seven of 16
