@@ -47,7 +47,9 @@ every contact keeps its tangential history: a restart from the state would start
 again, and the heap would slump a little at each lift.
 The heap has settled when no moving disc is left above the opening and the kinetic
 energy, rotation included, is below 1e-6 N m g d (N moving discs of mean mass m and
-diameter d, g = 9.81: a typical speed of sqrt(2e-6 g d) ~ 4 mm/s) at two checks in a row.
+diameter d, g = 9.81: a typical speed of sqrt(2e-6 g d) ~ 4 mm/s) at two checks in a row,
+within ``--max-steps`` (600,000 by default: the eight wide-spread 5000-disc pours below
+settled after 388,000 to 510,000 steps, the frictionless one after 476,000).
 
 The angle (:func:`repose_angles`): the surface profile is the top (y + r) of the highest
 moving disc in each column bin of one mean diameter along x; bins without a disc, and the
@@ -426,7 +428,7 @@ def open_simulation(scene, threads: int = 2, engine: str = "pycollide", rotation
 
 
 def pour(scene, geom: Geometry, n: int, threads: int = 2, chunk: int = 2000,
-         max_steps: int = 400_000, progress=None, engine: str = "pycollide",
+         max_steps: int = 600_000, progress=None, engine: str = "pycollide",
          rotation: bool = True, rolling: Optional[float] = None) -> Pour:
     """Run ``scene`` (from :func:`pour_scene`) until it settles (module docstring) or
     ``max_steps``, raising the funnel to put its opening ``geom.drop`` openings above the
@@ -591,7 +593,7 @@ def main(argv=None) -> int:
                          "on every contact (LAMMPS rolling sds KT CT MU_ROLL), a diagnostic; "
                          "not the law of section 7")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--max-steps", type=int, default=400_000)
+    ap.add_argument("--max-steps", type=int, default=600_000)
     ap.add_argument("--case", choices=CASES + ("both",), default="both",
                     help="which pour to run (default both)")
     ap.add_argument("--save", type=Path, default=None, metavar="PREFIX",
