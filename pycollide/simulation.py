@@ -286,9 +286,10 @@ class Simulation:
         :meth:`contacts` gives them, ``forces`` float64 (P, 2) [N] the tangential
         force on disc ``pairs[:, 0]`` from ``pairs[:, 1]`` (the other disc feels
         its negative), ``points`` float64 (P, 2) [m] the contact point, at
-        (r_i + H/2) - delta/2 from disc i's centre (H the contact thickness).  Each force is the law's value from
-        the contact's history as the last step left it, at the current
-        velocities and spins (evaluated, not advanced)."""
+        (r_i + H/2) - delta/2 from disc i's centre (H the contact thickness).
+        Each force is the law's value from the contact's history as the last
+        step left it, at the current velocities and spins (evaluated, not
+        advanced)."""
         if self.scene.friction is None:
             raise SceneError("tangential_forces: the scene has no friction statement")
         return self._engine.tangential_forces()

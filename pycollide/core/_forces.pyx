@@ -100,7 +100,7 @@ from ._system cimport (NList, System, PREFETCH_MIN, kick_velocity, min_image, ma
                        segment_cell, segment_overlap,
                        CLAIM_PAD, MAXCLAIM, PYC_OK, pyc_fetch_add)
 from ._friction cimport (pair_friction, static_friction, pyc_tangential_energy,
-                         pair_contact_velocity, static_friction_from,
+                         pair_arm, pair_contact_velocity, static_friction_from,
                          pyc_tangential_linear_history_k,
                          seg_history_restride, seg_history_swap, seg_history_find)
 
@@ -1144,7 +1144,7 @@ cdef inline void _tangential_row(const System *s, const NList *nl, int64_t i, in
         if s.C != 0.0:
             vn = (s.v[2 * i] - s.v[2 * j]) * nx + (s.v[2 * i + 1] - s.v[2 * j + 1]) * ny
             fn = pyc_law_dashpot(s.law, fn, s.C, vn)
-        ai = (s.r[i] + 0.5 * s.H) - 0.5 * delta
+        ai = pair_arm(s, i, delta)
         pair_contact_velocity(s, i, j, nx, ny, delta, vc)
         xi[0] = s.hxi[2 * k]
         xi[1] = s.hxi[2 * k + 1]

@@ -41,6 +41,13 @@ cdef extern from "_mem.h" nogil:
     void pyc_free(void *p)
 
 
+cdef inline double pair_arm(const System *s, int64_t i, double delta) noexcept nogil:
+    """Disc i's torque arm in a pair contact of overlap delta: the distance
+    (r_i + H/2) - delta/2 from its centre to the contact point (the arms of
+    a pair add up to d; _friction_terms.h forms the same with half_H)."""
+    return (s.r[i] + 0.5 * s.H) - 0.5 * delta
+
+
 cdef inline void pair_contact_velocity(const System *s, int64_t i, int64_t j, double nx,
                                        double ny, double delta, double *vc) noexcept nogil:
     """vc (2): the velocity of the contact point of disc i on disc j (unit
@@ -82,7 +89,7 @@ cdef inline double pair_friction(const System *s, int64_t i, int64_t j, double n
     the discs is F_t . v_c and a sticking spring exchanges energy with them
     without gain; LAMMPS (s.lammps_arms) takes the full radii there.
     neg_inv_KT: -1.0 / s.KT, which the caller divides once per pass."""
-    cdef double ai = (s.r[i] + 0.5 * s.H) - 0.5 * delta
+    cdef double ai = pair_arm(s, i, delta)
     cdef double vc[2]
     cdef double xi[2]
     pair_contact_velocity(s, i, j, nx, ny, delta, vc)
